@@ -1,0 +1,3 @@
+# @package _global_
+# Vanilla policy gradient: E[log pi * A].
+algo: vpg

@@ -1,0 +1,53 @@
+# overlap_jax defaults. Every key is overridable on the command line as key=value.
+# env/<name>.yaml and algo/<name>.yaml override these top-level keys (package _global_).
+defaults:
+  - _self_
+  - env: cartpole
+  - algo: bppo
+
+algo: bppo            # set by algo/<name>.yaml; static: selects the surrogate
+seeds: 4              # independent seeds, vmapped in one compiled program
+seed: 0               # seeds use PRNGKey(seed), ..., PRNGKey(seed + seeds - 1)
+
+env:
+  name: cartpole
+  backend: null       # brax: mjx|generalized|positional|spring; playground impl: jax|warp
+  episode_length: null  # time limit (truncation); null = the env's own
+  reset_mode: null    # fresh|cached; null = the source's default
+
+# batch layout and budget (static: they set shapes)
+total_steps: 500000
+num_envs: 4
+num_steps: 128        # rollout length T per env per update
+epochs: 4
+minibatches: 4
+
+network:
+  policy_hidden: [64, 64]
+  value_hidden: [64, 64]
+  activation: tanh    # tanh|relu|silu|elu
+  std_type: param     # param: state-independent log-std; state: softplus head
+  init_std: 1.0
+  squash: clip        # continuous actions: tanh (pre-squash sample stored) | clip
+
+normalize_obs: true
+anneal_lr: true       # linear decay of lr to 0 over the run
+adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
+
+# traced hyperparameters (vmappable)
+lr: 2.5e-4
+clip_eps: 0.2
+beta: 0.0
+beta_target: 0.01
+ent_coef: 0.0
+vf_coef: 0.5
+gamma: 0.99
+gae_lambda: 0.95
+max_grad_norm: 0.5
+reward_scale: 1.0
+
+# host side
+run_dir: null         # default: <runs_root>/<env>-<algo>-<timestamp>
+runs_root: runs
+updates_per_chunk: null  # updates per compiled call between progress reports; null = ~20 reports
+progress: true

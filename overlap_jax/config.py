@@ -1,0 +1,322 @@
+"""Configuration: the static/traced split, Hydra composition and validation.
+
+* ``Static`` (frozen, hashable) decides code and shapes: env, algo, batch layout, networks,
+  number of updates. Changing it means a new compiled program.
+* ``Hyper`` (a pytree of float scalars) holds everything that does not change shapes: lr,
+  clip_eps, beta, entropy/value coefficients, gamma, lambda, ... It is an argument of the
+  compiled program, so seeds and hyperparameter grids can be vmapped over it.
+
+``load(["env=humanoid", "algo=bppo", "seeds=9"])`` composes ``conf/`` with Hydra (the same
+overrides the CLI takes) and returns a validated ``Config``; every user error raises
+``ConfigError`` with one line saying what is wrong and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import jax.numpy as jnp
+from flax import struct
+
+from overlap_jax import surrogates
+from overlap_jax.envs import ENVS, resolve
+from overlap_jax.networks import ACTIVATIONS
+
+CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
+
+
+class ConfigError(ValueError):
+    """A user-caused configuration error; its message is one line."""
+
+
+@dataclass(frozen=True)
+class Static:
+    """Trace-time configuration: decides the compiled program."""
+
+    env: str = "cartpole"
+    algo: str = "bppo"
+    env_backend: str | None = None  # Brax backend / Playground impl; None = source default
+    episode_length: int | None = None  # time limit; None = the env's default
+    reset_mode: str | None = None  # "fresh" | "cached"; None = the env's default
+    num_envs: int = 4
+    num_steps: int = 128  # rollout length T
+    epochs: int = 4
+    minibatches: int = 4
+    total_steps: int = 500_000
+    policy_hidden: tuple[int, ...] = (64, 64)
+    value_hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    std_type: str = "param"  # "param" (state-independent) | "state" (softplus head)
+    init_std: float = 1.0
+    squash: str = "clip"  # continuous actions: "tanh" | "clip"
+    normalize_obs: bool = True
+    anneal_lr: bool = True
+    adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.minibatches
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, self.total_steps // self.batch_size)
+
+
+@struct.dataclass
+class Hyper:
+    """Traced hyperparameters (float32 scalars, or a leading axis when vmapped)."""
+
+    lr: Any = 2.5e-4
+    clip_eps: Any = 0.2
+    beta: Any = 0.0
+    beta_target: Any = 0.01  # target penalty value for adaptive beta
+    ent_coef: Any = 0.0
+    vf_coef: Any = 0.5
+    gamma: Any = 0.99
+    gae_lambda: Any = 0.95
+    max_grad_norm: Any = 0.5
+    reward_scale: Any = 1.0
+
+    def as_arrays(self) -> "Hyper":
+        """The same values as float32 arrays: the form the compiled program takes."""
+        return Hyper(**{k: jnp.asarray(getattr(self, k), jnp.float32) for k in HYPER_FIELDS})
+
+
+HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper))
+STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Static))
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run needs: the program (static), its traced hyperparameters, the seeds and
+    host-side options."""
+
+    static: Static = field(default_factory=Static)
+    hyper: Hyper = field(default_factory=Hyper)
+    seeds: int = 4
+    seed: int = 0
+    run_dir: str | None = None
+    runs_root: str = "runs"
+    updates_per_chunk: int | None = None  # None: about 20 progress reports per run
+    progress: bool = True
+    raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
+
+
+# ---- validation ---------------------------------------------------------------------------
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+def validate(cfg: Config) -> Config:
+    """Raise ``ConfigError`` (one line) for any value a user can get wrong."""
+    s, h = cfg.static, cfg.hyper
+    _check(s.env in ENVS, f"unknown env {s.env!r}; allowed: {', '.join(ENVS)}")
+    try:
+        sur = surrogates.get(s.algo)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    info = ENVS[s.env]
+    _check(not (sur.continuous_only and info.discrete),
+           f"algo={s.algo} needs continuous actions (closed-form Gaussian W2), but env={s.env} is "
+           f"discrete; continuous envs: {', '.join(k for k, v in ENVS.items() if not v.discrete)}")
+    for name in ("num_envs", "num_steps", "epochs", "minibatches", "total_steps"):
+        v = getattr(s, name)
+        _check(isinstance(v, int) and v >= 1, f"{name} must be a positive integer, got {v!r}")
+    _check(s.batch_size % s.minibatches == 0,
+           f"minibatches={s.minibatches} does not divide the batch num_envs*num_steps="
+           f"{s.num_envs}*{s.num_steps}={s.batch_size}")
+    _check(s.total_steps >= s.batch_size,
+           f"total_steps={s.total_steps} is smaller than one batch ({s.batch_size} steps)")
+    _check(s.activation in ACTIVATIONS,
+           f"unknown activation {s.activation!r}; allowed: {', '.join(ACTIVATIONS)}")
+    _check(s.std_type in ("param", "state"), f"std_type must be 'param' or 'state', got {s.std_type!r}")
+    _check(s.squash in ("tanh", "clip"), f"squash must be 'tanh' or 'clip', got {s.squash!r}")
+    _check(s.reset_mode in (None, "fresh", "cached"),
+           f"reset_mode must be fresh, cached or null, got {s.reset_mode!r}")
+    _check(s.init_std > 0, f"init_std must be > 0, got {s.init_std}")
+    _check(all(isinstance(x, int) and x > 0 for x in s.policy_hidden + s.value_hidden),
+           "network.policy_hidden / network.value_hidden must be lists of positive integers")
+    if info.source == "brax":
+        from overlap_jax.envs.brax import BACKENDS
+
+        _check(s.env_backend in (None,) + BACKENDS,
+               f"unknown brax backend {s.env_backend!r}; allowed: {', '.join(BACKENDS)}")
+    elif info.source == "playground":
+        from overlap_jax.envs.playground import IMPLS
+
+        _check(s.env_backend in (None,) + IMPLS,
+               f"unknown playground impl {s.env_backend!r}; allowed: {', '.join(IMPLS)}")
+    _check(h.lr > 0, f"lr must be > 0, got {h.lr}")
+    _check(h.clip_eps > 0, f"clip_eps must be > 0, got {h.clip_eps}")
+    _check(sur.base != "sqrt_clip" or h.clip_eps < 1,
+           f"clip_eps must be < 1 for {s.algo} (it clips q = sqrt(r) to [1-eps, 1+eps]), got {h.clip_eps}")
+    _check(h.beta >= 0, f"beta must be >= 0, got {h.beta}")
+    _check(h.beta_target > 0, f"beta_target must be > 0, got {h.beta_target}")
+    _check(h.ent_coef >= 0, f"ent_coef must be >= 0, got {h.ent_coef}")
+    _check(h.vf_coef >= 0, f"vf_coef must be >= 0, got {h.vf_coef}")
+    _check(0 < h.gamma <= 1, f"gamma must be in (0, 1], got {h.gamma}")
+    _check(0 <= h.gae_lambda <= 1, f"gae_lambda must be in [0, 1], got {h.gae_lambda}")
+    _check(h.max_grad_norm > 0, f"max_grad_norm must be > 0, got {h.max_grad_norm}")
+    _check(h.reward_scale > 0, f"reward_scale must be > 0, got {h.reward_scale}")
+    _check(isinstance(cfg.seeds, int) and cfg.seeds >= 1, f"seeds must be an integer >= 1, got {cfg.seeds!r}")
+    _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
+    _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
+           f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
+    return cfg
+
+
+# ---- from a (Hydra) mapping ---------------------------------------------------------------
+
+
+def from_dict(d: dict) -> Config:
+    """Build and validate a Config from the resolved YAML mapping (see ``conf/config.yaml``)."""
+    d = dict(d)
+    env = dict(d.get("env") or {})
+    net = dict(d.get("network") or {})
+    try:
+        env_name = resolve(str(env.get("name", "cartpole")))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+    def num(key, kind=float):
+        v = d[key]
+        if kind is int:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v:
+                raise ConfigError(f"{key} must be an integer, got {v!r}")
+            return int(v)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{key} must be a number, got {v!r}")
+        return float(v)
+
+    def flag(key, source=d):
+        v = source[key]
+        if not isinstance(v, bool):
+            raise ConfigError(f"{key} must be true or false, got {v!r}")
+        return v
+
+    def ints(key):
+        v = net[key]
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(f"network.{key} must be a list of positive integers, got {v!r}")
+        try:
+            return tuple(int(x) for x in v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"network.{key} must be a list of positive integers, got {v!r}") from None
+
+    static = Static(
+        env=env_name,
+        algo=str(d["algo"]),
+        env_backend=env.get("backend"),
+        episode_length=env.get("episode_length"),
+        reset_mode=env.get("reset_mode"),
+        num_envs=num("num_envs", int),
+        num_steps=num("num_steps", int),
+        epochs=num("epochs", int),
+        minibatches=num("minibatches", int),
+        total_steps=num("total_steps", int),
+        policy_hidden=ints("policy_hidden"),
+        value_hidden=ints("value_hidden"),
+        activation=str(net["activation"]),
+        std_type=str(net["std_type"]),
+        init_std=float(net["init_std"]),
+        squash=str(net["squash"]),
+        normalize_obs=flag("normalize_obs"),
+        anneal_lr=flag("anneal_lr"),
+        adaptive_beta=flag("adaptive_beta"),
+    )
+    hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
+    upc = d.get("updates_per_chunk")
+    cfg = Config(
+        static=static,
+        hyper=hyper,
+        seeds=num("seeds", int),
+        seed=num("seed", int),
+        run_dir=d.get("run_dir"),
+        runs_root=str(d.get("runs_root", "runs")),
+        updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
+        progress=flag("progress"),
+        raw=d,
+    )
+    return validate(cfg)
+
+
+def available(group: str) -> list[str]:
+    """YAML options of a config group (``env`` or ``algo``)."""
+    path = os.path.join(CONF_DIR, group)
+    return sorted(f[:-5] for f in os.listdir(path) if f.endswith(".yaml"))
+
+
+def _first_line(e: BaseException) -> str:
+    msg = str(e).strip() or type(e).__name__
+    return msg.splitlines()[0]
+
+
+def load(overrides: Sequence[str] = ()) -> Config:
+    """Compose ``conf/`` with Hydra-style ``key=value`` overrides and validate the result."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    overrides = list(overrides)
+    for o in overrides:
+        key, sep, value = o.partition("=")
+        _check(bool(sep), f"override {o!r} is not of the form key=value")
+        if key.lstrip("+~") in ("env", "algo"):
+            group = key.lstrip("+~")
+            if value not in available(group):
+                if group == "env" and value in ENVS or value in _alias_names():
+                    pass  # an alias, handled below
+                elif group == "algo" and value in surrogates.NOT_IMPLEMENTED:
+                    raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
+                else:
+                    raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
+    overrides = [_alias_override(o) for o in overrides]
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+            dc = compose(config_name="config", overrides=overrides)
+        d = OmegaConf.to_container(dc, resolve=True)
+    except Exception as e:  # Hydra/OmegaConf errors are multi-line; keep the first line
+        raise ConfigError(_first_line(e)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    return from_dict(d)
+
+
+def _alias_names() -> set[str]:
+    from overlap_jax.envs import ALIASES
+
+    return set(ALIASES)
+
+
+def _alias_override(o: str) -> str:
+    key, _, value = o.partition("=")
+    if key == "env" and value not in available("env"):
+        try:
+            return f"env={resolve(value)}"
+        except ValueError:
+            return o
+    return o
+
+
+def to_dict(cfg: Config) -> dict:
+    """A JSON-able view of the resolved configuration (for the run directory)."""
+    return {
+        "static": dataclasses.asdict(cfg.static),
+        "hyper": {k: float(getattr(cfg.hyper, k)) for k in HYPER_FIELDS},
+        "seeds": cfg.seeds,
+        "seed": cfg.seed,
+        "run_dir": cfg.run_dir,
+        "updates_per_chunk": cfg.updates_per_chunk,
+        "yaml": cfg.raw,
+    }

@@ -1,0 +1,132 @@
+"""The small environment interface and the vectorised auto-reset wrapper.
+
+An adapter (one per source: gymnax, Brax, Playground) exposes a *single* environment with no
+auto-reset and no time limit:
+
+    reset(key) -> (state, obs)
+    step(key, state, action) -> (state, obs, reward, terminated)
+
+``VecEnv`` batches it over ``num_envs``, applies the time limit (truncation), tracks episode
+returns and resets finished episodes, keeping the true pre-reset observation in
+``StepOut.final_obs`` so that GAE can bootstrap V(final obs) on truncation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+Array = jax.Array
+
+
+class EnvSpec(NamedTuple):
+    name: str
+    obs_dim: int
+    discrete: bool
+    action_dim: int  # number of actions (discrete) or action dimensions (continuous, in [-1, 1])
+    max_episode_steps: int
+
+
+class Env:
+    """Single-environment adapter interface (see module docstring)."""
+
+    spec: EnvSpec
+    #: "fresh": a new random reset for every finished episode (cheap envs);
+    #: "cached": restore the slot's first reset state (Brax/MJX-style; the reset costs nothing).
+    default_reset_mode: str = "fresh"
+
+    def reset(self, key: Array) -> tuple[Any, Array]:
+        raise NotImplementedError
+
+    def step(self, key: Array, state: Any, action: Array) -> tuple[Any, Array, Array, Array]:
+        raise NotImplementedError
+
+
+@struct.dataclass
+class VecState:
+    env_state: Any
+    obs: Array  # [N, obs_dim], the observation the policy acts on next
+    t: Array  # [N] steps taken in the current episode
+    ep_return: Array  # [N] undiscounted return of the current episode so far
+    key: Array
+    init_state: Any = None  # cached reset states ("cached" mode)
+    init_obs: Any = None
+
+
+class StepOut(NamedTuple):
+    obs: Array  # next observation (after auto-reset where done)
+    reward: Array
+    terminated: Array  # bool: a true terminal state (no bootstrap)
+    truncated: Array  # bool: time limit reached and not terminated (bootstrap V(final_obs))
+    final_obs: Array  # the observation reached by this step, before any reset
+    ep_return: Array  # return of the episode that ended here (valid where done)
+    ep_length: Array  # its length (valid where done)
+
+
+def _where(mask: Array, a: Any, b: Any) -> Any:
+    def sel(x, y):
+        m = mask.reshape(mask.shape + (1,) * (x.ndim - mask.ndim))
+        return jnp.where(m, x, y)
+
+    return jax.tree.map(sel, a, b)
+
+
+class VecEnv:
+    """``num_envs`` copies of an adapter with time limit and auto-reset, as pure functions."""
+
+    def __init__(self, env: Env, num_envs: int, reset_mode: str | None = None,
+                 max_episode_steps: int | None = None):
+        self.env = env
+        self.spec = env.spec
+        self.num_envs = num_envs
+        self.reset_mode = reset_mode or env.default_reset_mode
+        if self.reset_mode not in ("fresh", "cached"):
+            raise ValueError(f"reset_mode must be 'fresh' or 'cached', got {self.reset_mode!r}")
+        self.max_episode_steps = int(max_episode_steps or env.spec.max_episode_steps)
+
+    def reset(self, key: Array) -> VecState:
+        key, k = jax.random.split(key)
+        state, obs = jax.vmap(self.env.reset)(jax.random.split(k, self.num_envs))
+        obs = obs.astype(jnp.float32)
+        cached = self.reset_mode == "cached"
+        return VecState(
+            env_state=state,
+            obs=obs,
+            t=jnp.zeros(self.num_envs, jnp.int32),
+            ep_return=jnp.zeros(self.num_envs, jnp.float32),
+            key=key,
+            init_state=state if cached else None,
+            init_obs=obs if cached else None,
+        )
+
+    def step(self, vs: VecState, action: Array) -> tuple[VecState, StepOut]:
+        key, k_step, k_reset = jax.random.split(vs.key, 3)
+        state, obs, reward, terminated = jax.vmap(self.env.step)(
+            jax.random.split(k_step, self.num_envs), vs.env_state, action
+        )
+        obs = obs.astype(jnp.float32)
+        reward = reward.astype(jnp.float32)
+        terminated = terminated.astype(bool)
+        t = vs.t + 1
+        truncated = (t >= self.max_episode_steps) & ~terminated
+        done = terminated | truncated
+        ep_return = vs.ep_return + reward
+        if self.reset_mode == "cached":
+            r_state, r_obs = vs.init_state, vs.init_obs
+        else:
+            r_state, r_obs = jax.vmap(self.env.reset)(jax.random.split(k_reset, self.num_envs))
+            r_obs = r_obs.astype(jnp.float32)
+        new_vs = VecState(
+            env_state=_where(done, r_state, state),
+            obs=jnp.where(done[:, None], r_obs, obs),
+            t=jnp.where(done, 0, t),
+            ep_return=jnp.where(done, 0.0, ep_return),
+            key=key,
+            init_state=vs.init_state,
+            init_obs=vs.init_obs,
+        )
+        out = StepOut(new_vs.obs, reward, terminated, truncated, obs, ep_return, t)
+        return new_vs, out

@@ -1,0 +1,31 @@
+"""Brax adapter: ant, halfcheetah, hopper, humanoid, inverted_pendulum, walker2d."""
+
+from __future__ import annotations
+
+from overlap_jax.envs.base import Env, EnvSpec
+
+BACKENDS = ("mjx", "generalized", "positional", "spring")
+
+
+class BraxEnv(Env):
+    # Brax's own training wrappers restore the first reset state; doing the same keeps the
+    # (MJX) reset out of every step.
+    default_reset_mode = "cached"
+
+    def __init__(self, env_id: str, backend: str = "mjx", episode_length: int = 1000,
+                 name: str | None = None):
+        from brax import envs as brax_envs
+
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
+        self._env = brax_envs.get_environment(env_id, backend=backend)
+        self.spec = EnvSpec(name or env_id, int(self._env.observation_size), False,
+                            int(self._env.action_size), int(episode_length))
+
+    def reset(self, key):
+        s = self._env.reset(key)
+        return s, s.obs
+
+    def step(self, key, state, action):
+        s = self._env.step(state, action)
+        return s, s.obs, s.reward, s.done > 0.5

@@ -1,0 +1,102 @@
+"""Actor and critic networks (flax linen) and their action distributions (distrax).
+
+Discrete action spaces get a Categorical head. Continuous ones get a diagonal Gaussian over a
+*pre-squash* variable u; the environment receives ``tanh(u)`` (``squash="tanh"``) or
+``clip(u, -1, 1)`` (``squash="clip"``). The trainer stores u, so log-probabilities and ratios
+are exact: the tanh Jacobian is the same under pi_old and pi_theta and cancels in r.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import distrax
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+Array = jax.Array
+
+ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.silu, "elu": nn.elu}
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+    activation: str = "tanh"
+    out_scale: float = 1.0
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        act = ACTIVATIONS[self.activation]
+        for h in self.hidden:
+            x = act(nn.Dense(h, kernel_init=nn.initializers.orthogonal(np.sqrt(2.0)))(x))
+        return nn.Dense(self.out, kernel_init=nn.initializers.orthogonal(self.out_scale))(x)
+
+
+class Actor(nn.Module):
+    """Outputs distribution parameters: logits (discrete) or (mean, std) (continuous)."""
+
+    action_dim: int
+    discrete: bool
+    hidden: Sequence[int] = (64, 64)
+    activation: str = "tanh"
+    std_type: str = "param"  # "param": state-independent log-std; "state": softplus head
+    init_std: float = 1.0
+    min_std: float = 1e-3
+
+    @nn.compact
+    def __call__(self, obs: Array):
+        if self.discrete:
+            return MLP(self.hidden, self.action_dim, self.activation, 0.01)(obs)
+        if self.std_type == "param":
+            mean = MLP(self.hidden, self.action_dim, self.activation, 0.01)(obs)
+            log_std = self.param(
+                "log_std", nn.initializers.constant(np.log(self.init_std)), (self.action_dim,)
+            )
+            std = jnp.broadcast_to(jnp.exp(log_std), mean.shape) + self.min_std
+            return mean, std
+        out = MLP(self.hidden, 2 * self.action_dim, self.activation, 0.01)(obs)
+        mean, pre_std = jnp.split(out, 2, axis=-1)
+        # softplus(x + c) = init_std at x = 0 (the head starts near zero)
+        shift = np.log(np.expm1(max(self.init_std - self.min_std, 1e-6)))
+        return mean, jax.nn.softplus(pre_std + shift) + self.min_std
+
+
+class Critic(nn.Module):
+    hidden: Sequence[int] = (64, 64)
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, obs: Array) -> Array:
+        return MLP(self.hidden, 1, self.activation, 1.0)(obs)[..., 0]
+
+
+@dataclass(frozen=True)
+class ActionHead:
+    """How distribution parameters become distrax distributions and env actions."""
+
+    discrete: bool
+    squash: str = "tanh"  # continuous only: "tanh" or "clip"
+
+    def dist(self, dist_params) -> distrax.Distribution:
+        if self.discrete:
+            return distrax.Categorical(logits=dist_params)
+        mean, std = dist_params
+        return distrax.MultivariateNormalDiag(mean, std)
+
+    def env_action(self, raw_action: Array) -> Array:
+        """Map the stored (pre-squash) sample to the action the environment receives."""
+        if self.discrete:
+            return raw_action
+        if self.squash == "tanh":
+            return jnp.tanh(raw_action)
+        return jnp.clip(raw_action, -1.0, 1.0)
+
+    def mode(self, dist_params) -> Array:
+        """Deterministic action (argmax / mean), as a raw (pre-squash) sample."""
+        if self.discrete:
+            return jnp.argmax(dist_params, axis=-1)
+        return dist_params[0]

@@ -1,0 +1,62 @@
+"""Rollout: ``lax.scan`` over T steps of N parallel envs under the current policy."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from overlap_jax.envs.base import VecEnv, VecState
+from overlap_jax.networks import ActionHead
+from overlap_jax.normalize import RunningStats
+
+Array = jax.Array
+
+
+class Transition(NamedTuple):
+    """One step of N envs; a rollout stacks these to [T, N, ...]."""
+
+    obs: Array  # raw observation the action was taken in
+    action: Array  # stored raw (pre-squash) sample
+    logp: Array  # log pi_old(a|s), cached here and never recomputed
+    value: Array  # V(s) under the rollout parameters
+    reward: Array  # raw env reward (scaling happens in the update)
+    terminated: Array
+    truncated: Array
+    final_obs: Array  # raw observation reached by the step, before any reset
+    dist_params: Any  # pi_old's logits or (mean, std), for exact divergences and WPO
+    ep_return: Array  # return of the episode that ended at this step (valid where done)
+    ep_length: Array
+
+
+def rollout(
+    apply_fn: Callable[[Any, Array], tuple[Any, Array]],
+    head: ActionHead,
+    env: VecEnv,
+    params: Any,
+    obs_stats: RunningStats,
+    normalize_obs: bool,
+    env_state: VecState,
+    key: Array,
+    num_steps: int,
+) -> tuple[VecState, Transition]:
+    """Collect ``num_steps`` steps. ``apply_fn(params, norm_obs) -> (dist_params, value)``."""
+
+    def norm(o):
+        return obs_stats.normalize(o) if normalize_obs else o
+
+    def step(carry, _):
+        vs, key = carry
+        key, k = jax.random.split(key)
+        dist_params, value = apply_fn(params, norm(vs.obs))
+        dist = head.dist(dist_params)
+        raw = dist.sample(seed=k)
+        logp = dist.log_prob(raw)
+        new_vs, out = env.step(vs, head.env_action(raw))
+        tr = Transition(vs.obs, raw, logp, value, out.reward, out.terminated, out.truncated,
+                        out.final_obs, dist_params, out.ep_return, out.ep_length)
+        return (new_vs, key), tr
+
+    (env_state, _), traj = jax.lax.scan(step, (env_state, key), None, length=num_steps)
+    return env_state, traj

@@ -1,0 +1,127 @@
+"""The run-directory format.
+
+    RUN_DIR/
+      config.yaml      the resolved configuration (every key, after overrides)
+      config.json      the same split into static / hyper, plus seeds
+      metrics.csv      one row per (seed, update): seed, update, env_steps, then METRIC_NAMES
+      summary.json     final return per seed, mean, IQM, throughput, compile time, versions, device
+
+``metrics.csv`` is appended after every compiled chunk, so an interrupted run keeps what it
+measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import os
+import platform
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from overlap_jax.config import Config, ConfigError, to_dict
+
+
+def default_run_dir(cfg: Config) -> str:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return os.path.join(cfg.runs_root, f"{cfg.static.env}-{cfg.static.algo}-{stamp}")
+
+
+def prepare(cfg: Config) -> str:
+    """Create the run directory (before any compilation). Refuses a non-empty existing one
+    and unwritable locations with a one-line ``ConfigError``."""
+    path = cfg.run_dir or default_run_dir(cfg)
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ConfigError(f"run_dir {path!r} exists and is not a directory")
+    if os.path.isdir(path) and os.listdir(path):
+        raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another run_dir")
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = os.path.join(path, ".write_test")
+        with open(probe, "w") as f:
+            f.write("ok")
+        os.remove(probe)
+    except OSError as e:
+        raise ConfigError(f"cannot write to run_dir {path!r}: {e.strerror or e}") from None
+    return path
+
+
+def _write_atomic(path: str, text: str) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def write_config(run_dir: str, cfg: Config) -> None:
+    import yaml
+
+    _write_atomic(os.path.join(run_dir, "config.yaml"), yaml.safe_dump(cfg.raw, sort_keys=False))
+    _write_atomic(os.path.join(run_dir, "config.json"), json.dumps(to_dict(cfg), indent=2))
+
+
+class MetricsWriter:
+    """Appends per-seed, per-update rows to ``metrics.csv``."""
+
+    def __init__(self, run_dir: str, names: Sequence[str]):
+        self.path = os.path.join(run_dir, "metrics.csv")
+        self.names = list(names)
+        self._header = not os.path.exists(self.path)
+
+    def append(self, seeds: Sequence[int], first_update: int, batch_size: int,
+               metrics: dict[str, np.ndarray]) -> None:
+        """``metrics[name]`` has shape [num_seeds, K] for updates first_update .. +K-1."""
+        k = next(iter(metrics.values())).shape[1]
+        with open(self.path, "a", newline="") as f:
+            w = csv.writer(f)
+            if self._header:
+                w.writerow(["seed", "update", "env_steps"] + self.names)
+                self._header = False
+            cols = [np.asarray(metrics[n]) for n in self.names]
+            for i, seed in enumerate(seeds):
+                for j in range(k):
+                    u = first_update + j + 1
+                    w.writerow([seed, u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
+
+
+def versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for pkg in ("jax", "jaxlib", "flax", "optax", "distrax", "brax", "mujoco", "mujoco-mjx",
+                "playground", "gymnax", "overlap_jax"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def iqm(x: Sequence[float]) -> float:
+    """Interquartile mean (mean of the middle 50%, scipy's trim_mean at 25%)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(x, dtype=np.float64), 0.25))
+
+
+def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
+    _write_atomic(os.path.join(run_dir, "summary.json"), json.dumps(summary, indent=2))
+
+
+def read_summary(run_dir: str) -> dict[str, Any]:
+    with open(os.path.join(run_dir, "summary.json")) as f:
+        return json.load(f)
+
+
+def read_metrics(run_dir: str):
+    """``metrics.csv`` as a pandas DataFrame."""
+    import pandas as pd
+
+    return pd.read_csv(os.path.join(run_dir, "metrics.csv"))
+
+
+def command_line() -> str:
+    return " ".join([os.path.basename(sys.executable), "-m", "overlap_jax.train"] + sys.argv[1:])

@@ -1,0 +1,219 @@
+"""The surrogate family of SPEC section 2, as one table.
+
+Every algorithm is a *base term* (what multiplies the advantage) plus an optional *penalty*
+(a divergence of ``overlap_jax.divergences`` or the Gaussian W2 distance), weighted by beta:
+
+    objective = E[ base(r or q, A) ] - beta * D(pi_old, pi_theta)        (maximised)
+    loss      = -objective
+
+with r = pi_theta / pi_old = exp(delta), q = sqrt(r) = exp(delta / 2). A new variant is one line
+in ``ALGOS``. The algo is a static (trace-time) choice, so a compiled program contains exactly
+one surrogate; ``clip_eps`` and ``beta`` are ordinary (traceable, vmappable) numbers.
+
+Public API: ``policy_loss`` (loss + cheap diagnostics, differentiable), ``ratio_diagnostics``
+(the SPEC section 5 statistics of a batch), ``ALGOS`` and ``get``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from overlap_jax import divergences
+
+Array = jax.Array
+
+
+class Ratios(NamedTuple):
+    """Per-sample quantities every base term can read."""
+
+    logp: Array  # log pi_theta(a|s)
+    log_r: Array  # delta = log pi_theta - log pi_old
+    r: Array  # exp(delta)
+    q: Array  # exp(delta / 2)
+
+
+def ratios(logp: Array, logp_old: Array) -> Ratios:
+    log_r = logp - logp_old
+    return Ratios(logp=logp, log_r=log_r, r=jnp.exp(log_r), q=jnp.exp(0.5 * log_r))
+
+
+# ---- base terms: per-sample objectives (SPEC section 2, left of the penalty) -----------------
+
+
+def vpg_term(x: Ratios, adv: Array, eps: Array) -> Array:
+    """log pi_theta(a|s) * A."""
+    return x.logp * adv
+
+
+def ratio_term(x: Ratios, adv: Array, eps: Array) -> Array:
+    """r * A."""
+    return x.r * adv
+
+
+def ratio_clip_term(x: Ratios, adv: Array, eps: Array) -> Array:
+    """min(r A, clip(r, 1 - eps, 1 + eps) A): PPO."""
+    return jnp.minimum(x.r * adv, jnp.clip(x.r, 1.0 - eps, 1.0 + eps) * adv)
+
+
+def sqrt_term(x: Ratios, adv: Array, eps: Array) -> Array:
+    """2 q A: the Hellinger-weighted surrogate of BTRPO."""
+    return 2.0 * x.q * adv
+
+
+def sqrt_clip_term(x: Ratios, adv: Array, eps: Array) -> Array:
+    """2 min(q A, clip(q, 1 - eps, 1 + eps) A): BPPO."""
+    return 2.0 * jnp.minimum(x.q * adv, jnp.clip(x.q, 1.0 - eps, 1.0 + eps) * adv)
+
+
+BASES: dict[str, Callable[[Ratios, Array, Array], Array]] = {
+    "logp": vpg_term,
+    "ratio": ratio_term,
+    "ratio_clip": ratio_clip_term,
+    "sqrt": sqrt_term,
+    "sqrt_clip": sqrt_clip_term,
+}
+
+
+@dataclass(frozen=True)
+class Surrogate:
+    """One row of the family: a base term and an optional penalty.
+
+    ``penalty`` is a key of ``divergences.ESTIMATORS`` or ``"w2"`` (squared 2-Wasserstein
+    distance in closed form between diagonal Gaussians; continuous actions only).
+    """
+
+    base: str
+    penalty: str | None = None
+    paper_name: str = ""
+
+    @property
+    def continuous_only(self) -> bool:
+        return self.penalty == "w2"
+
+    @property
+    def clipped_variable(self) -> str:
+        """Which variable the clip acts on (``r`` or ``q``); unclipped bases report ``r``."""
+        return "q" if self.base == "sqrt_clip" else "r"
+
+
+ALGOS: dict[str, Surrogate] = {
+    "vpg": Surrogate("logp", paper_name="VPG"),
+    "ppo": Surrogate("ratio_clip", paper_name="PPO"),
+    "bppo": Surrogate("sqrt_clip", paper_name="BPPO"),
+    "btrpo": Surrogate("sqrt", "bc", paper_name="BTRPO (BTRPO-BC)"),
+    "trpo_kl": Surrogate("ratio", "kl", paper_name='"TRPO" / TRPO-KL (first-order, penalised)'),
+    **{
+        f"ppo_{d}": Surrogate("ratio_clip", d, paper_name=f"PPO-{d}")
+        for d in ("kl", "reverse_kl", "js", "chi2", "jeffreys", "bc")
+    },
+    "bppo_kl": Surrogate("sqrt_clip", "kl", paper_name="BPPO-KL"),
+    "bppo_bc": Surrogate("sqrt_clip", "bc", paper_name="BPPO-BC"),
+    "wpo": Surrogate("ratio_clip", "w2", paper_name="WPO"),
+}
+"""algo id -> Surrogate. Every id the trainer accepts is a key here."""
+
+NOT_IMPLEMENTED: dict[str, str] = {
+    "trpo": "real TRPO (conjugate-gradient natural step + line search) is not implemented yet; "
+    "use algo=trpo_kl for the paper's first-order KL-penalised 'TRPO' baseline",
+}
+
+
+def get(algo: str) -> Surrogate:
+    """The table row for ``algo``, with a clear error that lists the allowed ids."""
+    if algo in ALGOS:
+        return ALGOS[algo]
+    if algo in NOT_IMPLEMENTED:
+        raise ValueError(f"algo={algo}: {NOT_IMPLEMENTED[algo]}")
+    raise ValueError(f"unknown algo {algo!r}; allowed: {', '.join(ALGOS)}")
+
+
+def clip_active(sur: Surrogate, x: Ratios, adv: Array, eps: Array) -> Array:
+    """Boolean per sample: the clipped branch of the min is the active one (zero gradient).
+
+    For A > 0 that is ``v > 1 + eps``, for A < 0 ``v < 1 - eps``, where v is q for BPPO-style
+    bases and r otherwise (for unclipped bases: where PPO's clip at the same eps would act).
+    """
+    v = x.q if sur.clipped_variable == "q" else x.r
+    return jnp.where(adv > 0, v > 1.0 + eps, jnp.where(adv < 0, v < 1.0 - eps, False))
+
+
+def penalty_value(
+    sur: Surrogate,
+    x: Ratios,
+    dist_old: tuple[Array, Array] | None = None,
+    dist_new: tuple[Array, Array] | None = None,
+) -> Array:
+    """The mean penalty D (0 for unpenalised algos)."""
+    if sur.penalty is None:
+        return jnp.zeros((), x.r.dtype)
+    if sur.penalty == "w2":
+        if dist_old is None or dist_new is None:
+            raise ValueError("wpo needs dist_old=(mean, std) and dist_new=(mean, std)")
+        return jnp.mean(divergences.gaussian_w2_sq(*dist_old, *dist_new))
+    return jnp.mean(divergences.ESTIMATORS[sur.penalty](x.log_r))
+
+
+def policy_loss(
+    algo: str,
+    logp: Array,
+    logp_old: Array,
+    adv: Array,
+    clip_eps: float | Array = 0.2,
+    beta: float | Array = 0.0,
+    dist_old: tuple[Array, Array] | None = None,
+    dist_new: tuple[Array, Array] | None = None,
+) -> tuple[Array, dict[str, Array]]:
+    """Policy loss (negative surrogate objective) of ``algo`` and cheap diagnostics.
+
+    Args:
+      algo: a key of ``ALGOS`` (static).
+      logp: log pi_theta(a|s) of the batch actions under the current parameters.
+      logp_old: log pi_old(a|s) cached at rollout time.
+      adv: advantages, already normalised as the caller wants (the trainer centres and scales
+        them per minibatch, SPEC section 1).
+      clip_eps: clip range eps (PPO clips r to [1-eps, 1+eps]; BPPO clips q, i.e. r to
+        [(1-eps)^2, (1+eps)^2]).
+      beta: penalty weight (ignored by unpenalised algos).
+      dist_old, dist_new: ``(mean, std)`` of the diagonal Gaussians, needed by ``wpo`` only.
+
+    Returns:
+      ``(loss, info)`` with info keys ``objective`` (the base term), ``penalty`` (D, before
+      beta), ``clip_frac``, ``approx_kl`` and ``ratio_mean``.
+    """
+    sur = get(algo)
+    x = ratios(logp, logp_old)
+    base = jnp.mean(BASES[sur.base](x, adv, clip_eps))
+    pen = penalty_value(sur, x, dist_old, dist_new)
+    loss = -(base - beta * pen)
+    info = {
+        "objective": base,
+        "penalty": pen,
+        "clip_frac": jnp.mean(clip_active(sur, x, adv, clip_eps)),
+        "approx_kl": jnp.mean(divergences.kl(x.log_r)),
+        "ratio_mean": jnp.mean(x.r),
+    }
+    return loss, info
+
+
+def ratio_diagnostics(algo: str, logp: Array, logp_old: Array, adv: Array, clip_eps) -> dict[str, Array]:
+    """SPEC section 5 statistics over a whole batch (flattened): mean/p99/max/min of r and
+    log r, the KL(old||new) and BC / H^2 estimates, and the clip fraction."""
+    sur = get(algo)
+    x = ratios(logp.ravel(), logp_old.ravel())
+    adv = adv.ravel()
+    bc_est = jnp.mean(x.q)
+    out = {}
+    for name, v in (("ratio", x.r), ("logr", x.log_r)):
+        out[f"{name}_mean"] = jnp.mean(v)
+        out[f"{name}_p99"] = jnp.quantile(v, 0.99)
+        out[f"{name}_max"] = jnp.max(v)
+        out[f"{name}_min"] = jnp.min(v)
+    out["kl"] = jnp.mean(divergences.kl(x.log_r))
+    out["bc"] = bc_est
+    out["h2"] = 1.0 - bc_est
+    out["clip_frac"] = jnp.mean(clip_active(sur, x, adv, clip_eps))
+    return out

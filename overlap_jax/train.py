@@ -1,0 +1,156 @@
+"""Command line: ``python -m overlap_jax.train [key=value ...]``.
+
+Examples::
+
+    python -m overlap_jax.train                                   # CartPole-v1, bppo, 4 seeds
+    python -m overlap_jax.train env=humanoid algo=bppo seeds=9    # one program, 9 seeds
+    python -m overlap_jax.train env=cheetah_run algo=btrpo beta=0.05
+
+The host loop calls one compiled, seed-vmapped chunk of updates at a time, writes the metrics
+of every chunk to the run directory and updates the progress bar. Configuration errors end
+with one line on stderr and exit code 2, before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+import jax
+import numpy as np
+
+from overlap_jax import config as config_lib
+from overlap_jax import runs
+from overlap_jax.config import Config, ConfigError
+
+
+def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> int:
+    """Updates per compiled call: the requested number, or the largest divisor of
+    ``num_updates`` giving at least ``reports`` progress reports (so every chunk has the same
+    shape and compiles once)."""
+    if requested is not None:
+        if num_updates % requested:
+            raise ConfigError(f"updates_per_chunk={requested} does not divide num_updates={num_updates}")
+        return requested
+    target = max(1, num_updates // reports)
+    return max(d for d in range(1, target + 1) if num_updates % d == 0)
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="upd", dynamic_ncols=True, file=sys.stderr)
+
+
+def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
+    """Train ``cfg.seeds`` seeds of ``cfg`` in one compiled program; returns the summary.
+
+    With ``run_dir`` (already prepared, see ``runs.prepare``) the config, per-update metrics and
+    summary are written there.
+    """
+    from overlap_jax.trainer import METRIC_NAMES, Trainer, seed_keys
+
+    s = cfg.static
+    trainer = Trainer(s)
+    hyper = cfg.hyper.as_arrays()
+    seeds = list(range(cfg.seed, cfg.seed + cfg.seeds))
+    keys = seed_keys(cfg.seed, cfg.seeds)
+    k = chunk_size(s.num_updates, cfg.updates_per_chunk)
+    n_chunks = s.num_updates // k
+    log(f"overlap_jax: env={s.env} algo={s.algo} seeds={cfg.seeds} updates={s.num_updates} "
+        f"(batch {s.num_envs}x{s.num_steps}={s.batch_size}, {k} per chunk) "
+        f"device={jax.devices()[0].platform}")
+    if run_dir:
+        runs.write_config(run_dir, cfg)
+        log(f"run directory: {run_dir}")
+        writer = runs.MetricsWriter(run_dir, METRIC_NAMES)
+
+    t0 = time.perf_counter()
+    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
+    step = jax.jit(jax.vmap(lambda st, h: trainer.update_chunk(st, h, k), in_axes=(0, None)),
+                   donate_argnums=0)
+    state = init(keys, hyper)
+    compiled = step.lower(state, hyper).compile()
+    jax.block_until_ready(state)
+    compile_time = time.perf_counter() - t0
+
+    bar = _progress(s.num_updates, cfg.progress)
+    returns = np.zeros((cfg.seeds, s.num_updates), np.float32)
+    t1 = time.perf_counter()
+    for c in range(n_chunks):
+        state, metrics = compiled(state, hyper)
+        metrics = jax.device_get(metrics)
+        returns[:, c * k:(c + 1) * k] = metrics["episode_return"]
+        if run_dir:
+            writer.append(seeds, c * k, s.batch_size, metrics)
+        if bar is not None:
+            elapsed = time.perf_counter() - t1
+            bar.update(k)
+            r = metrics["episode_return"][:, -1]
+            bar.set_postfix_str(f"return {r.mean():.1f}±{r.std():.1f} | "
+                                f"{(c + 1) * k * s.batch_size * cfg.seeds / elapsed:,.0f} steps/s")
+    train_time = time.perf_counter() - t1
+    if bar is not None:
+        bar.close()
+
+    window = max(1, min(10, s.num_updates // 10))
+    final = returns[:, -window:].mean(axis=1)
+    env_steps = s.num_updates * s.batch_size
+    summary = {
+        "env": s.env,
+        "algo": s.algo,
+        "seeds": seeds,
+        "final_return": [float(x) for x in final],
+        "final_return_mean": float(final.mean()),
+        "final_return_std": float(final.std()),
+        "final_return_iqm": runs.iqm(final),
+        "final_window_updates": window,
+        "num_updates": s.num_updates,
+        "env_steps_per_seed": env_steps,
+        "env_steps_total": env_steps * cfg.seeds,
+        "env_steps_per_sec": env_steps * cfg.seeds / train_time,
+        "env_steps_per_sec_per_seed": env_steps / train_time,
+        "compile_time_s": compile_time,
+        "train_time_s": train_time,
+        "device": str(jax.devices()[0]),
+        "platform": jax.devices()[0].platform,
+        "versions": runs.versions(),
+        "command": runs.command_line(),
+        "run_dir": run_dir,
+    }
+    if run_dir:
+        runs.write_summary(run_dir, summary)
+    log(f"final return (mean of last {window} updates) per seed: "
+        + " ".join(f"{x:.1f}" for x in final)
+        + f" | mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}")
+    log(f"{summary['env_steps_per_sec']:,.0f} env steps/s over {cfg.seeds} seeds "
+        f"(compile {compile_time:.1f}s, train {train_time:.1f}s)")
+    if run_dir:
+        log(f"run directory: {run_dir}")
+    summary["_state"] = state  # for in-process callers; not written to disk
+    return summary
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        print("env:  " + ", ".join(config_lib.available("env")))
+        print("algo: " + ", ".join(config_lib.available("algo")))
+        return 0
+    try:
+        cfg = config_lib.load(argv)
+        run_dir = runs.prepare(cfg)
+    except ConfigError as e:
+        print(f"overlap_jax: error: {e}", file=sys.stderr)
+        return 2
+    run(cfg, run_dir)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,271 @@
+"""The pure training program: rollout -> GAE -> epochs x shuffled minibatches -> diagnostics.
+
+``Trainer(static)`` builds the env, networks and surrogate for one static configuration and
+exposes pure functions:
+
+    init(key, hyper) -> TrainState
+    update(state, hyper) -> (state, metrics)            one update (SPEC section 4)
+    update_chunk(state, hyper, k) -> (state, metrics[k]) k updates under lax.scan
+
+``make_train(config)`` returns ``train(key, hyper=None) -> (state, metrics[num_updates])``,
+jit- and vmap-able end to end (``jax.jit(jax.vmap(train))(keys)`` trains many seeds in one
+program). The CLI instead calls a jitted, vmapped ``update_chunk`` repeatedly so it can report
+progress and stream metrics; nothing on the device grows with the number of updates.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from overlap_jax import divergences, gae, surrogates
+from overlap_jax.config import Config, Hyper, Static
+from overlap_jax.envs import ENVS, VecEnv, VecState, make_env
+from overlap_jax.networks import Actor, ActionHead, Critic
+from overlap_jax.normalize import RunningStats
+from overlap_jax.rollout import Transition, rollout
+
+Array = jax.Array
+
+
+@struct.dataclass
+class TrainState:
+    """Everything needed to continue training exactly; nothing else."""
+
+    params: Any  # {"actor": ..., "critic": ...}
+    opt_state: Any
+    obs_stats: RunningStats
+    env_state: VecState
+    key: Array
+    update: Array  # updates done so far (int32)
+    beta: Array  # penalty weight in force (adapted if static.adaptive_beta)
+    last_return: Array  # mean return of the most recent batch that finished an episode
+    last_length: Array
+
+
+class Batch(NamedTuple):
+    obs: Array  # normalised with the rollout's statistics
+    action: Array
+    logp: Array
+    adv: Array
+    target: Array
+    dist_params: Any
+
+
+METRIC_NAMES = (
+    "episode_return", "episode_length", "episodes",
+    "ratio_mean", "ratio_p99", "ratio_max", "ratio_min",
+    "logr_mean", "logr_p99", "logr_max", "logr_min",
+    "kl", "bc", "h2", "kl_exact", "bc_exact", "clip_frac",
+    "entropy", "policy_loss", "value_loss", "penalty", "explained_var", "grad_norm",
+    "lr", "beta",
+)
+"""Per-update, per-seed scalars (SPEC section 5). ``kl``/``bc``/``h2`` are the sample
+estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact`` are the closed
+forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states."""
+
+
+class Trainer:
+    """The compiled-program factory for one ``Static`` configuration."""
+
+    def __init__(self, static: Static):
+        self.static = static
+        self.surrogate = surrogates.get(static.algo)
+        base_env = make_env(static.env, static.env_backend, static.episode_length)
+        self.env = VecEnv(base_env, static.num_envs, static.reset_mode, static.episode_length)
+        self.spec = base_env.spec
+        if self.surrogate.continuous_only and self.spec.discrete:
+            raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
+        self.head = ActionHead(self.spec.discrete, static.squash)
+        self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
+                           static.activation, static.std_type, static.init_std)
+        self.critic = Critic(static.value_hidden, static.activation)
+
+    # ---- networks ------------------------------------------------------------------------
+
+    def apply(self, params, obs: Array) -> tuple[Any, Array]:
+        return self.actor.apply(params["actor"], obs), self.critic.apply(params["critic"], obs)
+
+    def value(self, params, obs: Array) -> Array:
+        return self.critic.apply(params["critic"], obs)
+
+    def normalize(self, stats: RunningStats, obs: Array) -> Array:
+        return stats.normalize(obs) if self.static.normalize_obs else obs
+
+    def act(self, params, stats: RunningStats, obs: Array, key: Array | None = None) -> Array:
+        """Env action for raw observations: sampled if ``key`` is given, else the mode."""
+        dist_params = self.actor.apply(params["actor"], self.normalize(stats, obs))
+        raw = self.head.mode(dist_params) if key is None else self.head.dist(dist_params).sample(seed=key)
+        return self.head.env_action(raw)
+
+    @staticmethod
+    def optimizer(hyper: Hyper) -> optax.GradientTransformation:
+        # The lr is applied by hand (it is annealed and reported); the state does not depend on
+        # any traced value, so it can be built inside any trace.
+        return optax.chain(optax.clip_by_global_norm(hyper.max_grad_norm),
+                           optax.scale_by_adam(eps=1e-5))
+
+    # ---- program -------------------------------------------------------------------------
+
+    def init(self, key: Array, hyper: Hyper) -> TrainState:
+        k_actor, k_critic, k_env, key = jax.random.split(key, 4)
+        dummy = jnp.zeros((1, self.spec.obs_dim))
+        params = {"actor": self.actor.init(k_actor, dummy), "critic": self.critic.init(k_critic, dummy)}
+        env_state = self.env.reset(k_env)
+        stats = RunningStats.create((self.spec.obs_dim,))
+        if self.static.normalize_obs:
+            stats = stats.update(env_state.obs)
+        return TrainState(
+            params=params,
+            opt_state=self.optimizer(hyper).init(params),
+            obs_stats=stats,
+            env_state=env_state,
+            key=key,
+            update=jnp.zeros((), jnp.int32),
+            beta=jnp.asarray(hyper.beta, jnp.float32),
+            last_return=jnp.zeros(()),
+            last_length=jnp.zeros(()),
+        )
+
+    def _loss(self, params, mb: Batch, hyper: Hyper, beta: Array):
+        dist_params, value = self.apply(params, mb.obs)
+        dist = self.head.dist(dist_params)
+        logp = dist.log_prob(mb.action)
+        adv = (mb.adv - mb.adv.mean()) / (mb.adv.std() + 1e-8)
+        wpo = self.surrogate.penalty == "w2"
+        pl, info = surrogates.policy_loss(
+            self.static.algo, logp, mb.logp, adv, hyper.clip_eps, beta,
+            dist_old=mb.dist_params if wpo else None, dist_new=dist_params if wpo else None)
+        vl = 0.5 * jnp.mean(jnp.square(value - mb.target))
+        ent = jnp.mean(dist.entropy())
+        total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
+        return total, (pl, vl, ent, info["penalty"])
+
+    def _sgd(self, params, opt_state, batch: Batch, hyper: Hyper, beta: Array, lr: Array, key: Array):
+        s = self.static
+        opt = self.optimizer(hyper)
+        grad_fn = jax.value_and_grad(self._loss, has_aux=True)
+
+        def minibatch(carry, mb):
+            params, opt_state = carry
+            (_, aux), grads = grad_fn(params, mb, hyper, beta)
+            updates, opt_state = opt.update(grads, opt_state, params)
+            params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
+            return (params, opt_state), aux + (optax.global_norm(grads),)
+
+        def epoch(carry, k):
+            perm = jax.random.permutation(k, s.batch_size)
+            mbs = jax.tree.map(
+                lambda x: x[perm].reshape((s.minibatches, s.minibatch_size) + x.shape[1:]), batch)
+            return jax.lax.scan(minibatch, carry, mbs)
+
+        (params, opt_state), aux = jax.lax.scan(
+            epoch, (params, opt_state), jax.random.split(key, s.epochs))
+        return params, opt_state, jax.tree.map(jnp.mean, aux)
+
+    def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
+        """One update: rollout, GAE, epochs of minibatch SGD, batch diagnostics."""
+        s = self.static
+        key, k_roll, k_sgd = jax.random.split(state.key, 3)
+        stats = state.obs_stats
+        env_state, traj = rollout(self.apply, self.head, self.env, state.params, stats,
+                                  s.normalize_obs, state.env_state, k_roll, s.num_steps)
+
+        # GAE once per batch; bootstrap V(final obs) on truncation, never on termination.
+        last_value = self.value(state.params, self.normalize(stats, env_state.obs))
+        final_values = self.value(state.params, self.normalize(stats, traj.final_obs))
+        next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
+        done = traj.terminated | traj.truncated
+        adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
+                              traj.terminated, done, hyper.gamma, hyper.gae_lambda)
+
+        flat = lambda x: x.reshape((s.batch_size,) + x.shape[2:])  # noqa: E731
+        batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
+                      flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
+
+        frac = state.update.astype(jnp.float32) / s.num_updates
+        lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
+        params, opt_state, (pl, vl, ent, pen_mb, gnorm) = self._sgd(
+            state.params, state.opt_state, batch, hyper, state.beta, lr, k_sgd)
+
+        # Diagnostics on the whole batch after the last epoch.
+        new_dist = self.actor.apply(params["actor"], batch.obs)
+        logp_new = self.head.dist(new_dist).log_prob(batch.action)
+        adv_n = (batch.adv - batch.adv.mean()) / (batch.adv.std() + 1e-8)
+        diag = surrogates.ratio_diagnostics(s.algo, logp_new, batch.logp, adv_n, hyper.clip_eps)
+        if self.spec.discrete:
+            kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
+            bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
+        else:
+            kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
+            bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
+        penalty = surrogates.penalty_value(
+            self.surrogate, surrogates.ratios(logp_new, batch.logp),
+            batch.dist_params if self.surrogate.penalty == "w2" else None,
+            new_dist if self.surrogate.penalty == "w2" else None)
+
+        beta = state.beta
+        if s.adaptive_beta and self.surrogate.penalty is not None:
+            beta = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
+                             jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+
+        n_done = jnp.sum(done)
+        ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
+                           state.last_return)
+        ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
+                           state.last_length)
+        var_t = jnp.var(batch.target)
+        explained = 1.0 - jnp.var(batch.target - flat(traj.value)) / jnp.maximum(var_t, 1e-8)
+
+        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
+        new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
+                               beta, ep_ret, ep_len)
+        metrics = {
+            **diag,
+            "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
+            "kl_exact": jnp.mean(kl_exact), "bc_exact": jnp.mean(bc_exact),
+            "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
+            "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
+        }
+        return new_state, {k: metrics[k] for k in METRIC_NAMES}
+
+    def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int):
+        """``num_updates`` (static) updates under ``lax.scan``; metrics have a leading axis."""
+        return jax.lax.scan(lambda st, _: self.update(st, hyper), state, None, length=num_updates)
+
+
+def make_train(config: Config | Static, hyper: Hyper | None = None
+               ) -> Callable[..., tuple[TrainState, dict[str, Array]]]:
+    """``train(key, hyper=None) -> (final TrainState, metrics of shape [num_updates])``.
+
+    Pure and jittable; vmap it over keys (and hypers) for seeds and sweeps::
+
+        train = make_train(config.load(["env=cartpole", "algo=ppo"]))
+        state, metrics = jax.jit(jax.vmap(train))(jax.random.split(jax.random.PRNGKey(0), 4))
+    """
+    if isinstance(config, Config):
+        static, default = config.static, config.hyper
+    else:
+        static, default = config, Hyper()
+    default = (hyper or default).as_arrays()
+    trainer = Trainer(static)
+
+    def train(key: Array, hyper: Hyper | None = None):
+        h = default if hyper is None else hyper
+        return trainer.update_chunk(trainer.init(key, h), h, static.num_updates)
+
+    train.trainer = trainer  # type: ignore[attr-defined]
+    return train
+
+
+def seed_keys(seed: int, seeds: int) -> Array:
+    """Keys for seeds ``seed, ..., seed + seeds - 1``: seed k of a vmapped run uses the same key
+    as ``seeds=1 seed=seed+k``."""
+    return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(seeds)])
+
+
+__all__ = ["METRIC_NAMES", "TrainState", "Trainer", "make_train", "seed_keys", "ENVS"]
