@@ -44,7 +44,12 @@ def js(log_r: Array) -> Array:
     r = jnp.exp(log_r)
     # log((1 + r) / 2) computed as logaddexp(0, log r) - log 2 stays finite for large |log r|.
     log_mid = jnp.logaddexp(0.0, log_r) - jnp.log(2.0)
-    return 0.5 * (r * log_r - (1.0 + r) * log_mid)
+    full = 0.5 * (r * log_r - (1.0 + r) * log_mid)
+    # Near r = 1 the two terms cancel (float32 error ~4e-8 against a value ~x^2/8); use the
+    # series x^2/8 + x^3/16 + x^4/64 (x = log r), accurate to O(x^5) there.
+    x = log_r
+    series = x * x * (0.125 + x * (0.0625 + x * 0.015625))
+    return jnp.where(jnp.abs(x) < 2e-2, series, full)
 
 
 def bc(log_r: Array) -> Array:

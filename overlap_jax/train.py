@@ -13,7 +13,6 @@ with one line on stderr and exit code 2, before anything is compiled.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any, Sequence
@@ -38,12 +37,28 @@ def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> in
     return max(d for d in range(1, target + 1) if num_updates % d == 0)
 
 
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
+class _Progress:
+    """A tqdm bar on a terminal; one plain line per chunk otherwise (logs, CI, notebooks)."""
 
-    return tqdm(total=total, unit="upd", dynamic_ncols=True, file=sys.stderr)
+    def __init__(self, total: int, enabled: bool, log):
+        self.total, self.enabled, self.log, self.done = total, enabled, log, 0
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="upd", dynamic_ncols=True, file=sys.stderr)
+
+    def update(self, n: int, text: str) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+            self.bar.set_postfix_str(text)
+        elif self.enabled:
+            self.log(f"  update {self.done:>6}/{self.total} | {text}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
@@ -78,7 +93,7 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
     jax.block_until_ready(state)
     compile_time = time.perf_counter() - t0
 
-    bar = _progress(s.num_updates, cfg.progress)
+    bar = _Progress(s.num_updates, cfg.progress, log)
     returns = np.zeros((cfg.seeds, s.num_updates), np.float32)
     t1 = time.perf_counter()
     for c in range(n_chunks):
@@ -87,15 +102,11 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         returns[:, c * k:(c + 1) * k] = metrics["episode_return"]
         if run_dir:
             writer.append(seeds, c * k, s.batch_size, metrics)
-        if bar is not None:
-            elapsed = time.perf_counter() - t1
-            bar.update(k)
-            r = metrics["episode_return"][:, -1]
-            bar.set_postfix_str(f"return {r.mean():.1f}±{r.std():.1f} | "
-                                f"{(c + 1) * k * s.batch_size * cfg.seeds / elapsed:,.0f} steps/s")
+        r = metrics["episode_return"][:, -1]
+        sps = (c + 1) * k * s.batch_size * cfg.seeds / (time.perf_counter() - t1)
+        bar.update(k, f"return {r.mean():.1f} ± {r.std():.1f} | {sps:,.0f} steps/s")
     train_time = time.perf_counter() - t1
-    if bar is not None:
-        bar.close()
+    bar.close()
 
     window = max(1, min(10, s.num_updates // 10))
     final = returns[:, -window:].mean(axis=1)

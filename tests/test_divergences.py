@@ -80,18 +80,20 @@ def test_small_log_r_has_no_cancellation(x):
         np.testing.assert_allclose(got, c * x * x, rtol=3e-3, err_msg=name)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "library bug: divergences.js loses all precision in float32 near r = 1 (absolute error "
-    "~4e-8 from the cancellation r*log r - (1+r)*log((1+r)/2)); values are negative for "
-    "|log r| <~ 1e-4 and ~14% off at |log r| = 1e-3, contradicting the module's '>= 0' claim"))
 def test_js_small_log_r_nonnegative_and_accurate():
     """The JS per-sample value is >= 0 for every |log r| in [1e-6, 1e-3] and within 3% of its
-    expansion x^2 / 8 at x = +-1e-3 (as the other estimators are)."""
+    expansion x^2 / 8 at x = +-1e-3 (as the other estimators are), and continuous across the
+    switch between the series and the closed form at |log r| = 2e-2."""
     x = np.concatenate([np.logspace(-6, -3, 13), -np.logspace(-6, -3, 13)])
     v = np.asarray(dv.js(jnp.asarray(x, jnp.float32)))
     assert np.all(v >= 0), x[v < 0]
     for x0 in (1e-3, -1e-3):
         np.testing.assert_allclose(float(dv.js(jnp.float32(x0))), x0 * x0 / 8, rtol=3e-2)
+    for edge in (2e-2, -2e-2):
+        lo, hi = float(dv.js(jnp.float32(edge * 0.999))), float(dv.js(jnp.float32(edge * 1.001)))
+        r = np.exp(edge)
+        exact = 0.5 * (r * edge - (1 + r) * np.log((1 + r) / 2))
+        np.testing.assert_allclose([lo, hi], [exact * 0.999**2, exact * 1.001**2], rtol=5e-3)
 
 
 def test_estimate_mean_weights_and_errors():

@@ -1,0 +1,100 @@
+"""The command line: bad overrides end in one clear line and exit code 2, before compiling;
+a tiny real run writes a complete run directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from overlap_jax import train
+from overlap_jax.trainer import METRIC_NAMES
+
+BAD = [
+    (["foo=1"], "foo"),
+    (["env=mujoco_ant"], "allowed: ant"),
+    (["algo=ppo2"], "allowed:"),
+    (["algo=trpo"], "not implemented yet"),
+    (["clip_eps=0"], "clip_eps must be > 0"),
+    (["clip_eps=-0.1"], "clip_eps must be > 0"),
+    (["algo=bppo", "clip_eps=1.5"], "clip_eps must be < 1"),
+    (["algo=btrpo", "beta=-1"], "beta must be >= 0"),
+    (["minibatches=3", "num_envs=4", "num_steps=128"], "does not divide"),
+    (["env=cartpole", "algo=wpo"], "needs continuous actions"),
+    (["seeds=0"], "seeds must be"),
+    (["lr=abc"], "lr must be a number"),
+    (["gamma=1.5"], "gamma must be in"),
+    (["num_envs=2.5"], "num_envs must be an integer"),
+    (["total_steps=10"], "smaller than one batch"),
+    (["env.backend=cuda", "env=ant"], "unknown brax backend"),
+    (["network.activation=gelu"], "unknown activation"),
+    (["noequals"], "key=value"),
+]
+
+
+@pytest.mark.parametrize("argv,fragment", BAD)
+def test_bad_override_one_line_exit_2(argv, fragment, capsys, tmp_path):
+    rc = train.main(argv + [f"runs_root={tmp_path}"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("overlap_jax: error:")
+    assert fragment in err
+    assert not os.listdir(tmp_path)  # nothing created
+
+
+def test_bad_override_subprocess_exit_code(tmp_path):
+    """The real entry point: exit status 2 and a single stderr line, within seconds (no compile)."""
+    p = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=nope"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 2
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert lines == [lines[-1]] and "unknown env 'nope'" in lines[-1] and "cartpole" in lines[-1]
+
+
+def test_refuses_non_empty_run_dir(tmp_path, capsys):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "keep.txt").write_text("precious")
+    rc = train.main([f"run_dir={d}"])
+    assert rc == 2
+    assert "already exists" in capsys.readouterr().err
+    assert (d / "keep.txt").read_text() == "precious"
+
+
+def test_unwritable_run_dir(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    (ro / "f").write_text("x")
+    target = ro / "f" / "run"  # a path under a regular file cannot be created
+    rc = train.main([f"run_dir={target}"])
+    assert rc == 2
+    assert "cannot write to run_dir" in capsys.readouterr().err
+
+
+def test_tiny_run_writes_run_directory(tmp_path):
+    d = tmp_path / "run"
+    rc = train.main([f"run_dir={d}", "total_steps=2048", "seeds=2", "seed=3", "progress=false",
+                     "algo=ppo_js", "beta=0.5", "num_envs=4", "num_steps=128"])
+    assert rc == 0
+    assert sorted(os.listdir(d)) == ["config.json", "config.yaml", "metrics.csv", "summary.json"]
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["seeds"] == [3, 4] and summary["algo"] == "ppo_js"
+    assert len(summary["final_return"]) == 2
+    assert summary["env_steps_per_seed"] == 4 * 512
+    for k in ("final_return_mean", "final_return_iqm", "env_steps_per_sec", "compile_time_s",
+              "versions", "device"):
+        assert k in summary
+    assert summary["versions"]["jax"]
+    df = pd.read_csv(d / "metrics.csv")
+    assert len(df) == 2 * 4
+    assert list(df.columns[:3]) == ["seed", "update", "env_steps"]
+    assert set(METRIC_NAMES) <= set(df.columns)
+    assert df["env_steps"].max() == 2048
+    assert (df["beta"] == 0.5).all()
+    cfg = json.loads((d / "config.json").read_text())
+    assert cfg["static"]["algo"] == "ppo_js" and cfg["hyper"]["beta"] == 0.5
