@@ -26,10 +26,11 @@ class RunningStats:
         b_mean = jnp.mean(x, axis=0)
         b_var = jnp.var(x, axis=0)
         total = self.count + n
+        inv_total = 1.0 / total  # multiply by reciprocals: see optim.py on vmap exactness
         delta = b_mean - self.mean
-        mean = self.mean + delta * n / total
-        m2 = self.var * self.count + b_var * n + jnp.square(delta) * self.count * n / total
-        return RunningStats(mean, m2 / total, total)
+        mean = self.mean + delta * (n * inv_total)
+        m2 = self.var * self.count + b_var * n + jnp.square(delta) * (self.count * n * inv_total)
+        return RunningStats(mean, m2 * inv_total, total)
 
     def normalize(self, x: Array, clip: float = 10.0) -> Array:
         return jnp.clip((x - self.mean) / jnp.sqrt(self.var + 1e-8), -clip, clip)

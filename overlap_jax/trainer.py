@@ -22,12 +22,12 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from overlap_jax import divergences, gae, surrogates
+from overlap_jax import divergences, gae, optim, surrogates
 from overlap_jax.config import Config, Hyper, Static
 from overlap_jax.envs import ENVS, VecEnv, VecState, make_env
 from overlap_jax.networks import Actor, ActionHead, Critic
 from overlap_jax.normalize import RunningStats
-from overlap_jax.rollout import Transition, rollout
+from overlap_jax.rollout import rollout
 
 Array = jax.Array
 
@@ -106,8 +106,8 @@ class Trainer:
     def optimizer(hyper: Hyper) -> optax.GradientTransformation:
         # The lr is applied by hand (it is annealed and reported); the state does not depend on
         # any traced value, so it can be built inside any trace.
-        return optax.chain(optax.clip_by_global_norm(hyper.max_grad_norm),
-                           optax.scale_by_adam(eps=1e-5))
+        return optax.chain(optim.clip_by_global_norm(hyper.max_grad_norm),
+                           optim.scale_by_adam(eps=1e-5))
 
     # ---- program -------------------------------------------------------------------------
 
@@ -135,7 +135,7 @@ class Trainer:
         dist_params, value = self.apply(params, mb.obs)
         dist = self.head.dist(dist_params)
         logp = dist.log_prob(mb.action)
-        adv = (mb.adv - mb.adv.mean()) / (mb.adv.std() + 1e-8)
+        adv = (mb.adv - mb.adv.mean()) * (1.0 / (mb.adv.std() + 1e-8))
         wpo = self.surrogate.penalty == "w2"
         pl, info = surrogates.policy_loss(
             self.static.algo, logp, mb.logp, adv, hyper.clip_eps, beta,
@@ -155,7 +155,7 @@ class Trainer:
             (_, aux), grads = grad_fn(params, mb, hyper, beta)
             updates, opt_state = opt.update(grads, opt_state, params)
             params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
-            return (params, opt_state), aux + (optax.global_norm(grads),)
+            return (params, opt_state), aux + (optax.tree.norm(grads),)
 
         def epoch(carry, k):
             perm = jax.random.permutation(k, s.batch_size)
@@ -195,7 +195,7 @@ class Trainer:
         # Diagnostics on the whole batch after the last epoch.
         new_dist = self.actor.apply(params["actor"], batch.obs)
         logp_new = self.head.dist(new_dist).log_prob(batch.action)
-        adv_n = (batch.adv - batch.adv.mean()) / (batch.adv.std() + 1e-8)
+        adv_n = (batch.adv - batch.adv.mean()) * (1.0 / (batch.adv.std() + 1e-8))
         diag = surrogates.ratio_diagnostics(s.algo, logp_new, batch.logp, adv_n, hyper.clip_eps)
         if self.spec.discrete:
             kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)

@@ -41,14 +41,36 @@ def test_metrics_shapes_and_finite(vmapped_run):
 
 
 def test_seed_k_of_vmapped_equals_single_run(vmapped_run):
-    """Seed k trained inside a vmapped batch is bit-identical to the same seed trained alone."""
+    """Seed k trained inside a vmapped batch follows the same trajectory as the seed trained alone:
+    identical episodes (every sampled action agreed) and parameters/metrics equal to float32
+    rounding. Bit-exactness does not hold on XLA:CPU: reductions are code-generated differently
+    for a [3, B] than for a [B] operand and differ in the last bit (measured: <= 1e-7 absolute
+    after 4 updates). optim.py removes the larger sources (Adam's pow, divisions by broadcast
+    scalars) that made whole trajectories diverge."""
     _, train, (state, metrics) = vmapped_run
     k = 1
     s1, m1 = jax.jit(train)(seed_keys(1, 1)[0])
-    for name in METRIC_NAMES:
+    for name in ("episode_return", "episode_length", "episodes"):
         np.testing.assert_array_equal(np.asarray(metrics[name][k]), np.asarray(m1[name]), err_msg=name)
+    for name in METRIC_NAMES:
+        np.testing.assert_allclose(np.asarray(metrics[name][k]), np.asarray(m1[name]),
+                                   rtol=2e-5, atol=1e-6, err_msg=name)
     for a, b in zip(jax.tree.leaves(state.params), jax.tree.leaves(s1.params)):
-        np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b))
+        np.testing.assert_allclose(np.asarray(a[k]), np.asarray(b), rtol=1e-5, atol=1e-6)
+
+
+def test_single_update_params_bit_exact_under_vmap():
+    """One update (rollout, GAE, all epochs, Adam, clipping) gives bit-identical parameters for
+    a seed inside a vmapped batch and alone."""
+    cfg = load(*TINY, "algo=bppo")
+    tr = Trainer(cfg.static)
+    h = cfg.hyper.as_arrays()
+    keys = seed_keys(0, 3)
+    one = lambda key: tr.update(tr.init(key, h), h)[0].params  # noqa: E731
+    p3 = jax.jit(jax.vmap(one))(keys)
+    p1 = jax.jit(one)(keys[1])
+    for a, b in zip(jax.tree.leaves(p3), jax.tree.leaves(p1)):
+        np.testing.assert_array_equal(np.asarray(a[1]), np.asarray(b))
 
 
 def test_seeds_differ(vmapped_run):
