@@ -11,6 +11,6 @@ num_steps: 32
 epochs: 20
 minibatches: 1
 lr: 1.0e-3
-ent_coef: 0.0
+ent_coef: 0.01
 gamma: 0.98
 gae_lambda: 0.8
