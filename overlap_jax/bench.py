@@ -273,13 +273,9 @@ def device_put_replicated_shim():
     def device_put_replicated(x, devices):
         devices = list(devices)
         n = len(devices)
-        if n == 1:
-            put = functools.partial(jax.device_put, device=devices[0])
-        else:
-            mesh = jax.sharding.Mesh(np.array(devices), ("d",))
-            sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("d"))
-            put = functools.partial(jax.device_put, device=sharding)
-        return jax.tree.map(lambda a: put(jnp.stack([jnp.asarray(a)] * n)), x)
+        mesh = jax.sharding.Mesh(np.array(devices), ("i",))
+        sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("i"))
+        return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * n), sharding), x)
 
     jax.device_put_replicated = device_put_replicated
     try:
@@ -391,6 +387,18 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
 # ---- (c) ours -----------------------------------------------------------------------------
 
 
+def init_seeds(trainer: Any, keys: jax.Array, hyper: Any) -> Any:
+    """The seed-stacked initial ``TrainState``: ``trainer.init`` per key, stacked on axis 0.
+
+    Equal to ``jax.vmap(trainer.init, in_axes=(0, None))(keys, hyper)`` (seed k of a vmapped
+    run uses the same key as a single run), but avoids vmapping the networks' orthogonal
+    initialisers: on XLA:CPU (jax 0.10.2, 2 cores) the vmapped init of a deep MLP (batched
+    QR) was seen to wedge in ``block_until_ready``. Not part of any timed region."""
+    init = jax.jit(trainer.init)
+    states = [init(k, hyper) for k in keys]
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+
+
 def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
          warmup: int = 1) -> dict[str, Any]:
     """Env steps/s of our training program with ``seeds`` vmapped seeds, as the CLI runs it: a
@@ -407,10 +415,9 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
     n_chunks = max(1, -(-updates // chunk))
 
     t0 = time.perf_counter()
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
     step = jax.jit(jax.vmap(lambda st, h: trainer.update_chunk(st, h, chunk), in_axes=(0, None)),
                    donate_argnums=0)
-    state = init(keys, hyper)
+    state = init_seeds(trainer, keys, hyper)
     compiled = step.lower(state, hyper).compile()
     jax.block_until_ready(state)
     compile_time = time.perf_counter() - t0
