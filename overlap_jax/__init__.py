@@ -7,11 +7,12 @@ and the CLI ``python -m overlap_jax.train``.
 
 import os as _os
 
-# XLA:CPU's multi-threaded Eigen pool can wedge forever (all threads asleep in
-# block_until_ready) on vmapped while-loop programs like ours; seen here on jax 0.10.2 with a
-# 2-core machine. Single-threaded Eigen avoids it and costs nothing measurable for these small
-# networks. Only affects the CPU backend, and only if set before JAX initialises its backends;
-# set OVERLAP_JAX_EIGEN_THREADS=1 to keep XLA's default.
+# XLA:CPU (jax 0.10.2, 2 cores) was seen to wedge forever in block_until_ready on our vmapped
+# while-loop programs when another process loaded the CPUs: every thread asleep, waiting for work.
+# Single-threaded Eigen (as reported upstream for the same symptom) made it rarer here but did not
+# remove it entirely under heavy contention; alone on the machine no hang was seen. The flag only
+# affects the CPU backend, only if set before JAX initialises its backends, and costs nothing
+# measurable for these small networks. OVERLAP_JAX_EIGEN_THREADS=1 keeps XLA's default.
 if _os.environ.get("OVERLAP_JAX_EIGEN_THREADS") != "1" and \
         "xla_cpu_multi_thread_eigen" not in _os.environ.get("XLA_FLAGS", ""):
     _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
