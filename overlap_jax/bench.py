@@ -64,6 +64,15 @@ PEER_UNROLL: dict[str, int] = {
 }
 DEFAULT_UNROLL = 10
 
+PEER_NOTES = (
+    "Matched: num_envs, batch layout (unroll_length x batch_size x num_minibatches = num_envs x "
+    "num_steps), num_updates_per_batch = epochs, network sizes and activation, obs "
+    "normalisation, gamma, gae_lambda, lr, entropy, value coefficient, reward scaling, clip eps, "
+    "max grad norm, time limit. Not matched: brax keeps lr constant (ours anneals if "
+    "anneal_lr), initialises with lecun_uniform (ours orthogonal), masks truncations in GAE "
+    "(ours bootstraps V(final obs)), and computes no overlap diagnostics (ours does, per update)."
+)
+
 TABLE_COLUMNS = (
     "env", "algo", "seeds", "ceiling steps/s", "brax steps/s", "ours 1-seed steps/s",
     "ours N-seed steps/s", "ours/brax", "ours/ceiling", "N-seed/1-seed",
@@ -265,7 +274,10 @@ def peer_kwargs(cfg: Config) -> dict[str, Any]:
 def device_put_replicated_shim():
     """Provide ``jax.device_put_replicated`` (removed from JAX, still called by brax 0.14.2's
     PPO) for the duration of the block only: the pytree is stacked along a new leading axis of
-    size ``len(devices)`` and placed with one slice per device. Restores JAX afterwards."""
+    size ``len(devices)`` and placed with one slice per device, sharded over a mesh axis named
+    ``"i"`` -- the layout brax's ``pmap(training_epoch)`` returns, so its second call reuses the
+    first call's executable (with a plain single-device ``device_put`` it compiled twice).
+    Restores JAX afterwards."""
     if hasattr(jax, "device_put_replicated"):
         yield
         return
@@ -379,24 +391,13 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
         "compile_time_s": max(0.0, (t_first - t0) - epoch_time),
         "total_time_s": total_time,
         "progress_calls": [(n, t - t0) for t, n, _ in calls],
+        "notes": PEER_NOTES,
         "program_bytes": None,
         "peak_bytes": peak_memory_bytes(),
     }
 
 
 # ---- (c) ours -----------------------------------------------------------------------------
-
-
-def init_seeds(trainer: Any, keys: jax.Array, hyper: Any) -> Any:
-    """The seed-stacked initial ``TrainState``: ``trainer.init`` per key, stacked on axis 0.
-
-    Equal to ``jax.vmap(trainer.init, in_axes=(0, None))(keys, hyper)`` (seed k of a vmapped
-    run uses the same key as a single run), but avoids vmapping the networks' orthogonal
-    initialisers: on XLA:CPU (jax 0.10.2, 2 cores) the vmapped init of a deep MLP (batched
-    QR) was seen to wedge in ``block_until_ready``. Not part of any timed region."""
-    init = jax.jit(trainer.init)
-    states = [init(k, hyper) for k in keys]
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
 def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
@@ -417,7 +418,7 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
     t0 = time.perf_counter()
     step = jax.jit(jax.vmap(lambda st, h: trainer.update_chunk(st, h, chunk), in_axes=(0, None)),
                    donate_argnums=0)
-    state = init_seeds(trainer, keys, hyper)
+    state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(keys, hyper)
     compiled = step.lower(state, hyper).compile()
     jax.block_until_ready(state)
     compile_time = time.perf_counter() - t0

@@ -22,6 +22,36 @@ Array = jax.Array
 ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.silu, "elu": nn.elu}
 
 
+def orthogonal(scale: float = 1.0):
+    """Orthogonal initialiser (as ``flax.linen.initializers.orthogonal``) by modified
+    Gram-Schmidt in plain array ops.
+
+    Why not flax's: it calls LAPACK's QR, and an XLA:CPU program holding several of those
+    batched under ``vmap`` (one per layer: our seeds-vmapped init) was seen to hang forever in
+    ``block_until_ready`` (jax 0.10.2, 2 cores; every seed-vmapped Brax config hung 5/5).
+    """
+
+    def init(key, shape, dtype=jnp.float32):
+        rows, cols = shape[0], int(np.prod(shape[1:]))
+        n, m = max(rows, cols), min(rows, cols)
+        a = jax.random.normal(key, (n, m), jnp.float32)
+
+        def column(j, q):
+            v = q[:, j]
+            # remove the components along the previous (already orthonormal) columns
+            mask = (jnp.arange(m) < j).astype(q.dtype)
+            v = v - q @ (mask * (q.T @ v))
+            v = v - q @ (mask * (q.T @ v))  # twice is enough (Kahan's "twice is enough")
+            return q.at[:, j].set(v / jnp.linalg.norm(v))
+
+        q = jax.lax.fori_loop(0, m, column, a)
+        if rows < cols:
+            q = q.T
+        return (scale * q).reshape(shape).astype(dtype)
+
+    return init
+
+
 class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
@@ -32,8 +62,8 @@ class MLP(nn.Module):
     def __call__(self, x: Array) -> Array:
         act = ACTIVATIONS[self.activation]
         for h in self.hidden:
-            x = act(nn.Dense(h, kernel_init=nn.initializers.orthogonal(np.sqrt(2.0)))(x))
-        return nn.Dense(self.out, kernel_init=nn.initializers.orthogonal(self.out_scale))(x)
+            x = act(nn.Dense(h, kernel_init=orthogonal(np.sqrt(2.0)))(x))
+        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale))(x)
 
 
 class Actor(nn.Module):

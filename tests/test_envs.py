@@ -97,3 +97,27 @@ def test_smoke_brax_inverted_pendulum_mjx():
 def test_smoke_playground_cartpole_swingup():
     spec, _ = _smoke("cartpole_swingup", "btrpo", "beta=0.05")
     assert spec.obs_dim == 5 and spec.action_dim == 1 and spec.max_episode_steps == 1000
+
+
+def test_orthogonal_init_is_orthogonal():
+    from overlap_jax.networks import orthogonal
+
+    for shape, scale in (((4, 256), 1.0), ((256, 256), np.sqrt(2.0)), ((64, 2), 0.01)):
+        w = np.asarray(orthogonal(scale)(jax.random.PRNGKey(0), shape), np.float64) / scale
+        gram = w.T @ w if shape[0] >= shape[1] else w @ w.T
+        np.testing.assert_allclose(gram, np.eye(min(shape)), atol=2e-5)
+
+
+def test_seed_vmapped_init_of_deep_networks_completes():
+    """The Brax network layout (4x32 actor, 5x256 critic) initialised for 2 seeds in one vmapped
+    program: with LAPACK QR (flax's orthogonal) this hung forever on XLA:CPU."""
+    from overlap_jax.networks import Actor, Critic
+
+    actor = Actor(8, False, (32,) * 4, "silu", "state", 0.7)
+    critic = Critic((256,) * 5, "silu")
+    obs = jnp.zeros((1, 27))
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    p = jax.jit(jax.vmap(lambda k: (actor.init(k, obs), critic.init(k, obs))))(keys)
+    leaves = jax.tree.leaves(p)
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in leaves)
+    assert not np.array_equal(np.asarray(leaves[-1][0]), np.asarray(leaves[-1][1]))

@@ -60,15 +60,17 @@ def test_seed_k_of_vmapped_equals_single_run(vmapped_run):
 
 
 def test_single_update_params_bit_exact_under_vmap():
-    """One update (rollout, GAE, all epochs, Adam, clipping) gives bit-identical parameters for
-    a seed inside a vmapped batch and alone."""
+    """From the same initial states, one update (rollout, GAE, all epochs, Adam, clipping) gives
+    bit-identical parameters for a seed inside a vmapped batch and alone. (The initialisation
+    itself is only equal to rounding: its Gram-Schmidt mat-vecs compile differently batched.)"""
     cfg = load(*TINY, "algo=bppo")
     tr = Trainer(cfg.static)
     h = cfg.hyper.as_arrays()
-    keys = seed_keys(0, 3)
-    one = lambda key: tr.update(tr.init(key, h), h)[0].params  # noqa: E731
-    p3 = jax.jit(jax.vmap(one))(keys)
-    p1 = jax.jit(one)(keys[1])
+    init = jax.jit(tr.init)
+    states = [init(k, h) for k in seed_keys(0, 3)]
+    batched = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)
+    p3 = jax.jit(jax.vmap(lambda st: tr.update(st, h)[0].params))(batched)
+    p1 = jax.jit(lambda st: tr.update(st, h)[0].params)(states[1])
     for a, b in zip(jax.tree.leaves(p3), jax.tree.leaves(p1)):
         np.testing.assert_array_equal(np.asarray(a[1]), np.asarray(b))
 

@@ -1,0 +1,161 @@
+"""The throughput benchmark on tiny configs (CPU): every measurement times real work, returns
+positive finite numbers, ratios come from the measured numbers and the table renders.
+
+The ceiling and our trainer run on gymnax CartPole (compiles in seconds); brax PPO needs a Brax
+env, so the peer runs on MJX inverted_pendulum with 4 envs and 8-unit networks (~30 s here)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax
+import pytest
+
+from overlap_jax import bench
+
+from conftest import load
+
+TINY_NET = ("network.policy_hidden=[8]", "network.value_hidden=[8]")
+CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=16", "minibatches=2", "epochs=1",
+            "total_steps=4096", *TINY_NET)
+PENDULUM = ("num_envs=4", "num_steps=8", "minibatches=1", "epochs=1", *TINY_NET)
+
+
+def positive_finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+@pytest.fixture(scope="module")
+def measured():
+    cfg = load(*CARTPOLE, "algo=ppo")
+    ceil = bench.ceiling(cfg, repeats=2)
+    one = bench.ours(cfg, 1, algo="ppo", updates=2)
+    two = bench.ours(cfg, 2, algo="ppo", updates=2)
+    return cfg, ceil, one, two
+
+
+@pytest.fixture(scope="module")
+def peer_result():
+    cfg = bench.load_config("inverted_pendulum", PENDULUM)
+    return cfg, bench.peer(cfg, steps=1500)
+
+
+def test_ceiling_times_real_steps(measured):
+    cfg, ceil, _, _ = measured
+    s = cfg.static
+    assert ceil["env_steps"] == 2 * s.num_envs * s.num_steps
+    for k in ("env_steps_per_sec", "time_s", "compile_time_s"):
+        assert positive_finite(ceil[k]), k
+    assert ceil["env_steps_per_sec"] == pytest.approx(ceil["env_steps"] / ceil["time_s"])
+    assert math.isfinite(ceil["reward_sum_last"])  # CartPole: +1 per step, so > 0
+    assert ceil["reward_sum_last"] > 0
+    assert ceil["peak_bytes"] is None or ceil["peak_bytes"] > 0
+    assert ceil["program_bytes"] is None or ceil["program_bytes"] > 0
+
+
+def test_ours_one_and_two_seeds(measured):
+    cfg, _, one, two = measured
+    for r, n in ((one, 1), (two, 2)):
+        assert r["seeds"] == n and r["algo"] == "ppo"
+        assert r["env_steps"] == r["updates"] * cfg.static.batch_size * n
+        for k in ("env_steps_per_sec", "env_steps_per_sec_per_seed", "time_s", "compile_time_s"):
+            assert positive_finite(r[k]), (n, k)
+        assert r["env_steps_per_sec"] == pytest.approx(r["env_steps"] / r["time_s"])
+        assert r["metrics_finite"]
+        assert len(r["episode_return_last"]) == n
+    if jax.devices()[0].platform == "cpu":
+        assert one["peak_bytes"] is None
+
+
+def test_peer_brax_ppo(peer_result):
+    cfg, p = peer_result
+    kw = p["kwargs"]
+    # ours num_steps = unroll_length * batch_size * num_minibatches / num_envs
+    assert kw["unroll_length"] * kw["batch_size"] * kw["num_minibatches"] == cfg.static.batch_size
+    assert kw["num_envs"] == cfg.static.num_envs
+    assert kw["num_updates_per_batch"] == cfg.static.epochs
+    assert kw["network"]["policy_hidden_layer_sizes"] == [8]
+    assert p["env_steps"] > 0 and p["env_steps"] % cfg.static.batch_size == 0
+    for k in ("env_steps_per_sec", "time_s", "brax_training_sps"):
+        assert positive_finite(p[k]), k
+    assert p["compile_time_s"] >= 0
+    assert p["env_steps_per_sec"] == pytest.approx(p["env_steps"] / p["time_s"])
+    # the timed epoch was not compiled again: brax's own timing of it agrees with ours
+    assert p["brax_training_sps"] >= 0.5 * p["env_steps_per_sec"]
+
+
+def test_ratios_and_table(measured, peer_result, tmp_path):
+    _, ceil, one, two = measured
+    _, p = peer_result
+    env_result = {"ceiling": ceil, "peer": p, "ours": {"ppo": {"1": one, "2": two}}, "errors": {}}
+    rat = bench.ratios(env_result)["ppo"]
+    assert rat["ours_vs_brax"] == pytest.approx(one["env_steps_per_sec"] / p["env_steps_per_sec"])
+    assert rat["ours_vs_ceiling"] == pytest.approx(one["env_steps_per_sec"] / ceil["env_steps_per_sec"])
+    assert rat["nseed_vs_1seed"] == pytest.approx(two["env_steps_per_sec"] / one["env_steps_per_sec"])
+    assert all(positive_finite(v) for v in rat.values())
+    env_result["ratios"] = bench.ratios(env_result)
+
+    results = {"meta": bench.metadata([]), "envs": {"tiny": env_result}}
+    md = bench.render_markdown(results)
+    lines = md.splitlines()
+    header = next(line for line in lines if line.startswith("| env"))
+    assert [c.strip() for c in header.strip("|").split("|")] == list(bench.TABLE_COLUMNS)
+    rows = [line for line in lines if line.startswith("| tiny")]
+    assert len(rows) == 1
+    cells = [c.strip() for c in rows[0].strip("|").split("|")]
+    assert len(cells) == len(bench.TABLE_COLUMNS)
+    col = dict(zip(bench.TABLE_COLUMNS, cells))
+    assert col["algo"] == "ppo" and col["seeds"] == "2"
+    assert col["ours/brax"] == f"{rat['ours_vs_brax']:.2f}"
+    assert col["N-seed/1-seed"] == f"{rat['nseed_vs_1seed']:.2f}"
+    assert results["meta"]["versions"]["jax"] == jax.__version__
+    assert results["meta"]["date"] and results["meta"]["device"]
+
+    path = tmp_path / "bench.json"
+    bench.write_json(results, str(path))
+    back = json.loads(path.read_text())
+    assert back["envs"]["tiny"]["ratios"]["ppo"]["ours_vs_brax"] == pytest.approx(rat["ours_vs_brax"])
+
+
+def test_ratios_missing_sides_are_none():
+    r = bench.ratios({"ceiling": None, "peer": None,
+                      "ours": {"bppo": {"1": {"env_steps_per_sec": 10.0}}}})
+    assert r == {"bppo": {"ours_vs_brax": None, "ours_vs_ceiling": None, "nseed_vs_1seed": None}}
+    md = bench.render_markdown({"meta": {}, "envs": {"x": {"ours": {"bppo": {}}, "errors": {"brax ppo": "boom"}}}})
+    assert "| x | bppo |" in md and "boom" in md
+
+
+@pytest.mark.parametrize("env,unroll,batch", [
+    ("humanoid", 10, 1024), ("ant", 5, 2048), ("halfcheetah", 20, 512), ("cheetah_run", 30, 1024),
+])
+def test_peer_layout_matches_brax_tuned_configs(env, unroll, batch):
+    s = load(f"env={env}").static
+    lay = bench.peer_layout(s)
+    assert (lay["unroll_length"], lay["batch_size"]) == (unroll, batch)
+    assert lay["num_minibatches"] == s.minibatches and lay["num_updates_per_batch"] == s.epochs
+
+
+def test_peer_layout_falls_back_to_a_dividing_unroll():
+    s = load("env=humanoid", "num_envs=8", "num_steps=16", "minibatches=2").static
+    lay = bench.peer_layout(s)  # 10 does not divide 16: largest fitting unroll <= 10 is 8
+    assert lay["unroll_length"] == 8 and lay["unroll_length_preferred"] == 10
+    assert lay["unroll_length"] * lay["batch_size"] * lay["num_minibatches"] == s.batch_size
+
+
+def test_device_put_replicated_shim_is_scoped():
+    had = hasattr(jax, "device_put_replicated")
+    with bench.device_put_replicated_shim():
+        x = jax.device_put_replicated({"a": jax.numpy.arange(3.0)}, jax.local_devices()[:1])
+        assert x["a"].shape == (1, 3)
+    assert hasattr(jax, "device_put_replicated") == had
+
+
+def test_cli_args_and_override_guard():
+    a = bench.parse_args(["--envs", "ant,humanoid", "--override", "num_envs=8", "--override",
+                          "num_steps=16", "--skip-peer", "--algos", "bppo"])
+    assert a.envs == ["ant", "humanoid"] and a.override == ["num_envs=8", "num_steps=16"]
+    assert a.skip_peer and a.algos == ["bppo"] and a.seeds == 9 and a.updates == 5
+    assert a.out == "bench_results.json"
+    with pytest.raises(bench.ConfigError):
+        bench.load_config("cartpole", ["algo=ppo"])
