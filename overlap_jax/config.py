@@ -274,8 +274,8 @@ def load(overrides: Sequence[str] = ()) -> Config:
         if key.lstrip("+~") in ("env", "algo"):
             group = key.lstrip("+~")
             if value not in available(group):
-                if group == "env" and value in ENVS or value in _alias_names():
-                    pass  # an alias, handled below
+                if group == "env" and value in _alias_names():
+                    pass  # a source or paper id (CartPole-v1, CheetahRun, ...), mapped below
                 elif group == "algo" and value in surrogates.NOT_IMPLEMENTED:
                     raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
                 else:

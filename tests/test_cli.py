@@ -18,6 +18,7 @@ BAD = [
     (["foo=1"], "foo"),
     (["env=mujoco_ant"], "allowed: ant"),
     (["algo=ppo2"], "allowed:"),
+    (["algo=CartPole-v1"], "unknown algo 'CartPole-v1'; allowed: bppo"),
     (["algo=trpo"], "not implemented yet"),
     (["clip_eps=0"], "clip_eps must be > 0"),
     (["clip_eps=-0.1"], "clip_eps must be > 0"),
@@ -98,3 +99,10 @@ def test_tiny_run_writes_run_directory(tmp_path):
     assert (df["beta"] == 0.5).all()
     cfg = json.loads((d / "config.json").read_text())
     assert cfg["static"]["algo"] == "ppo_js" and cfg["hyper"]["beta"] == 0.5
+
+
+def test_env_aliases_resolve():
+    from overlap_jax import config
+
+    assert config.load(["env=CartPole-v1"]).static.env == "cartpole"
+    assert config.load(["env=FrozenLake-v1", "algo=ppo"]).static.env == "frozen_lake"
