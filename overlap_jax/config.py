@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from overlap_jax import surrogates
-from overlap_jax.envs import ENVS, resolve
+from overlap_jax.envs import ALIASES, ENVS, resolve
 from overlap_jax.networks import ACTIVATIONS
 
 CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
@@ -198,8 +198,8 @@ def from_dict(d: dict) -> Config:
             raise ConfigError(f"{key} must be a number, got {v!r}")
         return float(v)
 
-    def flag(key, source=d):
-        v = source[key]
+    def flag(key):
+        v = d[key]
         if not isinstance(v, bool):
             raise ConfigError(f"{key} must be true or false, got {v!r}")
         return v
@@ -267,20 +267,21 @@ def load(overrides: Sequence[str] = ()) -> Config:
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
-    overrides = list(overrides)
+    checked = []
     for o in overrides:
         key, sep, value = o.partition("=")
         _check(bool(sep), f"override {o!r} is not of the form key=value")
-        if key.lstrip("+~") in ("env", "algo"):
-            group = key.lstrip("+~")
-            if value not in available(group):
-                if group == "env" and value in _alias_names():
-                    pass  # a source or paper id (CartPole-v1, CheetahRun, ...), mapped below
-                elif group == "algo" and value in surrogates.NOT_IMPLEMENTED:
-                    raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
-                else:
-                    raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
-    overrides = [_alias_override(o) for o in overrides]
+        group = key.lstrip("+~")
+        if group in ("env", "algo") and value not in available(group):
+            if group == "env" and value in ALIASES:
+                # a source or paper id (CartPole-v1, CheetahRun, ...) -> its YAML's short name
+                o = f"{key}={ALIASES[value]}"
+            elif group == "algo" and value in surrogates.NOT_IMPLEMENTED:
+                raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
+            else:
+                raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
+        checked.append(o)
+    overrides = checked
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
@@ -291,22 +292,6 @@ def load(overrides: Sequence[str] = ()) -> Config:
     finally:
         GlobalHydra.instance().clear()
     return from_dict(d)
-
-
-def _alias_names() -> set[str]:
-    from overlap_jax.envs import ALIASES
-
-    return set(ALIASES)
-
-
-def _alias_override(o: str) -> str:
-    key, _, value = o.partition("=")
-    if key == "env" and value not in available("env"):
-        try:
-            return f"env={resolve(value)}"
-        except ValueError:
-            return o
-    return o
 
 
 def to_dict(cfg: Config) -> dict:

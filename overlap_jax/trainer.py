@@ -69,6 +69,11 @@ estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact``
 forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states."""
 
 
+def normalize_advantages(adv: Array) -> Array:
+    """(A - mean) / (std + 1e-8), scaled by a reciprocal (see optim.py on vmap exactness)."""
+    return (adv - adv.mean()) * (1.0 / (adv.std() + 1e-8))
+
+
 class Trainer:
     """The compiled-program factory for one ``Static`` configuration."""
 
@@ -135,7 +140,7 @@ class Trainer:
         dist_params, value = self.apply(params, mb.obs)
         dist = self.head.dist(dist_params)
         logp = dist.log_prob(mb.action)
-        adv = (mb.adv - mb.adv.mean()) * (1.0 / (mb.adv.std() + 1e-8))
+        adv = normalize_advantages(mb.adv)
         wpo = self.surrogate.penalty == "w2"
         pl, info = surrogates.policy_loss(
             self.static.algo, logp, mb.logp, adv, hyper.clip_eps, beta,
@@ -143,7 +148,7 @@ class Trainer:
         vl = 0.5 * jnp.mean(jnp.square(value - mb.target))
         ent = jnp.mean(dist.entropy())
         total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
-        return total, (pl, vl, ent, info["penalty"])
+        return total, (pl, vl, ent)
 
     def _sgd(self, params, opt_state, batch: Batch, hyper: Hyper, beta: Array, lr: Array, key: Array):
         s = self.static
@@ -189,14 +194,14 @@ class Trainer:
 
         frac = state.update.astype(jnp.float32) / s.num_updates
         lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
-        params, opt_state, (pl, vl, ent, pen_mb, gnorm) = self._sgd(
+        params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
             state.params, state.opt_state, batch, hyper, state.beta, lr, k_sgd)
 
         # Diagnostics on the whole batch after the last epoch.
         new_dist = self.actor.apply(params["actor"], batch.obs)
         logp_new = self.head.dist(new_dist).log_prob(batch.action)
-        adv_n = (batch.adv - batch.adv.mean()) * (1.0 / (batch.adv.std() + 1e-8))
-        diag = surrogates.ratio_diagnostics(s.algo, logp_new, batch.logp, adv_n, hyper.clip_eps)
+        diag = surrogates.ratio_diagnostics(s.algo, logp_new, batch.logp,
+                                            normalize_advantages(batch.adv), hyper.clip_eps)
         if self.spec.discrete:
             kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
             bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
