@@ -55,6 +55,8 @@ class Static:
     normalize_obs: bool = True
     anneal_lr: bool = True
     adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
+    eval_every: int | None = None  # updates between evaluations; None: ~10 per run; 0: none
+    eval_episodes: int = 10  # per seed and policy mode (deterministic and stochastic)
 
     @property
     def batch_size(self) -> int:
@@ -67,6 +69,13 @@ class Static:
     @property
     def num_updates(self) -> int:
         return max(1, self.total_steps // self.batch_size)
+
+    @property
+    def eval_interval(self) -> int:
+        """Updates between evaluations (0: never). The last update is always evaluated."""
+        if self.eval_every is None:
+            return max(1, self.num_updates // 10)
+        return self.eval_every
 
 
 @struct.dataclass
@@ -143,6 +152,10 @@ def validate(cfg: Config) -> Config:
     _check(s.squash in ("tanh", "clip"), f"squash must be 'tanh' or 'clip', got {s.squash!r}")
     _check(s.reset_mode in (None, "fresh", "cached"),
            f"reset_mode must be fresh, cached or null, got {s.reset_mode!r}")
+    _check(s.eval_every is None or (isinstance(s.eval_every, int) and s.eval_every >= 0),
+           f"eval_every must be an integer >= 0 (0: no evaluation) or null, got {s.eval_every!r}")
+    _check(isinstance(s.eval_episodes, int) and s.eval_episodes >= 1,
+           f"eval_episodes must be a positive integer, got {s.eval_episodes!r}")
     _check(s.init_std > 0, f"init_std must be > 0, got {s.init_std}")
     _check(all(isinstance(x, int) and x > 0 for x in s.policy_hidden + s.value_hidden),
            "network.policy_hidden / network.value_hidden must be lists of positive integers")
@@ -233,6 +246,8 @@ def from_dict(d: dict) -> Config:
         normalize_obs=flag("normalize_obs"),
         anneal_lr=flag("anneal_lr"),
         adaptive_beta=flag("adaptive_beta"),
+        eval_every=None if d.get("eval_every") is None else num("eval_every", int),
+        eval_episodes=num("eval_episodes", int),
     )
     hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
     upc = d.get("updates_per_chunk")

@@ -4,6 +4,8 @@
       config.yaml      the resolved configuration (every key, after overrides)
       config.json      the same split into static / hyper, plus seeds
       metrics.csv      one row per (seed, update): seed, update, env_steps, then METRIC_NAMES
+      eval.csv         one row per (seed, evaluation): seed, update, env_steps, return_det,
+                       return_stoch, length_det, length_stoch (means over eval_episodes episodes)
       summary.json     final return per seed, mean, IQM, throughput, compile time, versions, device
 
 ``metrics.csv`` is appended after every compiled chunk, so an interrupted run keeps what it
@@ -66,25 +68,48 @@ def write_config(run_dir: str, cfg: Config) -> None:
 class MetricsWriter:
     """Appends per-seed, per-update rows to ``metrics.csv``."""
 
-    def __init__(self, run_dir: str, names: Sequence[str]):
-        self.path = os.path.join(run_dir, "metrics.csv")
+    def __init__(self, run_dir: str, names: Sequence[str], filename: str = "metrics.csv"):
+        self.path = os.path.join(run_dir, filename)
         self.names = list(names)
+        self.columns = list(names)  # CSV header
         self._header = not os.path.exists(self.path)
 
     def append(self, seeds: Sequence[int], first_update: int, batch_size: int,
-               metrics: dict[str, np.ndarray]) -> None:
-        """``metrics[name]`` has shape [num_seeds, K] for updates first_update .. +K-1."""
+               metrics: dict[str, np.ndarray], rows: Sequence[int] | None = None) -> None:
+        """``metrics[name]`` has shape [num_seeds, K] for updates first_update .. +K-1; ``rows``
+        selects some of the K (default: all)."""
         k = next(iter(metrics.values())).shape[1]
+        rows = range(k) if rows is None else rows
         with open(self.path, "a", newline="") as f:
             w = csv.writer(f)
             if self._header:
-                w.writerow(["seed", "update", "env_steps"] + self.names)
+                w.writerow(["seed", "update", "env_steps"] + self.columns)
                 self._header = False
             cols = [np.asarray(metrics[n]) for n in self.names]
             for i, seed in enumerate(seeds):
-                for j in range(k):
+                for j in rows:
                     u = first_update + j + 1
                     w.writerow([seed, u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
+
+
+def eval_rows(metrics: dict[str, np.ndarray], names: Sequence[str]) -> np.ndarray:
+    """Indices j of a chunk's updates that carry an evaluation (its values are not NaN)."""
+    if not names or names[0] not in metrics:
+        return np.zeros(0, int)
+    return np.flatnonzero(~np.isnan(np.asarray(metrics[names[0]])[0]))
+
+
+class EvalWriter(MetricsWriter):
+    """Appends the evaluated updates of each chunk to ``eval.csv``."""
+
+    def __init__(self, run_dir: str, names: Sequence[str]):
+        super().__init__(run_dir, names, "eval.csv")
+        self.columns = [n.removeprefix("eval_") for n in self.names]  # return_det, ...
+
+    def append(self, seeds, first_update, batch_size, metrics, rows=None) -> None:  # type: ignore[override]
+        rows = eval_rows(metrics, self.names) if rows is None else rows
+        if len(rows):
+            super().append(seeds, first_update, batch_size, metrics, rows)
 
 
 def versions() -> dict[str, str]:
@@ -116,11 +141,11 @@ def read_summary(run_dir: str) -> dict[str, Any]:
         return json.load(f)
 
 
-def read_metrics(run_dir: str):
-    """``metrics.csv`` as a pandas DataFrame."""
+def read_metrics(run_dir: str, filename: str = "metrics.csv"):
+    """``metrics.csv`` (or ``eval.csv``) as a pandas DataFrame."""
     import pandas as pd
 
-    return pd.read_csv(os.path.join(run_dir, "metrics.csv"))
+    return pd.read_csv(os.path.join(run_dir, filename))
 
 
 def command_line() -> str:

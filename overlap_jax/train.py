@@ -18,6 +18,7 @@ import time
 from typing import Any, Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
@@ -61,13 +62,24 @@ class _Progress:
             self.bar.close()
 
 
+def _eval_summary(last_eval: dict[str, np.ndarray]) -> dict[str, Any]:
+    """summary.json fields of the last evaluation (empty when evaluation is off)."""
+    out: dict[str, Any] = {}
+    for mode in ("det", "stoch") if last_eval else ():
+        x = last_eval[f"eval_return_{mode}"]
+        out[f"final_eval_return_{mode}"] = [float(v) for v in x]
+        out[f"final_eval_return_{mode}_mean"] = float(x.mean())
+        out[f"final_eval_return_{mode}_iqm"] = runs.iqm(x)
+    return out
+
+
 def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
     """Train ``cfg.seeds`` seeds of ``cfg`` in one compiled program; returns the summary.
 
     With ``run_dir`` (already prepared, see ``runs.prepare``) the config, per-update metrics and
     summary are written there.
     """
-    from overlap_jax.trainer import METRIC_NAMES, Trainer, seed_keys
+    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, seed_keys
 
     s = cfg.static
     trainer = Trainer(s)
@@ -83,28 +95,37 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         runs.write_config(run_dir, cfg)
         log(f"run directory: {run_dir}")
         writer = runs.MetricsWriter(run_dir, METRIC_NAMES)
+        eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES)
 
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
-    step = jax.jit(jax.vmap(lambda st, h: trainer.update_chunk(st, h, k), in_axes=(0, None)),
+    step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, k, u), in_axes=(0, None, None)),
                    donate_argnums=0)
     state = init(keys, hyper)
-    compiled = step.lower(state, hyper).compile()
+    compiled = step.lower(state, hyper, jnp.zeros((), jnp.int32)).compile()
     jax.block_until_ready(state)
     compile_time = time.perf_counter() - t0
 
     bar = _Progress(s.num_updates, cfg.progress, log)
     returns = np.zeros((cfg.seeds, s.num_updates), np.float32)
+    last_eval: dict[str, np.ndarray] = {}
     t1 = time.perf_counter()
     for c in range(n_chunks):
-        state, metrics = compiled(state, hyper)
+        state, metrics = compiled(state, hyper, jnp.asarray(c * k, jnp.int32))
         metrics = jax.device_get(metrics)
         returns[:, c * k:(c + 1) * k] = metrics["episode_return"]
+        evals = runs.eval_rows(metrics, EVAL_NAMES)
         if run_dir:
             writer.append(seeds, c * k, s.batch_size, metrics)
+            eval_writer.append(seeds, c * k, s.batch_size, metrics, evals)
         r = metrics["episode_return"][:, -1]
         sps = (c + 1) * k * s.batch_size * cfg.seeds / (time.perf_counter() - t1)
-        bar.update(k, f"return {r.mean():.1f} ± {r.std():.1f} | {sps:,.0f} steps/s")
+        text = f"return {r.mean():.1f} ± {r.std():.1f}"
+        if len(evals):
+            last_eval = {n: metrics[n][:, evals[-1]] for n in EVAL_NAMES}
+            e = last_eval["eval_return_det"]
+            text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
+        bar.update(k, f"{text} | {sps:,.0f} steps/s")
     train_time = time.perf_counter() - t1
     bar.close()
 
@@ -120,6 +141,7 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         "final_return_std": float(final.std()),
         "final_return_iqm": runs.iqm(final),
         "final_window_updates": window,
+        **_eval_summary(last_eval),
         "num_updates": s.num_updates,
         "env_steps_per_seed": env_steps,
         "env_steps_total": env_steps * cfg.seeds,
@@ -138,6 +160,11 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
     log(f"final return (mean of last {window} updates) per seed: "
         + " ".join(f"{x:.1f}" for x in final)
         + f" | mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}")
+    if last_eval:
+        log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
+            + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"])
+            + f" | mean {summary['final_eval_return_det_mean']:.1f} "
+              f"IQM {summary['final_eval_return_det_iqm']:.1f}")
     log(f"{summary['env_steps_per_sec']:,.0f} env steps/s over {cfg.seeds} seeds "
         f"(compile {compile_time:.1f}s, train {train_time:.1f}s)")
     if run_dir:

@@ -68,6 +68,19 @@ METRIC_NAMES = (
 estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact`` are the closed
 forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states."""
 
+EVAL_NAMES = ("eval_return_det", "eval_return_stoch", "eval_length_det", "eval_length_stoch")
+"""Per-update evaluation scalars (means over ``eval_episodes`` fresh episodes): NaN in updates
+without an evaluation (see ``Static.eval_interval``)."""
+
+
+class EvalResult(NamedTuple):
+    """Undiscounted return and length of each evaluation episode, shape [num_episodes]."""
+
+    return_det: Array  # deterministic policy (Gaussian mean / argmax)
+    return_stoch: Array  # sampled actions
+    length_det: Array
+    length_stoch: Array
+
 
 def normalize_advantages(adv: Array) -> Array:
     """(A - mean) / (std + 1e-8), scaled by a reciprocal (see optim.py on vmap exactness)."""
@@ -238,14 +251,77 @@ class Trainer:
         }
         return new_state, {k: metrics[k] for k in METRIC_NAMES}
 
-    def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int):
-        """``num_updates`` (static) updates under ``lax.scan``; metrics have a leading axis."""
-        return jax.lax.scan(lambda st, _: self.update(st, hyper), state, None, length=num_updates)
+    def evaluate(self, params, obs_stats: RunningStats, key: Array, num_episodes: int) -> EvalResult:
+        """``num_episodes`` fresh episodes with the deterministic and as many with the stochastic
+        policy, on their own envs (the training envs and RNG stream are untouched). Each env runs
+        until its first episode ends or hits the time limit."""
+        n, limit = num_episodes, self.env.max_episode_steps
+        # "cached": the auto-reset after an episode ends is never observed, so make it free.
+        env = VecEnv(self.env.env, 2 * n, "cached", limit)
+        k_env, k_act = jax.random.split(key)
+        det = jnp.arange(2 * n) < n
+
+        def cond(carry):
+            t, _, _, _, alive, _ = carry
+            return (t < limit) & jnp.any(alive)
+
+        def body(carry):
+            t, vs, ret, length, alive, key = carry
+            key, k = jax.random.split(key)
+            dist_params = self.actor.apply(params["actor"], self.normalize(obs_stats, vs.obs))
+            mode, sample = self.head.mode(dist_params), self.head.dist(dist_params).sample(seed=k)
+            raw = jnp.where(det.reshape((-1,) + (1,) * (mode.ndim - 1)), mode, sample)
+            vs, out = env.step(vs, self.head.env_action(raw))
+            ret = ret + jnp.where(alive, out.reward, 0.0)
+            length = length + alive.astype(jnp.int32)
+            alive = alive & ~(out.terminated | out.truncated)
+            return t + 1, vs, ret, length, alive, key
+
+        zeros = jnp.zeros(2 * n)
+        init = (jnp.zeros((), jnp.int32), env.reset(k_env), zeros, jnp.zeros(2 * n, jnp.int32),
+                jnp.ones(2 * n, bool), k_act)
+        _, _, ret, length, _, _ = jax.lax.while_loop(cond, body, init)
+        length = length.astype(jnp.float32)
+        return EvalResult(ret[:n], ret[n:], length[:n], length[n:])
+
+    def _eval_metrics(self, state: TrainState, due: Array) -> dict[str, Array]:
+        """EVAL_NAMES for ``state`` if ``due`` (an unbatched bool: under vmap the ``cond`` stays a
+        real branch, so updates without an evaluation cost nothing), else NaN."""
+        n = self.static.eval_episodes
+
+        def run(st):
+            r = self.evaluate(st.params, st.obs_stats, jax.random.fold_in(st.key, 0x5EED), n)
+            return {name: jnp.mean(v) for name, v in zip(EVAL_NAMES, r)}
+
+        skip = lambda st: {name: jnp.full((), jnp.nan) for name in EVAL_NAMES}  # noqa: E731
+        return jax.lax.cond(due, run, skip, state)
+
+    def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int,
+                     first_update: Array | int = 0):
+        """``num_updates`` (static) updates under ``lax.scan``; metrics have a leading axis.
+
+        ``first_update`` is the number of updates done before this chunk, passed unbatched
+        (``in_axes=None`` under vmap) so the evaluation schedule -- after every
+        ``eval_interval``-th update and after the last one -- is a real branch."""
+        s = self.static
+        every = s.eval_interval
+
+        def step(st, i):
+            st, metrics = self.update(st, hyper)
+            if every > 0:
+                done = i + 1
+                metrics.update(self._eval_metrics(st, (done % every == 0) | (done == s.num_updates)))
+            return st, metrics
+
+        return jax.lax.scan(step, state, first_update + jnp.arange(num_updates))
 
 
 def make_train(config: Config | Static, hyper: Hyper | None = None
                ) -> Callable[..., tuple[TrainState, dict[str, Array]]]:
     """``train(key, hyper=None) -> (final TrainState, metrics of shape [num_updates])``.
+
+    ``metrics`` holds METRIC_NAMES and, unless ``eval_every=0``, EVAL_NAMES (NaN in updates
+    without an evaluation).
 
     Pure and jittable; vmap it over keys (and hypers) for seeds and sweeps::
 
@@ -273,4 +349,5 @@ def seed_keys(seed: int, seeds: int) -> Array:
     return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(seeds)])
 
 
-__all__ = ["METRIC_NAMES", "TrainState", "Trainer", "make_train", "seed_keys", "ENVS"]
+__all__ = ["EVAL_NAMES", "METRIC_NAMES", "EvalResult", "TrainState", "Trainer", "make_train",
+           "seed_keys", "ENVS"]

@@ -80,9 +80,11 @@ def test_unwritable_run_dir(tmp_path, capsys):
 def test_tiny_run_writes_run_directory(tmp_path):
     d = tmp_path / "run"
     rc = train.main([f"run_dir={d}", "total_steps=2048", "seeds=2", "seed=3", "progress=false",
-                     "algo=ppo_js", "beta=0.5", "num_envs=4", "num_steps=128"])
+                     "algo=ppo_js", "beta=0.5", "num_envs=4", "num_steps=128", "eval_every=3",
+                     "eval_episodes=2", "updates_per_chunk=2"])
     assert rc == 0
-    assert sorted(os.listdir(d)) == ["config.json", "config.yaml", "metrics.csv", "summary.json"]
+    assert sorted(os.listdir(d)) == ["config.json", "config.yaml", "eval.csv", "metrics.csv",
+                                     "summary.json"]
     summary = json.loads((d / "summary.json").read_text())
     assert summary["seeds"] == [3, 4] and summary["algo"] == "ppo_js"
     assert len(summary["final_return"]) == 2
@@ -99,6 +101,15 @@ def test_tiny_run_writes_run_directory(tmp_path):
     assert (df["beta"] == 0.5).all()
     cfg = json.loads((d / "config.json").read_text())
     assert cfg["static"]["algo"] == "ppo_js" and cfg["hyper"]["beta"] == 0.5
+    # evaluations after update 3 (inside the second chunk) and the last update, 4
+    ev = pd.read_csv(d / "eval.csv")
+    assert list(ev.columns) == ["seed", "update", "env_steps", "return_det", "return_stoch",
+                                "length_det", "length_stoch"]
+    ev = ev.sort_values(["update", "seed"])
+    assert ev["update"].tolist() == [3, 3, 4, 4] and ev["seed"].tolist() == [3, 4, 3, 4]
+    last = ev[ev["update"] == 4]
+    assert summary["final_eval_return_det"] == pytest.approx(last["return_det"].tolist(), rel=1e-6)
+    assert summary["final_eval_return_stoch_mean"] == pytest.approx(last["return_stoch"].mean(), rel=1e-6)
 
 
 def test_env_aliases_resolve():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from overlap_jax import config
-from overlap_jax.trainer import METRIC_NAMES, Trainer, make_train, seed_keys
+from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
 from conftest import load
 
@@ -23,10 +23,10 @@ def vmapped_run():
 
 def test_metrics_shapes_and_finite(vmapped_run):
     cfg, _, (state, metrics) = vmapped_run
-    assert set(metrics) == set(METRIC_NAMES)
+    assert set(metrics) == set(METRIC_NAMES) | set(EVAL_NAMES)
     for name, v in metrics.items():
         assert v.shape == (3, cfg.static.num_updates), name
-        assert np.all(np.isfinite(v)), name
+        assert np.all(np.isfinite(v)), name  # 4 updates: eval_interval 1, every update evaluated
     assert np.all(np.asarray(state.update) == cfg.static.num_updates)
     # sanity of diagnostics: ratios positive, min <= mean <= max, bc in (0, 1.01]
     m = {k: np.asarray(v) for k, v in metrics.items()}
@@ -101,6 +101,51 @@ def test_vpg_and_penalised_algos_run():
         assert all(np.all(np.isfinite(v)) for v in m.values()), algo
 
 
+def test_evaluation_schedule_and_training_untouched():
+    """Evaluations run after every eval_every-th update and after the last; they use their own
+    envs and RNG stream, so the training metrics equal those of a run without evaluation."""
+    tiny = ("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo")
+    keys = seed_keys(0, 2)
+    _, m = jax.jit(jax.vmap(make_train(load(*tiny, "eval_every=3", "eval_episodes=3"))))(keys)
+    _, m0 = jax.jit(jax.vmap(make_train(load(*tiny, "eval_every=0"))))(keys)
+    assert set(m0) == set(METRIC_NAMES)
+    evaluated = np.flatnonzero(np.isfinite(np.asarray(m["eval_return_det"][0])))
+    np.testing.assert_array_equal(evaluated + 1, [3, 6, 8])
+    for name in METRIC_NAMES:
+        np.testing.assert_array_equal(np.asarray(m[name]), np.asarray(m0[name]), err_msg=name)
+    # CartPole pays 1 per step: return == length, within the 500-step limit
+    for mode in ("det", "stoch"):
+        r, n = np.asarray(m[f"eval_return_{mode}"]), np.asarray(m[f"eval_length_{mode}"])
+        np.testing.assert_array_equal(r[:, evaluated], n[:, evaluated])
+        assert np.all((n[:, evaluated] >= 1) & (n[:, evaluated] <= 500))
+
+
+def test_evaluate_matches_python_loop():
+    """Trainer.evaluate's deterministic episodes equal a plain Python loop over the single-env
+    adapter from the same reset keys, with argmax actions, stopping at the first termination."""
+    cfg = load("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo")
+    tr = Trainer(cfg.static)
+    state = jax.jit(tr.init)(jax.random.PRNGKey(3), cfg.hyper.as_arrays())
+    n, key = 3, jax.random.PRNGKey(7)
+    res = jax.jit(tr.evaluate, static_argnums=3)(state.params, state.obs_stats, key, n)
+    # the key derivation of Trainer.evaluate -> VecEnv.reset
+    k_env, _ = jax.random.split(key)
+    _, k = jax.random.split(k_env)
+    reset_keys = jax.random.split(k, 2 * n)
+    env = tr.env.env
+    act = jax.jit(lambda obs: tr.act(state.params, state.obs_stats, obs[None])[0])
+    step = jax.jit(env.step)
+    for i in range(n):
+        st, obs = env.reset(reset_keys[i])
+        ret, length = 0.0, 0
+        while length < tr.env.max_episode_steps:
+            st, obs, r, term = step(jax.random.PRNGKey(0), st, act(obs))
+            ret, length = ret + float(r), length + 1
+            if bool(term):
+                break
+        assert float(res.return_det[i]) == ret and float(res.length_det[i]) == length, i
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["ppo", "bppo"])
 def test_learns_cartpole(algo):
@@ -108,5 +153,7 @@ def test_learns_cartpole(algo):
     cfg = load("env=cartpole", f"algo={algo}")
     _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
-    print(algo, final)
+    evaluated = np.asarray(m["eval_return_det"])[:, -1]  # the last update is always evaluated
+    print(algo, final, evaluated)
     assert final.mean() >= 475, final
+    assert evaluated.mean() >= 475, evaluated

@@ -33,6 +33,9 @@ network:
 normalize_obs: true
 anneal_lr: true       # linear decay of lr to 0 over the run
 adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
+# evaluation episodes inside the compiled program (separate envs; training is unaffected)
+eval_every: null      # updates between evaluations; null = about 10 per run; 0 = none
+eval_episodes: 10     # per seed, each with the deterministic (mode) and the stochastic policy
 
 # traced hyperparameters (vmappable)
 lr: 2.5e-4
