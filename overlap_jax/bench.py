@@ -48,6 +48,7 @@ from overlap_jax.envs import ENVS, make_env
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
 DEFAULT_ALGOS = ("ppo", "bppo")
 DEFAULT_PEER_STEPS = 5_000_000
+PARTS = ("ceiling", "ours", "peer")
 
 # Brax PPO unroll_length per env (brax's / playground's tuned layouts); ours
 # num_steps = unroll_length * (batch_size * num_minibatches / num_envs).
@@ -575,8 +576,9 @@ def render_markdown(results: dict[str, Any]) -> str:
 def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
               algos: Sequence[str] = DEFAULT_ALGOS, updates: int = 5, chunk: int = 1,
               peer_steps: int = DEFAULT_PEER_STEPS, skip_peer: bool = False,
-              ceiling_repeats: int = 3, log: Callable[[str], None] = _log) -> dict[str, Any]:
-    """All measurements for one env; a failing measurement is recorded under ``errors``."""
+              ceiling_repeats: int = 3, log: Callable[[str], None] = _log,
+              parts: Sequence[str] = PARTS) -> dict[str, Any]:
+    """The measurements of ``parts`` for one env; a failing one is recorded under ``errors``."""
     cfg = load_config(env, overrides)
     out: dict[str, Any] = {"config": config_lib.to_dict(cfg), "ceiling": None, "peer": None,
                            "ours": {}, "errors": {}}
@@ -594,16 +596,17 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
             log(f"{env} {name}: FAILED {msg}")
             return None
 
-    out["ceiling"] = attempt("ceiling", lambda: ceiling(cfg, repeats=ceiling_repeats))
+    if "ceiling" in parts:
+        out["ceiling"] = attempt("ceiling", lambda: ceiling(cfg, repeats=ceiling_repeats))
     seed_counts = [1] if seeds == 1 else [1, seeds]
-    for algo in algos:
+    for algo in algos if "ours" in parts else ():
         out["ours"][algo] = {}
         for n in seed_counts:
             res = attempt(f"ours {algo} seeds={n}",
                           lambda: ours(cfg, n, algo=algo, updates=updates, chunk=chunk))
             if res is not None:
                 out["ours"][algo][str(n)] = res
-    if skip_peer:
+    if skip_peer or "peer" not in parts:
         out["peer"] = None
         out["peer_skipped"] = True
     else:
@@ -615,16 +618,20 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
 def run(envs: Sequence[str] = DEFAULT_ENVS, overrides: Sequence[str] = (), seeds: int = 9,
         algos: Sequence[str] = DEFAULT_ALGOS, updates: int = 5, chunk: int = 1,
         peer_steps: int = DEFAULT_PEER_STEPS, skip_peer: bool = False, ceiling_repeats: int = 3,
-        argv: Sequence[str] | None = None, log: Callable[[str], None] = _log) -> dict[str, Any]:
-    """Benchmark every env; returns ``{"meta": ..., "envs": {env: ...}}``."""
+        argv: Sequence[str] | None = None, log: Callable[[str], None] = _log,
+        parts: Sequence[str] = PARTS, out: str | None = None) -> dict[str, Any]:
+    """Benchmark every env; returns ``{"meta": ..., "envs": {env: ...}}`` (also written to
+    ``out`` after each env, so a run stopped part-way keeps what it measured)."""
     results = {"meta": metadata(argv), "settings": {
         "envs": list(envs), "overrides": list(overrides), "seeds": seeds, "algos": list(algos),
         "updates": updates, "chunk": chunk, "peer_steps": peer_steps, "skip_peer": skip_peer,
-        "ceiling_repeats": ceiling_repeats}, "envs": {}}
+        "ceiling_repeats": ceiling_repeats, "parts": list(parts)}, "envs": {}}
     log(f"device {results['meta']['device']} ({results['meta']['platform']})")
     for env in envs:
         results["envs"][env] = bench_env(env, overrides, seeds, algos, updates, chunk, peer_steps,
-                                         skip_peer, ceiling_repeats, log)
+                                         skip_peer, ceiling_repeats, log, parts)
+        if out:
+            write_json(results, out)
     return results
 
 
@@ -654,6 +661,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--peer-steps", type=int, default=DEFAULT_PEER_STEPS,
                    help="brax PPO num_timesteps (half is timed: the first epoch has the compile)")
     p.add_argument("--skip-peer", action="store_true", help="do not run brax PPO")
+    p.add_argument("--parts", default=",".join(PARTS), help="comma-separated subset of " + ",".join(PARTS))
     p.add_argument("--ceiling-repeats", type=int, default=3, help="timed scans of num_steps for the ceiling")
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="config override passed to config.load (repeatable)")
@@ -662,6 +670,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     a = p.parse_args(argv)
     a.envs = [e.strip() for e in a.envs.split(",") if e.strip()]
     a.algos = [x.strip() for x in a.algos.split(",") if x.strip()]
+    a.parts = [x.strip() for x in a.parts.split(",") if x.strip()]
+    if not a.parts or set(a.parts) - set(PARTS):
+        p.error(f"--parts must be a comma-separated subset of {','.join(PARTS)}")
     for name in ("seeds", "updates", "chunk", "peer_steps", "ceiling_repeats"):
         if getattr(a, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -684,7 +695,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"overlap_jax.bench: error: {e}", file=sys.stderr)
         return 2
     results = run(a.envs, a.override, a.seeds, a.algos, a.updates, a.chunk, a.peer_steps,
-                  a.skip_peer, a.ceiling_repeats, argv)
+                  a.skip_peer, a.ceiling_repeats, argv, parts=a.parts, out=a.out)
     write_json(results, a.out)
     md = render_markdown(results)
     if a.markdown:

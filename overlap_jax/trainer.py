@@ -185,25 +185,33 @@ class Trainer:
             epoch, (params, opt_state), jax.random.split(key, s.epochs))
         return params, opt_state, jax.tree.map(jnp.mean, aux)
 
+    def collect(self, params, stats: RunningStats, env_state: VecState, key: Array,
+                hyper: Hyper) -> tuple[VecState, Any, Batch]:
+        """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch)``
+        with ``batch`` flattened to [batch_size, ...]. V(final obs) is bootstrapped on
+        truncation, never on termination."""
+        s = self.static
+        env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
+                                  s.normalize_obs, env_state, key, s.num_steps)
+        last_value = self.value(params, self.normalize(stats, env_state.obs))
+        final_values = self.value(params, self.normalize(stats, traj.final_obs))
+        next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
+        done = traj.terminated | traj.truncated
+        adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
+                              traj.terminated, done, hyper.gamma, hyper.gae_lambda)
+        flat = lambda x: x.reshape((s.batch_size,) + x.shape[2:])  # noqa: E731
+        batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
+                      flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
+        return env_state, traj, batch
+
     def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
         """One update: rollout, GAE, epochs of minibatch SGD, batch diagnostics."""
         s = self.static
         key, k_roll, k_sgd = jax.random.split(state.key, 3)
         stats = state.obs_stats
-        env_state, traj = rollout(self.apply, self.head, self.env, state.params, stats,
-                                  s.normalize_obs, state.env_state, k_roll, s.num_steps)
-
-        # GAE once per batch; bootstrap V(final obs) on truncation, never on termination.
-        last_value = self.value(state.params, self.normalize(stats, env_state.obs))
-        final_values = self.value(state.params, self.normalize(stats, traj.final_obs))
-        next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
+        env_state, traj, batch = self.collect(state.params, stats, state.env_state, k_roll, hyper)
         done = traj.terminated | traj.truncated
-        adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
-                              traj.terminated, done, hyper.gamma, hyper.gae_lambda)
-
         flat = lambda x: x.reshape((s.batch_size,) + x.shape[2:])  # noqa: E731
-        batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
-                      flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
 
         frac = state.update.astype(jnp.float32) / s.num_updates
         lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
