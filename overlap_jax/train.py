@@ -38,6 +38,22 @@ def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> in
     return max(d for d in range(1, target + 1) if num_updates % d == 0)
 
 
+def compile_concurrently(init, step, keys, hyper):
+    """Compile the init and the chunk program at the same time (XLA compiles release the GIL;
+    for MJX envs each takes tens of seconds), then run init: ``(state, compiled step)``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    abstract = jax.eval_shape(init, keys, hyper)
+    first = jnp.zeros((), jnp.int32)
+    with ThreadPoolExecutor(2) as ex:
+        f_init = ex.submit(lambda: init.lower(keys, hyper).compile())
+        f_step = ex.submit(lambda: step.lower(abstract, hyper, first).compile())
+        init_c, step_c = f_init.result(), f_step.result()
+    state = init_c(keys, hyper)
+    jax.block_until_ready(state)
+    return state, step_c
+
+
 class _Progress:
     """A tqdm bar on a terminal; one plain line per chunk otherwise (logs, CI, notebooks)."""
 
@@ -101,9 +117,7 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
     init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
     step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, k, u), in_axes=(0, None, None)),
                    donate_argnums=0)
-    state = init(keys, hyper)
-    compiled = step.lower(state, hyper, jnp.zeros((), jnp.int32)).compile()
-    jax.block_until_ready(state)
+    state, compiled = compile_concurrently(init, step, keys, hyper)
     compile_time = time.perf_counter() - t0
 
     bar = _Progress(s.num_updates, cfg.progress, log)
