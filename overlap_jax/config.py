@@ -115,6 +115,9 @@ class Config:
     runs_root: str = "runs"
     updates_per_chunk: int | None = None  # None: about 20 progress reports per run
     progress: bool = True
+    checkpoint_every: int | None = None  # updates between checkpoints; None: ~10 per run + the end
+    keep_checkpoints: int = 3  # newest checkpoints kept on disk
+    overwrite: bool = False  # replace an existing run directory (after the config validated)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
@@ -185,6 +188,10 @@ def validate(cfg: Config) -> Config:
     _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
     _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
            f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
+    _check(cfg.checkpoint_every is None or (isinstance(cfg.checkpoint_every, int) and cfg.checkpoint_every >= 1),
+           f"checkpoint_every must be a positive integer or null, got {cfg.checkpoint_every!r}")
+    _check(isinstance(cfg.keep_checkpoints, int) and cfg.keep_checkpoints >= 1,
+           f"keep_checkpoints must be an integer >= 1, got {cfg.keep_checkpoints!r}")
     return cfg
 
 
@@ -251,6 +258,7 @@ def from_dict(d: dict) -> Config:
     )
     hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
     upc = d.get("updates_per_chunk")
+    ckpt_every = d.get("checkpoint_every")
     cfg = Config(
         static=static,
         hyper=hyper,
@@ -260,6 +268,9 @@ def from_dict(d: dict) -> Config:
         runs_root=str(d.get("runs_root", "runs")),
         updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
         progress=flag("progress"),
+        checkpoint_every=None if ckpt_every is None else num("checkpoint_every", int),
+        keep_checkpoints=num("keep_checkpoints", int) if "keep_checkpoints" in d else 3,
+        overwrite=flag("overwrite") if "overwrite" in d else False,
         raw=d,
     )
     return validate(cfg)
@@ -318,5 +329,7 @@ def to_dict(cfg: Config) -> dict:
         "seed": cfg.seed,
         "run_dir": cfg.run_dir,
         "updates_per_chunk": cfg.updates_per_chunk,
+        "checkpoint_every": cfg.checkpoint_every,
+        "keep_checkpoints": cfg.keep_checkpoints,
         "yaml": cfg.raw,
     }

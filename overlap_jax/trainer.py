@@ -62,11 +62,23 @@ METRIC_NAMES = (
     "logr_mean", "logr_p99", "logr_max", "logr_min",
     "kl", "bc", "h2", "kl_exact", "bc_exact", "clip_frac",
     "entropy", "policy_loss", "value_loss", "penalty", "explained_var", "grad_norm",
-    "lr", "beta",
+    "lr", "beta", "nonfinite",
 )
 """Per-update, per-seed scalars (SPEC section 5). ``kl``/``bc``/``h2`` are the sample
 estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact`` are the closed
-forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states."""
+forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states. ``nonfinite`` is
+the NaN/Inf guard's bitmask for the update (see ``nonfinite_mask``); 0 when all was finite."""
+
+NONFINITE_BITS = {1: "loss", 2: "gradient", 4: "parameters"}
+
+
+def nonfinite_mask(losses: tuple[Array, ...], grad_norm: Array, params: Any) -> Array:
+    """Bitmask of the quantities of one update that are not finite: 1 loss, 2 gradient,
+    4 parameters (int32 scalar; see ``NONFINITE_BITS``)."""
+    loss_bad = ~jnp.all(jnp.isfinite(jnp.stack(losses)))
+    params_bad = ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+    return (loss_bad.astype(jnp.int32) + 2 * (~jnp.isfinite(grad_norm)).astype(jnp.int32)
+            + 4 * params_bad.astype(jnp.int32))
 
 EVAL_NAMES = ("eval_return_det", "eval_return_stoch", "eval_length_det", "eval_length_stoch")
 """Per-update evaluation scalars (means over ``eval_episodes`` fresh episodes): NaN in updates
@@ -250,12 +262,17 @@ class Trainer:
         new_stats = stats.update(traj.obs) if s.normalize_obs else stats
         new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
                                beta, ep_ret, ep_len)
+        # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed
+        # is then frozen: the same inputs fail again); the host reports and checkpoints it.
+        nonfinite = nonfinite_mask((pl, vl, ent), gnorm, params)
+        new_state = jax.tree.map(lambda new, old: jnp.where(nonfinite > 0, old, new), new_state, state)
         metrics = {
             **diag,
             "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
             "kl_exact": jnp.mean(kl_exact), "bc_exact": jnp.mean(bc_exact),
             "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
             "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
+            "nonfinite": nonfinite,
         }
         return new_state, {k: metrics[k] for k in METRIC_NAMES}
 
@@ -357,5 +374,5 @@ def seed_keys(seed: int, seeds: int) -> Array:
     return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(seeds)])
 
 
-__all__ = ["EVAL_NAMES", "METRIC_NAMES", "EvalResult", "TrainState", "Trainer", "make_train",
-           "seed_keys", "ENVS"]
+__all__ = ["EVAL_NAMES", "METRIC_NAMES", "NONFINITE_BITS", "EvalResult", "TrainState", "Trainer",
+           "make_train", "nonfinite_mask", "seed_keys", "ENVS"]

@@ -54,3 +54,8 @@ run_dir: null         # default: <runs_root>/<env>-<algo>-<timestamp>
 runs_root: runs
 updates_per_chunk: null  # updates per compiled call between progress reports; null = ~20 reports
 progress: true
+# checkpoints (RUN_DIR/checkpoints/, orbax) and resuming
+checkpoint_every: null  # updates between checkpoints (rounded up to chunk ends); null = ~10 per run; always at the end
+keep_checkpoints: 3     # newest checkpoints kept
+resume: null            # RUN_DIR: continue that run from its latest checkpoint (python -m overlap_jax.train resume=RUN_DIR)
+overwrite: false        # true: replace an existing run directory's results (only after the new config validated)
