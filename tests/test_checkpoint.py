@@ -1,0 +1,375 @@
+"""Checkpoints, exact resume, SIGTERM, the NaN/Inf guard, determinism and bad input.
+
+One tiny CartPole configuration (32 updates, 4 per chunk) is compiled once per process and
+shared by every run here (``train._COMPILED``); the SIGTERM test compiles it once more in a
+subprocess, which doubles as a cross-process determinism check.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from overlap_jax import checkpoint, config, runs, train
+from overlap_jax.trainer import Trainer, seed_keys
+
+TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
+        "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
+        "progress=false"]
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _run(run_dir, *extra, **kw):
+    cfg = config.load(TINY + [f"run_dir={run_dir}", *extra])
+    return train.run(cfg, runs.prepare(cfg), log=lambda *_: None, **kw)
+
+
+def _read(path) -> str:
+    with open(path) as f:
+        return f.read()
+
+
+def _rows_upto(csv_text: str, update: int) -> str:
+    lines = csv_text.splitlines(keepends=True)
+    return "".join([lines[0]] + [ln for ln in lines[1:] if int(ln.split(",")[1]) <= update])
+
+
+def _assert_same_tree(a, b) -> None:
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    """The uninterrupted reference run."""
+    d = str(tmp_path_factory.mktemp("full") / "run")
+    summary = _run(d)
+    return d, summary
+
+
+def _copy(full, tmp_path) -> str:
+    d = str(tmp_path / "copy")
+    shutil.copytree(full[0], d)
+    return d
+
+
+# ---- schedule, contents, retention ---------------------------------------------------------
+
+
+def test_checkpoint_schedule():
+    assert train.checkpoint_updates(32, 4, 8) == [8, 16, 24, 32]
+    assert train.checkpoint_updates(30, 3, 7) == [9, 15, 21, 30]  # first chunk end past each multiple
+    assert train.checkpoint_updates(32, 4, None) == [4, 8, 12, 16, 20, 24, 28, 32]  # ~10% of the run
+    assert train.checkpoint_updates(100, 50, 1) == [50, 100]
+
+
+def test_checkpoints_hold_the_full_state(full):
+    d, summary = full
+    assert checkpoint.updates(d) == [16, 24, 32]  # every 8 updates, newest keep_checkpoints=3 kept
+    cfg = config.load(TINY + [f"run_dir={d}"])
+    abstract = jax.eval_shape(lambda: summary["_state"])
+    state, meta = checkpoint.restore(d, cfg, abstract)
+    _assert_same_tree(state, summary["_state"])  # params, opt state, normaliser, env, keys, ...
+    assert (meta["update"], meta["env"], meta["algo"], meta["rows"]) == (32, "cartpole", "bppo", 2)
+    assert meta["static"]["policy_hidden"] == [64, 64]
+    assert len(meta["host"]["returns"][0]) == 32
+    s = runs.read_summary(d)
+    assert s["checkpoint"] == 32 and not s["interrupted"] and s["failed"] == []
+
+
+# ---- exact resume and determinism ----------------------------------------------------------
+
+
+def test_resume_after_crash_is_exact(full, tmp_path):
+    """Stop at update 12, lose checkpoint 12 (as if the process died after writing the metrics of
+    updates 9-12), resume from 8: the metrics rows after 8 are dropped and recomputed, and the run
+    ends bit-identical to the uninterrupted one (params, metrics.csv, eval.csv, summary)."""
+    d_full, s_full = full
+    d = str(tmp_path / "run")
+    s_part = _run(d, stop_after=12)
+    assert s_part["interrupted"] and s_part["updates_done"] == 12
+    assert checkpoint.updates(d) == [8, 12]
+    assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{d_full}/metrics.csv"), 12)
+    shutil.rmtree(os.path.join(checkpoint.directory(d), "12"))
+    assert train.main([f"resume={d}"]) == 0
+    for f in ("metrics.csv", "eval.csv"):
+        assert _read(f"{d}/{f}") == _read(f"{d_full}/{f}"), f
+    cfg = train.resume_config(d)
+    state, _ = checkpoint.restore(d, cfg, jax.eval_shape(lambda: s_full["_state"]))
+    _assert_same_tree(state, s_full["_state"])
+    s = runs.read_summary(d)
+    for k in ("final_return", "final_eval_return_det", "final_eval_return_stoch"):
+        assert s[k] == s_full[k], k
+    assert s["resumed_from"] == 8 and not s["interrupted"]
+
+
+def test_same_seed_twice_identical_metrics(full, tmp_path):
+    d = str(tmp_path / "again")
+    _run(d)
+    assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
+    assert _read(f"{d}/eval.csv") == _read(f"{full[0]}/eval.csv")
+
+
+def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
+    """A real process gets SIGTERM while it compiles: it finishes the chunk, checkpoints, writes
+    an interrupted summary, prints the resume command and exits 0. Its rows equal the in-process
+    run's (same seed, another process); resuming it reproduces the uninterrupted run."""
+    d = str(tmp_path / "run")
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-u", "-m", "overlap_jax.train", *TINY, f"run_dir={d}"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+    out = []
+    for line in p.stdout:
+        out.append(line)
+        if line.startswith("run directory:"):
+            p.send_signal(signal.SIGTERM)
+            break
+    out += p.stdout.readlines()
+    assert p.wait(timeout=600) == 0, "".join(out)
+    text = "".join(out)
+    assert f"resume with: python -m overlap_jax.train resume={d}" in text
+    s = runs.read_summary(d)
+    assert s["interrupted"] and s["updates_done"] < 32
+    assert checkpoint.latest(d) == s["updates_done"] == s["checkpoint"]
+    assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), s["updates_done"])
+    assert train.main([f"resume={d}"]) == 0
+    assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
+
+
+# ---- NaN / Inf guard -----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def guarded():
+    """Three seeds, 2 good updates, then 2 updates where seed 1 alone has lr=1e30 (per-seed
+    Hyper, in_axes=0), against the same 2 updates with every lr good."""
+    cfg = config.load(TINY + ["seeds=3"])
+    tr = Trainer(cfg.static)
+    good = jax.tree.map(lambda x: jnp.full((3,), x), cfg.hyper.as_arrays())
+    bad = good.replace(lr=good.lr.at[1].set(1e30))
+    state0 = jax.jit(jax.vmap(tr.init))(seed_keys(0, 3), good)
+    chunk = jax.jit(jax.vmap(lambda st, h, u: tr.update_chunk(st, h, 2, u), in_axes=(0, 0, None)))
+    state2, _ = chunk(state0, good, 0)
+    ok_state, ok_m = chunk(state2, good, 2)
+    bad_state, bad_m = chunk(state2, bad, 2)
+    return state2, ok_state, ok_m, bad_state, bad_m
+
+
+def test_nonfinite_seed_frozen_others_bit_identical(guarded):
+    state2, ok_state, ok_m, bad_state, bad_m = guarded
+    nf = np.asarray(bad_m["nonfinite"])
+    assert nf[1, 0] != 0 and nf[1, 1] != 0 and nf[1, 0] & 4  # flagged at update 3: params blew up
+    assert not nf[[0, 2]].any() and not np.asarray(ok_m["nonfinite"]).any()
+    pick = lambda t, i: jax.tree.map(lambda x: x[i], t)  # noqa: E731
+    _assert_same_tree(pick(bad_state, 1), pick(state2, 1))  # frozen at its last good state
+    assert int(bad_state.update[1]) == 2
+    for i in (0, 2):
+        _assert_same_tree(pick(bad_state, i), pick(ok_state, i))
+        for k in bad_m:
+            np.testing.assert_array_equal(np.asarray(bad_m[k][i]), np.asarray(ok_m[k][i]), err_msg=k)
+
+
+def test_report_nonfinite_once_per_seed():
+    failures, lines = {}, []
+    nf = np.array([[0, 0, 0], [0, 4, 4], [3, 3, 3]])
+    train.report_nonfinite(nf, 10, [5, 6, 7], failures, lines.append)
+    train.report_nonfinite(nf, 13, [5, 6, 7], failures, lines.append)
+    assert failures == {"1": {"row": 1, "seed": 6, "update": 12, "quantity": ["parameters"]},
+                        "2": {"row": 2, "seed": 7, "update": 11, "quantity": ["loss", "gradient"]}}
+    assert len(lines) == 2 and "seed 6: non-finite parameters at update 12" in lines[0]
+
+
+def test_nonfinite_run_keeps_finite_checkpoint(tmp_path):
+    """An absurd lr makes every seed fail at update 1: they are reported in summary.json, the
+    checkpoints hold the finite initial state, and the run still completes."""
+    d = str(tmp_path / "nan")
+    s = _run(d, "lr=1e30")
+    assert [(f["seed"], f["update"]) for f in s["failed"]] == [(0, 1), (1, 1)]
+    df = runs.read_metrics(d)
+    assert (df["nonfinite"] > 0).all()
+    cfg = config.load(TINY + [f"run_dir={d}", "lr=1e30"])
+    state, _ = checkpoint.restore(d, cfg, jax.eval_shape(lambda: s["_state"]))
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.params))
+    assert np.asarray(state.update).tolist() == [0, 0]
+
+
+# ---- bad input -----------------------------------------------------------------------------
+
+
+def _main_err(argv, capsys) -> tuple[int, str]:
+    rc = train.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("overlap_jax: error:")
+    return rc, err
+
+
+def test_resume_missing_run_dir_config_or_checkpoint(tmp_path, capsys):
+    rc, err = _main_err([f"resume={tmp_path / 'nope'}"], capsys)
+    assert rc == 2 and "does not exist" in err
+    (tmp_path / "empty").mkdir()
+    rc, err = _main_err([f"resume={tmp_path / 'empty'}"], capsys)
+    assert rc == 2 and "config.yaml is missing" in err
+    cfg = config.load(TINY + [f"run_dir={tmp_path / 'nockpt'}"])
+    runs.write_config(runs.prepare(cfg), cfg)
+    rc, err = _main_err([f"resume={tmp_path / 'nockpt'}"], capsys)
+    assert rc == 2 and "no checkpoint in" in err
+    rc, err = _main_err([f"resume={tmp_path / 'nockpt'}", "lr=0.1"], capsys)
+    assert rc == 2 and "only progress" in err
+
+
+def test_corrupt_checkpoint_data_and_metadata(full, tmp_path, capsys):
+    d = _copy(full, tmp_path)
+    before = _read(f"{d}/metrics.csv")
+    state_dir = os.path.join(checkpoint.directory(d), "32", "state")
+    files = [os.path.join(r, f) for r, _, fs in os.walk(state_dir) for f in fs]
+    biggest = max(files, key=os.path.getsize)
+    with open(biggest, "r+b") as f:  # garble bytes in the middle of the array data
+        f.seek(os.path.getsize(biggest) // 2)
+        f.write(b"\xff" * 16)
+    rc, err = _main_err([f"resume={d}"], capsys)
+    assert rc == 2 and "checkpoint" in err and "32" in err and "corrupt" in err
+    assert _read(f"{d}/metrics.csv") == before  # nothing truncated
+    meta = os.path.join(checkpoint.directory(d), "32", "meta", "metadata")
+    with open(meta, "r+") as f:
+        f.truncate(os.path.getsize(meta) // 2)
+    rc, err = _main_err([f"resume={d}"], capsys)
+    assert rc == 2 and "corrupt" in err and "metadata" in err
+    assert checkpoint.updates(d) == [16, 24, 32]  # nothing deleted
+
+
+@pytest.mark.parametrize("key,old,new", [
+    ("algo", "algo: bppo", "algo: ppo"),
+    ("env", "name: cartpole", "name: frozen_lake"),
+    ("policy_hidden", "policy_hidden:\n  - 64\n  - 64", "policy_hidden:\n  - 32\n  - 32"),
+])
+def test_checkpoint_from_another_program(full, tmp_path, capsys, key, old, new):
+    d = _copy(full, tmp_path)
+    text = _read(f"{d}/config.yaml")
+    assert old in text
+    with open(f"{d}/config.yaml", "w") as f:
+        f.write(text.replace(old, new))
+    rc, err = _main_err([f"resume={d}"], capsys)
+    assert rc == 2 and f"written for {key}=" in err
+
+
+def test_checkpoint_shapes_checked_beyond_metadata(full):
+    """Even with matching metadata, a train state of another shape is refused."""
+    d, summary = full
+    cfg = config.load(TINY + [f"run_dir={d}"])
+    abstract = jax.eval_shape(lambda: summary["_state"])
+    wrong = abstract.replace(params=jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape[:-1] + (x.shape[-1] + 1,), x.dtype), abstract.params))
+    with pytest.raises(config.ConfigError, match="checkpoint .*32"):
+        checkpoint.restore(d, cfg, wrong)
+
+
+def test_unfinished_write_is_not_a_checkpoint(full, tmp_path):
+    """orbax writes into <update>.orbax-checkpoint-tmp-* and renames when complete: such a
+    directory is never loaded, and the next save removes it."""
+    d = _copy(full, tmp_path)
+    ck = checkpoint.directory(d)
+    shutil.copytree(os.path.join(ck, "32"), os.path.join(ck, "40.orbax-checkpoint-tmp-1234"))
+    assert checkpoint.latest(d) == 32
+    cfg = config.load(TINY + [f"run_dir={d}"])
+    state, meta = checkpoint.restore(d, cfg, jax.eval_shape(lambda: full[1]["_state"]))
+    assert meta["update"] == 32
+    checkpoint.save(d, state, cfg, 36, keep=5)
+    assert sorted(os.listdir(ck)) == ["16", "24", "32", "36"]
+
+
+class _FullDisk:
+    """A file whose write stores half the text and then fails like a full disk."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def write(self, text):
+        self.f.write(text[: len(text) // 2])
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.f.close()
+
+
+def test_disk_full_while_writing_metrics(full, tmp_path, capsys, monkeypatch):
+    d = str(tmp_path / "run")
+    calls = {"n": 0}
+    real_open = open
+
+    def fake_open(path, mode="r", *a, **kw):
+        f = real_open(path, mode, *a, **kw)
+        if str(path).endswith("metrics.csv") and "a" in mode:
+            calls["n"] += 1
+            if calls["n"] == 3:  # the third chunk (updates 9-12)
+                return _FullDisk(f)
+        return f
+
+    monkeypatch.setattr(runs, "open", fake_open, raising=False)
+    rc, err = _main_err(TINY + [f"run_dir={d}"], capsys)
+    monkeypatch.undo()
+    assert rc == 1 and "No space left on device" in err and "metrics.csv" in err
+    assert f"resume with: python -m overlap_jax.train resume={d}" in err
+    assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), 8)  # no partial row
+    assert checkpoint.updates(d) == [8]
+    assert train.main([f"resume={d}"]) == 0
+    assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
+
+
+def test_disk_full_while_writing_a_checkpoint(full, tmp_path, capsys, monkeypatch):
+    from orbax.checkpoint._src.handlers import json_checkpoint_handler as jch
+
+    d = str(tmp_path / "run")
+    real = jch.JsonCheckpointHandler._save_fn
+    calls = {"n": 0}
+
+    async def failing(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:  # the checkpoint at update 16
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return await real(self, *a, **kw)
+
+    monkeypatch.setattr(jch.JsonCheckpointHandler, "_save_fn", failing)
+    rc, err = _main_err(TINY + [f"run_dir={d}"], capsys)
+    monkeypatch.undo()
+    assert rc == 1 and "could not write checkpoint" in err and "checkpoint 8 is intact" in err
+    assert sorted(os.listdir(checkpoint.directory(d))) == ["8"]  # no half-written directory
+    assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), 16)
+    assert train.main([f"resume={d}"]) == 0
+    assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
+
+
+def test_existing_run_dir_and_overwrite(full, tmp_path, capsys):
+    d = _copy(full, tmp_path)
+    (tmp_path / "copy" / "notes.txt").write_text("mine")
+    before = {f: _read(f"{d}/{f}") for f in ("metrics.csv", "summary.json", "config.yaml")}
+    rc, err = _main_err(TINY + [f"run_dir={d}"], capsys)
+    assert rc == 2 and "already exists" in err and "overwrite=true" in err
+    rc, err = _main_err(TINY + [f"run_dir={d}", "overwrite=true", "lr=-1"], capsys)
+    assert rc == 2 and "lr must be > 0" in err
+    assert {f: _read(f"{d}/{f}") for f in before} == before and checkpoint.updates(d) == [16, 24, 32]
+    cfg = config.load(TINY + [f"run_dir={d}", "overwrite=true"])
+    assert runs.prepare(cfg) == d
+    assert os.listdir(d) == ["notes.txt"]  # only what a run writes was removed
+    other = tmp_path / "not_a_run"
+    other.mkdir()
+    (other / "data.bin").write_text("x")
+    rc, err = _main_err(TINY + [f"run_dir={other}", "overwrite=true"], capsys)
+    assert rc == 2 and "not an overlap_jax run directory" in err and (other / "data.bin").exists()
