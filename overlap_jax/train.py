@@ -347,37 +347,44 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
 RESUME_KEYS = ("progress", "checkpoint_every", "keep_checkpoints")
 
 
-def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
-    """The configuration of an existing run (its config.yaml) for ``resume=RUN_DIR``, with the
-    host-side ``RESUME_KEYS`` overridable; checks the run directory is writable and its latest
-    checkpoint matches (``ConfigError`` otherwise), all before anything compiles."""
+def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequence[str] = RESUME_KEYS
+                    ) -> Config:
+    """The configuration of an existing run directory (its config.yaml), with the host-side keys
+    ``allowed`` overridable; ``ConfigError`` (one line) for a missing or unreadable config."""
     import yaml
-
-    from overlap_jax import checkpoint
 
     path = os.path.join(run_dir, "config.yaml")
     if not os.path.isdir(run_dir):
-        raise ConfigError(f"resume: run directory {run_dir!r} does not exist")
+        raise ConfigError(f"run directory {run_dir!r} does not exist")
     try:
         with open(path) as f:
             d = yaml.safe_load(f)
         if not isinstance(d, dict):
             raise ValueError("not a mapping")
     except FileNotFoundError:
-        raise ConfigError(f"resume: {path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
+        raise ConfigError(f"{path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
     except (OSError, ValueError, yaml.YAMLError) as e:
-        raise ConfigError(f"resume: {path} is not a readable config: {config_lib._first_line(e)}") from None
+        raise ConfigError(f"{path} is not a readable config: {config_lib._first_line(e)}") from None
     for o in overrides:
         key, sep, value = o.partition("=")
-        if key not in RESUME_KEYS or not sep:
+        if key not in allowed or not sep:
             raise ConfigError(f"resume=RUN_DIR continues the run with its own config.yaml; only "
-                              f"{', '.join(RESUME_KEYS)} may be given with it, got {o!r}")
+                              f"{', '.join(allowed)} may be given with it, got {o!r}")
         d[key] = yaml.safe_load(value)
     d["run_dir"] = run_dir
     try:
-        cfg = config_lib.from_dict(d)
+        return config_lib.from_dict(d)
     except (KeyError, TypeError) as e:
-        raise ConfigError(f"resume: {path} is not a complete overlap_jax config (missing {e})") from None
+        raise ConfigError(f"{path} is not a complete overlap_jax config (missing {e})") from None
+
+
+def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
+    """The configuration for ``resume=RUN_DIR``: the run's config.yaml with ``RESUME_KEYS``
+    overridable; checks the run directory is writable and its latest checkpoint matches
+    (``ConfigError`` otherwise), all before anything compiles."""
+    from overlap_jax import checkpoint
+
+    cfg = read_run_config(run_dir, overrides)
     runs.check_writable(run_dir)
     meta = checkpoint.read_meta(run_dir)
     checkpoint.check_compatible(meta, cfg, cfg.seeds)

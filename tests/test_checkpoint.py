@@ -373,3 +373,46 @@ def test_existing_run_dir_and_overwrite(full, tmp_path, capsys):
     (other / "data.bin").write_text("x")
     rc, err = _main_err(TINY + [f"run_dir={other}", "overwrite=true"], capsys)
     assert rc == 2 and "not an overlap_jax run directory" in err and (other / "data.bin").exists()
+
+
+# ---- python -m overlap_jax.evaluate ----------------------------------------------------------
+
+
+def test_evaluate_and_render_cartpole(full, tmp_path, capsys):
+    from PIL import Image
+
+    from overlap_jax import evaluate
+
+    d = _copy(full, tmp_path)
+    lines = []
+    assert evaluate.main([d, "episodes=3", "render=true", "render_seed=1"], log=lines.append) == 0
+    out = json.loads(_read(f"{d}/eval_32.json"))
+    assert out["checkpoint"] == 32 and out["seeds"] == [0, 1]
+    rd, ld = np.array(out["return_det"]), np.array(out["length_det"])
+    assert rd.shape == (2, 3) and np.array(out["return_stoch"]).shape == (2, 3)
+    np.testing.assert_array_equal(rd, ld)  # CartPole pays 1 per step
+    np.testing.assert_allclose(out["return_det_mean"], rd.mean(axis=1))
+    assert any(ln.startswith("     1 |") for ln in lines)  # one table row per seed
+    r = out["render"]
+    assert r["path"] == f"{d}/render_32_seed1.gif"
+    with Image.open(r["path"]) as gif:
+        assert gif.n_frames == r["frames"] == r["return"] + 1  # initial frame + one per step
+    # the same request again gives the same numbers (deterministic given key)
+    assert evaluate.main([d, "episodes=3"], log=lambda *_: None) == 0
+    assert json.loads(_read(f"{d}/eval_32.json"))["return_det"] == out["return_det"]
+    assert evaluate.main([d, "checkpoint=16", "episodes=2"], log=lambda *_: None) == 0
+    assert json.loads(_read(f"{d}/eval_16.json"))["checkpoint"] == 16
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["checkpoint=99"], "checkpoint 99 not found"),
+    (["episodes=0"], "episodes must be an integer >= 1"),
+    (["frames=3"], "unknown key 'frames'"),
+    (["render=true", "render_seed=5"], "render_seed=5 is not a seed row"),
+])
+def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
+    from overlap_jax import evaluate
+
+    rc = evaluate.main([full[0], *argv], log=lambda *_: None)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err

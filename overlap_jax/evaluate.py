@@ -1,0 +1,268 @@
+"""Evaluate (and render) a checkpoint: ``python -m overlap_jax.evaluate RUN_DIR [key=value ...]``.
+
+    python -m overlap_jax.evaluate runs/cartpole-bppo-...                  latest checkpoint, 10 episodes
+    python -m overlap_jax.evaluate RUN_DIR checkpoint=160 episodes=100     a chosen checkpoint
+    python -m overlap_jax.evaluate RUN_DIR render=true render_seed=2       + a GIF of one episode
+
+Keys: ``checkpoint`` (an update; default the latest), ``episodes`` (per seed and policy mode,
+default 10), ``key`` (RNG seed of the evaluation episodes, default 0), ``render`` (true: also
+write ``RUN_DIR/render_<update>_seed<row>.gif`` of one deterministic episode), ``render_seed``
+(the seed row to render, 0-based, default 0).
+
+Every seed of the checkpoint plays ``episodes`` fresh episodes with the deterministic policy
+(mode: argmax / Gaussian mean) and as many with the stochastic one (``Trainer.evaluate``); the
+table and ``RUN_DIR/eval_<update>.json`` give mean and std per seed.
+
+Rendering: gymnax classic-control envs are drawn with Pillow (no GL needed). Brax and
+Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine, ``osmesa`` on CPU;
+set when unset); without a working GL, Brax envs fall back to Brax's HTML viewer
+(``render_*.html``). Errors are one line on stderr (exit code 2).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from overlap_jax import runs
+from overlap_jax.config import Config, ConfigError
+
+KEYS = ("checkpoint", "episodes", "key", "render", "render_seed")
+
+
+def parse_args(argv: Sequence[str]) -> tuple[str, dict[str, Any]]:
+    """``RUN_DIR key=value ...`` -> (run_dir, options); ``ConfigError`` for anything else."""
+    import yaml
+
+    pos = [a for a in argv if "=" not in a]
+    if len(pos) != 1:
+        raise ConfigError("usage: python -m overlap_jax.evaluate RUN_DIR [checkpoint=UPDATE] "
+                          "[episodes=N] [key=SEED] [render=true] [render_seed=ROW]")
+    opts: dict[str, Any] = {"checkpoint": None, "episodes": 10, "key": 0, "render": False,
+                            "render_seed": 0}
+    for a in argv:
+        if "=" not in a:
+            continue
+        k, _, v = a.partition("=")
+        if k not in KEYS:
+            raise ConfigError(f"unknown key {k!r}; allowed: {', '.join(KEYS)}")
+        opts[k] = yaml.safe_load(v)
+    for k in ("checkpoint", "episodes", "key", "render_seed"):
+        v = opts[k]
+        if v is None and k == "checkpoint":
+            continue
+        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "episodes" else 0):
+            raise ConfigError(f"{k} must be an integer >= {1 if k == 'episodes' else 0}, got {v!r}")
+    if not isinstance(opts["render"], bool):
+        raise ConfigError(f"render must be true or false, got {opts['render']!r}")
+    return pos[0], opts
+
+
+def load(run_dir: str, update: int | None = None):
+    """(config, trainer, restored state, checkpoint metadata) of a run directory."""
+    import jax
+
+    from overlap_jax import checkpoint, train
+    from overlap_jax.trainer import seed_keys
+
+    cfg = train.read_run_config(run_dir, allowed=())
+    trainer, init = train._trainer(cfg.static)
+    abstract = jax.eval_shape(init, seed_keys(cfg.seed, cfg.seeds), cfg.hyper.as_arrays())
+    state, meta = checkpoint.restore(run_dir, cfg, abstract, update)
+    return cfg, trainer, state, meta
+
+
+def evaluate(trainer, state, episodes: int, key: int = 0) -> dict[str, np.ndarray]:
+    """``Trainer.evaluate`` for every seed row of ``state``: arrays of shape [rows, episodes]."""
+    import jax
+
+    rows = int(jax.tree.leaves(state)[0].shape[0])
+    keys = jax.random.split(jax.random.PRNGKey(key), rows)
+    fn = jax.jit(jax.vmap(lambda p, s, k: trainer.evaluate(p, s, k, episodes)))
+    res = jax.device_get(fn(state.params, state.obs_stats, keys))
+    return {name: np.asarray(v) for name, v in res._asdict().items()}
+
+
+# ---- rendering -------------------------------------------------------------------------------
+
+
+def episode(trainer, params, obs_stats, key, limit: int | None = None):
+    """One deterministic episode of a single env: (stacked env states [T+1], rewards [T], the
+    number of steps n until it terminated or hit the time limit). States after n are padding."""
+    import jax
+    import jax.numpy as jnp
+
+    env = trainer.env.env
+    limit = int(limit or trainer.env.max_episode_steps)
+    k_reset, k_step = jax.random.split(key)
+    s0, obs0 = env.reset(k_reset)
+
+    def step(carry, t):
+        s, obs, alive, n = carry
+        action = trainer.act(params, obs_stats, obs[None].astype(jnp.float32))[0]
+        s2, obs2, r, term = env.step(jax.random.fold_in(k_step, t), s, action)
+        return (s2, obs2.astype(jnp.float32), alive & ~term, n + alive.astype(jnp.int32)), (s2, r * alive)
+
+    carry = (s0, obs0.astype(jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.int32))
+    (_, _, _, n), (states, rewards) = jax.lax.scan(step, carry, jnp.arange(limit))
+    states = jax.tree.map(lambda a, b: jnp.concatenate([jnp.asarray(a, b.dtype)[None], b]), s0, states)
+    return states, rewards, n
+
+
+def _draw_classic(env_name: str, states, n: int, rewards) -> list:
+    from PIL import Image, ImageDraw
+
+    w, h = 400, 260
+    frames = []
+    for t in range(n + 1):
+        s = {k: np.asarray(v)[t] for k, v in vars(states).items()}
+        img = Image.new("RGB", (w, h), "white")
+        d = ImageDraw.Draw(img)
+        if env_name == "cartpole":
+            ground = 190
+            d.line([(0, ground), (w, ground)], fill="black", width=2)
+            cx = w / 2 + float(s["x"]) * (w / 4.8)  # the track is [-2.4, 2.4]
+            d.rectangle([cx - 25, ground - 15, cx + 25, ground + 15], fill=(60, 60, 60))
+            th, length = float(s["theta"]), 100
+            d.line([(cx, ground - 15), (cx + length * np.sin(th), ground - 15 - length * np.cos(th))],
+                   fill=(200, 120, 60), width=8)
+        elif env_name == "mountain_car_continuous":
+            xs = np.linspace(-1.2, 0.6, 200)
+            px = lambda x: (x + 1.2) / 1.8 * (w - 20) + 10  # noqa: E731
+            py = lambda x: h - 20 - (np.sin(3 * x) * 0.45 + 0.55) * (h - 60)  # noqa: E731
+            d.line([(px(x), py(x)) for x in xs], fill="black", width=2)
+            d.line([(px(0.45), py(0.45)), (px(0.45), py(0.45) - 30)], fill="green", width=3)
+            p = float(s["position"])
+            d.ellipse([px(p) - 8, py(p) - 16, px(p) + 8, py(p)], fill=(200, 60, 60))
+        elif env_name == "frozen_lake":
+            pos = np.asarray(s["position"]).reshape(-1)
+            r, c = divmod(int(pos[0]), 4) if pos.size == 1 else (int(pos[0]), int(pos[1]))
+            cell = 50
+            for i in range(4):
+                for j in range(4):
+                    d.rectangle([j * cell + 10, i * cell + 10, (j + 1) * cell + 10, (i + 1) * cell + 10],
+                                outline="black", fill=(200, 225, 255))
+            d.ellipse([c * cell + 20, r * cell + 20, c * cell + 50, r * cell + 50], fill=(200, 60, 60))
+        else:
+            raise ConfigError(f"rendering is not implemented for env={env_name}")
+        d.text((8, 8), f"{env_name}  t={t}  return={float(np.sum(rewards[:t])):.1f}", fill="black")
+        frames.append(img)
+    return frames
+
+
+def _save_gif(frames: list, path: str, fps: int = 30) -> None:
+    from PIL import Image
+
+    frames = [f if isinstance(f, Image.Image) else Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
+    tmp = path + ".tmp.gif"
+    try:
+        frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise runs.StorageError(f"could not write {path}: {e.strerror or e}") from None
+
+
+def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key: int = 0) -> dict:
+    """Write one deterministic episode of seed row ``row``; returns {path, frames, return}."""
+    import jax
+
+    from overlap_jax.envs import ENVS
+
+    rows = int(jax.tree.leaves(state)[0].shape[0])
+    if not 0 <= row < rows:
+        raise ConfigError(f"render_seed={row} is not a seed row of this run (0..{rows - 1})")
+    pick = jax.tree.map(lambda x: x[row], state)
+    states, rewards, n = jax.jit(lambda p, s, k: episode(trainer, p, s, k))(
+        pick.params, pick.obs_stats, jax.random.PRNGKey(key))
+    n, rewards = int(n), np.asarray(rewards)
+    base = os.path.join(run_dir, f"render_{update}_seed{row}")
+    source, env_name = ENVS[cfg.static.env].source, cfg.static.env
+    if source == "gymnax":
+        frames = _draw_classic(env_name, jax.device_get(states), n, rewards)
+        _save_gif(frames, base + ".gif")
+        return {"path": base + ".gif", "frames": len(frames), "return": float(rewards[:n].sum())}
+    seq = [jax.tree.map(lambda x: x[t], states) for t in range(n + 1)]
+    env = trainer.env.env._env
+    pipeline = [s.pipeline_state for s in seq] if source == "brax" else seq
+    try:
+        frames = env.render(pipeline, height=240, width=320)
+        _save_gif(frames, base + ".gif")
+        return {"path": base + ".gif", "frames": len(frames), "return": float(rewards[:n].sum())}
+    except runs.StorageError:
+        raise
+    except Exception as e:  # no OpenGL context (MUJOCO_GL), missing renderer, ...
+        gl_error = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if source != "brax":
+            raise ConfigError(f"MuJoCo rendering failed ({gl_error}); it needs OpenGL: MUJOCO_GL=egl on "
+                              "a GPU machine or MUJOCO_GL=osmesa on CPU") from None
+    from brax.io import html
+
+    text = html.render(env.sys, pipeline)
+    runs._write_atomic(base + ".html", text)
+    return {"path": base + ".html", "frames": len(pipeline), "return": float(rewards[:n].sum()),
+            "note": f"MuJoCo renderer unavailable ({gl_error}); wrote Brax's HTML viewer instead"}
+
+
+# ---- command line ----------------------------------------------------------------------------
+
+
+def _default_gl() -> None:
+    """MUJOCO_GL must be set before MuJoCo is imported: EGL with a GPU, OSMesa without."""
+    if "MUJOCO_GL" not in os.environ:
+        import jax
+
+        os.environ["MUJOCO_GL"] = "egl" if jax.devices()[0].platform == "gpu" else "osmesa"
+
+
+def main(argv: Sequence[str] | None = None, log=print) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    try:
+        run_dir, opts = parse_args(argv)
+        if opts["render"]:
+            _default_gl()
+        cfg, trainer, state, meta = load(run_dir, opts["checkpoint"])
+        update = meta["update"]
+        res = evaluate(trainer, state, opts["episodes"], opts["key"])
+        seeds = list(range(cfg.seed, cfg.seed + cfg.seeds))
+        log(f"{run_dir}: checkpoint {update}, {opts['episodes']} episodes per seed and mode")
+        log(f"{'seed':>6} | {'deterministic':>20} | {'stochastic':>20} | {'length det':>10}")
+        for i, seed in enumerate(seeds):
+            rd, rs = res["return_det"][i], res["return_stoch"][i]
+            log(f"{seed:>6} | {rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
+                f"{res['length_det'][i].mean():>10.1f}")
+        out = {
+            "run_dir": run_dir, "checkpoint": update, "episodes": opts["episodes"], "key": opts["key"],
+            "seeds": seeds,
+            **{k: v.tolist() for k, v in res.items()},
+            **{f"{k}_mean": v.mean(axis=1).tolist() for k, v in res.items()},
+            **{f"{k}_std": v.std(axis=1).tolist() for k, v in res.items()},
+            "return_det_iqm": runs.iqm(res["return_det"].mean(axis=1)),
+            "return_stoch_iqm": runs.iqm(res["return_stoch"].mean(axis=1)),
+        }
+        if opts["render"]:
+            out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
+            log(f"rendered seed row {opts['render_seed']}: {out['render']['path']} "
+                f"({out['render']['frames']} frames, return {out['render']['return']:.1f})")
+            if "note" in out["render"]:
+                log(out["render"]["note"])
+        path = os.path.join(run_dir, f"eval_{update}.json")
+        runs._write_atomic(path, json.dumps(out, indent=2))
+        log(f"wrote {path}")
+    except ConfigError as e:
+        print(f"overlap_jax: error: {e}", file=sys.stderr)
+        return 2
+    except runs.StorageError as e:
+        print(f"overlap_jax: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
