@@ -83,8 +83,9 @@ def test_tiny_run_writes_run_directory(tmp_path):
                      "algo=ppo_js", "beta=0.5", "num_envs=4", "num_steps=128", "eval_every=3",
                      "eval_episodes=2", "updates_per_chunk=2"])
     assert rc == 0
-    assert sorted(os.listdir(d)) == ["config.json", "config.yaml", "eval.csv", "metrics.csv",
-                                     "summary.json"]
+    assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "config.yaml", "eval.csv",
+                                     "metrics.csv", "summary.json"]
+    assert sorted(os.listdir(d / "checkpoints")) == ["2", "4"]  # ~10% of 4 updates -> every chunk end
     summary = json.loads((d / "summary.json").read_text())
     assert summary["seeds"] == [3, 4] and summary["algo"] == "ppo_js"
     assert len(summary["final_return"]) == 2
