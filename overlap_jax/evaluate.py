@@ -14,8 +14,8 @@ Every seed of the checkpoint plays ``episodes`` fresh episodes with the determin
 table and ``RUN_DIR/eval_<update>.json`` give mean and std per seed.
 
 Rendering: gymnax classic-control envs are drawn with Pillow (no GL needed). Brax and
-Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine, ``osmesa`` on CPU;
-set when unset); without a working GL, Brax envs fall back to Brax's HTML viewer
+Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine, set when unset;
+``MUJOCO_GL=osmesa`` on a CPU machine with OSMesa); without a working GL, Brax envs fall back to Brax's HTML viewer
 (``render_*.html``). Errors are one line on stderr (exit code 2).
 """
 
@@ -211,11 +211,14 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
 
 
 def _default_gl() -> None:
-    """MUJOCO_GL must be set before MuJoCo is imported: EGL with a GPU, OSMesa without."""
+    """MUJOCO_GL must be set before MuJoCo is imported: EGL on a GPU machine. On CPU it is left
+    to the user (``osmesa`` where OSMesa is installed: naming a missing backend breaks
+    ``import mujoco`` itself); without GL the HTML fallback applies."""
     if "MUJOCO_GL" not in os.environ:
         import jax
 
-        os.environ["MUJOCO_GL"] = "egl" if jax.devices()[0].platform == "gpu" else "osmesa"
+        if jax.devices()[0].platform == "gpu":
+            os.environ["MUJOCO_GL"] = "egl"
 
 
 def main(argv: Sequence[str] | None = None, log=print) -> int:
