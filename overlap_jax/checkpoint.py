@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import shutil
+import threading
 from typing import Any
 
 import jax
@@ -115,6 +116,7 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
         "config": to_dict(cfg),
     }
     prev = latest(run_dir)
+    before = set(threading.enumerate())
     try:
         os.makedirs(d, exist_ok=True)
         _remove_partial(d)
@@ -123,6 +125,10 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
         _checkpointer().save(path, args=ocp.args.Composite(
             state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)))
     except Exception as e:  # orbax wraps OSError (ENOSPC, EIO) in its own errors
+        # orbax writes items on background threads: let those of this save end before cleaning up,
+        # or they would recreate parts of the temporary directory
+        for t in set(threading.enumerate()) - before:
+            t.join(timeout=30)
         _remove_partial(d)
         kept = f"checkpoint {prev} is intact" if prev is not None else "no earlier checkpoint exists"
         raise StorageError(f"could not write checkpoint {path}: {_reason(e)}; {kept}") from None
