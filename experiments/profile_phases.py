@@ -27,6 +27,7 @@ import json
 import os
 import sys
 import time
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +38,7 @@ from overlap_jax import bench, config  # noqa: E402
 from overlap_jax.trainer import Trainer, seed_keys  # noqa: E402
 
 
-def _programs(cfg: config.Config, seeds: list[int]) -> tuple[dict, dict]:
+def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[dict, dict]:
     """Lowered (not yet compiled) programs on abstract inputs: ``inits[(tag, S)]`` and
     ``progs[name] = (lowered, tag, S, kind)``."""
     s = cfg.static
@@ -62,10 +63,16 @@ def _programs(cfg: config.Config, seeds: list[int]) -> tuple[dict, dict]:
                            in_axes=(0, None))
         if kind == "collect":
             low = jax.jit(collect).lower(st, hyper)
-        elif kind == "sgd":
+        elif kind.startswith("sgd"):
             batch = jax.eval_shape(collect, st, hyper)
-            low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
-                                                            h.lr, st.key)[:2],
+            precision = {"sgd": None, "sgd_f32": "float32", "sgd_bf16": "bfloat16"}[kind]
+            with jax.default_matmul_precision(precision):
+                low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
+                                                                h.lr, st.key)[:2],
+                                       in_axes=(0, 0, None))).lower(st, batch, hyper)
+        elif kind == "diag":
+            batch = jax.eval_shape(collect, st, hyper)
+            low = jax.jit(jax.vmap(lambda st, b, h: tr.diagnose(st.params, b, h),
                                    in_axes=(0, 0, None))).lower(st, batch, hyper)
         else:
             low = jax.jit(jax.vmap(lambda st, h, u: tr.update_chunk(st, h, 1, u),
@@ -73,12 +80,52 @@ def _programs(cfg: config.Config, seeds: list[int]) -> tuple[dict, dict]:
         progs[name] = (low, tag, S, kind)
 
     for S in seeds:
-        for kind in ("collect", "sgd", "update"):
-            add(f"{kind}/{S}", "base", S, kind)
-        if S > 1:
+        for kind in ("collect", "sgd", "sgd_f32", "sgd_bf16", "diag", "update"):
+            needs_batch = kind == "collect" and phases & {"sgd", "sgd_f32", "sgd_bf16", "diag"}
+            if kind in phases or needs_batch:
+                add(f"{kind}/{S}", "base", S, kind)
+        if S > 1 and "flat" in phases:
             add(f"flat/{S}", f"flat{S}", 1, "collect")
-    add("update_noeval/1", "noeval", 1, "update")
+    if "update_noeval" in phases:
+        add("update_noeval/1", "noeval", 1, "update")
     return inits, progs
+
+
+def _quantile(seeds: list[int], n: int, repeats: int) -> dict[str, float]:
+    """ms of jnp.quantile(x, 0.99) vs jnp.max over [S, n] (the diagnostics' p99 is a sort)."""
+    out = {}
+    for S in seeds:
+        x = jax.random.normal(jax.random.PRNGKey(0), (S, n))
+        for name, f in (("quantile", lambda x: jnp.quantile(x, 0.99, axis=-1)),
+                        ("max", lambda x: jnp.max(x, axis=-1))):
+            c = jax.jit(f).lower(x).compile()
+            out[f"{name}/{S}_ms"] = _time(c, (x,), repeats) * 1e3
+    return out
+
+
+def _solver_iterations(cfg: config.Config, sizes: list[int], steps: int = 20) -> dict[str, Any]:
+    """Mean and max MJX solver iterations per env step over ``steps`` steps of the initial
+    policy, for ``num_envs`` in ``sizes``: a vmapped while loop runs the batch's max."""
+    out = {}
+    for n in sizes:
+        tr = Trainer(dataclasses.replace(cfg.static, num_envs=n))
+        st = jax.jit(tr.init)(jax.random.PRNGKey(0), cfg.hyper.as_arrays())
+
+        def run(vs, key):
+            def step(c, k):
+                vs = c
+                vs, _ = tr.env.step(vs, tr.act(st.params, st.obs_stats, vs.obs, k))
+                it = getattr(vs.env_state.pipeline_state, "solver_niter", -jnp.ones(n))
+                return vs, (jnp.mean(it), jnp.max(it))
+            return jax.lax.scan(step, vs, jax.random.split(key, steps))[1]
+
+        try:
+            mean, mx = jax.jit(run)(st.env_state, jax.random.PRNGKey(1))
+            out[str(n)] = {"mean": float(jnp.mean(mean)), "max_per_step_mean": float(jnp.mean(mx)),
+                           "max": float(jnp.max(mx))}
+        except Exception as e:  # not an MJX env
+            out[str(n)] = f"{type(e).__name__}: {e}"[:200]
+    return out
 
 
 def _time(compiled, args, repeats: int) -> float:
@@ -100,6 +147,9 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=8)
     p.add_argument("--override", action="append", default=[])
     p.add_argument("--out", default="phases.json")
+    p.add_argument("--phases", default="ceiling,collect,sgd,diag,update,flat,update_noeval",
+                   help="subset of ceiling,collect,sgd,sgd_f32,sgd_bf16,diag,update,flat,"
+                        "update_noeval,quantile,niter")
     a = p.parse_args()
     cfg = config.load([f"env={a.env}", f"algo={a.algo}", *a.override])
     s = cfg.static
@@ -107,12 +157,20 @@ def main() -> int:
     print(f"device {jax.devices()[0]} env={s.env} batch {s.num_envs}x{s.num_steps} "
           f"epochs {s.epochs} minibatches {s.minibatches}", flush=True)
 
+    phases = set(a.phases.split(","))
     t0 = time.perf_counter()
-    ceil = bench.ceiling(cfg, repeats=a.repeats)
-    print(f"ceiling: {ceil['env_steps_per_sec']:,.0f} steps/s, compile {ceil['compile_time_s']:.1f}s", flush=True)
+    ceil = {}
+    if "ceiling" in phases:
+        ceil = bench.ceiling(cfg, repeats=a.repeats)
+        print(f"ceiling: {ceil['env_steps_per_sec']:,.0f} steps/s, compile {ceil['compile_time_s']:.1f}s", flush=True)
+    extra = {}
+    if "quantile" in phases:
+        extra["quantile"] = _quantile(seeds, s.batch_size, a.repeats)
+    if "niter" in phases:
+        extra["niter"] = _solver_iterations(cfg, [S * s.num_envs for S in seeds])
 
     t_lower = time.perf_counter()
-    inits, progs = _programs(cfg, seeds)
+    inits, progs = _programs(cfg, seeds, phases)
     t_lower = time.perf_counter() - t_lower
     jobs = {**{("init",) + k: low for k, low in inits.items()},
             **{(name,): v[0] for name, v in progs.items()}}
@@ -135,38 +193,37 @@ def main() -> int:
     hyper = cfg.hyper.as_arrays()
     rows, states = {}, {}
     for name, (_, tag, S, kind) in progs.items():
-        if tag == "noeval":
-            continue
         if (tag, S) not in states:
             states[(tag, S)] = compiled[("init", tag, S)](seed_keys(0, S), hyper)
         st = states[(tag, S)]
         if kind == "collect":
             args = (st, hyper)
-        elif kind == "sgd":
-            args = (st, compiled[(f"collect/{S}",)](st, hyper), hyper)
+        elif kind.startswith("sgd") or kind == "diag":
+            if (S, "batch") not in states:
+                states[(S, "batch")] = compiled[(f"collect/{S}",)](st, hyper)
+            args = (st, states[(S, "batch")], hyper)
         else:
             args = (st, hyper, jnp.zeros((), jnp.int32))
         dt = _time(compiled[(name,)], args, a.repeats)
-        steps = (S if tag == "base" else int(tag[4:])) * s.batch_size
+        steps = (int(tag[4:]) if tag.startswith("flat") else S) * s.batch_size
         rows[name] = {"time_s": dt, "env_steps_per_sec": steps / dt, "compile_s": compile_s[name]}
         print(f"{name:>14}: {dt * 1e3:9.1f} ms  {steps / dt:>12,.0f} steps/s", flush=True)
         del args
 
     result = {"device": str(jax.devices()[0]), "versions": bench.runs.versions(), "env": s.env,
-              "algo": s.algo, "ceiling": ceil, "phases": rows, "compile_s": compile_s,
+              "algo": s.algo, "ceiling": ceil, "phases": rows, "extra": extra, "compile_s": compile_s,
               "compile_wall_s": t_comp, "total_s": time.perf_counter() - t0}
     with open(a.out, "w") as f:
         json.dump(result, f, indent=2, default=str)
     print("\n| phase | " + " | ".join(f"S={S}" for S in seeds) + " |")
     print("|---|" + "---|" * len(seeds))
-    for ph in ("collect", "sgd", "update", "flat"):
+    for ph in ("collect", "sgd", "sgd_f32", "sgd_bf16", "diag", "update", "update_noeval", "flat"):
         cells = [f"{rows[f'{ph}/{S}']['time_s'] * 1e3:.0f} ms" if f"{ph}/{S}" in rows else "–" for S in seeds]
-        print(f"| {ph} | " + " | ".join(cells) + " |")
-    other = [rows[f"update/{S}"]["time_s"] - rows[f"collect/{S}"]["time_s"] - rows[f"sgd/{S}"]["time_s"]
-             for S in seeds]
-    print("| update - collect - sgd | " + " | ".join(f"{x * 1e3:.0f} ms" for x in other) + " |")
-    print(f"compile: update/1 {compile_s.get('update/1', 0):.1f}s, without eval "
-          f"{compile_s.get('update_noeval/1', 0):.1f}s, ceiling {ceil['compile_time_s']:.1f}s")
+        if any(c != "–" for c in cells):
+            print(f"| {ph} | " + " | ".join(cells) + " |")
+    print("compile s: " + ", ".join(f"{k} {v:.1f}" for k, v in compile_s.items()))
+    for k, v in extra.items():
+        print(f"{k}: {v}")
     return 0
 
 

@@ -48,7 +48,7 @@ from overlap_jax.envs import ENVS, make_env
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
 DEFAULT_ALGOS = ("ppo", "bppo")
 DEFAULT_PEER_STEPS = 5_000_000
-PARTS = ("ceiling", "ours", "peer")
+PARTS = ("ceiling", "ceiling_n", "ours", "peer")
 
 # Brax PPO unroll_length per env (brax's / playground's tuned layouts); ours
 # num_steps = unroll_length * (batch_size * num_minibatches / num_envs).
@@ -401,40 +401,80 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
 # ---- (c) ours -----------------------------------------------------------------------------
 
 
-def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
-         warmup: int = 1) -> dict[str, Any]:
-    """Env steps/s of our training program with ``seeds`` vmapped seeds, as the CLI runs it: a
-    jitted, vmapped ``update_chunk`` of ``chunk`` updates (state donated), called repeatedly with
-    the metrics fetched to the host after each call. Compiled first (timed separately), then
-    ``warmup`` untimed chunks, then ``ceil(updates / chunk)`` timed chunks."""
+def prepare_ours(cfg: Config, seeds: int, algo: str | None = None, chunk: int = 1) -> dict[str, Any]:
+    """Our training program as the CLI builds it (a jitted, vmapped ``update_chunk`` of
+    ``chunk`` updates, state donated, plus the vmapped init), lowered on abstract inputs but
+    not compiled: ``compile_prepared`` compiles several of these at once."""
     from overlap_jax.trainer import Trainer, seed_keys
 
     cfg = _with_algo(cfg, algo)
-    s = cfg.static
-    trainer = Trainer(s)
+    trainer = Trainer(cfg.static)
     hyper = cfg.hyper.as_arrays()
     keys = seed_keys(cfg.seed, seeds)
-    n_chunks = max(1, -(-updates // chunk))
+    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
+    step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, chunk, u),
+                            in_axes=(0, None, None)), donate_argnums=0)
+    abstract = jax.eval_shape(init, keys, hyper)
+    return {"cfg": cfg, "seeds": seeds, "chunk": chunk, "keys": keys, "hyper": hyper,
+            "lowered": (init.lower(keys, hyper), step.lower(abstract, hyper, jnp.zeros((), jnp.int32)))}
 
-    t0 = time.perf_counter()
-    step = jax.jit(jax.vmap(lambda st, h: trainer.update_chunk(st, h, chunk), in_axes=(0, None)),
-                   donate_argnums=0)
-    state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(keys, hyper)
-    compiled = step.lower(state, hyper).compile()
-    jax.block_until_ready(state)
-    compile_time = time.perf_counter() - t0
+
+def compile_prepared(preps: Sequence[dict[str, Any]], threads: int = 8) -> None:
+    """Compile every prepared program's init and step concurrently (XLA compiles release the
+    GIL). Each gets ``compiled`` and ``compile_time_s`` (the longer of its two compiles, timed
+    inside its thread, so it includes contention with the others; ``compile_concurrency``
+    says how many ran at once)."""
+    import concurrent.futures as cf
+
+    def one(low):
+        t = time.perf_counter()
+        return low.compile(), time.perf_counter() - t
+
+    jobs = [(i, j) for i in range(len(preps)) for j in range(2)]
+    with cf.ThreadPoolExecutor(max(1, min(threads, len(jobs)))) as ex:
+        futs = {job: ex.submit(one, preps[job[0]]["lowered"][job[1]]) for job in jobs}
+        done = {job: f.result() for job, f in futs.items()}
+    for i, p in enumerate(preps):
+        p["compiled"] = (done[(i, 0)][0], done[(i, 1)][0])
+        p["compile_time_s"] = max(done[(i, 0)][1], done[(i, 1)][1])
+        p["compile_concurrency"] = len(preps)
+
+
+def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
+         warmup: int = 1, prepared: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Env steps/s of our training program with ``seeds`` vmapped seeds, as the CLI runs it: a
+    jitted, vmapped ``update_chunk`` of ``chunk`` updates (state donated), called repeatedly with
+    the metrics fetched to the host after each call. Compiled first (timed separately; or
+    taken from ``prepared``, see ``compile_prepared``), then ``warmup`` untimed chunks, then
+    ``ceil(updates / chunk)`` timed chunks."""
+    p = prepared
+    if p is None:
+        p = prepare_ours(cfg, seeds, algo, chunk)
+        compile_prepared([p])
+    cfg, chunk, hyper = p["cfg"], p["chunk"], p["hyper"]
+    s = cfg.static
+    init_c, step_c = p["compiled"]
+    n_chunks = max(1, -(-updates // chunk))
+    state = init_c(p["keys"], hyper)
+    done = 0
+
+    def call(state):
+        nonlocal done
+        state, metrics = step_c(state, hyper, jnp.asarray(done, jnp.int32))
+        done += chunk
+        return state, jax.device_get(metrics)
 
     for _ in range(warmup):
-        state, metrics = compiled(state, hyper)
-        jax.device_get(metrics)
+        state, metrics = call(state)
     jax.block_until_ready(state)
 
     t1 = time.perf_counter()
     for _ in range(n_chunks):
-        state, metrics = compiled(state, hyper)
-        metrics = jax.device_get(metrics)
+        state, metrics = call(state)
     jax.block_until_ready(state)
     elapsed = time.perf_counter() - t1
+
+    from overlap_jax.trainer import METRIC_NAMES
 
     ret = np.asarray(metrics["episode_return"])
     steps = n_chunks * chunk * s.batch_size * seeds
@@ -449,10 +489,11 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
         "time_s": elapsed,
         "env_steps_per_sec": steps / elapsed,
         "env_steps_per_sec_per_seed": steps / seeds / elapsed,
-        "compile_time_s": compile_time,
-        "metrics_finite": bool(all(np.all(np.isfinite(np.asarray(v))) for v in metrics.values())),
+        "compile_time_s": p["compile_time_s"],
+        "compile_concurrency": p.get("compile_concurrency", 1),
+        "metrics_finite": bool(all(np.all(np.isfinite(np.asarray(metrics[k]))) for k in METRIC_NAMES)),
         "episode_return_last": [float(x) for x in ret[:, -1]],
-        "program_bytes": program_bytes(compiled),
+        "program_bytes": program_bytes(step_c),
         "peak_bytes": peak_memory_bytes(),
     }
 
@@ -580,7 +621,7 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
               parts: Sequence[str] = PARTS) -> dict[str, Any]:
     """The measurements of ``parts`` for one env; a failing one is recorded under ``errors``."""
     cfg = load_config(env, overrides)
-    out: dict[str, Any] = {"config": config_lib.to_dict(cfg), "ceiling": None, "peer": None,
+    out: dict[str, Any] = {"config": config_lib.to_dict(cfg), "ceiling": None, "ceiling_n": None, "peer": None,
                            "ours": {}, "errors": {}}
     out["config"].pop("yaml", None)
 
@@ -598,12 +639,28 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
 
     if "ceiling" in parts:
         out["ceiling"] = attempt("ceiling", lambda: ceiling(cfg, repeats=ceiling_repeats))
+    if "ceiling_n" in parts and seeds > 1:
+        # the env alone at the N-seed run's batch (seeds x num_envs envs): what bounds the
+        # N-seed / 1-seed ratio from the env side
+        big = dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, num_envs=seeds * cfg.static.num_envs))
+        out["ceiling_n"] = attempt(f"ceiling x{seeds} envs", lambda: ceiling(big, repeats=ceiling_repeats))
     seed_counts = [1] if seeds == 1 else [1, seeds]
+    if "ours" in parts:
+        # The first program (algo[0], 1 seed) compiles alone, as the CLI compiles: its
+        # compile time is the one a user waits for; the rest compile concurrently.
+        preps = {(a, n): prepare_ours(cfg, n, a, chunk) for a in algos for n in seed_counts}
+        first, rest = list(preps)[:1], list(preps)[1:]
+        t = time.perf_counter()
+        compile_prepared([preps[k] for k in first])
+        compile_prepared([preps[k] for k in rest])
+        log(f"{env}: {len(preps)} programs compiled in {time.perf_counter() - t:.1f}s")
     for algo in algos if "ours" in parts else ():
         out["ours"][algo] = {}
         for n in seed_counts:
             res = attempt(f"ours {algo} seeds={n}",
-                          lambda: ours(cfg, n, algo=algo, updates=updates, chunk=chunk))
+                          lambda: ours(cfg, n, algo=algo, updates=updates, chunk=chunk,
+                                       prepared=preps[(algo, n)]))
+            preps[(algo, n)] = None  # free its executables and buffers
             if res is not None:
                 out["ours"][algo][str(n)] = res
     if skip_peer or "peer" not in parts:

@@ -204,6 +204,26 @@ class Trainer:
                       flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
         return env_state, traj, batch
 
+    def diagnose(self, params, batch: Batch, hyper: Hyper) -> dict[str, Array]:
+        """Ratio statistics, sample and closed-form divergences and the penalty between the
+        rollout policy (``batch``) and ``params``, over the whole batch (SPEC section 5)."""
+        new_dist = self.actor.apply(params["actor"], batch.obs)
+        logp_new = self.head.dist(new_dist).log_prob(batch.action)
+        out = surrogates.ratio_diagnostics(self.static.algo, logp_new, batch.logp,
+                                           normalize_advantages(batch.adv), hyper.clip_eps)
+        if self.spec.discrete:
+            kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
+            bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
+        else:
+            kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
+            bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
+        w2 = self.surrogate.penalty == "w2"
+        out["penalty"] = surrogates.penalty_value(
+            self.surrogate, surrogates.ratios(logp_new, batch.logp),
+            batch.dist_params if w2 else None, new_dist if w2 else None)
+        out["kl_exact"], out["bc_exact"] = jnp.mean(kl_exact), jnp.mean(bc_exact)
+        return out
+
     def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
         """One update: rollout, GAE, epochs of minibatch SGD, batch diagnostics."""
         s = self.static
@@ -218,21 +238,8 @@ class Trainer:
         params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
             state.params, state.opt_state, batch, hyper, state.beta, lr, k_sgd)
 
-        # Diagnostics on the whole batch after the last epoch.
-        new_dist = self.actor.apply(params["actor"], batch.obs)
-        logp_new = self.head.dist(new_dist).log_prob(batch.action)
-        diag = surrogates.ratio_diagnostics(s.algo, logp_new, batch.logp,
-                                            normalize_advantages(batch.adv), hyper.clip_eps)
-        if self.spec.discrete:
-            kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
-            bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
-        else:
-            kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
-            bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
-        penalty = surrogates.penalty_value(
-            self.surrogate, surrogates.ratios(logp_new, batch.logp),
-            batch.dist_params if self.surrogate.penalty == "w2" else None,
-            new_dist if self.surrogate.penalty == "w2" else None)
+        diag = self.diagnose(params, batch, hyper)
+        penalty = diag.pop("penalty")
 
         beta = state.beta
         if s.adaptive_beta and self.surrogate.penalty is not None:
@@ -253,7 +260,6 @@ class Trainer:
         metrics = {
             **diag,
             "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
-            "kl_exact": jnp.mean(kl_exact), "bc_exact": jnp.mean(bc_exact),
             "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
             "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
         }
