@@ -9,10 +9,10 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/site:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 if [ -n "${PROFILE_ENV:-}" ]; then
-  python3 experiments/profile_phases.py --env $PROFILE_ENV --seeds 1,9 --out $OUT/phases_$PROFILE_ENV.json \
+  timeout ${PROFILE_TIMEOUT:-150} python3 experiments/profile_phases.py --env $PROFILE_ENV --seeds 1,9 --out $OUT/phases_$PROFILE_ENV.json \
     --phases ${PHASES:-diag,update,update_noeval,sgd_bf16,quantile,niter} 2>&1 | grep -v -i warn \
     | tee $OUT/phases_$PROFILE_ENV.log | tail -12
 fi
-python3 -m overlap_jax.bench --envs ${ENVS:-humanoid} --seeds 9 --updates ${UPDATES:-2} \
+timeout ${BENCH_TIMEOUT:-420} python3 -m overlap_jax.bench --envs ${ENVS:-humanoid} --seeds 9 --updates ${UPDATES:-2} \
   --peer-steps ${PEER_STEPS:-3000000} --out $OUT/bench.json --markdown $OUT/bench.md ${BENCH_ARGS:-} 2>&1 \
   | grep -v -i warn | tee $OUT/bench.log | grep -v "^\[bench\] device" | tail -12
