@@ -115,6 +115,13 @@ class Config:
     runs_root: str = "runs"
     updates_per_chunk: int | None = None  # None: about 20 progress reports per run
     progress: bool = True
+    memory_limit_mb: float | None = None  # None: the device's memory (GPU) / available RAM (CPU)
+    # Sweeps (see overlap_jax/sweep.py): traced keys are vmapped in one program; static keys are
+    # an outer loop of programs. Each is ((key, (v1, v2, ...)), ...) in command-line order.
+    sweep: tuple = ()
+    static_sweep: tuple = ()
+    program: tuple = ()  # ((static key, value), ...) this program of a static sweep stands for
+    overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
@@ -185,6 +192,8 @@ def validate(cfg: Config) -> Config:
     _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
     _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
            f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
+    _check(cfg.memory_limit_mb is None or cfg.memory_limit_mb > 0,
+           f"memory_limit_mb must be > 0 or null, got {cfg.memory_limit_mb!r}")
     return cfg
 
 
@@ -251,6 +260,7 @@ def from_dict(d: dict) -> Config:
     )
     hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
     upc = d.get("updates_per_chunk")
+    mem = d.get("memory_limit_mb")
     cfg = Config(
         static=static,
         hyper=hyper,
@@ -260,9 +270,72 @@ def from_dict(d: dict) -> Config:
         runs_root=str(d.get("runs_root", "runs")),
         updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
         progress=flag("progress"),
+        memory_limit_mb=None if mem is None else num("memory_limit_mb"),
         raw=d,
     )
     return validate(cfg)
+
+
+# ---- sweeps -------------------------------------------------------------------------------
+
+# Keys that change shapes or code: swept as an outer loop of compiled programs.
+SWEEP_STATIC = (
+    "env", "algo", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
+    "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
+    "network.init_std", "network.squash", "env.backend", "env.episode_length", "env.reset_mode",
+    "normalize_obs", "anneal_lr", "adaptive_beta",
+)
+SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program
+
+
+def hydra_value(v: Any) -> str:
+    """``v`` written as a Hydra override value (``[64,64]``, ``true``, ``null``, ``3e-4``)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(hydra_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
+    """``sweep.<key>=[v1,...]`` overrides -> (traced, static) tuples of (key, values)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ChoiceSweep
+
+    allowed = f"sweepable: {', '.join(SWEEP_TRACED)} (one program); {', '.join(SWEEP_STATIC)} (one program each)"
+    parser = OverridesParser.create()
+    traced, static, seen = [], [], set()
+    for o in items:
+        key = o.partition("=")[0][len("sweep."):]
+        _check(key in SWEEP_TRACED or key in SWEEP_STATIC, f"sweep.{key} cannot be swept; {allowed}")
+        _check(key not in seen, f"sweep.{key} is given twice")
+        seen.add(key)
+        try:
+            value = parser.parse_override(o).value()
+        except Exception as e:
+            raise ConfigError(f"cannot parse {o!r}: {_first_line(e)}") from None
+        if isinstance(value, ChoiceSweep):  # sweep.lr=1e-4,3e-4 (Hydra's multirun form)
+            value = list(value.list)
+        _check(isinstance(value, list), f"sweep.{key} must be a list, e.g. sweep.{key}=[a,b], got {o.partition('=')[2]!r}")
+        _check(len(value) > 0, f"sweep.{key} is an empty list; give at least one value")
+        _check(len(set(map(repr, value))) == len(value), f"sweep.{key} repeats a value: {value}")
+        if key in SWEEP_TRACED:
+            for v in value:
+                _check(isinstance(v, (int, float)) and not isinstance(v, bool),
+                       f"sweep.{key} values must be numbers, got {v!r}")
+            traced.append((key, tuple(float(v) for v in value)))
+        else:
+            static.append((key, tuple(tuple(v) if isinstance(v, list) else v for v in value)))
+    return tuple(traced), tuple(static)
+
+
+def _check_traced_sweep(cfg: Config) -> None:
+    """Every swept value must be valid on its own (e.g. clip_eps < 1 for bppo)."""
+    for key, values in cfg.sweep:
+        for v in values:
+            validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(**{key: v})))
 
 
 def available(group: str) -> list[str]:
@@ -282,10 +355,13 @@ def load(overrides: Sequence[str] = ()) -> Config:
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
-    checked = []
+    checked, sweeps = [], []
     for o in overrides:
         key, sep, value = o.partition("=")
         _check(bool(sep), f"override {o!r} is not of the form key=value")
+        if key.lstrip("+~").startswith("sweep."):
+            sweeps.append(o.lstrip("+~"))
+            continue
         group = key.lstrip("+~")
         if group in ("env", "algo") and value not in available(group):
             if group == "env" and value in ALIASES:
@@ -296,7 +372,8 @@ def load(overrides: Sequence[str] = ()) -> Config:
             else:
                 raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
         checked.append(o)
-    overrides = checked
+    overrides = plain = tuple(checked)
+    traced, static = _parse_sweeps(sweeps)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
@@ -306,7 +383,11 @@ def load(overrides: Sequence[str] = ()) -> Config:
         raise ConfigError(_first_line(e)) from None
     finally:
         GlobalHydra.instance().clear()
-    return from_dict(d)
+    if traced or static:  # recorded in config.yaml as they were given
+        d["sweep"] = {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in traced + static}
+    cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
+    _check_traced_sweep(cfg)
+    return cfg
 
 
 def to_dict(cfg: Config) -> dict:
@@ -318,5 +399,8 @@ def to_dict(cfg: Config) -> dict:
         "seed": cfg.seed,
         "run_dir": cfg.run_dir,
         "updates_per_chunk": cfg.updates_per_chunk,
+        "sweep": {k: list(v) for k, v in cfg.sweep},
+        "static_sweep": {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in cfg.static_sweep},
+        "program": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.program},
         "yaml": cfg.raw,
     }

@@ -3,10 +3,14 @@
     RUN_DIR/
       config.yaml      the resolved configuration (every key, after overrides)
       config.json      the same split into static / hyper, plus seeds
-      metrics.csv      one row per (seed, update): seed, update, env_steps, then METRIC_NAMES
-      eval.csv         one row per (seed, evaluation): seed, update, env_steps, return_det,
-                       return_stoch, length_det, length_stoch (means over eval_episodes episodes)
-      summary.json     final return per seed, mean, IQM, throughput, compile time, versions, device
+      metrics.csv      one line per (row, update): row, seed, hp_<key> per swept key, update,
+                       env_steps, then METRIC_NAMES (a row is a seed, or grid point x seed)
+      eval.csv         one line per (row, evaluation): row, seed, hp_<key>..., update, env_steps,
+                       return_det, return_stoch, length_det, length_stoch (means over
+                       eval_episodes episodes)
+      summary.json     final return per row, mean, IQM, throughput, compile time, versions,
+                       device; ``rows``: [{"row", "seed", "hyper": {swept key: value}}]
+      sweep.json       (static sweeps only) the programs, each a run directory p<i>-.../
 
 ``metrics.csv`` is appended after every compiled chunk, so an interrupted run keeps what it
 measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).
@@ -66,30 +70,39 @@ def write_config(run_dir: str, cfg: Config) -> None:
 
 
 class MetricsWriter:
-    """Appends per-seed, per-update rows to ``metrics.csv``."""
+    """Appends per-row, per-update lines to ``metrics.csv``: ``row, seed``, one ``hp_<key>``
+    column per swept key (none without a sweep), ``update, env_steps``, then ``names``."""
 
-    def __init__(self, run_dir: str, names: Sequence[str], filename: str = "metrics.csv"):
+    def __init__(self, run_dir: str, names: Sequence[str], filename: str = "metrics.csv",
+                 hp_keys: Sequence[str] = ()):
         self.path = os.path.join(run_dir, filename)
         self.names = list(names)
         self.columns = list(names)  # CSV header
+        self.hp_keys = list(hp_keys)
         self._header = not os.path.exists(self.path)
 
-    def append(self, seeds: Sequence[int], first_update: int, batch_size: int,
-               metrics: dict[str, np.ndarray], rows: Sequence[int] | None = None) -> None:
-        """``metrics[name]`` has shape [num_seeds, K] for updates first_update .. +K-1; ``rows``
-        selects some of the K (default: all)."""
+    def append(self, rows: Sequence[Any], first_update: int, batch_size: int,
+               metrics: dict[str, np.ndarray], updates: Sequence[int] | None = None) -> None:
+        """``metrics[name]`` has shape [len(rows), K] for updates first_update .. +K-1;
+        ``updates`` selects some of the K (default: all). ``rows`` are ``sweep.Row``s, or plain
+        seeds (then the row is the seed's index)."""
+        from overlap_jax.sweep import Row, hp_text
+
+        rows = [r if isinstance(r, Row) else Row(i, int(r), {}) for i, r in enumerate(rows)]
         k = next(iter(metrics.values())).shape[1]
-        rows = range(k) if rows is None else rows
+        updates = range(k) if updates is None else updates
         with open(self.path, "a", newline="") as f:
             w = csv.writer(f)
             if self._header:
-                w.writerow(["seed", "update", "env_steps"] + self.columns)
+                w.writerow(["row", "seed"] + [f"hp_{h}" for h in self.hp_keys]
+                           + ["update", "env_steps"] + self.columns)
                 self._header = False
             cols = [np.asarray(metrics[n]) for n in self.names]
-            for i, seed in enumerate(seeds):
-                for j in rows:
+            for i, r in enumerate(rows):
+                head = [r.row, r.seed] + [hp_text(r.hyper[h]) for h in self.hp_keys]
+                for j in updates:
                     u = first_update + j + 1
-                    w.writerow([seed, u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
+                    w.writerow(head + [u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
 
 
 def eval_rows(metrics: dict[str, np.ndarray], names: Sequence[str]) -> np.ndarray:
@@ -102,14 +115,14 @@ def eval_rows(metrics: dict[str, np.ndarray], names: Sequence[str]) -> np.ndarra
 class EvalWriter(MetricsWriter):
     """Appends the evaluated updates of each chunk to ``eval.csv``."""
 
-    def __init__(self, run_dir: str, names: Sequence[str]):
-        super().__init__(run_dir, names, "eval.csv")
+    def __init__(self, run_dir: str, names: Sequence[str], hp_keys: Sequence[str] = ()):
+        super().__init__(run_dir, names, "eval.csv", hp_keys)
         self.columns = [n.removeprefix("eval_") for n in self.names]  # return_det, ...
 
-    def append(self, seeds, first_update, batch_size, metrics, rows=None) -> None:  # type: ignore[override]
-        rows = eval_rows(metrics, self.names) if rows is None else rows
-        if len(rows):
-            super().append(seeds, first_update, batch_size, metrics, rows)
+    def append(self, rows, first_update, batch_size, metrics, updates=None) -> None:  # type: ignore[override]
+        updates = eval_rows(metrics, self.names) if updates is None else updates
+        if len(updates):
+            super().append(rows, first_update, batch_size, metrics, updates)
 
 
 def versions() -> dict[str, str]:
@@ -133,7 +146,11 @@ def iqm(x: Sequence[float]) -> float:
 
 
 def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
-    _write_atomic(os.path.join(run_dir, "summary.json"), json.dumps(summary, indent=2))
+    write_json(os.path.join(run_dir, "summary.json"), summary)
+
+
+def write_json(path: str, obj: Any) -> None:
+    _write_atomic(path, json.dumps(obj, indent=2))
 
 
 def read_summary(run_dir: str) -> dict[str, Any]:

@@ -13,6 +13,7 @@ with one line on stderr and exit code 2, before anything is compiled.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from typing import Any, Sequence
@@ -40,7 +41,7 @@ def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> in
 
 def compile_concurrently(init, step, keys, hyper):
     """Compile the init and the chunk program at the same time (XLA compiles release the GIL;
-    for MJX envs each takes tens of seconds), then run init: ``(state, compiled step)``."""
+    for MJX envs each takes tens of seconds): ``(compiled init, compiled step)``."""
     from concurrent.futures import ThreadPoolExecutor
 
     abstract = jax.eval_shape(init, keys, hyper)
@@ -48,10 +49,7 @@ def compile_concurrently(init, step, keys, hyper):
     with ThreadPoolExecutor(2) as ex:
         f_init = ex.submit(lambda: init.lower(keys, hyper).compile())
         f_step = ex.submit(lambda: step.lower(abstract, hyper, first).compile())
-        init_c, step_c = f_init.result(), f_step.result()
-    state = init_c(keys, hyper)
-    jax.block_until_ready(state)
-    return state, step_c
+        return f_init.result(), f_step.result()
 
 
 class _Progress:
@@ -90,57 +88,77 @@ def _eval_summary(last_eval: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
-    """Train ``cfg.seeds`` seeds of ``cfg`` in one compiled program; returns the summary.
+    """Train every row of ``cfg`` (seeds, or a hyperparameter grid x seeds, see ``sweep``) in
+    one compiled program, sharded over the local devices; returns the summary. A static sweep
+    (``sweep.num_envs=[...]``, ...) trains one program after another (``sweep.run_programs``).
 
     With ``run_dir`` (already prepared, see ``runs.prepare``) the config, per-update metrics and
     summary are written there.
     """
-    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, seed_keys
+    from overlap_jax import sweep
+    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
 
+    if cfg.static_sweep:
+        return sweep.run_programs(cfg, run_dir, run, log)
     s = cfg.static
-    trainer = Trainer(s)
-    hyper = cfg.hyper.as_arrays()
-    seeds = list(range(cfg.seed, cfg.seed + cfg.seeds))
-    keys = seed_keys(cfg.seed, cfg.seeds)
+    rows = sweep.local_rows(cfg)
+    n = len(rows)
+    mesh = sweep.row_mesh()
+    n_dev = mesh.devices.size
     k = chunk_size(s.num_updates, cfg.updates_per_chunk)
+    prog = _program(s, k, mesh)
     n_chunks = s.num_updates // k
-    log(f"overlap_jax: env={s.env} algo={s.algo} seeds={cfg.seeds} updates={s.num_updates} "
+    grid = f"{n // cfg.seeds} grid points x {cfg.seeds} seeds = {n} rows" if cfg.sweep else f"seeds={n}"
+    log(f"overlap_jax: env={s.env} algo={s.algo} {grid} updates={s.num_updates} "
         f"(batch {s.num_envs}x{s.num_steps}={s.batch_size}, {k} per chunk) "
-        f"device={jax.devices()[0].platform}")
+        f"device={jax.devices()[0].platform} x{n_dev}")
+    budget, source = sweep.device_budget(cfg, mesh)
+    plan = sweep.plan(n, sweep.estimate_row_bytes(prog.trainer, cfg.hyper.as_arrays(), k,
+                                                  len(METRIC_NAMES) + len(EVAL_NAMES)),
+                      budget, n_dev, source)
+    log(sweep.describe(plan, n, n_dev))
+    writer = eval_writer = None
     if run_dir:
         runs.write_config(run_dir, cfg)
         log(f"run directory: {run_dir}")
-        writer = runs.MetricsWriter(run_dir, METRIC_NAMES)
-        eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES)
+        writer = runs.MetricsWriter(run_dir, METRIC_NAMES, hp_keys=sweep.hp_keys(cfg))
+        eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=sweep.hp_keys(cfg))
 
-    t0 = time.perf_counter()
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
-    step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, k, u), in_axes=(0, None, None)),
-                   donate_argnums=0)
-    state, compiled = compile_concurrently(init, step, keys, hyper)
-    compile_time = time.perf_counter() - t0
-
-    bar = _Progress(s.num_updates, cfg.progress, log)
-    returns = np.zeros((cfg.seeds, s.num_updates), np.float32)
+    keys, hyper = sweep.row_inputs(cfg, rows)
+    bar = _Progress(s.num_updates * plan.chunks, cfg.progress, log)
+    returns = np.zeros((n, s.num_updates), np.float32)
     last_eval: dict[str, np.ndarray] = {}
-    t1 = time.perf_counter()
-    for c in range(n_chunks):
-        state, metrics = compiled(state, hyper, jnp.asarray(c * k, jnp.int32))
-        metrics = jax.device_get(metrics)
-        returns[:, c * k:(c + 1) * k] = metrics["episode_return"]
-        evals = runs.eval_rows(metrics, EVAL_NAMES)
-        if run_dir:
-            writer.append(seeds, c * k, s.batch_size, metrics)
-            eval_writer.append(seeds, c * k, s.batch_size, metrics, evals)
-        r = metrics["episode_return"][:, -1]
-        sps = (c + 1) * k * s.batch_size * cfg.seeds / (time.perf_counter() - t1)
-        text = f"return {r.mean():.1f} ± {r.std():.1f}"
-        if len(evals):
-            last_eval = {n: metrics[n][:, evals[-1]] for n in EVAL_NAMES}
-            e = last_eval["eval_return_det"]
-            text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
-        bar.update(k, f"{text} | {sps:,.0f} steps/s")
-    train_time = time.perf_counter() - t1
+    compile_time = train_time = 0.0
+    states = []
+    for a, b in plan.spans:  # sequential chunks of rows (one span unless memory is short)
+        t0 = time.perf_counter()
+        keys_c, hyper_c = sweep.place(sweep.pad_rows(
+            (keys[a:b], jax.tree.map(lambda x: x[a:b], hyper)), plan.rows_per_chunk), mesh)
+        init, compiled = prog.compiled(keys_c, hyper_c, log)
+        state = init(keys_c, hyper_c)
+        jax.block_until_ready(state)
+        compile_time += time.perf_counter() - t0
+
+        t1 = time.perf_counter()
+        for c in range(n_chunks):
+            state, metrics = compiled(state, hyper_c, jnp.asarray(c * k, jnp.int32))
+            metrics = sweep.unpad(jax.device_get(metrics), b - a)
+            returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
+            evals = runs.eval_rows(metrics, EVAL_NAMES)
+            if run_dir:
+                writer.append(rows[a:b], c * k, s.batch_size, metrics)
+                eval_writer.append(rows[a:b], c * k, s.batch_size, metrics, evals)
+            r = metrics["episode_return"][:, -1]
+            sps = (c + 1) * k * s.batch_size * (b - a) / (time.perf_counter() - t1)
+            text = f"return {r.mean():.1f} ± {r.std():.1f}"
+            if len(evals):
+                for name in EVAL_NAMES:
+                    last_eval.setdefault(name, np.full(n, np.nan, np.float32))[a:b] = metrics[name][:, evals[-1]]
+                e = metrics["eval_return_det"][:, evals[-1]]
+                text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
+            bar.update(k, f"{text} | {sps:,.0f} steps/s")
+        train_time += time.perf_counter() - t1
+        states.append(sweep.unpad(state, b - a))
     bar.close()
 
     window = max(1, min(10, s.num_updates // 10))
@@ -149,7 +167,8 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
     summary = {
         "env": s.env,
         "algo": s.algo,
-        "seeds": seeds,
+        "seeds": list(range(cfg.seed, cfg.seed + cfg.seeds)),
+        "rows": sweep.row_records(rows),
         "final_return": [float(x) for x in final],
         "final_return_mean": float(final.mean()),
         "final_return_std": float(final.std()),
@@ -158,33 +177,94 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         **_eval_summary(last_eval),
         "num_updates": s.num_updates,
         "env_steps_per_seed": env_steps,
-        "env_steps_total": env_steps * cfg.seeds,
-        "env_steps_per_sec": env_steps * cfg.seeds / train_time,
+        "env_steps_total": env_steps * n,
+        "env_steps_per_sec": env_steps * n / train_time,
         "env_steps_per_sec_per_seed": env_steps / train_time,
         "compile_time_s": compile_time,
         "train_time_s": train_time,
         "device": str(jax.devices()[0]),
         "platform": jax.devices()[0].platform,
+        "devices": n_dev,
+        "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
+                   "budget_source": plan.budget_source, "row_chunks": plan.chunks,
+                   "rows_per_chunk": plan.rows_per_chunk},
         "versions": runs.versions(),
         "command": runs.command_line(),
         "run_dir": run_dir,
     }
+    if cfg.sweep or cfg.program:
+        summary["grid"] = sweep.grid_summary(rows, final, last_eval.get("eval_return_det"))
     if run_dir:
         runs.write_summary(run_dir, summary)
-    log(f"final return (mean of last {window} updates) per seed: "
-        + " ".join(f"{x:.1f}" for x in final)
-        + f" | mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}")
-    if last_eval:
-        log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
-            + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"])
-            + f" | mean {summary['final_eval_return_det_mean']:.1f} "
-              f"IQM {summary['final_eval_return_det_iqm']:.1f}")
-    log(f"{summary['env_steps_per_sec']:,.0f} env steps/s over {cfg.seeds} seeds "
+    if cfg.sweep:
+        for g in summary["grid"]:
+            log("  " + " ".join(f"{h}={sweep.hp_text(v)}" for h, v in g["hyper"].items())
+                + f": return mean {g['final_return_mean']:.1f} IQM {g['final_return_iqm']:.1f}"
+                + (f" | eval mean {g['final_eval_return_det_mean']:.1f} "
+                   f"IQM {g['final_eval_return_det_iqm']:.1f}" if last_eval else ""))
+    else:
+        log(f"final return (mean of last {window} updates) per seed: "
+            + " ".join(f"{x:.1f}" for x in final))
+        if last_eval:
+            log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
+                + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"]))
+    log(f"final return mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}"
+        + (f" | eval mean {summary['final_eval_return_det_mean']:.1f} "
+           f"IQM {summary['final_eval_return_det_iqm']:.1f}" if last_eval else "")
+        + f" over {n} rows | {summary['env_steps_per_sec']:,.0f} env steps/s "
         f"(compile {compile_time:.1f}s, train {train_time:.1f}s)")
     if run_dir:
         log(f"run directory: {run_dir}")
-    summary["_state"] = state  # for in-process callers; not written to disk
+    # for in-process callers; not written to disk
+    summary["_state"] = states[0] if len(states) == 1 else jax.tree.map(
+        lambda *xs: jax.numpy.concatenate(xs), *states)
     return summary
+
+
+class _Program:
+    """The jitted, row-sharded ``init`` and ``update_chunk`` of one static configuration, with
+    their compiled executables per row count (reused by later runs in the same process)."""
+
+    def __init__(self, static, k: int, mesh):
+        from overlap_jax import sweep
+        from overlap_jax.trainer import Trainer
+
+        self.trainer = trainer = Trainer(static)
+        self.init = sweep.sharded(trainer.init, mesh, (0, 0))
+        self.step = sweep.sharded(lambda st, h, u: trainer.update_chunk(st, h, k, u), mesh,
+                                  (0, 0, None), donate=(0,))
+        self._compiled: dict = {}
+
+    def compiled(self, keys, hyper, log=print):
+        """``(init, step)`` compiled for ``len(keys)`` rows (compiling both at once if new)."""
+        n = keys.shape[0]
+        if n not in self._compiled:
+            self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper)
+            log_compiled_memory(self._compiled[n][1], log)
+        return self._compiled[n]
+
+
+@functools.lru_cache(maxsize=16)
+def _program_cached(static, k: int, device_ids: tuple[int, ...]) -> _Program:
+    from overlap_jax import sweep
+
+    by_id = {d.id: d for d in jax.local_devices()}
+    return _Program(static, k, sweep.row_mesh([by_id[i] for i in device_ids]))
+
+
+def _program(static, k: int, mesh) -> _Program:
+    return _program_cached(static, k, tuple(d.id for d in mesh.devices.flat))
+
+
+def log_compiled_memory(compiled: Any, log) -> None:
+    """The compiled program's own memory figures (per device), where the backend reports them."""
+    try:
+        m = compiled.memory_analysis()
+        total = m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
+    except Exception:  # not every backend / version reports it
+        return
+    log(f"memory: compiled program uses {total / 2**20:.1f} MiB per device "
+        f"(arguments {m.argument_size_in_bytes / 2**20:.1f}, temporaries {m.temp_size_in_bytes / 2**20:.1f})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -196,6 +276,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         cfg = config_lib.load(argv)
+        if cfg.static_sweep:  # compose and validate every program before anything is created
+            from overlap_jax.sweep import programs
+
+            programs(cfg)
         run_dir = runs.prepare(cfg)
     except ConfigError as e:
         print(f"overlap_jax: error: {e}", file=sys.stderr)

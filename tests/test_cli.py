@@ -88,6 +88,7 @@ def test_tiny_run_writes_run_directory(tmp_path):
     summary = json.loads((d / "summary.json").read_text())
     assert summary["seeds"] == [3, 4] and summary["algo"] == "ppo_js"
     assert len(summary["final_return"]) == 2
+    assert summary["rows"] == [{"row": 0, "seed": 3, "hyper": {}}, {"row": 1, "seed": 4, "hyper": {}}]
     assert summary["env_steps_per_seed"] == 4 * 512
     for k in ("final_return_mean", "final_return_iqm", "env_steps_per_sec", "compile_time_s",
               "versions", "device"):
@@ -95,7 +96,8 @@ def test_tiny_run_writes_run_directory(tmp_path):
     assert summary["versions"]["jax"]
     df = pd.read_csv(d / "metrics.csv")
     assert len(df) == 2 * 4
-    assert list(df.columns[:3]) == ["seed", "update", "env_steps"]
+    assert list(df.columns[:4]) == ["row", "seed", "update", "env_steps"]
+    assert (df.seed - df.row).tolist() == [3] * 8 and sorted(df.row) == [0] * 4 + [1] * 4
     assert set(METRIC_NAMES) <= set(df.columns)
     assert df["env_steps"].max() == 2048
     assert (df["beta"] == 0.5).all()
@@ -103,7 +105,7 @@ def test_tiny_run_writes_run_directory(tmp_path):
     assert cfg["static"]["algo"] == "ppo_js" and cfg["hyper"]["beta"] == 0.5
     # evaluations after update 3 (inside the second chunk) and the last update, 4
     ev = pd.read_csv(d / "eval.csv")
-    assert list(ev.columns) == ["seed", "update", "env_steps", "return_det", "return_stoch",
+    assert list(ev.columns) == ["row", "seed", "update", "env_steps", "return_det", "return_stoch",
                                 "length_det", "length_stoch"]
     ev = ev.sort_values(["update", "seed"])
     assert ev["update"].tolist() == [3, 3, 4, 4] and ev["seed"].tolist() == [3, 4, 3, 4]

@@ -54,3 +54,7 @@ run_dir: null         # default: <runs_root>/<env>-<algo>-<timestamp>
 runs_root: runs
 updates_per_chunk: null  # updates per compiled call between progress reports; null = ~20 reports
 progress: true
+memory_limit_mb: null # sweeps: memory to plan rows against; null = the device's (GPU) / available RAM (CPU)
+
+# Sweeps are given as sweep.<key>=[v1,v2,...] on the command line (see README, "Sweeps"):
+# hyperparameter keys are vmapped in one program, shape-changing keys loop over programs.

@@ -1,0 +1,289 @@
+"""Sweeps: a vmapped grid x seeds equals the configurations run one by one, sharding over
+devices and splitting into memory chunks change nothing, rows carry their hyperparameters, bad
+sweeps end in one line, static keys loop over programs."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pandas as pd
+import pytest
+
+from overlap_jax import config, runs, sweep, train
+from overlap_jax.trainer import METRIC_NAMES
+
+# 16 updates of 4 envs x 16 steps; 8 updates per compiled call. Every program below is one of
+# two shapes (8 rows, 2 rows), compiled once per process (train.run caches them).
+TINY = ["env=cartpole", "algo=bppo", "total_steps=1024", "num_envs=4", "num_steps=16",
+        "updates_per_chunk=8", "seeds=2", "seed=5", "progress=false"]
+GRID = ["sweep.lr=[1e-4,1e-3]", "sweep.clip_eps=[0.1,0.3]"]
+POINTS = [(1e-4, 0.1), (1e-4, 0.3), (1e-3, 0.1), (1e-3, 0.3)]  # row order: first key slowest
+quiet = lambda *a, **k: None  # noqa: E731
+
+
+@pytest.fixture(scope="module")
+def grid_run(tmp_path_factory):
+    d = str(tmp_path_factory.mktemp("sweep") / "run")
+    cfg = config.load(TINY + GRID + [f"run_dir={d}"])
+    return d, train.run(cfg, runs.prepare(cfg), log=quiet)
+
+
+@pytest.fixture(scope="module")
+def separate_runs(tmp_path_factory):
+    """The four grid points, each as a plain run with seeds=2 (one compiled program)."""
+    out = []
+    for i, (lr, ce) in enumerate(POINTS):
+        d = str(tmp_path_factory.mktemp("single") / f"run{i}")
+        cfg = config.load(TINY + [f"lr={lr}", f"clip_eps={ce}", f"run_dir={d}"])
+        out.append(train.run(cfg, runs.prepare(cfg), log=quiet))
+    return out
+
+
+def _by_row(df: pd.DataFrame) -> pd.DataFrame:
+    return df.sort_values(["row", "update"]).reset_index(drop=True)
+
+
+def test_grid_equals_separate_runs(grid_run, separate_runs):
+    """Row 2g+k of the 2x2 x 2-seed sweep is seed 5+k of grid point g run alone: bit-identical
+    metrics and parameters (each row is vmapped independently; XLA:CPU compiles the 8-row and
+    the 2-row program to the same per-row arithmetic here)."""
+    d, summary = grid_run
+    df = _by_row(runs.read_metrics(d))
+    assert len(df) == 8 * 16
+    cols = ["seed", "update", "env_steps", *METRIC_NAMES]
+    for g, one in enumerate(separate_runs):
+        np.testing.assert_array_equal(summary["final_return"][2 * g:2 * g + 2], one["final_return"])
+        for a, b in zip(jax.tree.leaves(summary["_state"]), jax.tree.leaves(one["_state"])):
+            np.testing.assert_array_equal(np.asarray(a)[2 * g:2 * g + 2], np.asarray(b))
+        alone = _by_row(runs.read_metrics(one["run_dir"]))
+        mine = df[df.row.isin([2 * g, 2 * g + 1])].reset_index(drop=True)
+        pd.testing.assert_frame_equal(mine[cols], alone[cols], check_dtype=False)
+        ev, ev1 = (_by_row(runs.read_metrics(x, "eval.csv")) for x in (d, one["run_dir"]))
+        ecols = ["seed", "update", "return_det", "return_stoch", "length_det", "length_stoch"]
+        pd.testing.assert_frame_equal(ev[ev.row.isin([2 * g, 2 * g + 1])].reset_index(drop=True)[ecols],
+                                      ev1[ecols], check_dtype=False)
+        assert summary["final_eval_return_det"][2 * g:2 * g + 2] == one["final_eval_return_det"]
+    # the grid points really differ (the hyperparameters reached the program)
+    assert not np.array_equal(summary["final_return"][0:2], summary["final_return"][4:6])
+
+
+def test_rows_carry_hyperparameters(grid_run):
+    d, summary = grid_run
+    df = runs.read_metrics(d)
+    assert list(df.columns[:6]) == ["row", "seed", "hp_lr", "hp_clip_eps", "update", "env_steps"]
+    assert set(METRIC_NAMES) <= set(df.columns)
+    first = df[df["update"] == 1].sort_values("row")
+    assert first.row.tolist() == list(range(8))
+    assert first.seed.tolist() == [5, 6] * 4
+    assert first.hp_lr.tolist() == pytest.approx([p[0] for p in POINTS for _ in (0, 1)])
+    assert first.hp_clip_eps.tolist() == pytest.approx([p[1] for p in POINTS for _ in (0, 1)])
+    # the lr each row actually trained with (annealed: update u uses lr * (1 - (u-1)/16))
+    for u in (1, 9):
+        at = df[df["update"] == u]
+        np.testing.assert_allclose(at.lr, at.hp_lr * (1 - (u - 1) / 16), rtol=1e-6)
+    assert summary["rows"] == [{"row": i, "seed": 5 + i % 2,
+                                "hyper": {"lr": POINTS[i // 2][0], "clip_eps": POINTS[i // 2][1]}}
+                               for i in range(8)]
+    assert len(summary["final_return"]) == 8
+    grid = summary["grid"]
+    assert [(g["hyper"]["lr"], g["hyper"]["clip_eps"]) for g in grid] == POINTS
+    assert grid[3]["rows"] == [6, 7] and grid[3]["seeds"] == [5, 6]
+    assert grid[3]["final_return_mean"] == pytest.approx(np.mean(summary["final_return"][6:8]))
+    assert grid[3]["final_eval_return_det_mean"] == pytest.approx(np.mean(summary["final_eval_return_det"][6:8]))
+    ev = runs.read_metrics(d, "eval.csv")
+    assert list(ev.columns[:6]) == ["row", "seed", "hp_lr", "hp_clip_eps", "update", "env_steps"]
+    last = ev[ev["update"] == 16].sort_values("row")
+    assert last.hp_lr.tolist() == first.hp_lr.tolist() and last.seed.tolist() == first.seed.tolist()
+    np.testing.assert_allclose(last.return_det, summary["final_eval_return_det"], rtol=1e-6)
+    disk = runs.read_summary(d)
+    assert disk["rows"] == summary["rows"] and "_state" not in disk
+    cfg_json = json.loads(open(os.path.join(d, "config.json")).read())
+    assert cfg_json["sweep"] == {"lr": [1e-4, 1e-3], "clip_eps": [0.1, 0.3]}
+
+
+def test_memory_split_gives_same_results(grid_run, separate_runs):
+    """A memory limit that fits two rows per device trains the 8 rows as 4 sequential chunks
+    (the 2-row program) and writes the same numbers as the one-program sweep."""
+    d, summary = grid_run
+    cfg = config.load(TINY + GRID)
+    k = train.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
+    per_row = sweep.estimate_row_bytes(train._program(cfg.static, k, sweep.row_mesh()).trainer,
+                                       cfg.hyper.as_arrays(), k, len(METRIC_NAMES))
+    limit = 2.5 * per_row / 2**20
+    split = train.run(config.load(TINY + GRID + [f"memory_limit_mb={limit}"]), log=quiet)
+    assert split["memory"]["row_chunks"] == 4 and split["memory"]["rows_per_chunk"] == 2
+    assert split["rows"] == summary["rows"]
+    np.testing.assert_array_equal(split["final_return"], summary["final_return"])
+    for a, b in zip(jax.tree.leaves(split["_state"]), jax.tree.leaves(summary["_state"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+# In a 4-device process: the CLI run of the 2x2 grid, then (same compiled program: 2 rows per
+# device) a 6-row sweep padded to 8, saved for comparison.
+_SHARDED = """
+import sys, jax, numpy as np
+from overlap_jax import config, train
+assert jax.local_device_count() == 4, jax.devices()
+out, grid, padded = sys.argv[1], sys.argv[2].split(), sys.argv[3].split()
+assert train.main(grid) == 0
+s = train.run(config.load(padded), log=lambda *a: None)
+assert s["memory"]["rows_per_chunk"] == 8, s["memory"]
+np.savez(out, final=np.asarray(s["final_return"]), n=len(s["rows"]),
+         w=np.asarray(jax.tree.leaves(s["_state"].params)[0]))
+"""
+
+
+@pytest.fixture(scope="module")
+def sharded_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sharded")
+    env = dict(os.environ, PYTHONPATH=os.getcwd() + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    # clip_eps over 3 values at lr=1e-3: its rows 0..3 are rows 4..7 of the 2x2 sweep
+    padded = TINY + ["lr=1e-3", "sweep.clip_eps=[0.1,0.3,0.2]"]
+    p = subprocess.run([sys.executable, "-c", _SHARDED, str(tmp / "padded.npz"),
+                        " ".join(TINY + GRID + [f"run_dir={tmp / 'run'}"]), " ".join(padded)],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "device=cpu x4" in p.stdout
+    return str(tmp / "run"), np.load(tmp / "padded.npz")
+
+
+def test_sharded_equals_unsharded(grid_run, sharded_runs):
+    """Four XLA:CPU devices, 2 rows each, against the one-device sweep. The rows follow the same
+    trajectories (every episode identical), and every metric agrees to float32 rounding, not
+    bit for bit: XLA:CPU compiles the partitioned (shard_map) body with different fusions than
+    the same 2-row program unpartitioned (measured after 16 updates: <= 6e-6 absolute on metrics
+    of scale 1-10, <= 1e-6 on parameters). A one-device mesh is bit-exact (tests above)."""
+    d, summary = grid_run
+    out, _ = sharded_runs
+    sharded = runs.read_summary(out)
+    assert sharded["devices"] == 4 and sharded["rows"] == summary["rows"]
+    np.testing.assert_array_equal(sharded["final_return"], summary["final_return"])
+    a, b = _by_row(runs.read_metrics(out)), _by_row(runs.read_metrics(d))
+    exact = ["row", "seed", "hp_lr", "hp_clip_eps", "update", "env_steps", "episode_return",
+             "episode_length", "episodes", "lr"]
+    pd.testing.assert_frame_equal(a[exact], b[exact], check_dtype=False)
+    for name in METRIC_NAMES:
+        np.testing.assert_allclose(a[name], b[name], rtol=1e-5, atol=2e-5, err_msg=name)
+
+
+def test_sharded_padding_is_dropped(grid_run, sharded_runs):
+    """6 rows on 4 devices run padded to 8 with copies of the last row; the outputs have 6 rows,
+    equal to the matching rows of the 8-row sweep (episodes exactly, parameters to rounding)."""
+    _, summary = grid_run
+    _, r = sharded_runs
+    assert int(r["n"]) == 6 and r["final"].shape == (6,) and r["w"].shape[0] == 6
+    np.testing.assert_array_equal(r["final"][:4], summary["final_return"][4:8])
+    w8 = np.asarray(jax.tree.leaves(summary["_state"].params)[0])
+    np.testing.assert_allclose(r["w"][:4], w8[4:8], rtol=1e-5, atol=1e-5)
+
+
+# ---- pure pieces (no compilation) ---------------------------------------------------------
+
+
+def test_rows_order_and_keys():
+    cfg = config.load(["seeds=3", "seed=2", "sweep.lr=[1e-4,1e-3]", "sweep.gamma=[0.9,0.99]"])
+    r = sweep.rows(cfg)
+    assert [x.row for x in r] == list(range(12))
+    assert [x.seed for x in r] == [2, 3, 4] * 4
+    assert [x.hyper for x in r[::3]] == [{"lr": 1e-4, "gamma": 0.9}, {"lr": 1e-4, "gamma": 0.99},
+                                         {"lr": 1e-3, "gamma": 0.9}, {"lr": 1e-3, "gamma": 0.99}]
+    keys, hyper = sweep.row_inputs(cfg, r)
+    np.testing.assert_array_equal(keys[4], jax.random.PRNGKey(3))  # a plain run with seed=3
+    np.testing.assert_allclose(hyper.gamma, [0.9] * 3 + [0.99] * 3 + [0.9] * 3 + [0.99] * 3)
+    assert np.all(np.asarray(hyper.clip_eps) == np.float32(cfg.hyper.clip_eps))  # unswept
+    plain = sweep.rows(config.load(["seeds=2"]))
+    assert plain == [sweep.Row(0, 0, {}), sweep.Row(1, 1, {})]
+
+
+def test_plan_chunks():
+    mib = 2**20
+    one = sweep.plan(10, mib, 100 * mib, 1)
+    assert one.spans == [(0, 10)] and one.rows_per_chunk == 10
+    # 4 devices, 10 rows -> 3 per device, padded to 12
+    assert sweep.plan(10, mib, 100 * mib, 4).rows_per_chunk == 12
+    # 2 rows fit per device: 3 per device needs 2 chunks of 2 per device (8 rows each)
+    p = sweep.plan(10, mib, 2 * mib, 4)
+    assert p.spans == [(0, 8), (8, 10)] and p.rows_per_chunk == 8
+    # balanced chunks: 9 rows, 4 fit -> 3 chunks of 3, not 4 + 4 + 1
+    assert sweep.plan(9, mib, 4 * mib, 1).spans == [(0, 3), (3, 6), (6, 9)]
+    # not even one row fits: one row per device at a time
+    assert sweep.plan(3, 10 * mib, mib, 1).spans == [(0, 1), (1, 2), (2, 3)]
+
+
+def test_pad_unpad_and_process_share():
+    x = {"a": np.arange(3.0), "b": np.arange(6).reshape(3, 2)}
+    p = sweep.pad_rows(x, 4)
+    np.testing.assert_array_equal(p["a"], [0, 1, 2, 2])
+    np.testing.assert_array_equal(p["b"][3], [4, 5])
+    np.testing.assert_array_equal(sweep.unpad(p, 3)["b"], x["b"])
+    r = sweep.rows(config.load(["seeds=5"]))
+    shares = [sweep.process_share(r, i, 2) for i in range(2)]
+    assert [x.row for x in shares[0]] == [0, 2, 4] and [x.row for x in shares[1]] == [1, 3]
+
+
+def test_static_sweep_programs_compose_like_the_command_line():
+    cfg = config.load(["env=cartpole", "sweep.algo=[ppo,btrpo]", "sweep.network.policy_hidden=[[32],[16,16]]",
+                       "sweep.lr=[1e-3,3e-3]"])
+    progs = sweep.programs(cfg)
+    assert [(p.static.algo, p.static.policy_hidden) for p in progs] == [
+        ("ppo", (32,)), ("ppo", (16, 16)), ("btrpo", (32,)), ("btrpo", (16, 16))]
+    assert progs[2].hyper.beta == 1.0  # algo/btrpo.yaml's default came with algo=btrpo
+    assert all(p.sweep == (("lr", (1e-3, 3e-3)),) and not p.static_sweep for p in progs)
+    assert progs[1].program == (("algo", "ppo"), ("network.policy_hidden", (16, 16)))
+    assert sweep.hp_keys(progs[1]) == ["algo", "network.policy_hidden", "lr"]
+    assert sweep.rows(progs[1])[0].hyper == {"algo": "ppo", "network.policy_hidden": (16, 16), "lr": 1e-3}
+    assert sweep.program_dirname(1, progs[1].program) == "p01-algo=ppo,policy_hidden=16x16"
+
+
+BAD = [
+    (["sweep.foo=[1,2]"], "sweep.foo cannot be swept; sweepable: lr"),
+    (["sweep.seeds=[1,2]"], "sweep.seeds cannot be swept"),
+    (["sweep.lr=[]"], "sweep.lr is an empty list"),
+    (["sweep.lr=3e-4"], "sweep.lr must be a list"),
+    (["sweep.lr=[abc,1]"], "sweep.lr values must be numbers, got 'abc'"),
+    (["sweep.lr=[true]"], "sweep.lr values must be numbers"),
+    (["sweep.lr=[1e-3,1e-3]"], "repeats a value"),
+    (["sweep.lr=[1e-3]", "sweep.lr=[3e-3]"], "sweep.lr is given twice"),
+    (["sweep.lr=[1e-3,-1]"], "lr must be > 0, got -1.0"),
+    (["algo=bppo", "sweep.clip_eps=[0.2,1.5]"], "clip_eps must be < 1 for bppo"),
+    (["sweep.algo=[ppo,nope]"], "unknown algo 'nope'"),
+    (["num_envs=4", "num_steps=16", "sweep.minibatches=[4,3]"], "does not divide"),
+    (["sweep.algo=[ppo,bppo]", "sweep.clip_eps=[0.5,1.5]"], "clip_eps must be < 1 for bppo"),
+    (["sweep.lr=[1,,2]"], "cannot parse"),
+    (["memory_limit_mb=0"], "memory_limit_mb must be > 0"),
+]
+
+
+@pytest.mark.parametrize("argv,fragment", BAD)
+def test_bad_sweep_one_line_exit_2(argv, fragment, capsys, tmp_path):
+    rc = train.main(argv + [f"runs_root={tmp_path}"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("overlap_jax: error:") and fragment in err, err
+    assert not os.listdir(tmp_path)
+
+
+def test_static_sweep_runs_programs(tmp_path, separate_runs):
+    """sweep.num_steps=[16,8]: two programs, two run directories; the first is the plain
+    configuration (equal to the separate run), every line carries hp_num_steps and hp_lr."""
+    d = tmp_path / "static"
+    rc = train.main(TINY + ["sweep.num_steps=[16,8]", "sweep.lr=[1e-4]", "clip_eps=0.1", f"run_dir={d}"])
+    assert rc == 0
+    meta = json.loads((d / "sweep.json").read_text())
+    dirs = [p["dir"] for p in meta["programs"]]
+    assert dirs == ["p00-num_steps=16", "p01-num_steps=8"]
+    assert [p["program"] for p in meta["programs"]] == [{"num_steps": 16}, {"num_steps": 8}]
+    s0, s1 = (runs.read_summary(str(d / x)) for x in dirs)
+    np.testing.assert_array_equal(s0["final_return"], separate_runs[0]["final_return"])
+    assert s1["rows"][1] == {"row": 1, "seed": 6, "hyper": {"num_steps": 8, "lr": 1e-4}}
+    df = runs.read_metrics(str(d / dirs[1]))
+    assert list(df.columns[:6]) == ["row", "seed", "hp_num_steps", "hp_lr", "update", "env_steps"]
+    assert (df.hp_num_steps == 8).all() and df["update"].max() == 1024 // (4 * 8)
+    assert df.env_steps.max() == 1024
