@@ -148,9 +148,12 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
 
     The state is counted three times (the input, the output and the scan's working copy), the
     rollout's transitions four times (the trajectory, the flattened batch, the permuted
-    minibatch copy and GAE's temporaries), plus the metrics of one call. Calibrated against
-    ``Compiled.memory_analysis()`` on XLA:CPU, where it comes out above the compiled figure;
-    env internals that never leave a step (MJX contact buffers) are not in it.
+    minibatch copy and GAE's temporaries), the networks' activations over the whole batch 1.25
+    times (the diagnostics' full-batch passes and the minibatch backward passes), plus the
+    metrics of one call. On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the
+    compiled program (MountainCar, CartPole; 8k-33k batches; 64- and 256-wide networks). Env
+    internals that never leave a step (MJX contact buffers) are not in it: the compiled
+    program's own figure is checked after compiling (``train.run``).
     """
     from overlap_jax.rollout import rollout
 
@@ -162,7 +165,30 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
                        s.normalize_obs, st.env_state, st.key, s.num_steps)[1]
 
     traj = jax.eval_shape(one_rollout, state)
-    return 3 * tree_bytes(state) + 4 * tree_bytes(traj) + 4 * updates_per_call * n_metrics
+    activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden)) * 4
+    return int(3 * tree_bytes(state) + 4 * tree_bytes(traj) + 1.25 * activations
+               + 4 * updates_per_call * n_metrics)
+
+
+def compiled_bytes(compiled: Any) -> int | None:
+    """Per-device bytes of a compiled program (arguments + outputs + temporaries - aliased),
+    or None where the backend does not report them."""
+    try:
+        m = compiled.memory_analysis()
+        return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+                   - m.alias_size_in_bytes)
+    except Exception:  # not every backend / version reports it
+        return None
+
+
+def replan(p: Plan, n_rows: int, n_devices: int, used: int | None) -> Plan | None:
+    """A new plan from the compiled program's measured ``used`` bytes per device, if the
+    current one does not fit and can be split further; else None."""
+    per_dev = p.rows_per_chunk // n_devices
+    if used is None or used <= p.budget_bytes or per_dev <= 1:
+        return None
+    new = plan(n_rows, math.ceil(1.1 * used / per_dev), p.budget_bytes, n_devices, p.budget_source)
+    return new._replace(basis="measured on the compiled program, +10%")
 
 
 def _available_ram() -> int:
@@ -200,6 +226,7 @@ class Plan(NamedTuple):
     budget_source: str
     rows_per_chunk: int
     spans: list[tuple[int, int]]
+    basis: str = "estimated from shapes"
 
     @property
     def chunks(self) -> int:
@@ -222,7 +249,7 @@ def plan(n_rows: int, per_row_bytes: int, budget_bytes: int, n_devices: int,
 def describe(p: Plan, n_rows: int, n_devices: int) -> str:
     mib = 2**20
     per_dev = math.ceil(n_rows / n_devices)
-    text = (f"memory: ~{p.per_row_bytes / mib:.1f} MiB per row (estimated from shapes), "
+    text = (f"memory: ~{p.per_row_bytes / mib:.1f} MiB per row ({p.basis}), "
             f"{n_rows} rows on {n_devices} device(s) = ~{per_dev * p.per_row_bytes / mib:.1f} MiB "
             f"per device; budget {p.budget_bytes / mib:.0f} MiB per device ({p.budget_source})")
     if p.chunks > 1:

@@ -125,15 +125,26 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=sweep.hp_keys(cfg))
 
     keys, hyper = sweep.row_inputs(cfg, rows)
+
+    def inputs(a: int, b: int):  # rows [a, b), padded to one chunk and placed on the mesh
+        return sweep.place(sweep.pad_rows((keys[a:b], jax.tree.map(lambda x: x[a:b], hyper)),
+                                          plan.rows_per_chunk), mesh)
+
+    t0 = time.perf_counter()
+    # the estimate can miss env internals: check the compiled program's own figure
+    new = sweep.replan(plan, n, n_dev, sweep.compiled_bytes(prog.compiled(*inputs(*plan.spans[0]), log)[1]))
+    if new is not None:
+        plan = new
+        log(sweep.describe(plan, n, n_dev))
+    compile_time = time.perf_counter() - t0
     bar = _Progress(s.num_updates * plan.chunks, cfg.progress, log)
     returns = np.zeros((n, s.num_updates), np.float32)
     last_eval: dict[str, np.ndarray] = {}
-    compile_time = train_time = 0.0
+    train_time = 0.0
     states = []
     for a, b in plan.spans:  # sequential chunks of rows (one span unless memory is short)
         t0 = time.perf_counter()
-        keys_c, hyper_c = sweep.place(sweep.pad_rows(
-            (keys[a:b], jax.tree.map(lambda x: x[a:b], hyper)), plan.rows_per_chunk), mesh)
+        keys_c, hyper_c = inputs(a, b)
         init, compiled = prog.compiled(keys_c, hyper_c, log)
         state = init(keys_c, hyper_c)
         jax.block_until_ready(state)
@@ -257,14 +268,12 @@ def _program(static, k: int, mesh) -> _Program:
 
 
 def log_compiled_memory(compiled: Any, log) -> None:
-    """The compiled program's own memory figures (per device), where the backend reports them."""
-    try:
-        m = compiled.memory_analysis()
-        total = m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
-    except Exception:  # not every backend / version reports it
-        return
-    log(f"memory: compiled program uses {total / 2**20:.1f} MiB per device "
-        f"(arguments {m.argument_size_in_bytes / 2**20:.1f}, temporaries {m.temp_size_in_bytes / 2**20:.1f})")
+    """The compiled program's own memory figure (per device), where the backend reports it."""
+    from overlap_jax.sweep import compiled_bytes
+
+    total = compiled_bytes(compiled)
+    if total is not None:
+        log(f"memory: the compiled program uses {total / 2**20:.1f} MiB per device")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -216,6 +216,18 @@ def test_plan_chunks():
     assert sweep.plan(3, 10 * mib, mib, 1).spans == [(0, 1), (1, 2), (2, 3)]
 
 
+def test_replan_from_compiled_figure():
+    mib = 2**20
+    p = sweep.plan(8, mib, 100 * mib, 1)  # the estimate says all 8 rows fit
+    assert sweep.replan(p, 8, 1, 90 * mib) is None  # and they do
+    assert sweep.replan(p, 8, 1, None) is None  # backend reports nothing
+    q = sweep.replan(p, 8, 1, 240 * mib)  # measured 30 MiB per row: 33 with the margin, 3 fit
+    assert q.spans == [(0, 3), (3, 6), (6, 8)] and q.per_row_bytes == 33 * mib
+    assert "measured" in sweep.describe(q, 8, 1)
+    one = sweep.plan(2, mib, 100 * mib, 2)  # one row per device cannot be split further
+    assert sweep.replan(one, 2, 2, 500 * mib) is None
+
+
 def test_pad_unpad_and_process_share():
     x = {"a": np.arange(3.0), "b": np.arange(6).reshape(3, 2)}
     p = sweep.pad_rows(x, 4)
