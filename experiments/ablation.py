@@ -349,7 +349,8 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true",
                    help="small check: batch sizes 512 1024, 2 seeds, 20480 steps (unless given)")
     p.add_argument("--out", default=None, help="results directory (default results/ablation/<env id>)")
-    p.add_argument("--runs-root", default=None, help="run directories (default runs/ablation/<env id>)")
+    p.add_argument("--runs-root", default=None,
+                   help="run directories (default runs/ablation/<env id>; with two envs, <runs-root>/<env id>)")
     a = p.parse_args(argv)
     a.total_steps = int(a.total_steps or (20480 if a.quick else 1_000_000))
     a.seeds = a.seeds or (2 if a.quick else 4)
@@ -374,7 +375,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = args.out if len(envs) == 1 else os.path.join(args.out, env_id)
         else:
             out = os.path.join("results", "ablation", env_id)
-        root = args.runs_root or os.path.join("runs", "ablation", env_id)
+        root = os.path.join(args.runs_root or os.path.join("runs", "ablation"), env_id) \
+            if len(envs) > 1 or not args.runs_root else args.runs_root
         t0 = time.perf_counter()
         recs, program_time = [], 0.0
         for i, (table, algo, bs, cfg) in enumerate(progs):
