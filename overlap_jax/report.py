@@ -1,0 +1,838 @@
+"""Reports over run directories: paper-style tables, RLiable aggregates and figures.
+
+    python -m overlap_jax.report RUN_DIR... [--out DIR] [--baseline ppo] [--eval det|stoch]
+
+Reads any set of run directories (envs x algos x seeds, from one run or many; a directory that
+holds run directories stands for all of them), groups the rows (seeds, or sweep grid points x
+seeds) by env x method, and writes ``DIR/report.md`` with
+
+* a per-env table of the final evaluation return, IQM across seeds with a 95% bootstrap CI,
+  best per env in bold, and the paper's "Mean IQM" row;
+* across envs, on scores normalised by ``conf/reference_scores.yaml``: median, IQM, mean and
+  optimality gap with stratified-bootstrap 95% CIs, the probability of improvement of every
+  method over ``--baseline``, and performance profiles;
+* figures (PNG and SVG under ``DIR/figures/``): learning curves, evaluation curves, the ratio
+  diagnostics (mean, p99, max, min of r), clip fraction / KL / BC / H^2, aggregate CIs and
+  performance profiles.
+
+Every aggregate statistic and bootstrap comes from the ``rliable`` library. The score of a row
+is its last evaluation (``summary.json``'s ``final_eval_return_det``/``_stoch``, else the last
+row of ``eval.csv``); runs without evaluation episodes fall back to the training-episode
+``final_return`` and the report says so.
+
+A *method* is the algo name, plus ``key=value`` for every configuration value that differs
+between the rows of one (env, algo) (swept hyperparameters, or separate runs with different
+settings), so that e.g. ``ppo (clip_eps=0.1)`` and ``ppo (clip_eps=0.3)`` are kept apart.
+
+Python API (scripts, notebooks)::
+
+    from overlap_jax import report
+    res = report.load(["runs/a", "runs/b"])          # Results: scores, curves, evals
+    report.env_table(res.scores)                     # per-env IQM table (DataFrame)
+    report.aggregate(report.score_matrices(res.scores, report.load_reference())[0])
+    fig = report.plot_learning_curves(res.curves)    # matplotlib Figure
+    report.write_report(["runs/a", "runs/b"], "report")
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import datetime as _dt
+import json
+import math
+import os
+import sys
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from overlap_jax.config import CONF_DIR, ConfigError
+
+REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
+RATIO_METRICS = ("ratio_mean", "ratio_p99", "ratio_max", "ratio_min")
+TRUST_METRICS = ("clip_frac", "kl", "bc", "h2")
+LOSS_METRICS = ("policy_loss", "value_loss", "entropy", "penalty")
+AGGREGATE_NAMES = ("Median", "IQM", "Mean", "Optimality Gap")
+# configuration values that never distinguish methods
+_NOT_METHOD_KEYS = {"env", "algo", "seed", "seeds", "run_dir", "runs_root", "updates_per_chunk",
+                    "progress", "logger", "eval_every", "eval_episodes", "yaml"}
+
+
+# ---- loading ------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class Results:
+    """What a set of run directories holds, in long form (pandas DataFrames).
+
+    ``scores``: one row per (run dir, row): run, env, algo, method, row, seed, ``hp_*``,
+    ``final_return`` (training episodes), ``eval_det``, ``eval_stoch`` (NaN without eval),
+    ``score`` (the chosen evaluation return, else final_return) and ``score_source``.
+    ``curves``: every metrics.csv row with run, env, algo, method (and row) added.
+    ``evals``: every eval.csv row likewise (empty without evaluation episodes).
+    """
+
+    scores: Any
+    curves: Any
+    evals: Any
+    runs: list[dict]
+    eval_kind: str = "det"
+
+
+def find_run_dirs(paths: Sequence[str]) -> list[str]:
+    """The run directories named by ``paths``: a directory with ``summary.json`` is one; a
+    directory without one stands for the run directories directly inside it. Anything else is
+    a ``ConfigError``."""
+    if not paths:
+        raise ConfigError("no run directories given")
+    out: list[str] = []
+    for p in paths:
+        if not os.path.isdir(p):
+            raise ConfigError(f"{p}: no such run directory")
+        if os.path.isfile(os.path.join(p, "summary.json")):
+            out.append(p)
+            continue
+        inner = sorted(os.path.join(p, d) for d in os.listdir(p)
+                       if os.path.isfile(os.path.join(p, d, "summary.json")))
+        if not inner:
+            raise ConfigError(f"{p}: no summary.json (not a finished run directory, and no run "
+                              "directories inside it)")
+        out.extend(inner)
+    seen, unique = set(), []
+    for p in out:
+        key = os.path.realpath(p)
+        if key not in seen:
+            seen.add(key)
+            unique.append(p)
+    return unique
+
+
+def _read_json(path: str) -> dict:
+    try:
+        with open(path) as f:
+            d = json.load(f)
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})".splitlines()[0]) from None
+    if not isinstance(d, dict):
+        raise ConfigError(f"{path}: not a JSON object")
+    return d
+
+
+def _read_csv(path: str, required: Sequence[str]):
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: missing") from None
+    except (OSError, ValueError) as e:  # pandas' EmptyDataError / ParserError are ValueErrors
+        raise ConfigError(f"{path}: cannot read ({str(e).splitlines()[0]})") from None
+    if df.empty:
+        raise ConfigError(f"{path}: no rows (empty metrics)")
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise ConfigError(f"{path}: missing columns {', '.join(missing)}")
+    return df
+
+
+def _row_table(summary: dict, path: str) -> list[dict]:
+    """``summary['rows']`` (sweeps), else one row per seed with no swept hyperparameters."""
+    if "rows" in summary:
+        rows = [{"row": int(r["row"]), "seed": int(r["seed"]), "hyper": dict(r.get("hyper") or {})}
+                for r in summary["rows"]]
+    else:
+        seeds = summary.get("seeds")
+        if not isinstance(seeds, list) or not seeds:
+            raise ConfigError(f"{path}/summary.json: no 'seeds' or 'rows' list")
+        rows = [{"row": i, "seed": int(s), "hyper": {}} for i, s in enumerate(seeds)]
+    n = len(rows)
+    fr = summary.get("final_return")
+    if not isinstance(fr, list) or len(fr) != n:
+        raise ConfigError(f"{path}/summary.json: 'final_return' must list one value per row ({n})")
+    return rows
+
+
+def _flat_config(run_dir: str) -> dict:
+    """Static and hyper values of the run (config.json), flat, for telling methods apart."""
+    p = os.path.join(run_dir, "config.json")
+    if not os.path.isfile(p):
+        return {}
+    d = _read_json(p)
+    flat = {}
+    for part in ("static", "hyper"):
+        for k, v in (d.get(part) or {}).items():
+            flat[k] = tuple(v) if isinstance(v, list) else v
+    return {k: v for k, v in flat.items() if k not in _NOT_METHOD_KEYS}
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, tuple):
+        return "[" + ",".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def load(paths: Sequence[str], eval: str = "det") -> Results:
+    """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
+    or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
+    import pandas as pd
+
+    if eval not in ("det", "stoch"):
+        raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
+    run_dirs = find_run_dirs(paths)
+    score_rows, curves, evals, runs_info = [], [], [], []
+    for rd in run_dirs:
+        summary = _read_json(os.path.join(rd, "summary.json"))
+        for k in ("env", "algo"):
+            if not isinstance(summary.get(k), str):
+                raise ConfigError(f"{rd}/summary.json: no '{k}'")
+        env, algo = summary["env"], summary["algo"]
+        rows = _row_table(summary, rd)
+        metrics = _read_csv(os.path.join(rd, "metrics.csv"), ("seed", "update", "env_steps"))
+        ev = None
+        if os.path.isfile(os.path.join(rd, "eval.csv")):
+            ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"))
+        if "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
+            seed_to_row = {r["seed"]: r["row"] for r in rows}
+            metrics.insert(0, "row", metrics["seed"].map(seed_to_row))
+        if ev is not None and "row" not in ev.columns:
+            ev.insert(0, "row", ev["seed"].map({r["seed"]: r["row"] for r in rows}))
+        cfg = _flat_config(rd)
+        last_eval = {}
+        if ev is not None:
+            last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
+            last_eval = {c: last[c].to_dict() for c in ("return_det", "return_stoch") if c in last}
+        for i, r in enumerate(rows):
+            def eval_score(kind: str) -> float:
+                lst = summary.get(f"final_eval_return_{kind}")
+                if isinstance(lst, list) and len(lst) == len(rows):
+                    return float(lst[i])
+                return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
+
+            rec = {"run": rd, "env": env, "algo": algo, "row": r["row"], "seed": r["seed"],
+                   "final_return": float(summary["final_return"][i]),
+                   "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
+                   "_config": {**cfg, **r["hyper"]}}
+            rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
+            score_rows.append(rec)
+        metrics.insert(0, "run", rd)
+        curves.append(metrics)
+        if ev is not None:
+            ev.insert(0, "run", rd)
+            evals.append(ev)
+        runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
+                          "env_steps": int(metrics["env_steps"].max()),
+                          "eval": ev is not None or "final_eval_return_det" in summary})
+    scores = pd.DataFrame(score_rows)
+    scores["method"] = _method_labels(scores)
+    scores = scores.drop(columns="_config")
+    chosen = scores[f"eval_{eval}"]
+    scores["score"] = chosen.where(chosen.notna(), scores["final_return"])
+    scores["score_source"] = np.where(chosen.notna(), f"eval_{eval}", "final_return")
+    key = scores.set_index(["run", "row"])["method"]
+
+    def tag(df):
+        df = df.copy()
+        df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
+        df.insert(2, "algo", df["run"].map(dict(zip(scores["run"], scores["algo"]))))
+        df.insert(3, "method", [key.get((a, b)) for a, b in zip(df["run"], df["row"])])
+        return df
+
+    curves_df = tag(pd.concat(curves, ignore_index=True))
+    evals_df = tag(pd.concat(evals, ignore_index=True)) if evals else pd.DataFrame(
+        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
+    return Results(scores, curves_df, evals_df, runs_info, eval)
+
+
+def load_runs(paths: Sequence[str], eval: str = "det"):
+    """One row per (run dir, row) with its final scores; see ``Results.scores``."""
+    return load(paths, eval).scores
+
+
+def _method_labels(scores) -> list[str]:
+    """algo, plus key=value for every config value that varies within its (env, algo)."""
+    labels = [""] * len(scores)
+    for _, grp in scores.groupby(["env", "algo"], sort=False):
+        cfgs = list(grp["_config"])
+        keys = sorted({k for c in cfgs for k in c})
+        varying = [k for k in keys if len({c.get(k) for c in cfgs}) > 1]
+        for idx, c in zip(grp.index, cfgs):
+            algo = scores.at[idx, "algo"]
+            extra = ", ".join(f"{k}={_fmt(c.get(k))}" for k in varying)
+            labels[scores.index.get_loc(idx)] = f"{algo} ({extra})" if extra else algo
+    return labels
+
+
+def load_reference(path: str | None = None) -> dict[str, dict]:
+    """Per-env ``{"min", "max", "min_source", "max_source"}`` from the reference-score YAML;
+    envs whose ``max`` is null are left out."""
+    import yaml
+
+    path = path or REFERENCE_FILE
+    try:
+        with open(path) as f:
+            d = yaml.safe_load(f)
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read reference scores ({e.strerror or e})") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(d, dict) or not isinstance(d.get("envs"), dict):
+        raise ConfigError(f"{path}: expected a mapping 'envs: {{env: {{min: .., max: ..}}}}'")
+    out = {}
+    for env, ref in d["envs"].items():
+        if not isinstance(ref, dict) or "min" not in ref or "max" not in ref:
+            raise ConfigError(f"{path}: env {env!r} needs 'min' and 'max' (max may be null)")
+        if ref["max"] is None or ref["min"] is None:
+            continue
+        lo, hi = ref["min"], ref["max"]
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi)) or not lo < hi:
+            raise ConfigError(f"{path}: env {env!r} needs numbers min < max, got {lo!r}, {hi!r}")
+        out[env] = {"min": float(lo), "max": float(hi), "min_source": ref.get("min_source", ""),
+                    "max_source": ref.get("max_source", "")}
+    return out
+
+
+# ---- statistics (all through rliable) -----------------------------------------------------
+
+
+@contextlib.contextmanager
+def _numpy_seed(seed: int | None) -> Iterator[None]:
+    """rliable's stratified bootstrap draws from numpy's global RNG: seed it for the duration
+    and restore the caller's state afterwards."""
+    if seed is None:
+        yield
+        return
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def _aggregate_func(x: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_median(x), metrics.aggregate_iqm(x),
+                     metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)])
+
+
+def aggregate(score_dict: Mapping[str, np.ndarray], reps: int = 2000, seed: int | None = 0,
+              ci: float = 0.95):
+    """Median, IQM, mean and optimality gap (rliable) of ``[num_runs, num_tasks]`` score
+    matrices, with stratified-bootstrap CIs (``rliable.library.get_interval_estimates``).
+
+    Returns ``(point, interval)``: ``point[method]`` is an array in ``AGGREGATE_NAMES`` order,
+    ``interval[method]`` its ``[2, 4]`` lower/upper bounds. ``seed`` fixes numpy's global RNG
+    (which rliable's bootstrap uses) for the call and restores it afterwards.
+    """
+    from rliable import library
+
+    with _numpy_seed(seed):
+        return library.get_interval_estimates(dict(score_dict), _aggregate_func, reps=reps,
+                                              confidence_interval_size=ci)
+
+
+def aggregate_table(point: Mapping[str, np.ndarray], interval: Mapping[str, np.ndarray]):
+    """``aggregate``'s output as a DataFrame: one row per method, value/lo/hi per statistic."""
+    import pandas as pd
+
+    rows = []
+    for m, p in point.items():
+        rec = {"method": m}
+        for j, name in enumerate(AGGREGATE_NAMES):
+            rec[name] = float(p[j])
+            rec[f"{name} lo"], rec[f"{name} hi"] = (float(v) for v in interval[m][:, j])
+        rows.append(rec)
+    return pd.DataFrame(rows).set_index("method")
+
+
+def probability_of_improvement(score_dict: Mapping[str, np.ndarray], baseline: str,
+                               reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
+    """P(X > baseline) for every other method X (``rliable.metrics.probability_of_improvement``,
+    averaged over tasks) with stratified independent-bootstrap CIs. Returns ``(point, interval)``
+    keyed ``"X,baseline"``."""
+    from rliable import library, metrics
+
+    pairs = {f"{m},{baseline}": (s, score_dict[baseline]) for m, s in score_dict.items()
+             if m != baseline}
+    if not pairs:
+        return {}, {}
+    with _numpy_seed(seed):
+        return library.get_interval_estimates(
+            pairs, lambda x, y: np.array([metrics.probability_of_improvement(x, y)]), reps=reps,
+            confidence_interval_size=ci)
+
+
+def performance_profiles(score_dict: Mapping[str, np.ndarray], taus: np.ndarray | None = None,
+                         reps: int = 2000, seed: int | None = 0):
+    """Score-distribution performance profiles (fraction of runs with normalised score > tau)
+    with bootstrap CIs (``rliable.library.create_performance_profile``). Returns
+    ``(taus, profiles, cis)``."""
+    from rliable import library
+
+    if taus is None:
+        top = max([1.0] + [float(np.max(s)) for s in score_dict.values()])
+        taus = np.linspace(0.0, top, 81)
+    with _numpy_seed(seed):
+        prof, cis = library.create_performance_profile(dict(score_dict), taus, reps=reps)
+    return taus, prof, cis
+
+
+def iqm(x: np.ndarray) -> float:
+    """IQM of a score array (``rliable.metrics.aggregate_iqm``: 25%-trimmed mean over all
+    entries)."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(np.asarray(x, np.float64)))
+
+
+def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
+    """Per (env, method): number of rows, IQM of ``score`` across them and its bootstrap CI
+    (rliable, one task), mean and std. A long DataFrame indexed by (env, method)."""
+    import pandas as pd
+
+    recs = []
+    for (env, method), grp in scores.groupby(["env", "method"], sort=False):
+        x = grp["score"].to_numpy(np.float64)[:, None]
+        if len(x) > 1:
+            point, interval = _iqm_ci({method: x}, reps, seed, ci)
+            lo, hi = (float(v) for v in np.ravel(interval[method]))
+        else:
+            lo = hi = math.nan
+        recs.append({"env": env, "method": method, "n": len(x), "IQM": iqm(x), "IQM lo": lo,
+                     "IQM hi": hi, "mean": float(x.mean()), "std": float(x.std())})
+    return pd.DataFrame(recs).set_index(["env", "method"])
+
+
+def _iqm_ci(score_dict, reps, seed, ci):
+    from rliable import library, metrics
+
+    with _numpy_seed(seed):
+        return library.get_interval_estimates(
+            score_dict, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+            confidence_interval_size=ci)
+
+
+def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str] | None = None,
+                   envs: Sequence[str] | None = None) -> tuple[dict[str, np.ndarray], list[str], list[str]]:
+    """Normalised ``[num_runs, num_tasks]`` matrices per method, as rliable wants them.
+
+    Normalised score = (score - min) / (max - min) with the per-env reference. Only envs with a
+    reference enter; methods that lack one of those envs are left out; where a method has
+    different numbers of rows on different envs, the first ``min`` rows (by seed) of each are
+    used. Returns ``(matrices, envs used, notes)``.
+    """
+    notes = []
+    all_envs = list(dict.fromkeys(scores["env"]))
+    envs = [e for e in (envs or all_envs) if e in all_envs]
+    unref = [e for e in envs if e not in reference]
+    if unref:
+        notes.append("no reference score, left out of the normalised aggregates: " + ", ".join(unref))
+    envs = [e for e in envs if e in reference]
+    methods = list(methods or dict.fromkeys(scores["method"]))
+    out = {}
+    for m in methods:
+        sub = scores[scores["method"] == m]
+        have = set(sub["env"])
+        lacking = [e for e in envs if e not in have]
+        if lacking:
+            notes.append(f"{m}: no runs on {', '.join(lacking)}; left out of the aggregates")
+            continue
+        cols = [sub[sub["env"] == e].sort_values(["seed", "run"])["score"].to_numpy(np.float64)
+                for e in envs]
+        n = min(len(c) for c in cols)
+        if n < max(len(c) for c in cols):
+            notes.append(f"{m}: {', '.join(f'{e} {len(c)}' for e, c in zip(envs, cols))} rows; "
+                         f"the first {n} per env enter the aggregates")
+        mat = np.stack([c[:n] for c in cols], axis=1)
+        lo = np.array([reference[e]["min"] for e in envs])
+        hi = np.array([reference[e]["max"] for e in envs])
+        out[m] = (mat - lo) / (hi - lo)
+    return (out if envs else {}), envs, notes
+
+
+# ---- figures -------------------------------------------------------------------------------
+
+
+def _plt():
+    import matplotlib
+
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")  # files only, never a display; notebooks keep their own backend
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def method_colors(methods: Sequence[str]) -> dict[str, Any]:
+    """One colour per method (seaborn's colourblind palette, as rliable's plots use)."""
+    import seaborn as sns
+
+    methods = list(dict.fromkeys(methods))
+    return dict(zip(methods, sns.color_palette("colorblind", n_colors=max(1, len(methods)))))
+
+
+def _env_title(env: str) -> str:
+    from overlap_jax.envs import ENVS
+
+    return ENVS[env].paper_name if env in ENVS else env
+
+
+def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
+                logy: Sequence[str] = (), ncols: int = 3):
+    """One panel per (env, metric), one line per method: the mean across rows (seeds) at each
+    x, shaded +- one std. Several metrics: a row of panels per env; one metric: the envs
+    wrapped into ``ncols`` columns."""
+    plt = _plt()
+    envs = _order_envs(df["env"])
+    colors = colors or method_colors(df["method"])
+    panels = [(e, m) for e in envs for m in metrics]
+    if len(metrics) > 1:
+        nrows, ncol = len(envs), len(metrics)
+    else:
+        ncol = min(ncols, len(envs))
+        nrows = -(-len(envs) // ncol)
+    fig, axes = plt.subplots(nrows, ncol, squeeze=False, figsize=(3.8 * ncol + 0.4, 2.9 * nrows + 0.7))
+    flat = list(axes.ravel())
+    for ax in flat[len(panels):]:
+        ax.set_visible(False)
+    for ax, (env, metric) in zip(flat, panels):
+        sub = df[df["env"] == env]
+        ax.set_title(f"{_env_title(env)}: {metric}" if len(metrics) > 1 else _env_title(env),
+                     fontsize=10)
+        if metric not in sub.columns or sub[metric].isna().all():
+            ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
+            continue
+        for method, g in sub.groupby("method", sort=False):
+            st = g.groupby(x)[metric].agg(["mean", "std"]).sort_index()
+            xs, mu, sd = st.index.to_numpy(), st["mean"].to_numpy(), st["std"].fillna(0).to_numpy()
+            ax.plot(xs, mu, color=colors.get(method), label=method, lw=1.5)
+            ax.fill_between(xs, mu - sd, mu + sd, color=colors.get(method), alpha=0.2, lw=0)
+        if metric in logy:
+            ax.set_yscale("log")
+        ax.set_xlabel("env steps" if x == "env_steps" else x)
+        ax.grid(alpha=0.3)
+    labels: dict[str, Any] = {}
+    for ax in flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            labels.setdefault(lab, h)
+    fig.tight_layout(rect=(0, 0.07 if labels else 0, 1, 1))
+    if labels:
+        fig.legend(list(labels.values()), list(labels), loc="lower center", frameon=False,
+                   ncol=min(len(labels), 4), bbox_to_anchor=(0.5, 0.0))
+    return fig
+
+
+def plot_learning_curves(curves, metric: str = "episode_return", colors=None):
+    """Training-episode return (or ``metric``) vs env steps, mean +- std across seeds, one
+    panel per env."""
+    fig = _curve_grid(curves, [metric], colors)
+    for ax in fig.axes:
+        ax.set_ylabel(metric.replace("_", " "))
+    return fig
+
+
+def plot_eval_curves(evals, kind: str = "det", colors=None):
+    """Evaluation return (``return_det``/``return_stoch``) vs env steps, mean +- std across seeds."""
+    fig = _curve_grid(evals, [f"return_{kind}"], colors)
+    for ax in fig.axes:
+        ax.set_ylabel(f"eval return ({'deterministic' if kind == 'det' else 'stochastic'})")
+    return fig
+
+
+def plot_ratio_diagnostics(curves, colors=None):
+    """mean, p99, max and min of r = pi_theta / pi_old per update (the paper's ratio plots)."""
+    return _curve_grid(curves, RATIO_METRICS, colors, logy=("ratio_max",))
+
+
+def plot_trust_region(curves, colors=None):
+    """Clip fraction, KL(old||new), BC and H^2 sample estimates over training."""
+    return _curve_grid(curves, TRUST_METRICS, colors)
+
+
+def plot_losses(curves, colors=None):
+    """Policy loss, value loss, entropy and penalty over training."""
+    return _curve_grid(curves, LOSS_METRICS, colors)
+
+
+def plot_aggregates(point, interval, colors=None):
+    """rliable's interval-estimate plot of Median / IQM / Mean / Optimality Gap."""
+    from rliable import plot_utils
+
+    _plt()
+    methods = list(point)
+    fig, _ = plot_utils.plot_interval_estimates(
+        point, interval, metric_names=list(AGGREGATE_NAMES), algorithms=methods,
+        colors=colors or method_colors(methods), xlabel="Normalized score",
+        subfigure_width=3.4, row_height=max(0.5, 0.45), xlabel_y_coordinate=-0.3)
+    fig.set_size_inches(3.4 * len(AGGREGATE_NAMES), 0.55 * len(methods) + 1.2)
+    return fig
+
+
+def plot_profiles(taus, profiles, cis, colors=None):
+    """rliable's performance-profile plot (fraction of runs above each normalised score)."""
+    from rliable import plot_utils
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis,
+                                         colors=colors or method_colors(list(profiles)), ax=ax,
+                                         xlabel=r"Normalized score ($\tau$)", legend=True,
+                                         legendsize="medium", labelsize="medium",
+                                         ticklabelsize="medium")
+    fig.tight_layout()
+    return fig
+
+
+def plot_improvement(point, interval):
+    """rliable's probability-of-improvement plot, P(X > Y) with CIs."""
+    from rliable import plot_utils
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 0.6 * len(point) + 1.5))
+    plot_utils.plot_probability_of_improvement(
+        {k: np.ravel(v)[0] for k, v in point.items()},
+        {k: np.ravel(v) for k, v in interval.items()}, ax=ax, figsize=(5, 3))
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig, out_dir: str, name: str) -> list[str]:
+    """Write ``name.png`` and ``name.svg`` under ``out_dir``; close the figure."""
+    plt = _plt()
+    os.makedirs(out_dir, exist_ok=True)
+    paths = []
+    for ext in ("png", "svg"):
+        p = os.path.join(out_dir, f"{name}.{ext}")
+        fig.savefig(p, dpi=120, bbox_inches="tight")
+        paths.append(p)
+    plt.close(fig)
+    return paths
+
+
+# ---- the Markdown report -------------------------------------------------------------------
+
+
+def _num(x: float) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    a = abs(x)
+    if a >= 1000:
+        return f"{x:.0f}"
+    if a >= 100:
+        return f"{x:.1f}"
+    if a >= 1:
+        return f"{x:.2f}"
+    return f"{x:.3f}"
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _order_methods(methods: Sequence[str], baseline: str) -> list[str]:
+    methods = list(dict.fromkeys(methods))
+    return sorted(methods, key=lambda m: (m.split(" ")[0] != baseline, m))
+
+
+def _order_envs(envs: Sequence[str]) -> list[str]:
+    from overlap_jax.envs import ENVS
+
+    order = {e: i for i, e in enumerate(ENVS)}
+    return sorted(dict.fromkeys(envs), key=lambda e: (order.get(e, len(order)), e))
+
+
+def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: str = "det",
+                 reps: int = 2000, seed: int = 0, reference: str | None = None,
+                 log=print) -> str:
+    """Build ``out/report.md`` and ``out/figures/*`` from run directories; returns the path of
+    report.md. Input errors raise ``ConfigError`` before anything is written."""
+    res = load(paths, eval)
+    ref = load_reference(reference)
+    if not isinstance(reps, int) or reps < 10:
+        raise ConfigError(f"--reps must be an integer >= 10, got {reps!r}")
+    try:
+        os.makedirs(os.path.join(out, "figures"), exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot write to {out!r}: {e.strerror or e}") from None
+    fig_dir = os.path.join(out, "figures")
+    scores = res.scores
+    envs = _order_envs(scores["env"])
+    methods = _order_methods(scores["method"], baseline)
+    colors = method_colors(methods)
+    notes: list[str] = []
+    md: list[str] = []
+    kind = "deterministic" if eval == "det" else "stochastic"
+
+    src = scores["score_source"]
+    md.append("# overlap_jax report\n")
+    md.append(f"{len(res.runs)} run directories, {len(scores)} rows (seeds x grid points); "
+              f"envs: {', '.join(envs)}; methods: {', '.join(methods)}. "
+              f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by "
+              f"`python -m overlap_jax.report`.\n")
+    if (src == "final_return").all():
+        md.append("Score: **training-episode return** (`final_return`: mean over the last updates' "
+                  "finished episodes, stochastic policy); these runs have no evaluation episodes.\n")
+    else:
+        md.append(f"Score: final **evaluation return, {kind} policy** (the last evaluation of each "
+                  "seed)." + (" Rows without evaluation episodes use the training-episode "
+                              "`final_return` instead." if (src == "final_return").any() else "") + "\n")
+        if (src == "final_return").any():
+            fb = scores.loc[src == "final_return", "run"].unique()
+            notes.append("training returns instead of evaluation returns for: " + ", ".join(fb))
+    md.append(f"Aggregate statistics, bootstrap CIs (95%, {reps} replications, numpy seed {seed}), "
+              "probabilities of improvement and performance profiles are computed with "
+              "[rliable](https://github.com/google-research/rliable) (Agarwal et al., 2021).\n")
+
+    # per-env table
+    et = env_table(scores, reps, seed)
+    md.append("## Final return per environment\n")
+    md.append("IQM across seeds [95% bootstrap CI] (number of seeds); best IQM per environment in bold.\n")
+    rows = []
+    for env in envs:
+        cells = []
+        vals = {m: et.loc[(env, m), "IQM"] for m in methods if (env, m) in et.index}
+        best = max(vals.values()) if vals else None
+        for m in methods:
+            if m not in vals:
+                cells.append("—")
+                continue
+            r = et.loc[(env, m)]
+            v = _num(r["IQM"])
+            v = f"**{v}**" if np.isclose(r["IQM"], best, rtol=1e-9, atol=0) else v
+            ci_txt = f" [{_num(r['IQM lo'])}, {_num(r['IQM hi'])}]" if r["n"] > 1 else ""
+            cells.append(f"{v}{ci_txt} ({int(r['n'])})")
+        rows.append([_env_title(env)] + cells)
+    mean_iqm = {}
+    for m in methods:
+        v = [et.loc[(e, m), "IQM"] for e in envs if (e, m) in et.index]
+        mean_iqm[m] = float(np.mean(v)) if len(v) == len(envs) else math.nan
+    finite = [v for v in mean_iqm.values() if not math.isnan(v)]
+    best_mean = max(finite) if finite else None
+    rows.append(["**Mean IQM**"] + [
+        ("—" if math.isnan(v) else (f"**{_num(v)}**" if np.isclose(v, best_mean, rtol=1e-9, atol=0)
+                                    else _num(v))) for v in mean_iqm.values()])
+    md.append(_md_table(["Environment"] + methods, rows) + "\n")
+    md.append("Mean IQM: the unweighted mean over environments of the per-environment IQM (raw "
+              "returns, as in the paper's tables); only for methods run on every environment.\n")
+
+    # normalised aggregates
+    mats, ref_envs, mnotes = score_matrices(scores, ref, methods, envs)
+    notes += mnotes
+    figures: list[tuple[str, str, str]] = []
+    md.append("## Aggregates across environments (normalised scores)\n")
+    if mats:
+        md.append("Normalised score = (return − min) / (max − min), per environment, from "
+                  f"`{os.path.relpath(reference or REFERENCE_FILE)}`:\n")
+        md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
+            [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
+             ref[e]["max_source"]] for e in ref_envs]) + "\n")
+        point, interval = aggregate(mats, reps, seed)
+        at = aggregate_table(point, interval)
+        md.append(f"Over {len(ref_envs)} environment(s); stratified-bootstrap 95% CIs in brackets. "
+                  "Optimality gap: mean shortfall below a normalised score of 1 (lower is better).\n")
+        md.append(_md_table(["Method", "runs x envs"] + list(AGGREGATE_NAMES), [
+            [m, "x".join(str(s) for s in mats[m].shape)] +
+            [f"{_num(at.loc[m, n])} [{_num(at.loc[m, n + ' lo'])}, {_num(at.loc[m, n + ' hi'])}]"
+             for n in AGGREGATE_NAMES] for m in at.index]) + "\n")
+        figures.append(("aggregates", "Aggregate metrics with 95% CIs",
+                        save_figure(plot_aggregates(point, interval, colors), fig_dir, "aggregates")[0]))
+        base = [m for m in mats if m == baseline]
+        md.append(f"### Probability of improvement over {baseline}\n")
+        if base:
+            pp, pi = probability_of_improvement(mats, baseline, reps, seed)
+            if pp:
+                md.append(_md_table(["X", f"P(X > {baseline})", "95% CI"], [
+                    [k.split(",")[0], _num(float(np.ravel(v)[0])),
+                     f"[{_num(float(np.ravel(pi[k])[0]))}, {_num(float(np.ravel(pi[k])[1]))}]"]
+                    for k, v in pp.items()]) + "\n")
+                md.append("P(X > Y): the probability that a run of X on a task scores higher than a "
+                          "run of Y (Mann-Whitney U statistic), averaged over tasks.\n")
+                figures.append(("probability_of_improvement", f"P(X > {baseline})",
+                                save_figure(plot_improvement(pp, pi), fig_dir,
+                                            "probability_of_improvement")[0]))
+            else:
+                md.append(f"Only {baseline} is in the aggregates; nothing to compare.\n")
+        else:
+            md.append(f"The baseline `{baseline}` is not among the aggregated methods "
+                      f"({', '.join(mats)}); choose one with `--baseline`.\n")
+        taus, prof, pcis = performance_profiles(mats, reps=min(reps, 2000), seed=seed)
+        figures.append(("performance_profiles", "Performance profiles",
+                        save_figure(plot_profiles(taus, prof, pcis, colors), fig_dir,
+                                    "performance_profiles")[0]))
+    else:
+        md.append("No normalised aggregates: " + ("; ".join(mnotes) if mnotes else
+                  "no environment has a reference score") + ".\n")
+
+    # curves
+    curves = res.curves.copy()
+    figures.insert(0, ("learning_curves", "Learning curves: training-episode return, mean ± std across seeds",
+                       save_figure(plot_learning_curves(curves, colors=colors), fig_dir,
+                                   "learning_curves")[0]))
+    if len(res.evals):
+        figures.insert(1, ("eval_curves", f"Evaluation return ({kind}), mean ± std across seeds",
+                           save_figure(plot_eval_curves(res.evals, eval, colors), fig_dir,
+                                       "eval_curves")[0]))
+    figures.append(("ratio_diagnostics", "Ratio diagnostics: mean, p99, max (log scale) and min "
+                    "of r = π_θ/π_old per update, mean ± std across seeds",
+                    save_figure(plot_ratio_diagnostics(curves, colors), fig_dir, "ratio_diagnostics")[0]))
+    figures.append(("trust_region", "Clip fraction, KL(old‖new), BC and H² per update",
+                    save_figure(plot_trust_region(curves, colors), fig_dir, "trust_region")[0]))
+    figures.append(("losses", "Policy loss, value loss, entropy and penalty per update",
+                    save_figure(plot_losses(curves, colors), fig_dir, "losses")[0]))
+    md.append("## Figures\n")
+    md.append("Each figure is also written as SVG next to its PNG.\n")
+    for name, caption, path in figures:
+        md.append(f"### {caption}\n\n![{name}](figures/{os.path.basename(path)})\n")
+
+    md.append("## Run directories\n")
+    md.append(_md_table(["Run directory", "env", "algo", "rows", "env steps per row", "eval"], [
+        [f"`{r['run']}`", r["env"], r["algo"], r["rows"], r["env_steps"],
+         "yes" if r["eval"] else "no"] for r in res.runs]) + "\n")
+    if notes:
+        md.append("## Notes\n")
+        md.append("\n".join(f"- {n}" for n in notes) + "\n")
+
+    path = os.path.join(out, "report.md")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write("\n".join(md))
+    os.replace(tmp, path)
+    scores.drop(columns=[]).to_csv(os.path.join(out, "scores.csv"), index=False)
+    log(f"report: {path} ({len(figures)} figures, {len(res.runs)} run directories)")
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m overlap_jax.report",
+        description="Markdown report (tables, rliable aggregates, figures) over run directories.")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR",
+                   help="run directories (or directories holding run directories)")
+    p.add_argument("--out", default=None,
+                   help="output directory (default: reports/report-<timestamp>)")
+    p.add_argument("--baseline", default="ppo", help="method for P(X > baseline) (default: ppo)")
+    p.add_argument("--eval", default="det", choices=("det", "stoch"),
+                   help="evaluation return used as the score: deterministic or stochastic policy")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications (default 2000)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    p.add_argument("--reference", default=None,
+                   help=f"reference-score YAML (default: {os.path.relpath(REFERENCE_FILE)})")
+    a = p.parse_args(argv)
+    out = a.out or os.path.join("reports", "report-" + _dt.datetime.now().strftime("%Y%m%d-%H%M%S"))
+    try:
+        write_report(a.runs, out, a.baseline, a.eval, a.reps, a.seed, a.reference)
+    except ConfigError as e:
+        print(f"overlap_jax.report: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
