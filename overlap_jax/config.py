@@ -115,6 +115,7 @@ class Config:
     runs_root: str = "runs"
     updates_per_chunk: int | None = None  # None: about 20 progress reports per run
     progress: bool = True
+    logger: str = "csv"  # csv | tensorboard (csv is always written; tensorboard adds RUN_DIR/tb/)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
@@ -185,6 +186,8 @@ def validate(cfg: Config) -> Config:
     _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
     _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
            f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
+    _check(cfg.logger in ("csv", "tensorboard"),
+           f"logger must be csv or tensorboard, got {cfg.logger!r}")
     return cfg
 
 
@@ -260,6 +263,7 @@ def from_dict(d: dict) -> Config:
         runs_root=str(d.get("runs_root", "runs")),
         updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
         progress=flag("progress"),
+        logger=str(d.get("logger", "csv")),
         raw=d,
     )
     return validate(cfg)
@@ -318,5 +322,6 @@ def to_dict(cfg: Config) -> dict:
         "seed": cfg.seed,
         "run_dir": cfg.run_dir,
         "updates_per_chunk": cfg.updates_per_chunk,
+        "logger": cfg.logger,
         "yaml": cfg.raw,
     }

@@ -247,6 +247,26 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
     return Results(scores, curves_df, evals_df, runs_info, eval)
 
 
+def frame_from_metrics(metrics: Mapping[str, Any], env: str, method: str, batch_size: int,
+                       seeds: Sequence[int] | None = None):
+    """In-memory metrics of ``jax.vmap(make_train(cfg))`` (``[seeds, num_updates]`` arrays) as
+    a long DataFrame shaped like ``Results.curves``, so the plotting functions take it."""
+    import pandas as pd
+
+    arrays = {k: np.asarray(v) for k, v in metrics.items()}
+    n, k = next(iter(arrays.values())).shape[:2]
+    seeds = list(range(n)) if seeds is None else list(seeds)
+    update = np.tile(np.arange(1, k + 1), n)
+    df = pd.DataFrame({"run": "<memory>", "env": env, "algo": method.split(" ")[0],
+                       "method": method, "row": np.repeat(np.arange(n), k),
+                       "seed": np.repeat(seeds, k), "update": update,
+                       "env_steps": update * batch_size})
+    for name, a in arrays.items():
+        if a.shape[:2] == (n, k) and a.ndim == 2:
+            df[name] = a.reshape(-1)
+    return df
+
+
 def load_runs(paths: Sequence[str], eval: str = "det"):
     """One row per (run dir, row) with its final scores; see ``Results.scores``."""
     return load(paths, eval).scores
@@ -461,7 +481,8 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
 def _plt():
     import matplotlib
 
-    if "matplotlib.pyplot" not in sys.modules:
+    if ("matplotlib.pyplot" not in sys.modules and "ipykernel" not in sys.modules
+            and not os.environ.get("MPLBACKEND")):
         matplotlib.use("Agg")  # files only, never a display; notebooks keep their own backend
     import matplotlib.pyplot as plt
 

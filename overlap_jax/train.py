@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
-from overlap_jax import runs
+from overlap_jax import runs, tblog
 from overlap_jax.config import Config, ConfigError
 
 
@@ -112,6 +112,7 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         log(f"run directory: {run_dir}")
         writer = runs.MetricsWriter(run_dir, METRIC_NAMES)
         eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES)
+    tb = tblog.open_logger(cfg.logger, run_dir, tblog.row_names(seeds), METRIC_NAMES, EVAL_NAMES)
 
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
@@ -132,6 +133,8 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         if run_dir:
             writer.append(seeds, c * k, s.batch_size, metrics)
             eval_writer.append(seeds, c * k, s.batch_size, metrics, evals)
+        if tb:
+            tb.append(c * k, s.batch_size, metrics, evals)
         r = metrics["episode_return"][:, -1]
         sps = (c + 1) * k * s.batch_size * cfg.seeds / (time.perf_counter() - t1)
         text = f"return {r.mean():.1f} ± {r.std():.1f}"
@@ -142,6 +145,8 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         bar.update(k, f"{text} | {sps:,.0f} steps/s")
     train_time = time.perf_counter() - t1
     bar.close()
+    if tb:
+        tb.close()
 
     window = max(1, min(10, s.num_updates // 10))
     final = returns[:, -window:].mean(axis=1)

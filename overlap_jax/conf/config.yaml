@@ -54,3 +54,4 @@ run_dir: null         # default: <runs_root>/<env>-<algo>-<timestamp>
 runs_root: runs
 updates_per_chunk: null  # updates per compiled call between progress reports; null = ~20 reports
 progress: true
+logger: csv           # csv | tensorboard (adds tensorboardX event files under RUN_DIR/tb/seed_<k>/)

@@ -1,0 +1,362 @@
+"""Reports: the statistics equal rliable's (and hand computations), figures are written, a
+report over two tiny real CartPole runs builds, bad input is one line and exit 2, TensorBoard
+event files hold the metrics, and the notebook executes."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from rliable import library, metrics as rl_metrics
+
+from overlap_jax import config, report, runs, tblog, train
+from overlap_jax.config import ConfigError
+from overlap_jax.trainer import METRIC_NAMES
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=64", "seeds=3",
+        "progress=false"]
+
+
+# ---- statistics on fixed arrays ----------------------------------------------------------
+
+
+def fixed_scores() -> dict[str, np.ndarray]:
+    rng = np.random.RandomState(7)
+    return {"ppo": rng.uniform(0, 1.2, (5, 3)), "bppo": rng.uniform(0.2, 1.4, (5, 3)),
+            "btrpo": rng.uniform(0, 1, (5, 3))}
+
+
+def test_iqm_by_hand():
+    x = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [100.0, 0.0]])
+    # sorted: 0 1 2 3 10 20 30 100 -> the middle half 2 3 10 20
+    assert report.iqm(x) == pytest.approx((2 + 3 + 10 + 20) / 4, abs=1e-12)
+    assert report.iqm(np.arange(8.0)) == pytest.approx(3.5, abs=1e-12)
+
+
+def test_aggregate_equals_rliable_and_hand():
+    scores = fixed_scores()
+    before = np.random.get_state()[1].copy()
+    point, interval = report.aggregate(scores, reps=300, seed=3)
+    assert np.array_equal(np.random.get_state()[1], before)  # caller's RNG state restored
+
+    def func(x):
+        return np.array([rl_metrics.aggregate_median(x), rl_metrics.aggregate_iqm(x),
+                         rl_metrics.aggregate_mean(x), rl_metrics.aggregate_optimality_gap(x)])
+
+    np.random.seed(3)
+    rp, ri = library.get_interval_estimates(scores, func, reps=300)
+    assert list(point) == list(rp)
+    for m in scores:
+        np.testing.assert_array_equal(point[m], rp[m])
+        np.testing.assert_array_equal(interval[m], ri[m])
+        x = scores[m]
+        # hand: IQM = mean of the middle 50% of all 15 values (trim 3 each side, as scipy does)
+        mid = np.sort(x.ravel())[3:12]
+        assert point[m][1] == pytest.approx(mid.mean(), abs=1e-12)
+        assert point[m][2] == pytest.approx(x.mean(), abs=1e-12)
+        assert point[m][3] == pytest.approx(1 - np.minimum(x, 1).mean(), abs=1e-12)
+        lo, hi = interval[m]
+        assert np.all(lo <= point[m] + 1e-12) and np.all(point[m] <= hi + 1e-12)
+    # a different seed gives different intervals: the seed is really used
+    _, other = report.aggregate(scores, reps=300, seed=4)
+    assert not np.array_equal(other["ppo"], interval["ppo"])
+    table = report.aggregate_table(point, interval)
+    assert table.loc["bppo", "IQM"] == point["bppo"][1]
+    assert table.loc["bppo", "Optimality Gap hi"] == interval["bppo"][1, 3]
+
+
+def test_probability_of_improvement_equals_rliable():
+    scores = fixed_scores()
+    point, interval = report.probability_of_improvement(scores, "ppo", reps=200, seed=5)
+    assert set(point) == {"bppo,ppo", "btrpo,ppo"}
+    np.random.seed(5)
+    pairs = {"bppo,ppo": (scores["bppo"], scores["ppo"]), "btrpo,ppo": (scores["btrpo"], scores["ppo"])}
+    rp, ri = library.get_interval_estimates(
+        pairs, lambda x, y: np.array([rl_metrics.probability_of_improvement(x, y)]), reps=200)
+    for k in pairs:
+        np.testing.assert_array_equal(point[k], rp[k])
+        np.testing.assert_array_equal(interval[k], ri[k])
+    # hand: every run of x above every run of y on every task -> 1; equal -> 0.5
+    x, y = np.full((3, 2), 2.0), np.full((4, 2), 1.0)
+    p, _ = report.probability_of_improvement({"a": x, "b": y}, "b", reps=20)
+    assert p["a,b"][0] == 1.0
+    p, _ = report.probability_of_improvement({"a": y, "b": y}, "b", reps=20)
+    assert p["a,b"][0] == 0.5
+
+
+def test_performance_profiles_equal_rliable():
+    scores = fixed_scores()
+    taus = np.linspace(0, 1.5, 7)
+    t, prof, cis = report.performance_profiles(scores, taus, reps=100, seed=2)
+    np.random.seed(2)
+    rp, rc = library.create_performance_profile(scores, taus, reps=100)
+    for m in scores:
+        np.testing.assert_array_equal(prof[m], rp[m])
+        np.testing.assert_array_equal(cis[m], rc[m])
+        # hand: fraction of the 15 runs x tasks above tau
+        np.testing.assert_allclose(prof[m], [(scores[m] > tau).mean() for tau in taus])
+
+
+def _scores_frame(rows):
+    df = pd.DataFrame(rows, columns=["env", "method", "seed", "score"])
+    df["run"] = "r"
+    return df
+
+
+def test_score_matrices_normalise_and_notes():
+    ref = {"cartpole": {"min": 20.0, "max": 500.0}, "frozen_lake": {"min": 0.0, "max": 1.0}}
+    df = _scores_frame([
+        ("cartpole", "ppo", 0, 260.0), ("cartpole", "ppo", 1, 500.0), ("cartpole", "ppo", 2, 20.0),
+        ("frozen_lake", "ppo", 0, 0.5), ("frozen_lake", "ppo", 1, 1.0),
+        ("cartpole", "bppo", 0, 500.0),  # no frozen_lake: left out
+        ("mountain_car_continuous", "ppo", 0, 90.0),  # no reference: left out
+    ])
+    mats, envs, notes = report.score_matrices(df, ref)
+    assert envs == ["cartpole", "frozen_lake"]
+    assert list(mats) == ["ppo"]
+    # 3 cartpole rows vs 2 frozen_lake rows -> the first 2 by seed
+    np.testing.assert_allclose(mats["ppo"], [[0.5, 0.5], [1.0, 1.0]])
+    text = " ".join(notes)
+    assert "mountain_car_continuous" in text and "bppo" in text and "first 2" in text
+
+
+def test_reference_file_covers_every_env_with_sources():
+    from overlap_jax.envs import ENVS
+
+    import yaml
+
+    with open(report.REFERENCE_FILE) as f:
+        raw = yaml.safe_load(f)["envs"]
+    assert set(raw) == set(ENVS)
+    ref = report.load_reference()
+    for env, r in ref.items():
+        assert r["min"] < r["max"] and r["min_source"] and r["max_source"], env
+    assert ref["cartpole"]["max"] == 500
+
+
+def test_reference_file_errors(tmp_path):
+    p = tmp_path / "ref.yaml"
+    p.write_text("envs:\n  cartpole: {min: 5, max: 1}\n")
+    with pytest.raises(ConfigError, match="min < max"):
+        report.load_reference(str(p))
+    with pytest.raises(ConfigError, match="cannot read"):
+        report.load_reference(str(tmp_path / "nope.yaml"))
+
+
+# ---- two tiny real runs ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """ppo (with TensorBoard logging) and bppo on CartPole, 3 seeds, 8 updates each."""
+    root = tmp_path_factory.mktemp("runs")
+    dirs = {}
+    for algo, extra in (("ppo", ["logger=tensorboard"]), ("bppo", [])):
+        cfg = config.load(TINY + [f"algo={algo}", f"run_dir={root / algo}"] + extra)
+        train.run(cfg, runs.prepare(cfg), log=lambda *a: None)
+        dirs[algo] = str(root / algo)
+    return dirs
+
+
+@pytest.fixture(scope="module")
+def built_report(tiny_runs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    path = report.write_report([tiny_runs["ppo"], tiny_runs["bppo"]], str(out), reps=200,
+                               log=lambda *a: None)
+    return str(out), path
+
+
+def test_report_over_two_real_runs(tiny_runs, built_report):
+    out, path = built_report
+    text = open(path).read()
+    assert "| Environment | ppo | bppo |" in text
+    assert "CartPole-v1" in text and "Mean IQM" in text and "Optimality Gap" in text
+    assert "P(X > ppo)" in text and "training-episode return" in text  # no eval.csv yet
+    res = report.load([tiny_runs["ppo"], tiny_runs["bppo"]])
+    assert sorted(res.scores["method"].unique()) == ["bppo", "ppo"]
+    assert len(res.scores) == 6 and (res.scores["score_source"] == "final_return").all()
+    # the table shows each method's IQM of its summary's final returns
+    for algo in ("ppo", "bppo"):
+        final = runs.read_summary(tiny_runs[algo])["final_return"]
+        v = report.iqm(np.asarray(final)[:, None])
+        assert report._num(v) in text
+        assert v == pytest.approx(report.env_table(res.scores, reps=50).loc[("cartpole", algo), "IQM"])
+    scores_csv = pd.read_csv(os.path.join(out, "scores.csv"))
+    assert len(scores_csv) == 6
+
+
+FIGURES = ["learning_curves", "aggregates", "probability_of_improvement", "performance_profiles",
+           "ratio_diagnostics", "trust_region", "losses"]
+
+
+def test_figures_written_and_non_empty(built_report):
+    out, path = built_report
+    text = open(path).read()
+    for name in FIGURES:
+        png = os.path.join(out, "figures", f"{name}.png")
+        svg = os.path.join(out, "figures", f"{name}.svg")
+        with open(png, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n", name
+        assert os.path.getsize(png) > 5000, name
+        assert "<svg" in open(svg).read(2000), name
+        assert f"(figures/{name}.png)" in text
+
+
+def test_curve_figures_draw_every_method(tiny_runs):
+    res = report.load([tiny_runs["ppo"], tiny_runs["bppo"]])
+    fig = report.plot_ratio_diagnostics(res.curves)
+    axes = [a for a in fig.axes if a.get_visible()]
+    assert [a.get_title().split(": ")[1] for a in axes] == list(report.RATIO_METRICS)
+    for ax in axes:
+        assert {ln.get_label() for ln in ax.get_lines()} == {"ppo", "bppo"}
+    # the plotted mean is the mean across the 3 seeds at each env-step count
+    line = [ln for ln in axes[1].get_lines() if ln.get_label() == "bppo"][0]
+    c = res.curves[res.curves["method"] == "bppo"]
+    np.testing.assert_allclose(line.get_ydata(), c.groupby("env_steps")["ratio_p99"].mean().to_numpy())
+
+
+def _copy_run(src: str, dst: str) -> str:
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("tb"))
+    return dst
+
+
+def test_eval_and_sweep_columns(tiny_runs, tmp_path):
+    """After eval.csv and the sweep columns exist (contracts.md): scores come from the last
+    evaluation, and swept hyperparameters tell methods apart."""
+    d = _copy_run(tiny_runs["bppo"], str(tmp_path / "sweep"))
+    m = runs.read_metrics(d)
+    s = runs.read_summary(d)
+    # pretend rows 0-2 are the 3 seeds of lr=0.001 and a copy of them is lr=0.01 (rows 3-5)
+    rows_a = m.assign(row=m["seed"], hp_lr=0.001)
+    rows_b = m.assign(row=m["seed"] + 3, hp_lr=0.01)
+    sweep = pd.concat([rows_a, rows_b])[["row", "seed", "hp_lr"] + list(m.columns[1:])]
+    sweep.to_csv(os.path.join(d, "metrics.csv"), index=False)
+    ev = []
+    for r in range(6):
+        for u in (4, 8):
+            ev.append({"row": r, "seed": r % 3, "hp_lr": 0.001 if r < 3 else 0.01, "update": u,
+                       "env_steps": u * 256, "return_det": 100.0 * r + u, "return_stoch": 10.0 * r + u,
+                       "length_det": 1.0, "length_stoch": 1.0})
+    pd.DataFrame(ev).to_csv(os.path.join(d, "eval.csv"), index=False)
+    s["rows"] = [{"row": r, "seed": r % 3, "hyper": {"lr": 0.001 if r < 3 else 0.01}} for r in range(6)]
+    s["final_return"] = s["final_return"] * 2  # the 3 seeds' values again for rows 3-5
+    json.dump(s, open(os.path.join(d, "summary.json"), "w"))
+
+    res = report.load([d])
+    sc = res.scores.sort_values("row")
+    assert list(sc["method"]) == ["bppo (lr=0.001)"] * 3 + ["bppo (lr=0.01)"] * 3
+    # no final_eval_return_* in summary.json: the last eval.csv row per row (update 8)
+    assert list(sc["score"]) == [100.0 * r + 8 for r in range(6)]
+    assert (sc["score_source"] == "eval_det").all()
+    assert list(report.load([d], eval="stoch").scores.sort_values("row")["score"]) == \
+        [10.0 * r + 8 for r in range(6)]
+    # summary.json's final_eval_return_det wins over eval.csv
+    s["final_eval_return_det"] = [7.0] * 6
+    json.dump(s, open(os.path.join(d, "summary.json"), "w"))
+    assert (report.load([d]).scores["score"] == 7.0).all()
+    assert set(res.curves["method"]) == {"bppo (lr=0.001)", "bppo (lr=0.01)"}
+    out = str(tmp_path / "rep")
+    text = open(report.write_report([d, tiny_runs["ppo"]], out, reps=50, log=lambda *a: None)).read()
+    assert "bppo (lr=0.001)" in text and "evaluation return, deterministic" in text
+    assert "training returns instead of evaluation returns" in text  # the ppo run has no eval
+    assert os.path.getsize(os.path.join(out, "figures", "eval_curves.png")) > 5000
+
+
+def test_runs_with_different_settings_are_different_methods(tiny_runs, tmp_path):
+    d = _copy_run(tiny_runs["ppo"], str(tmp_path / "ppo_eps"))
+    c = json.load(open(os.path.join(d, "config.json")))
+    c["hyper"]["clip_eps"] = 0.1
+    json.dump(c, open(os.path.join(d, "config.json"), "w"))
+    methods = set(report.load([tiny_runs["ppo"], d]).scores["method"])
+    assert methods == {"ppo (clip_eps=0.1)", "ppo (clip_eps=0.2)"}
+
+
+# ---- bad input: one line, exit 2, nothing written ------------------------------------------
+
+
+def _cli(args, tmp_path):
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "overlap_jax.report", *args, "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT,
+                       env={**os.environ, "PYTHONPATH": ROOT})
+    return p, out
+
+
+def test_cli_bad_input(tiny_runs, tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    no_metrics = _copy_run(tiny_runs["ppo"], str(tmp_path / "no_metrics"))
+    with open(os.path.join(no_metrics, "metrics.csv"), "w") as f:
+        f.write("seed,update,env_steps\n")
+    cases = [([str(tmp_path / "nope")], "no such run directory"),
+             ([str(empty)], "no summary.json"),
+             ([tiny_runs["ppo"], no_metrics], "no rows (empty metrics)")]
+    for args, fragment in cases:
+        p, out = _cli(args, tmp_path)
+        lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+        assert p.returncode == 2, p.stderr
+        assert len(lines) == 1 and lines[0].startswith("overlap_jax.report: error:"), p.stderr
+        assert fragment in lines[0]
+        assert not out.exists()
+
+
+def test_cli_writes_report(tiny_runs, tmp_path):
+    p, out = _cli([tiny_runs["ppo"], tiny_runs["bppo"], "--reps", "50", "--baseline", "bppo"],
+                  tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (out / "report.md").read_text()
+    assert "P(X > bppo)" in text and "| ppo |" in text
+
+
+# ---- TensorBoard ----------------------------------------------------------------------------
+
+
+def test_tensorboard_event_files(tiny_runs):
+    m = runs.read_metrics(tiny_runs["ppo"])
+    for seed in (0, 1, 2):
+        scalars = tblog.read_scalars(os.path.join(tiny_runs["ppo"], "tb", f"seed_{seed}"))
+        assert {f"train/{n}" for n in METRIC_NAMES} <= set(scalars)
+        ms = m[m["seed"] == seed]
+        got = scalars["train/episode_return"]
+        assert [s for s, _ in got] == list(ms["env_steps"])
+        np.testing.assert_allclose([v for _, v in got], ms["episode_return"], rtol=1e-6)
+    assert not os.path.exists(os.path.join(tiny_runs["bppo"], "tb"))  # logger=csv: no tb/
+
+
+def test_logger_key_validated():
+    with pytest.raises(ConfigError, match="logger must be csv or tensorboard"):
+        config.load(["logger=wandb"])
+
+
+# ---- the notebook -----------------------------------------------------------------------------
+
+
+def test_notebook_executes(tiny_runs, tmp_path):
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(os.path.join(ROOT, "notebooks", "explore_losses.ipynb"), as_version=4)
+    env = {"OVERLAP_NB_TOTAL_STEPS": "2048", "OVERLAP_NB_SEEDS": "2",
+           "OVERLAP_RUN_DIRS": os.pathsep.join([tiny_runs["ppo"], tiny_runs["bppo"]])}
+    old = {k: os.environ.get(k) for k in list(env) + ["PYTHONPATH"]}
+    os.environ.update(env, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    try:
+        NotebookClient(nb, timeout=300, kernel_name="python3",
+                       resources={"metadata": {"path": str(tmp_path)}}).execute()
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) >= 6  # losses, ratios, trust region, curves, ratios of runs, aggregates
