@@ -285,26 +285,37 @@ def _cli(args, tmp_path):
     out = tmp_path / "out"
     p = subprocess.run([sys.executable, "-m", "overlap_jax.report", *args, "--out", str(out)],
                        capture_output=True, text=True, timeout=300, cwd=ROOT,
-                       env={**os.environ, "PYTHONPATH": ROOT})
+                       env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                           [ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])})
     return p, out
 
 
-def test_cli_bad_input(tiny_runs, tmp_path):
+def test_cli_bad_input(tiny_runs, tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
     no_metrics = _copy_run(tiny_runs["ppo"], str(tmp_path / "no_metrics"))
     with open(os.path.join(no_metrics, "metrics.csv"), "w") as f:
         f.write("seed,update,env_steps\n")
+    no_summary = _copy_run(tiny_runs["ppo"], str(tmp_path / "no_summary"))
+    os.remove(os.path.join(no_summary, "summary.json"))
     cases = [([str(tmp_path / "nope")], "no such run directory"),
              ([str(empty)], "no summary.json"),
-             ([tiny_runs["ppo"], no_metrics], "no rows (empty metrics)")]
+             ([tiny_runs["ppo"], no_summary], "no summary.json"),
+             ([tiny_runs["ppo"], no_metrics], "no rows (empty metrics)"),
+             ([tiny_runs["ppo"], "--reference", str(tmp_path / "nope.yaml")], "cannot read reference")]
+    out = tmp_path / "out"
     for args, fragment in cases:
-        p, out = _cli(args, tmp_path)
-        lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-        assert p.returncode == 2, p.stderr
-        assert len(lines) == 1 and lines[0].startswith("overlap_jax.report: error:"), p.stderr
+        rc = report.main(args + ["--out", str(out)])
+        lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+        assert rc == 2
+        assert len(lines) == 1 and lines[0].startswith("overlap_jax.report: error:"), lines
         assert fragment in lines[0]
-        assert not out.exists()
+        assert not out.exists()  # nothing written
+    # the real entry point: exit status 2 and one stderr line
+    p, out = _cli([str(empty)], tmp_path)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and "no summary.json" in lines[0], p.stderr
+    assert not out.exists()
 
 
 def test_cli_writes_report(tiny_runs, tmp_path):

@@ -5,6 +5,7 @@
 # An env whose min or max is null is left out of the normalised aggregates (the report says so).
 # Used by `python -m overlap_jax.report` (override with --reference FILE).
 envs:
+  # classic control (gymnax)
   cartpole:
     min: 21.64
     min_source: "random policy, 1000 episodes (experiments/random_scores.py)"
@@ -20,3 +21,64 @@ envs:
     min_source: "random policy, 1000 episodes (experiments/random_scores.py)"
     max: 1
     max_source: "largest return: reward 1 only on reaching the goal (Gymnasium FrozenLake-v1 docs)"
+  # MuJoCo on Brax (MJX). max: the best per-env IQM of the table "MuJoCo IQM scores" in the paper
+  # ("Trust Regions Sell, But Who's Buying? Overlap Geometry ...", Gymnasium -v5
+  # tasks, 9 seeds); Brax's tasks are close to but not the same as Gymnasium's, so a normalised
+  # score of 1 means "as good as the paper's best on the Gymnasium task", not an upper bound.
+  ant:
+    min: -17.55
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1470.8
+    max_source: "paper, MuJoCo IQM table: PPO on Ant-v5"
+  halfcheetah:
+    min: -283.5
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 3856.3
+    max_source: "paper, MuJoCo IQM table: BPPO on HalfCheetah-v5"
+  hopper:
+    min: 15.45
+    min_source: "random policy, 32 episodes (experiments/random_scores.py)"
+    max: 1321.6
+    max_source: "paper, MuJoCo IQM table: BPPO on Hopper-v5"
+  humanoid:
+    min: 114.8
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1099.2
+    max_source: "paper, MuJoCo IQM table: BPPO on Humanoid-v5"
+  inverted_pendulum:
+    min: 6.0
+    min_source: "random policy, 32 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: +1 per step alive, 1000-step episodes (Brax inverted_pendulum, as Gymnasium InvertedPendulum-v5)"
+  walker2d:
+    min: 0.58
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 2697.3
+    max_source: "paper, MuJoCo IQM table: BPPO on Walker2d-v5"
+  # DM Control on MuJoCo Playground: every per-step reward lies in [0, 1] and episodes last
+  # 1000 steps, so 1000 is the largest return (Tassa et al. 2018, DeepMind Control Suite).
+  cartpole_swingup:
+    min: 23.22
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
+  cheetah_run:
+    min: 3.574
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
+  hopper_hop:
+    min: 0.0327
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
+  walker_walk:
+    min: 33.09
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
+  humanoid_walk:
+    min: 3.047
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
