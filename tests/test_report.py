@@ -21,6 +21,7 @@ from overlap_jax.trainer import METRIC_NAMES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=64", "seeds=3",
+        "eval_every=4", "eval_episodes=4",
         "progress=false"]
 
 
@@ -178,21 +179,26 @@ def test_report_over_two_real_runs(tiny_runs, built_report):
     text = open(path).read()
     assert "| Environment | ppo | bppo |" in text
     assert "CartPole-v1" in text and "Mean IQM" in text and "Optimality Gap" in text
-    assert "P(X > ppo)" in text and "training-episode return" in text  # no eval.csv yet
+    assert "P(X > ppo)" in text and "evaluation return, deterministic policy" in text
     res = report.load([tiny_runs["ppo"], tiny_runs["bppo"]])
     assert sorted(res.scores["method"].unique()) == ["bppo", "ppo"]
-    assert len(res.scores) == 6 and (res.scores["score_source"] == "final_return").all()
-    # the table shows each method's IQM of its summary's final returns
+    assert len(res.scores) == 6 and (res.scores["score_source"] == "eval_det").all()
+    table = report.env_table(res.scores, reps=50)
     for algo in ("ppo", "bppo"):
-        final = runs.read_summary(tiny_runs[algo])["final_return"]
+        # the score is the summary's last deterministic evaluation, per seed ...
+        final = runs.read_summary(tiny_runs[algo])["final_eval_return_det"]
+        got = res.scores[res.scores["algo"] == algo].sort_values("seed")["score"]
+        np.testing.assert_allclose(got, final)
+        # ... and the table shows their IQM
         v = report.iqm(np.asarray(final)[:, None])
+        assert v == pytest.approx(table.loc[("cartpole", algo), "IQM"])
         assert report._num(v) in text
-        assert v == pytest.approx(report.env_table(res.scores, reps=50).loc[("cartpole", algo), "IQM"])
+    assert len(res.evals) and set(res.evals["method"]) == {"ppo", "bppo"}
     scores_csv = pd.read_csv(os.path.join(out, "scores.csv"))
     assert len(scores_csv) == 6
 
 
-FIGURES = ["learning_curves", "aggregates", "probability_of_improvement", "performance_profiles",
+FIGURES = ["learning_curves", "eval_curves", "aggregates", "probability_of_improvement", "performance_profiles",
            "ratio_diagnostics", "trust_region", "losses"]
 
 
@@ -222,15 +228,34 @@ def test_curve_figures_draw_every_method(tiny_runs):
     np.testing.assert_allclose(line.get_ydata(), c.groupby("env_steps")["ratio_p99"].mean().to_numpy())
 
 
-def _copy_run(src: str, dst: str) -> str:
+def _copy_run(src: str, dst: str, eval: bool = True) -> str:
+    """A copy of a run directory; ``eval=False`` strips it to the format before evaluation
+    episodes existed (no eval.csv, no final_eval_* in summary.json)."""
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("tb"))
+    if not eval:
+        os.remove(os.path.join(dst, "eval.csv"))
+        s = runs.read_summary(dst)
+        runs.write_summary(dst, {k: v for k, v in s.items() if not k.startswith("final_eval")})
     return dst
+
+
+def test_before_evaluation_episodes(tiny_runs, tmp_path):
+    """Run directories from before eval.csv: the training return is the score, and the report
+    says so."""
+    d = _copy_run(tiny_runs["ppo"], str(tmp_path / "old"), eval=False)
+    res = report.load([d])
+    assert (res.scores["score_source"] == "final_return").all() and res.evals.empty
+    np.testing.assert_allclose(res.scores.sort_values("seed")["score"],
+                               runs.read_summary(d)["final_return"])
+    text = open(report.write_report([d], str(tmp_path / "rep"), reps=50, log=lambda *a: None)).read()
+    assert "training-episode return" in text and "no evaluation episodes" in text
+    assert not os.path.exists(tmp_path / "rep" / "figures" / "eval_curves.png")
 
 
 def test_eval_and_sweep_columns(tiny_runs, tmp_path):
     """After eval.csv and the sweep columns exist (contracts.md): scores come from the last
     evaluation, and swept hyperparameters tell methods apart."""
-    d = _copy_run(tiny_runs["bppo"], str(tmp_path / "sweep"))
+    d = _copy_run(tiny_runs["bppo"], str(tmp_path / "sweep"), eval=False)
     m = runs.read_metrics(d)
     s = runs.read_summary(d)
     # pretend rows 0-2 are the 3 seeds of lr=0.001 and a copy of them is lr=0.01 (rows 3-5)
@@ -263,7 +288,8 @@ def test_eval_and_sweep_columns(tiny_runs, tmp_path):
     assert (report.load([d]).scores["score"] == 7.0).all()
     assert set(res.curves["method"]) == {"bppo (lr=0.001)", "bppo (lr=0.01)"}
     out = str(tmp_path / "rep")
-    text = open(report.write_report([d, tiny_runs["ppo"]], out, reps=50, log=lambda *a: None)).read()
+    old = _copy_run(tiny_runs["ppo"], str(tmp_path / "old_ppo"), eval=False)
+    text = open(report.write_report([d, old], out, reps=50, log=lambda *a: None)).read()
     assert "bppo (lr=0.001)" in text and "evaluation return, deterministic" in text
     assert "training returns instead of evaluation returns" in text  # the ppo run has no eval
     assert os.path.getsize(os.path.join(out, "figures", "eval_curves.png")) > 5000
@@ -331,6 +357,7 @@ def test_cli_writes_report(tiny_runs, tmp_path):
 
 def test_tensorboard_event_files(tiny_runs):
     m = runs.read_metrics(tiny_runs["ppo"])
+    ev = pd.read_csv(os.path.join(tiny_runs["ppo"], "eval.csv"))
     for seed in (0, 1, 2):
         scalars = tblog.read_scalars(os.path.join(tiny_runs["ppo"], "tb", f"seed_{seed}"))
         assert {f"train/{n}" for n in METRIC_NAMES} <= set(scalars)
@@ -338,6 +365,11 @@ def test_tensorboard_event_files(tiny_runs):
         got = scalars["train/episode_return"]
         assert [s for s, _ in got] == list(ms["env_steps"])
         np.testing.assert_allclose([v for _, v in got], ms["episode_return"], rtol=1e-6)
+        es = ev[ev["seed"] == seed]
+        got = scalars["eval/return_det"]
+        assert [s for s, _ in got] == list(es["env_steps"]) and len(got) >= 2
+        np.testing.assert_allclose([v for _, v in got], es["return_det"], rtol=1e-6)
+        assert {"eval/return_stoch", "eval/length_det", "eval/length_stoch"} <= set(scalars)
     assert not os.path.exists(os.path.join(tiny_runs["bppo"], "tb"))  # logger=csv: no tb/
 
 
