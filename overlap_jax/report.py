@@ -509,6 +509,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     x, shaded +- one std. Several metrics: a row of panels per env; one metric: the envs
     wrapped into ``ncols`` columns."""
     plt = _plt()
+    from matplotlib.ticker import EngFormatter, MaxNLocator
+
     envs = _order_envs(df["env"])
     colors = colors or method_colors(df["method"])
     panels = [(e, m) for e in envs for m in metrics]
@@ -531,11 +533,16 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
         for method, g in sub.groupby("method", sort=False):
             st = g.groupby(x)[metric].agg(["mean", "std"]).sort_index()
             xs, mu, sd = st.index.to_numpy(), st["mean"].to_numpy(), st["std"].fillna(0).to_numpy()
+            lo = mu - sd
+            if metric in logy:  # a band below zero has no place on a log axis: floor it at the data
+                lo = np.maximum(lo, np.nanmin(g[metric].to_numpy()[g[metric].to_numpy() > 0], initial=np.inf))
             ax.plot(xs, mu, color=colors.get(method), label=method, lw=1.5)
-            ax.fill_between(xs, mu - sd, mu + sd, color=colors.get(method), alpha=0.2, lw=0)
+            ax.fill_between(xs, lo, mu + sd, color=colors.get(method), alpha=0.2, lw=0)
         if metric in logy:
             ax.set_yscale("log")
         ax.set_xlabel("env steps" if x == "env_steps" else x)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 50k, 1M: no overlapping labels
         ax.grid(alpha=0.3)
     labels: dict[str, Any] = {}
     for ax in flat:
@@ -749,8 +756,9 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     figures: list[tuple[str, str, str]] = []
     md.append("## Aggregates across environments (normalised scores)\n")
     if mats:
+        ref_name = reference or "overlap_jax/conf/reference_scores.yaml"
         md.append("Normalised score = (return − min) / (max − min), per environment, from "
-                  f"`{os.path.relpath(reference or REFERENCE_FILE)}`:\n")
+                  f"`{ref_name}`:\n")
         md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
             [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
              ref[e]["max_source"]] for e in ref_envs]) + "\n")
@@ -825,7 +833,7 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     with open(tmp, "w") as f:
         f.write("\n".join(md))
     os.replace(tmp, path)
-    scores.drop(columns=[]).to_csv(os.path.join(out, "scores.csv"), index=False)
+    scores.to_csv(os.path.join(out, "scores.csv"), index=False)
     log(f"report: {path} ({len(figures)} figures, {len(res.runs)} run directories)")
     return path
 
@@ -844,7 +852,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications (default 2000)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     p.add_argument("--reference", default=None,
-                   help=f"reference-score YAML (default: {os.path.relpath(REFERENCE_FILE)})")
+                   help="reference-score YAML (default: overlap_jax/conf/reference_scores.yaml)")
     a = p.parse_args(argv)
     out = a.out or os.path.join("reports", "report-" + _dt.datetime.now().strftime("%Y%m%d-%H%M%S"))
     try:
