@@ -122,6 +122,7 @@ class Config:
     static_sweep: tuple = ()
     program: tuple = ()  # ((static key, value), ...) this program of a static sweep stands for
     overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
+    logger: str = "csv"  # csv | tensorboard (csv is always written; tensorboard adds RUN_DIR/tb/)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
@@ -194,6 +195,8 @@ def validate(cfg: Config) -> Config:
            f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
     _check(cfg.memory_limit_mb is None or cfg.memory_limit_mb > 0,
            f"memory_limit_mb must be > 0 or null, got {cfg.memory_limit_mb!r}")
+    _check(cfg.logger in ("csv", "tensorboard"),
+           f"logger must be csv or tensorboard, got {cfg.logger!r}")
     return cfg
 
 
@@ -271,6 +274,7 @@ def from_dict(d: dict) -> Config:
         updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
         progress=flag("progress"),
         memory_limit_mb=None if mem is None else num("memory_limit_mb"),
+        logger=str(d.get("logger", "csv")),
         raw=d,
     )
     return validate(cfg)
@@ -402,5 +406,6 @@ def to_dict(cfg: Config) -> dict:
         "sweep": {k: list(v) for k, v in cfg.sweep},
         "static_sweep": {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in cfg.static_sweep},
         "program": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.program},
+        "logger": cfg.logger,
         "yaml": cfg.raw,
     }

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
-from overlap_jax import runs
+from overlap_jax import runs, tblog
 from overlap_jax.config import Config, ConfigError
 
 
@@ -124,6 +124,9 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         writer = runs.MetricsWriter(run_dir, METRIC_NAMES, hp_keys=sweep.hp_keys(cfg))
         eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=sweep.hp_keys(cfg))
 
+    names = tblog.row_names([r.seed for r in rows],
+                            [{"row": r.row, "seed": r.seed} for r in rows] if cfg.sweep else None)
+    tb = tblog.open_logger(cfg.logger, run_dir, names, METRIC_NAMES, EVAL_NAMES)
     keys, hyper = sweep.row_inputs(cfg, rows)
 
     def inputs(a: int, b: int):  # rows [a, b), padded to one chunk and placed on the mesh
@@ -159,6 +162,8 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
             if run_dir:
                 writer.append(rows[a:b], c * k, s.batch_size, metrics)
                 eval_writer.append(rows[a:b], c * k, s.batch_size, metrics, evals)
+            if tb:
+                tb.append(c * k, s.batch_size, metrics, evals, offset=a)
             r = metrics["episode_return"][:, -1]
             sps = (c + 1) * k * s.batch_size * (b - a) / (time.perf_counter() - t1)
             text = f"return {r.mean():.1f} ± {r.std():.1f}"
@@ -171,6 +176,8 @@ def run(cfg: Config, run_dir: str | None = None, log=print) -> dict[str, Any]:
         train_time += time.perf_counter() - t1
         states.append(sweep.unpad(state, b - a))
     bar.close()
+    if tb:
+        tb.close()
 
     window = max(1, min(10, s.num_updates // 10))
     final = returns[:, -window:].mean(axis=1)
