@@ -118,6 +118,14 @@ class Config:
     checkpoint_every: int | None = None  # updates between checkpoints; None: ~10 per run + the end
     keep_checkpoints: int = 3  # newest checkpoints kept on disk
     overwrite: bool = False  # replace an existing run directory (after the config validated)
+    memory_limit_mb: float | None = None  # None: the device's memory (GPU) / available RAM (CPU)
+    # Sweeps (see overlap_jax/sweep.py): traced keys are vmapped in one program; static keys are
+    # an outer loop of programs. Each is ((key, (v1, v2, ...)), ...) in command-line order.
+    sweep: tuple = ()
+    static_sweep: tuple = ()
+    program: tuple = ()  # ((static key, value), ...) this program of a static sweep stands for
+    overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
+    logger: str = "csv"  # csv | tensorboard (csv is always written; tensorboard adds RUN_DIR/tb/)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
@@ -192,6 +200,10 @@ def validate(cfg: Config) -> Config:
            f"checkpoint_every must be a positive integer or null, got {cfg.checkpoint_every!r}")
     _check(isinstance(cfg.keep_checkpoints, int) and cfg.keep_checkpoints >= 1,
            f"keep_checkpoints must be an integer >= 1, got {cfg.keep_checkpoints!r}")
+    _check(cfg.memory_limit_mb is None or cfg.memory_limit_mb > 0,
+           f"memory_limit_mb must be > 0 or null, got {cfg.memory_limit_mb!r}")
+    _check(cfg.logger in ("csv", "tensorboard"),
+           f"logger must be csv or tensorboard, got {cfg.logger!r}")
     return cfg
 
 
@@ -259,6 +271,7 @@ def from_dict(d: dict) -> Config:
     hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
     upc = d.get("updates_per_chunk")
     ckpt_every = d.get("checkpoint_every")
+    mem = d.get("memory_limit_mb")
     cfg = Config(
         static=static,
         hyper=hyper,
@@ -271,9 +284,88 @@ def from_dict(d: dict) -> Config:
         checkpoint_every=None if ckpt_every is None else num("checkpoint_every", int),
         keep_checkpoints=num("keep_checkpoints", int) if "keep_checkpoints" in d else 3,
         overwrite=flag("overwrite") if "overwrite" in d else False,
+        memory_limit_mb=None if mem is None else num("memory_limit_mb"),
+        logger=str(d.get("logger", "csv")),
         raw=d,
     )
     return validate(cfg)
+
+
+# ---- sweeps -------------------------------------------------------------------------------
+
+# Keys that change shapes or code: swept as an outer loop of compiled programs.
+SWEEP_STATIC = (
+    "env", "algo", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
+    "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
+    "network.init_std", "network.squash", "env.backend", "env.episode_length", "env.reset_mode",
+    "normalize_obs", "anneal_lr", "adaptive_beta",
+)
+SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program
+
+
+def hydra_value(v: Any) -> str:
+    """``v`` written as a Hydra override value (``[64,64]``, ``true``, ``null``, ``3e-4``)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(hydra_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
+    """``sweep.<key>=[v1,...]`` overrides -> (traced, static) tuples of (key, values)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ChoiceSweep
+
+    allowed = f"sweepable: {', '.join(SWEEP_TRACED)} (one program); {', '.join(SWEEP_STATIC)} (one program each)"
+    parser = OverridesParser.create()
+    traced, static, seen = [], [], set()
+    for o in items:
+        key = o.partition("=")[0][len("sweep."):]
+        _check(key in SWEEP_TRACED or key in SWEEP_STATIC, f"sweep.{key} cannot be swept; {allowed}")
+        _check(key not in seen, f"sweep.{key} is given twice")
+        seen.add(key)
+        try:
+            value = parser.parse_override(o).value()
+        except Exception as e:
+            raise ConfigError(f"cannot parse {o!r}: {_first_line(e)}") from None
+        if isinstance(value, ChoiceSweep):  # sweep.lr=1e-4,3e-4 (Hydra's multirun form)
+            value = list(value.list)
+        _check(isinstance(value, list), f"sweep.{key} must be a list, e.g. sweep.{key}=[a,b], got {o.partition('=')[2]!r}")
+        _check(len(value) > 0, f"sweep.{key} is an empty list; give at least one value")
+        _check(len(set(map(repr, value))) == len(value), f"sweep.{key} repeats a value: {value}")
+        if key in SWEEP_TRACED:
+            for v in value:
+                _check(isinstance(v, (int, float)) and not isinstance(v, bool),
+                       f"sweep.{key} values must be numbers, got {v!r}")
+            traced.append((key, tuple(float(v) for v in value)))
+        else:
+            static.append((key, tuple(tuple(v) if isinstance(v, list) else v for v in value)))
+    return tuple(traced), tuple(static)
+
+
+def _check_traced_sweep(cfg: Config) -> None:
+    """Every swept value must be valid on its own (e.g. clip_eps < 1 for bppo)."""
+    for key, values in cfg.sweep:
+        for v in values:
+            validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(**{key: v})))
+
+
+def from_saved(d: dict, program: dict | None = None) -> Config:
+    """The ``Config`` of a run directory's config.yaml ``d`` (``from_dict`` plus the sweeps it
+    recorded under ``sweep``, the plain ``overrides`` of a static sweep, and ``program``: the
+    static-sweep values this program stands for, from config.json). ``ConfigError`` if invalid."""
+    saved = d.get("sweep") or {}
+    _check(isinstance(saved, dict), f"sweep must be a mapping of key: [values], got {saved!r}")
+    traced, static = _parse_sweeps([f"sweep.{k}={hydra_value(v)}" for k, v in saved.items()])
+    prog = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in (program or {}).items())
+    overrides = tuple(str(o) for o in d.get("overrides") or ())
+    cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, program=prog,
+                              overrides=overrides)
+    _check_traced_sweep(cfg)
+    return cfg
 
 
 def available(group: str) -> list[str]:
@@ -293,10 +385,13 @@ def load(overrides: Sequence[str] = ()) -> Config:
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
-    checked = []
+    checked, sweeps = [], []
     for o in overrides:
         key, sep, value = o.partition("=")
         _check(bool(sep), f"override {o!r} is not of the form key=value")
+        if key.lstrip("+~").startswith("sweep."):
+            sweeps.append(o.lstrip("+~"))
+            continue
         group = key.lstrip("+~")
         if group in ("env", "algo") and value not in available(group):
             if group == "env" and value in ALIASES:
@@ -307,7 +402,8 @@ def load(overrides: Sequence[str] = ()) -> Config:
             else:
                 raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
         checked.append(o)
-    overrides = checked
+    overrides = plain = tuple(checked)
+    traced, static = _parse_sweeps(sweeps)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
@@ -317,7 +413,11 @@ def load(overrides: Sequence[str] = ()) -> Config:
         raise ConfigError(_first_line(e)) from None
     finally:
         GlobalHydra.instance().clear()
-    return from_dict(d)
+    if traced or static:  # recorded in config.yaml as they were given
+        d["sweep"] = {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in traced + static}
+    cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
+    _check_traced_sweep(cfg)
+    return cfg
 
 
 def to_dict(cfg: Config) -> dict:
@@ -331,5 +431,9 @@ def to_dict(cfg: Config) -> dict:
         "updates_per_chunk": cfg.updates_per_chunk,
         "checkpoint_every": cfg.checkpoint_every,
         "keep_checkpoints": cfg.keep_checkpoints,
+        "sweep": {k: list(v) for k, v in cfg.sweep},
+        "static_sweep": {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in cfg.static_sweep},
+        "program": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.program},
+        "logger": cfg.logger,
         "yaml": cfg.raw,
     }

@@ -9,9 +9,11 @@ default 10), ``key`` (RNG seed of the evaluation episodes, default 0), ``render`
 write ``RUN_DIR/render_<update>_seed<row>.gif`` of one deterministic episode), ``render_seed``
 (the seed row to render, 0-based, default 0).
 
-Every seed of the checkpoint plays ``episodes`` fresh episodes with the deterministic policy
-(mode: argmax / Gaussian mean) and as many with the stochastic one (``Trainer.evaluate``); the
-table and ``RUN_DIR/eval_<update>.json`` give mean and std per seed.
+Every row of the checkpoint (a seed, or grid point x seed of a sweep) plays ``episodes`` fresh
+episodes with the deterministic policy (mode: argmax / Gaussian mean) and as many with the
+stochastic one (``Trainer.evaluate``); the table and ``RUN_DIR/eval_<update>.json`` give mean
+and std per row, with its seed and swept hyperparameters (and, for a sweep, per grid point).
+A static sweep's RUN_DIR evaluates each program directory in turn (its own latest checkpoint).
 
 Rendering: gymnax classic-control envs are drawn with Pillow (no GL needed). Brax and
 Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine, set when unset;
@@ -63,17 +65,20 @@ def parse_args(argv: Sequence[str]) -> tuple[str, dict[str, Any]]:
 
 
 def load(run_dir: str, update: int | None = None):
-    """(config, trainer, restored state, checkpoint metadata) of a run directory."""
+    """(config, trainer, restored state, checkpoint metadata, rows) of a run directory; the
+    state has one leading entry per row (a seed, or grid point x seed of a sweep)."""
     import jax
 
-    from overlap_jax import checkpoint, train
-    from overlap_jax.trainer import seed_keys
+    from overlap_jax import checkpoint, sweep, train
+    from overlap_jax.trainer import Trainer
 
     cfg = train.read_run_config(run_dir, allowed=())
-    trainer, init = train._trainer(cfg.static)
-    abstract = jax.eval_shape(init, seed_keys(cfg.seed, cfg.seeds), cfg.hyper.as_arrays())
+    rows = sweep.rows(cfg)
+    trainer = Trainer(cfg.static)
+    keys, hyper = sweep.row_inputs(cfg, rows)
+    abstract = jax.eval_shape(jax.vmap(trainer.init), keys, hyper)
     state, meta = checkpoint.restore(run_dir, cfg, abstract, update)
-    return cfg, trainer, state, meta
+    return cfg, trainer, state, meta, rows
 
 
 def evaluate(trainer, state, episodes: int, key: int = 0) -> dict[str, np.ndarray]:
@@ -174,7 +179,7 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
 
     rows = int(jax.tree.leaves(state)[0].shape[0])
     if not 0 <= row < rows:
-        raise ConfigError(f"render_seed={row} is not a seed row of this run (0..{rows - 1})")
+        raise ConfigError(f"render_seed={row} is not a seed row of this run (rows 0..{rows - 1})")
     pick = jax.tree.map(lambda x: x[row], state)
     states, rewards, n = jax.jit(lambda p, s, k: episode(trainer, p, s, k))(
         pick.params, pick.obs_stats, jax.random.PRNGKey(key))
@@ -221,6 +226,70 @@ def _default_gl() -> None:
             os.environ["MUJOCO_GL"] = "egl"
 
 
+def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any]:
+    """Evaluate (and render) one run directory's checkpoint: the per-row table on ``log`` and
+    ``RUN_DIR/eval_<update>.json``; returns what was written."""
+    from overlap_jax import sweep
+
+    cfg, trainer, state, meta, rows = load(run_dir, opts["checkpoint"])
+    update = meta["update"]
+    res = evaluate(trainer, state, opts["episodes"], opts["key"])
+    trained = meta["host"].get("row_updates")  # per row; rows of a later memory span may have 0
+    hp = sweep.hp_keys(cfg)
+    log(f"{run_dir}: checkpoint {update}, {opts['episodes']} episodes per row and mode")
+    log(f"{'row':>6} | {'seed':>5} | " + "".join(f"{h:>10} | " for h in hp)
+        + f"{'deterministic':>20} | {'stochastic':>20} | {'length det':>10}"
+        + (f" | {'updates':>7}" if trained else ""))
+    for i, r in enumerate(rows):
+        rd, rs = res["return_det"][i], res["return_stoch"][i]
+        log(f"{r.row:>6} | {r.seed:>5} | " + "".join(f"{sweep.hp_text(r.hyper[h]):>10} | " for h in hp)
+            + f"{rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
+            f"{res['length_det'][i].mean():>10.1f}" + (f" | {trained[i]:>7}" if trained else ""))
+    out = {
+        "run_dir": run_dir, "checkpoint": update, "episodes": opts["episodes"], "key": opts["key"],
+        "seeds": [r.seed for r in rows],
+        "rows": sweep.row_records(rows),
+        "row_updates": trained,
+        **{k: v.tolist() for k, v in res.items()},
+        **{f"{k}_mean": v.mean(axis=1).tolist() for k, v in res.items()},
+        **{f"{k}_std": v.std(axis=1).tolist() for k, v in res.items()},
+        "return_det_iqm": runs.iqm(res["return_det"].mean(axis=1)),
+        "return_stoch_iqm": runs.iqm(res["return_stoch"].mean(axis=1)),
+    }
+    if cfg.sweep or cfg.program:
+        out["grid"] = sweep.grid_summary(rows, res["return_det"].mean(axis=1))
+    if opts["render"]:
+        out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
+        log(f"rendered row {opts['render_seed']}: {out['render']['path']} "
+            f"({out['render']['frames']} frames, return {out['render']['return']:.1f})")
+        if "note" in out["render"]:
+            log(out["render"]["note"])
+    path = os.path.join(run_dir, f"eval_{update}.json")
+    runs._write_atomic(path, json.dumps(out, indent=2))
+    log(f"wrote {path}")
+    return out
+
+
+def program_dirs(run_dir: str) -> list[str]:
+    """The program directories of a static sweep's RUN_DIR (from its sweep.json, else its
+    config.yaml's sweep), or ``[run_dir]`` for a plain run or traced sweep."""
+    from overlap_jax import sweep, train
+
+    path = os.path.join(run_dir, "sweep.json")
+    if os.path.isfile(path):
+        try:
+            with open(path) as f:
+                return [os.path.join(run_dir, p["dir"]) for p in json.load(f)["programs"]]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ConfigError(f"{path} is not a readable sweep record: {e}") from None
+    cfg = train.read_run_config(run_dir, allowed=())
+    if not cfg.static_sweep:
+        return [run_dir]
+    subs = [os.path.join(run_dir, sweep.program_dirname(i, p.program))
+            for i, p in enumerate(sweep.programs(cfg))]
+    return [s for s in subs if os.path.isdir(s)]
+
+
 def main(argv: Sequence[str] | None = None, log=print) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
@@ -230,34 +299,11 @@ def main(argv: Sequence[str] | None = None, log=print) -> int:
         run_dir, opts = parse_args(argv)
         if opts["render"]:
             _default_gl()
-        cfg, trainer, state, meta = load(run_dir, opts["checkpoint"])
-        update = meta["update"]
-        res = evaluate(trainer, state, opts["episodes"], opts["key"])
-        seeds = list(range(cfg.seed, cfg.seed + cfg.seeds))
-        log(f"{run_dir}: checkpoint {update}, {opts['episodes']} episodes per seed and mode")
-        log(f"{'seed':>6} | {'deterministic':>20} | {'stochastic':>20} | {'length det':>10}")
-        for i, seed in enumerate(seeds):
-            rd, rs = res["return_det"][i], res["return_stoch"][i]
-            log(f"{seed:>6} | {rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
-                f"{res['length_det'][i].mean():>10.1f}")
-        out = {
-            "run_dir": run_dir, "checkpoint": update, "episodes": opts["episodes"], "key": opts["key"],
-            "seeds": seeds,
-            **{k: v.tolist() for k, v in res.items()},
-            **{f"{k}_mean": v.mean(axis=1).tolist() for k, v in res.items()},
-            **{f"{k}_std": v.std(axis=1).tolist() for k, v in res.items()},
-            "return_det_iqm": runs.iqm(res["return_det"].mean(axis=1)),
-            "return_stoch_iqm": runs.iqm(res["return_stoch"].mean(axis=1)),
-        }
-        if opts["render"]:
-            out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
-            log(f"rendered seed row {opts['render_seed']}: {out['render']['path']} "
-                f"({out['render']['frames']} frames, return {out['render']['return']:.1f})")
-            if "note" in out["render"]:
-                log(out["render"]["note"])
-        path = os.path.join(run_dir, f"eval_{update}.json")
-        runs._write_atomic(path, json.dumps(out, indent=2))
-        log(f"wrote {path}")
+        dirs = program_dirs(run_dir)
+        for d in dirs:  # one for a plain run or a traced sweep; each program of a static sweep
+            if len(dirs) > 1:
+                log(f"--- program {os.path.basename(d)}")
+            evaluate_run(d, opts, log)
     except ConfigError as e:
         print(f"overlap_jax: error: {e}", file=sys.stderr)
         return 2

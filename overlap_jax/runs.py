@@ -3,12 +3,17 @@
     RUN_DIR/
       config.yaml      the resolved configuration (every key, after overrides)
       config.json      the same split into static / hyper, plus seeds
-      metrics.csv      one row per (seed, update): seed, update, env_steps, then METRIC_NAMES
-      eval.csv         one row per (seed, evaluation): seed, update, env_steps, return_det,
-                       return_stoch, length_det, length_stoch (means over eval_episodes episodes)
-      summary.json     final return per seed, mean, IQM, throughput, compile time, versions, device
-      checkpoints/     orbax checkpoints of the full train state, one directory per update
-                       (see ``overlap_jax.checkpoint``)
+      metrics.csv      one line per (row, update): row, seed, hp_<key> per swept key, update,
+                       env_steps, then METRIC_NAMES (a row is a seed, or grid point x seed)
+      eval.csv         one line per (row, evaluation): row, seed, hp_<key>..., update, env_steps,
+                       return_det, return_stoch, length_det, length_stoch (means over
+                       eval_episodes episodes)
+      summary.json     final return per row, mean, IQM, throughput, compile time, versions,
+                       device; ``rows``: [{"row", "seed", "hyper": {swept key: value}}]
+      sweep.json       (static sweeps only) the programs, each a run directory p<i>-.../
+      checkpoints/     orbax checkpoints of the full train state (every row), one directory per
+                       update (see ``overlap_jax.checkpoint``)
+      tb/              (logger=tensorboard) TensorBoard event files, one directory per row
 
 ``metrics.csv`` is appended after every compiled chunk, so an interrupted run keeps what it
 measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).
@@ -29,9 +34,11 @@ import numpy as np
 from overlap_jax.config import Config, ConfigError, to_dict
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
-RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints")
+RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
+             "tb", "sweep.json")
 CSV_FILES = ("metrics.csv", "eval.csv")  # per-update rows; a resume drops those after its checkpoint
-RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp")
+RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp",
+                     "p[0-9][0-9]-*")  # the last: the program directories of a static sweep
 
 
 class StorageError(RuntimeError):
@@ -80,9 +87,9 @@ def prepare(cfg: Config) -> str:
         if not cfg.overwrite:
             raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another "
                               f"run_dir, resume it with resume={path}, or pass overwrite=true")
-        if not os.path.exists(os.path.join(path, "config.yaml")):
-            raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml); "
-                              "refusing to overwrite it")
+        if not any(os.path.exists(os.path.join(path, f)) for f in ("config.yaml", "sweep.json")):
+            raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml "
+                              "or sweep.json); refusing to overwrite it")
         check_writable(path)
         for name in _run_entries(path):
             p = os.path.join(path, name)
@@ -131,17 +138,30 @@ def append_text(path: str, text: str) -> None:
         raise StorageError(f"could not write {path}: {e.strerror or e}; its earlier rows are intact") from None
 
 
-def truncate_csv(path: str, last_update: int) -> int:
-    """Drop the rows of a run CSV (metrics.csv, eval.csv) whose ``update`` column is above
-    ``last_update`` (atomically: a temporary file replaces it). Returns the rows dropped."""
+def truncate_csv(path: str, last_update: int, first_row: int = 0, end_row: int | None = None) -> int:
+    """Drop the lines of a run CSV (metrics.csv, eval.csv) that a resume from a checkpoint after
+    ``last_update`` updates of rows [first_row, end_row) recomputes: those rows' lines above
+    ``last_update`` and every line of a row from ``end_row`` on (later memory spans); lines of
+    rows before ``first_row`` (finished spans) stay. Files without a ``row`` column: every line
+    above ``last_update``. Atomic: a temporary file replaces it. Returns the lines dropped."""
     if not os.path.exists(path):
         return 0
     with open(path, newline="") as f:
         lines = f.read().splitlines(keepends=True)
     if not lines:
         return 0
-    col = next(csv.reader([lines[0]])).index("update")
-    keep = [lines[0]] + [ln for ln in lines[1:] if int(next(csv.reader([ln]))[col]) <= last_update]
+    header = next(csv.reader([lines[0]]))
+    col = header.index("update")
+    row_col = header.index("row") if "row" in header else None
+
+    def keep_line(ln: str) -> bool:
+        cells = next(csv.reader([ln]))
+        if row_col is None:
+            return int(cells[col]) <= last_update
+        r = int(cells[row_col])
+        return r < first_row or ((end_row is None or r < end_row) and int(cells[col]) <= last_update)
+
+    keep = [lines[0]] + [ln for ln in lines[1:] if keep_line(ln)]
     if len(keep) < len(lines):
         try:
             _write_atomic(path, "".join(keep))
@@ -151,31 +171,41 @@ def truncate_csv(path: str, last_update: int) -> int:
 
 
 class MetricsWriter:
-    """Appends per-seed, per-update rows to ``metrics.csv`` (each chunk all or nothing)."""
+    """Appends per-row, per-update lines to ``metrics.csv``: ``row, seed``, one ``hp_<key>``
+    column per swept key (none without a sweep), ``update, env_steps``, then ``names``. Each
+    chunk is appended all or nothing (``append_text``)."""
 
-    def __init__(self, run_dir: str, names: Sequence[str], filename: str = "metrics.csv"):
+    def __init__(self, run_dir: str, names: Sequence[str], filename: str = "metrics.csv",
+                 hp_keys: Sequence[str] = ()):
         self.path = os.path.join(run_dir, filename)
         self.names = list(names)
         self.columns = list(names)  # CSV header
+        self.hp_keys = list(hp_keys)
         self._header = not os.path.exists(self.path)
 
-    def append(self, seeds: Sequence[int], first_update: int, batch_size: int,
-               metrics: dict[str, np.ndarray], rows: Sequence[int] | None = None) -> None:
-        """``metrics[name]`` has shape [num_seeds, K] for updates first_update .. +K-1; ``rows``
-        selects some of the K (default: all). All or nothing (see ``append_text``)."""
+    def append(self, rows: Sequence[Any], first_update: int, batch_size: int,
+               metrics: dict[str, np.ndarray], updates: Sequence[int] | None = None) -> None:
+        """``metrics[name]`` has shape [len(rows), K] for updates first_update .. +K-1;
+        ``updates`` selects some of the K (default: all). ``rows`` are ``sweep.Row``s, or plain
+        seeds (then the row is the seed's index). All or nothing (see ``append_text``)."""
         import io
 
+        from overlap_jax.sweep import Row, hp_text
+
+        rows = [r if isinstance(r, Row) else Row(i, int(r), {}) for i, r in enumerate(rows)]
         k = next(iter(metrics.values())).shape[1]
-        rows = range(k) if rows is None else rows
+        updates = range(k) if updates is None else updates
         buf = io.StringIO()
         w = csv.writer(buf)
         if self._header:
-            w.writerow(["seed", "update", "env_steps"] + self.columns)
+            w.writerow(["row", "seed"] + [f"hp_{h}" for h in self.hp_keys]
+                       + ["update", "env_steps"] + self.columns)
         cols = [np.asarray(metrics[n]) for n in self.names]
-        for i, seed in enumerate(seeds):
-            for j in rows:
+        for i, r in enumerate(rows):
+            head = [r.row, r.seed] + [hp_text(r.hyper[h]) for h in self.hp_keys]
+            for j in updates:
                 u = first_update + j + 1
-                w.writerow([seed, u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
+                w.writerow(head + [u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
         append_text(self.path, buf.getvalue())
         self._header = False
 
@@ -190,14 +220,14 @@ def eval_rows(metrics: dict[str, np.ndarray], names: Sequence[str]) -> np.ndarra
 class EvalWriter(MetricsWriter):
     """Appends the evaluated updates of each chunk to ``eval.csv``."""
 
-    def __init__(self, run_dir: str, names: Sequence[str]):
-        super().__init__(run_dir, names, "eval.csv")
+    def __init__(self, run_dir: str, names: Sequence[str], hp_keys: Sequence[str] = ()):
+        super().__init__(run_dir, names, "eval.csv", hp_keys)
         self.columns = [n.removeprefix("eval_") for n in self.names]  # return_det, ...
 
-    def append(self, seeds, first_update, batch_size, metrics, rows=None) -> None:  # type: ignore[override]
-        rows = eval_rows(metrics, self.names) if rows is None else rows
-        if len(rows):
-            super().append(seeds, first_update, batch_size, metrics, rows)
+    def append(self, rows, first_update, batch_size, metrics, updates=None) -> None:  # type: ignore[override]
+        updates = eval_rows(metrics, self.names) if updates is None else updates
+        if len(updates):
+            super().append(rows, first_update, batch_size, metrics, updates)
 
 
 def versions() -> dict[str, str]:
@@ -221,7 +251,11 @@ def iqm(x: Sequence[float]) -> float:
 
 
 def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
-    _write_atomic(os.path.join(run_dir, "summary.json"), json.dumps(summary, indent=2))
+    write_json(os.path.join(run_dir, "summary.json"), summary)
+
+
+def write_json(path: str, obj: Any) -> None:
+    _write_atomic(path, json.dumps(obj, indent=2))
 
 
 def read_summary(run_dir: str) -> dict[str, Any]:

@@ -5,14 +5,17 @@ Examples::
     python -m overlap_jax.train                                   # CartPole-v1, bppo, 4 seeds
     python -m overlap_jax.train env=humanoid algo=bppo seeds=9    # one program, 9 seeds
     python -m overlap_jax.train env=cheetah_run algo=btrpo beta=0.05
+    python -m overlap_jax.train resume=runs/cartpole-bppo-...    # continue from its checkpoint
 
-The host loop calls one compiled, seed-vmapped chunk of updates at a time, writes the metrics
-of every chunk to the run directory and updates the progress bar. Configuration errors end
-with one line on stderr and exit code 2, before anything is compiled.
+The host loop calls one compiled, row-vmapped chunk of updates at a time, writes the metrics
+of every chunk to the run directory, checkpoints the train state of every row and updates the
+progress bar. Configuration errors end with one line on stderr and exit code 2, before anything
+is compiled; storage errors (disk full, ...) with one line and exit code 1.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import signal
@@ -26,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
-from overlap_jax import runs
+from overlap_jax import runs, tblog
 from overlap_jax.config import Config, ConfigError
 
 
@@ -42,31 +45,30 @@ def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> in
     return max(d for d in range(1, target + 1) if num_updates % d == 0)
 
 
-def compile_concurrently(compile_init, compile_step, keys, hyper):
+def compile_concurrently(init, step, keys, hyper):
     """Compile the init and the chunk program at the same time (XLA compiles release the GIL;
-    for MJX envs each takes tens of seconds), then run init: ``(state, compiled step)``.
-    ``compile_init()`` / ``compile_step()`` return the compiled programs."""
+    for MJX envs each takes tens of seconds): ``(compiled init, compiled step)``. ``init`` and
+    ``step`` are jitted functions of ``(keys, hyper)`` and ``(state, hyper, first_update)``."""
     from concurrent.futures import ThreadPoolExecutor
 
+    abstract = jax.eval_shape(init, keys, hyper)
+    first = jnp.zeros((), jnp.int32)
     with ThreadPoolExecutor(2) as ex:
-        f_init = ex.submit(compile_init)
-        f_step = ex.submit(compile_step)
-        init_c, step_c = f_init.result(), f_step.result()
-    state = init_c(keys, hyper)
-    jax.block_until_ready(state)
-    return state, step_c
+        f_init = ex.submit(lambda: init.lower(keys, hyper).compile())
+        f_step = ex.submit(lambda: step.lower(abstract, hyper, first).compile())
+        return f_init.result(), f_step.result()
 
 
 class _Progress:
     """A tqdm bar on a terminal; one plain line per chunk otherwise (logs, CI, notebooks)."""
 
-    def __init__(self, total: int, enabled: bool, log):
-        self.total, self.enabled, self.log, self.done = total, enabled, log, 0
+    def __init__(self, total: int, enabled: bool, log, start: int = 0):
+        self.total, self.enabled, self.log, self.done = total, enabled, log, start
         self.bar = None
         if enabled and sys.stderr.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="upd", dynamic_ncols=True, file=sys.stderr)
+            self.bar = tqdm(total=total, initial=start, unit="upd", dynamic_ncols=True, file=sys.stderr)
 
     def update(self, n: int, text: str) -> None:
         self.done += n
@@ -81,15 +83,20 @@ class _Progress:
             self.bar.close()
 
 
-def _eval_summary(last_eval: dict[str, np.ndarray]) -> dict[str, Any]:
-    """summary.json fields of the last evaluation (empty when evaluation is off)."""
+def _eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:
+    """summary.json fields of the last evaluation (empty when evaluation is off); mean and IQM
+    over the rows ``use`` (default all)."""
     out: dict[str, Any] = {}
     for mode in ("det", "stoch") if last_eval else ():
         x = np.asarray(last_eval[f"eval_return_{mode}"], np.float32)
+        y = x if use is None or not use.any() else x[use]
         out[f"final_eval_return_{mode}"] = [float(v) for v in x]
-        out[f"final_eval_return_{mode}_mean"] = float(x.mean())
-        out[f"final_eval_return_{mode}_iqm"] = runs.iqm(x)
+        out[f"final_eval_return_{mode}_mean"] = float(y.mean())
+        out[f"final_eval_return_{mode}_iqm"] = runs.iqm(y)
     return out
+
+
+# ---- checkpoints, stop requests, the NaN/Inf guard (host side) ----------------------------
 
 
 def checkpoint_updates(num_updates: int, k: int, every: int | None) -> list[int]:
@@ -106,11 +113,15 @@ def checkpoint_updates(num_updates: int, k: int, every: int | None) -> list[int]
 
 class StopRequest:
     """While active, SIGINT / SIGTERM only set ``signal``; the host loop stops at the next chunk
-    boundary (checkpoint, flush, exit 0). A second Ctrl-C interrupts at once."""
+    boundary (checkpoint, flush, exit 0). A second Ctrl-C interrupts at once. Nested uses (the
+    programs of a static sweep) share the outermost one."""
+
+    active: "StopRequest | None" = None
 
     def __init__(self) -> None:
         self.signal: str | None = None
         self._old: dict = {}
+        self._outer: StopRequest | None = None
 
     def _handle(self, signum, frame) -> None:
         if self.signal is not None and signum == signal.SIGINT:
@@ -118,230 +129,405 @@ class StopRequest:
         self.signal = signal.Signals(signum).name
 
     def __enter__(self) -> "StopRequest":
+        if StopRequest.active is not None:
+            self._outer = StopRequest.active
+            return self._outer
+        StopRequest.active = self
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def __exit__(self, *exc) -> None:
+        if self._outer is not None:
+            return
+        StopRequest.active = None
         for sig, old in self._old.items():
             signal.signal(sig, old)
 
 
-def report_nonfinite(nonfinite: np.ndarray, first_update: int, seeds: Sequence[int],
-                     failures: dict[str, dict], log) -> None:
-    """Record (once per seed) the first update whose ``nonfinite`` bitmask is set; ``nonfinite``
-    has shape [rows, K] for updates first_update+1 .. first_update+K."""
+def report_nonfinite(nonfinite: np.ndarray, first_update: int, rows: Sequence[Any],
+                     failures: dict[str, dict], log, offset: int = 0) -> None:
+    """Record (once per row) the first update whose ``nonfinite`` bitmask is set; ``nonfinite``
+    has shape [len(rows), K] for updates first_update+1 .. first_update+K. ``rows`` are
+    ``sweep.Row``s or plain seeds (then row ``offset + i`` is seed ``rows[i]``)."""
+    from overlap_jax.sweep import Row, hp_text
     from overlap_jax.trainer import NONFINITE_BITS
 
     for i in np.flatnonzero((nonfinite != 0).any(axis=1)):
-        if str(i) in failures:
+        r = rows[i] if isinstance(rows[i], Row) else Row(offset + int(i), int(rows[i]), {})
+        if str(r.row) in failures:
             continue
         j = int(np.argmax(nonfinite[i] != 0))
         mask, u = int(nonfinite[i, j]), first_update + j + 1
         what = [name for bit, name in NONFINITE_BITS.items() if mask & bit]
-        failures[str(i)] = {"row": int(i), "seed": int(seeds[i]), "update": u, "quantity": what}
-        log(f"overlap_jax: seed {seeds[i]}: non-finite {' and '.join(what)} at update {u}; this seed "
-            f"stays frozen at its last good state (after update {u - 1}), the other seeds go on")
+        failures[str(r.row)] = {"row": r.row, "seed": r.seed, "update": u, "quantity": what}
+        hp = "".join(f", {h}={hp_text(v)}" for h, v in r.hyper.items())
+        failures[str(r.row)].update({"hyper": dict(r.hyper)} if r.hyper else {})
+        name = f"row {r.row} (seed {r.seed}{hp})" if r.hyper else f"seed {r.seed}"
+        log(f"overlap_jax: {name}: non-finite {' and '.join(what)} at update {u}; this row "
+            f"stays frozen at its last good state (after update {u - 1}), the other rows go on")
 
 
-_COMPILED: dict = {}
+def _plan_record(p) -> dict[str, Any]:
+    return {"per_row_bytes": p.per_row_bytes, "budget_bytes": p.budget_bytes,
+            "budget_source": p.budget_source, "rows_per_chunk": p.rows_per_chunk,
+            "spans": [list(x) for x in p.spans], "basis": p.basis}
 
 
-@functools.lru_cache(maxsize=8)
-def _trainer(static):
-    """The Trainer and its jitted, seed-vmapped init for one static config (cached per process)."""
-    from overlap_jax.trainer import Trainer
+def _plan_from_record(d: dict[str, Any]):
+    from overlap_jax import sweep
 
-    trainer = Trainer(static)
-    return trainer, jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
-
-
-def _sig(tree) -> tuple:
-    return jax.tree.structure(tree), tuple((x.shape, x.dtype) for x in jax.tree.leaves(tree))
+    return sweep.Plan(int(d["per_row_bytes"]), int(d["budget_bytes"]), str(d["budget_source"]),
+                      int(d["rows_per_chunk"]), [tuple(x) for x in d["spans"]],
+                      str(d.get("basis", "from the checkpoint")))
 
 
-def _compiled_init(static, keys, hyper):
-    """The seed-vmapped init compiled for these shapes (cached per process)."""
-    key = (static, "init", _sig(keys), _sig(hyper))
-    if key not in _COMPILED:
-        _COMPILED[key] = _trainer(static)[1].lower(keys, hyper).compile()
-    return _COMPILED[key]
+def _concat_rows(parts: list) -> Any:
+    parts = [jax.device_get(x) for x in parts]
+    return parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 
 
-def _programs(static, k: int, state, hyper):
-    """The compiled chunk program, shared by the runs of one process with the same static config
-    and shapes (so a resumed run in the same process reuses the very program)."""
-    key = (static, k, _sig(state), _sig(hyper))
-    if key not in _COMPILED:
-        trainer = _trainer(static)[0]
-        step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, k, u),
-                                in_axes=(0, None, None)), donate_argnums=0)
-        _COMPILED[key] = step.lower(state, hyper, jnp.zeros((), jnp.int32)).compile()
-    return _COMPILED[key]
+# ---- the training run ---------------------------------------------------------------------
 
 
 def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False,
         stop_after: int | None = None) -> dict[str, Any]:
-    """Train ``cfg.seeds`` seeds of ``cfg`` in one compiled program; returns the summary.
+    """Train every row of ``cfg`` (seeds, or a hyperparameter grid x seeds, see ``sweep``) in
+    one compiled program, sharded over the local devices; returns the summary. A static sweep
+    (``sweep.num_envs=[...]``, ...) trains one program after another (``sweep.run_programs``).
 
     With ``run_dir`` (already prepared, see ``runs.prepare``) the config, per-update metrics,
-    checkpoints and summary are written there. ``resume=True`` continues ``run_dir`` from its
-    latest checkpoint (metrics rows after it are dropped). SIGINT/SIGTERM, or ``stop_after``
-    updates (for tests), stop the run at the next chunk boundary with a checkpoint.
+    checkpoints (every row) and summary are written there. ``resume=True`` continues ``run_dir``
+    from its latest checkpoint (CSV lines after it are dropped). SIGINT/SIGTERM, or
+    ``stop_after`` updates (for tests), stop the run at the next chunk boundary with a
+    checkpoint.
     """
     with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
+        if cfg.static_sweep:
+            return _run_static_sweep(cfg, run_dir, log, resume, stop, stop_after)
         return _run(cfg, run_dir, log, resume, stop_after, stop)
 
 
 def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | None,
          stop: StopRequest) -> dict[str, Any]:
-    from overlap_jax import checkpoint
-    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, seed_keys
+    from overlap_jax import checkpoint, sweep
+    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
 
     s = cfg.static
-    hyper = cfg.hyper.as_arrays()
-    seeds = list(range(cfg.seed, cfg.seed + cfg.seeds))
-    keys = seed_keys(cfg.seed, cfg.seeds)
+    rows = sweep.local_rows(cfg)
+    n = len(rows)
+    mesh = sweep.row_mesh()
+    n_dev = mesh.devices.size
     k = chunk_size(s.num_updates, cfg.updates_per_chunk)
-    n_chunks = s.num_updates // k
-    ckpt_at = set(checkpoint_updates(s.num_updates, k, cfg.checkpoint_every)) if run_dir else set()
-    log(f"overlap_jax: env={s.env} algo={s.algo} seeds={cfg.seeds} updates={s.num_updates} "
+    N = s.num_updates
+    prog = _program(s, k, mesh)
+    n_chunks = N // k
+    grid = f"{n // cfg.seeds} grid points x {cfg.seeds} seeds = {n} rows" if cfg.sweep else f"seeds={n}"
+    log(f"overlap_jax: env={s.env} algo={s.algo} {grid} updates={N} "
         f"(batch {s.num_envs}x{s.num_steps}={s.batch_size}, {k} per chunk) "
-        f"device={jax.devices()[0].platform}")
-    returns = np.zeros((cfg.seeds, s.num_updates), np.float32)
+        f"device={jax.devices()[0].platform} x{n_dev}")
+    keys, hyper = sweep.row_inputs(cfg, rows)
+    returns = np.zeros((n, N), np.float32)
+    row_done = np.zeros(n, np.int64)  # updates each row has trained
     failures: dict[str, dict] = {}
     last_eval: dict[str, np.ndarray] = {}
-    start = 0
+    states: list = []  # final states of the finished spans (unpadded)
+    span0, start = 0, 0  # where this session starts: span index, update within it
+    restored = None
 
-    t0 = time.perf_counter()
-    abstract = jax.eval_shape(_trainer(s)[1], keys, hyper)
     if resume:
         if not run_dir:
             raise ConfigError("resume needs a run directory")
-        state, meta = checkpoint.restore(run_dir, cfg, abstract)
-        start = meta["update"]
+        abstract = jax.eval_shape(jax.vmap(prog.trainer.init), keys, hyper)
+        restored, meta = checkpoint.restore(run_dir, cfg, abstract)
+        host = meta["host"]
+        plan = _plan_from_record(host["plan"])
+        span0, start = int(host["span"]), int(host["span_update"])
         if start % k:
             raise ConfigError(f"checkpoint {meta['path']} is at update {start}, not at a chunk end "
                               f"of {k} updates (was updates_per_chunk changed?)")
-        returns[:, :start] = np.asarray(meta["host"]["returns"], np.float32).reshape(cfg.seeds, start)
-        failures = dict(meta["host"].get("failures", {}))
-        last_eval = {n: np.asarray(v, np.float32) for n, v in meta["host"].get("last_eval", {}).items()}
-        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), start) for f in runs.CSV_FILES)
-        log(f"resuming {run_dir} from checkpoint {start} ({dropped} later csv rows dropped)")
-    elif run_dir:
-        runs.write_config(run_dir, cfg)
-    if run_dir:
-        log(f"run directory: {run_dir}")
-        writer = runs.MetricsWriter(run_dir, METRIC_NAMES)
-        eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES)
-    if resume:
-        compiled = _programs(s, k, abstract, hyper)
+        returns[:] = np.asarray(host["returns"], np.float32).reshape(n, N)
+        row_done[:] = host["row_updates"]
+        failures = dict(host.get("failures", {}))
+        last_eval = {name: np.asarray(v, np.float32) for name, v in host.get("last_eval", {}).items()}
+        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), start, *plan.spans[span0])
+                      for f in runs.CSV_FILES)
+        log(f"resuming {run_dir} from checkpoint {meta['update']} ({dropped} later csv lines dropped)")
+        states = [sweep.unpad(jax.tree.map(lambda x: x[a:b], restored), b - a) for a, b in plan.spans[:span0]]
     else:
-        state, compiled = compile_concurrently(lambda: _compiled_init(s, keys, hyper),
-                                               lambda: _programs(s, k, abstract, hyper), keys, hyper)
+        budget, source = sweep.device_budget(cfg, mesh)
+        plan = sweep.plan(n, sweep.estimate_row_bytes(prog.trainer, cfg.hyper.as_arrays(), k,
+                                                      len(METRIC_NAMES) + len(EVAL_NAMES)),
+                          budget, n_dev, source)
+    log(sweep.describe(plan, n, n_dev))
+    writer = eval_writer = None
+    if run_dir:
+        if not resume:
+            runs.write_config(run_dir, cfg)
+        log(f"run directory: {run_dir}")
+        writer = runs.MetricsWriter(run_dir, METRIC_NAMES, hp_keys=sweep.hp_keys(cfg))
+        eval_writer = runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=sweep.hp_keys(cfg))
+
+    names = tblog.row_names([r.seed for r in rows],
+                            [{"row": r.row, "seed": r.seed} for r in rows] if cfg.sweep else None)
+    tb = tblog.open_logger(cfg.logger, run_dir, names, METRIC_NAMES, EVAL_NAMES)
+
+    def inputs(a: int, b: int):  # rows [a, b), padded to one chunk and placed on the mesh
+        return sweep.place(sweep.pad_rows((keys[a:b], jax.tree.map(lambda x: x[a:b], hyper)),
+                                          plan.rows_per_chunk), mesh)
+
+    t0 = time.perf_counter()
+    # the estimate can miss env internals: check the compiled program's own figure (a resumed
+    # run keeps the plan of its checkpoint: the rows' spans must not move)
+    used = sweep.compiled_bytes(prog.compiled(*inputs(*plan.spans[0]), log)[1])
+    new = None if resume else sweep.replan(plan, n, n_dev, used)
+    if new is not None:
+        plan = new
+        log(sweep.describe(plan, n, n_dev))
     compile_time = time.perf_counter() - t0
+    ckpt_at = set(checkpoint_updates(N, k, cfg.checkpoint_every)) if run_dir else set()
 
-    def save(state, done):
-        host = {"returns": returns[:, :done].tolist(), "failures": failures,
-                "last_eval": {n: np.asarray(v).tolist() for n, v in last_eval.items()}}
-        return checkpoint.save(run_dir, state, cfg, done, host)
+    def save(state, span: int, done: int) -> str:
+        """Checkpoint ``state`` (rows of span ``span`` after ``done`` updates) with the finished
+        spans' rows; rows of later spans hold placeholder copies (their ``row_updates`` is 0)."""
+        a, b = plan.spans[span]
+        full = sweep.pad_rows(_concat_rows(states + [sweep.unpad(state, b - a)]), n)
+        host = {"returns": returns.tolist(), "row_updates": row_done.tolist(), "failures": failures,
+                "last_eval": {name: np.asarray(v).tolist() for name, v in last_eval.items()},
+                "plan": _plan_record(plan), "span": span, "span_update": done}
+        return checkpoint.save(run_dir, full, cfg, span * N + done, host)
 
-    bar = _Progress(s.num_updates, cfg.progress, log)
-    bar.done = start
-    done, stopped = start, None
-    t1 = time.perf_counter()
+    bar = _Progress(N * plan.chunks, cfg.progress, log, span0 * N + start)
+    train_time, stopped, progress, state = 0.0, None, span0 * N + start, None
     try:
-        for c in range(start // k, n_chunks):
-            state, metrics = compiled(state, hyper, jnp.asarray(c * k, jnp.int32))
-            metrics = jax.device_get(metrics)
-            returns[:, c * k:(c + 1) * k] = metrics["episode_return"]
-            report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, seeds, failures, log)
-            done = (c + 1) * k
-            evals = runs.eval_rows(metrics, EVAL_NAMES)
-            if run_dir:
-                writer.append(seeds, c * k, s.batch_size, metrics)
-                eval_writer.append(seeds, c * k, s.batch_size, metrics, evals)
-            r = metrics["episode_return"][:, -1]
-            sps = (done - start) * s.batch_size * cfg.seeds / (time.perf_counter() - t1)
-            text = f"return {r.mean():.1f} ± {r.std():.1f}"
-            if len(evals):
-                last_eval = {n: metrics[n][:, evals[-1]] for n in EVAL_NAMES}
-                e = last_eval["eval_return_det"]
-                text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
-            bar.update(k, f"{text} | {sps:,.0f} steps/s")
-            if stop.signal is None and stop_after is not None and done >= stop_after:
-                stop.signal = "stop_after"
-            if run_dir and (done in ckpt_at or (stop.signal and done < s.num_updates)):
-                save(state, done)
-            if stop.signal and done < s.num_updates:
-                stopped = stop.signal
+        for i, (a, b) in enumerate(plan.spans):  # sequential chunks of rows (one unless memory is short)
+            if i < span0:
+                continue
+            t0 = time.perf_counter()
+            keys_c, hyper_c = inputs(a, b)
+            init, compiled = prog.compiled(keys_c, hyper_c, log)
+            if i == span0 and restored is not None:
+                state = sweep.place(sweep.pad_rows(jax.tree.map(lambda x: x[a:b], restored),
+                                                   plan.rows_per_chunk), mesh)
+                first = start // k
+            else:
+                state, first = init(keys_c, hyper_c), 0
+            jax.block_until_ready(state)
+            compile_time += time.perf_counter() - t0
+
+            t1 = time.perf_counter()
+            for c in range(first, n_chunks):
+                state, metrics = compiled(state, hyper_c, jnp.asarray(c * k, jnp.int32))
+                metrics = sweep.unpad(jax.device_get(metrics), b - a)
+                returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
+                done = (c + 1) * k
+                row_done[a:b] = done
+                progress = i * N + done
+                report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, rows[a:b], failures, log)
+                evals = runs.eval_rows(metrics, EVAL_NAMES)
+                if run_dir:
+                    writer.append(rows[a:b], c * k, s.batch_size, metrics)
+                    eval_writer.append(rows[a:b], c * k, s.batch_size, metrics, evals)
+                if tb:
+                    tb.append(c * k, s.batch_size, metrics, evals, offset=a)
+                r = metrics["episode_return"][:, -1]
+                sps = (done - (start if i == span0 else 0)) * s.batch_size * (b - a) / (time.perf_counter() - t1)
+                text = f"return {r.mean():.1f} ± {r.std():.1f}"
+                if len(evals):
+                    for name in EVAL_NAMES:
+                        last_eval.setdefault(name, np.full(n, np.nan, np.float32))[a:b] = metrics[name][:, evals[-1]]
+                    e = metrics["eval_return_det"][:, evals[-1]]
+                    text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
+                bar.update(k, f"{text} | {sps:,.0f} steps/s")
+                if stop.signal is None and stop_after is not None and progress >= stop_after:
+                    stop.signal = "stop_after"
+                last = progress == N * plan.chunks
+                if run_dir and (done in ckpt_at or (stop.signal and not last)):
+                    save(state, i, done)
+                if stop.signal and not last:
+                    stopped = stop.signal
+                    break
+            train_time += time.perf_counter() - t1
+            states.append(sweep.unpad(state, b - a))
+            if stopped:
                 break
     except runs.StorageError as e:
-        last = checkpoint.latest(run_dir) if run_dir else None
-        hint = f"; resume with: python -m overlap_jax.train resume={run_dir}" if last is not None else ""
+        have = checkpoint.latest(run_dir) if run_dir else None
+        hint = f"; resume with: python -m overlap_jax.train resume={run_dir}" if have is not None else ""
         raise runs.StorageError(f"{e}{hint}") from None
-    train_time = time.perf_counter() - t1
-    bar.close()
+    finally:
+        bar.close()
+        if tb:
+            tb.close()
 
-    ran = max(1, done)
-    window = max(1, min(10, ran // 10))
-    final = returns[:, ran - window:ran].mean(axis=1)
-    healthy = np.array([str(i) not in failures for i in range(cfg.seeds)])
+    window = max(1, min(10, N // 10))
+    final = np.array([returns[i, max(0, d - window):d].mean() if d else np.nan
+                      for i, d in enumerate(row_done)], np.float32)
+    healthy = np.array([str(r.row) not in failures for r in rows]) & (row_done > 0)
     good = final[healthy] if healthy.any() else final
-    env_steps = s.num_updates * s.batch_size
-    steps_now = (done - start) * s.batch_size
+    env_steps = N * s.batch_size
+    steps_now = int(row_done.sum() * s.batch_size) - (
+        0 if restored is None else int(np.asarray(host["row_updates"]).sum() * s.batch_size))
     summary = {
         "env": s.env,
         "algo": s.algo,
-        "seeds": seeds,
+        "seeds": list(range(cfg.seed, cfg.seed + cfg.seeds)),
+        "rows": sweep.row_records(rows),
         "final_return": [float(x) for x in final],
         "final_return_mean": float(good.mean()),
         "final_return_std": float(good.std()),
         "final_return_iqm": runs.iqm(good),
         "final_window_updates": window,
-        **_eval_summary(last_eval),
-        "num_updates": s.num_updates,
-        "updates_done": done,
+        **_eval_summary(last_eval, healthy),
+        "num_updates": N,
+        "updates_done": progress,
         "interrupted": stopped is not None,
         "failed": sorted(failures.values(), key=lambda f: f["row"]),
-        "resumed_from": start if resume else None,
+        "resumed_from": (span0 * N + start) if resume else None,
         "checkpoint": (checkpoint.latest(run_dir) if run_dir else None),
         "env_steps_per_seed": env_steps,
-        "env_steps_total": env_steps * cfg.seeds,
-        "env_steps_per_sec": steps_now * cfg.seeds / max(train_time, 1e-9),
-        "env_steps_per_sec_per_seed": steps_now / max(train_time, 1e-9),
+        "env_steps_total": env_steps * n,
+        "env_steps_per_sec": steps_now / max(train_time, 1e-9),
+        "env_steps_per_sec_per_seed": steps_now / n / max(train_time, 1e-9),
         "compile_time_s": compile_time,
         "train_time_s": train_time,
         "device": str(jax.devices()[0]),
         "platform": jax.devices()[0].platform,
+        "devices": n_dev,
+        "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
+                   "budget_source": plan.budget_source, "row_chunks": plan.chunks,
+                   "rows_per_chunk": plan.rows_per_chunk},
         "versions": runs.versions(),
         "command": runs.command_line(),
         "run_dir": run_dir,
     }
+    if cfg.sweep or cfg.program:
+        summary["grid"] = sweep.grid_summary(rows, final, last_eval.get("eval_return_det"))
     if run_dir:
         runs.write_summary(run_dir, summary)
     if failures:
-        log(f"failed seeds (excluded from mean/IQM): {', '.join(str(f['seed']) for f in summary['failed'])}")
-    log(f"final return (mean of last {window} updates) per seed: "
-        + " ".join(f"{x:.1f}" for x in final)
-        + f" | mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}")
-    if last_eval:
-        log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
-            + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"])
-            + f" | mean {summary['final_eval_return_det_mean']:.1f} "
-              f"IQM {summary['final_eval_return_det_iqm']:.1f}")
-    log(f"{summary['env_steps_per_sec']:,.0f} env steps/s over {cfg.seeds} seeds "
+        log("failed rows (excluded from mean/IQM): "
+            + ", ".join(f"row {f['row']} (seed {f['seed']})" for f in summary["failed"]))
+    if cfg.sweep:
+        for g in summary["grid"]:
+            log("  " + " ".join(f"{h}={sweep.hp_text(v)}" for h, v in g["hyper"].items())
+                + f": return mean {g['final_return_mean']:.1f} IQM {g['final_return_iqm']:.1f}"
+                + (f" | eval mean {g['final_eval_return_det_mean']:.1f} "
+                   f"IQM {g['final_eval_return_det_iqm']:.1f}" if last_eval else ""))
+    else:
+        log(f"final return (mean of last {window} updates) per seed: "
+            + " ".join(f"{x:.1f}" for x in final))
+        if last_eval:
+            log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
+                + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"]))
+    log(f"final return mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}"
+        + (f" | eval mean {summary['final_eval_return_det_mean']:.1f} "
+           f"IQM {summary['final_eval_return_det_iqm']:.1f}" if last_eval else "")
+        + f" over {n} rows | {summary['env_steps_per_sec']:,.0f} env steps/s "
         f"(compile {compile_time:.1f}s, train {train_time:.1f}s)")
     if run_dir:
         log(f"run directory: {run_dir}")
     if stopped:
-        log(f"stopped by {stopped} after update {done}/{s.num_updates}; checkpoint "
+        log(f"stopped by {stopped} after update {progress}/{N * plan.chunks}; checkpoint "
             f"{summary['checkpoint']} written")
         if run_dir:
             log(f"resume with: python -m overlap_jax.train resume={run_dir}")
-    summary["_state"] = state  # for in-process callers; not written to disk
+    # for in-process callers; not written to disk
+    summary["_state"] = states[0] if len(states) == 1 else jax.tree.map(
+        lambda *xs: jnp.concatenate(xs), *states)
     return summary
+
+
+def _run_static_sweep(cfg: Config, run_dir: str | None, log, resume: bool, stop: StopRequest,
+                      stop_after: int | None = None) -> dict[str, Any]:
+    """The programs of a static sweep in turn (``sweep.run_programs``), each in its own run
+    directory. RUN_DIR/config.yaml records the whole sweep; with ``resume`` a finished program
+    is skipped, an unfinished one resumed from its checkpoint and a missing one trained. A stop
+    request (or ``stop_after`` updates of one program, for tests) ends the sweep after that
+    program's checkpoint."""
+    from overlap_jax import checkpoint, sweep
+
+    if run_dir and not resume:
+        runs.write_config(run_dir, dataclasses.replace(
+            cfg, raw={**cfg.raw, "overrides": list(cfg.overrides)}))
+
+    def one(p: Config, sub: str | None, log) -> dict[str, Any]:
+        if stop.signal:  # stopped in an earlier program: leave the rest for the resume
+            return {"interrupted": True, "skipped": True}
+        if resume and sub and _finished(sub):
+            log(f"{sub}: finished earlier, skipped")
+            return runs.read_summary(sub)
+        if resume and sub and checkpoint.latest(sub) is not None:
+            return _run(p, sub, log, True, stop_after, stop)
+        if sub:  # never started, or stopped before its first checkpoint: train it from the start
+            for f in runs.RUN_FILES:
+                path = os.path.join(sub, f)
+                if os.path.isfile(path):
+                    os.remove(path)
+        return _run(p, sub, log, False, stop_after, stop)
+
+    out = sweep.run_programs(cfg, run_dir, one, log)
+    if stop.signal and run_dir:
+        log(f"stopped by {stop.signal}; resume with: python -m overlap_jax.train resume={run_dir}")
+    return out
+
+
+def _finished(run_dir: str) -> bool:
+    try:
+        s = runs.read_summary(run_dir)
+    except (OSError, ValueError):
+        return False
+    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == (
+        s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1))
+
+
+class _Program:
+    """The jitted, row-sharded ``init`` and ``update_chunk`` of one static configuration, with
+    their compiled executables per row count (reused by later runs in the same process, so a
+    resumed run in the same process runs the very same executable)."""
+
+    def __init__(self, static, k: int, mesh):
+        from overlap_jax import sweep
+        from overlap_jax.trainer import Trainer
+
+        self.trainer = trainer = Trainer(static)
+        self.init = sweep.sharded(trainer.init, mesh, (0, 0))
+        self.step = sweep.sharded(lambda st, h, u: trainer.update_chunk(st, h, k, u), mesh,
+                                  (0, 0, None), donate=(0,))
+        self._compiled: dict = {}
+
+    def compiled(self, keys, hyper, log=print):
+        """``(init, step)`` compiled for ``len(keys)`` rows (compiling both at once if new)."""
+        n = keys.shape[0]
+        if n not in self._compiled:
+            self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper)
+            log_compiled_memory(self._compiled[n][1], log)
+        return self._compiled[n]
+
+
+@functools.lru_cache(maxsize=16)
+def _program_cached(static, k: int, device_ids: tuple[int, ...]) -> _Program:
+    from overlap_jax import sweep
+
+    by_id = {d.id: d for d in jax.local_devices()}
+    return _Program(static, k, sweep.row_mesh([by_id[i] for i in device_ids]))
+
+
+def _program(static, k: int, mesh) -> _Program:
+    return _program_cached(static, k, tuple(d.id for d in mesh.devices.flat))
+
+
+def log_compiled_memory(compiled: Any, log) -> None:
+    """The compiled program's own memory figure (per device), where the backend reports it."""
+    from overlap_jax.sweep import compiled_bytes
+
+    total = compiled_bytes(compiled)
+    if total is not None:
+        log(f"memory: the compiled program uses {total / 2**20:.1f} MiB per device")
+
+
+# ---- resume: reading a run directory back -------------------------------------------------
 
 
 RESUME_KEYS = ("progress", "checkpoint_every", "keep_checkpoints")
@@ -349,8 +535,11 @@ RESUME_KEYS = ("progress", "checkpoint_every", "keep_checkpoints")
 
 def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequence[str] = RESUME_KEYS
                     ) -> Config:
-    """The configuration of an existing run directory (its config.yaml), with the host-side keys
-    ``allowed`` overridable; ``ConfigError`` (one line) for a missing or unreadable config."""
+    """The configuration of an existing run directory (its config.yaml, with its sweeps and, for
+    a program of a static sweep, config.json's ``program``), with the host-side keys ``allowed``
+    overridable; ``ConfigError`` (one line) for a missing or unreadable config."""
+    import json
+
     import yaml
 
     path = os.path.join(run_dir, "config.yaml")
@@ -365,6 +554,12 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
         raise ConfigError(f"{path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
     except (OSError, ValueError, yaml.YAMLError) as e:
         raise ConfigError(f"{path} is not a readable config: {config_lib._first_line(e)}") from None
+    program = None
+    try:
+        with open(os.path.join(run_dir, "config.json")) as f:
+            program = json.load(f).get("program")
+    except (OSError, ValueError, AttributeError):
+        pass
     for o in overrides:
         key, sep, value = o.partition("=")
         if key not in allowed or not sep:
@@ -373,21 +568,30 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
         d[key] = yaml.safe_load(value)
     d["run_dir"] = run_dir
     try:
-        return config_lib.from_dict(d)
+        return config_lib.from_saved(d, program)
     except (KeyError, TypeError) as e:
         raise ConfigError(f"{path} is not a complete overlap_jax config (missing {e})") from None
 
 
 def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
     """The configuration for ``resume=RUN_DIR``: the run's config.yaml with ``RESUME_KEYS``
-    overridable; checks the run directory is writable and its latest checkpoint matches
-    (``ConfigError`` otherwise), all before anything compiles."""
-    from overlap_jax import checkpoint
+    overridable; checks the run directory is writable and its latest checkpoint matches (every
+    static field, and one row per row of the run), all before anything compiles. For a static
+    sweep, every program directory that has a checkpoint is checked."""
+    from overlap_jax import checkpoint, sweep
 
     cfg = read_run_config(run_dir, overrides)
     runs.check_writable(run_dir)
+    if cfg.static_sweep:
+        cfg = dataclasses.replace(cfg, overrides=cfg.overrides + tuple(overrides))
+        for i, p in enumerate(sweep.programs(cfg)):
+            sub = os.path.join(run_dir, sweep.program_dirname(i, p.program))
+            if os.path.isdir(sub) and checkpoint.latest(sub) is not None and not _finished(sub):
+                sub_cfg = read_run_config(sub, overrides)
+                checkpoint.check_compatible(checkpoint.read_meta(sub), sub_cfg, len(sweep.local_rows(sub_cfg)))
+        return cfg
     meta = checkpoint.read_meta(run_dir)
-    checkpoint.check_compatible(meta, cfg, cfg.seeds)
+    checkpoint.check_compatible(meta, cfg, len(sweep.local_rows(cfg)))
     return cfg
 
 
@@ -406,6 +610,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             run(cfg, resume, resume=True)
         else:
             cfg = config_lib.load(argv)
+            if cfg.static_sweep:  # compose and validate every program before anything is created
+                from overlap_jax.sweep import programs
+
+                programs(cfg)
             run(cfg, runs.prepare(cfg))
     except ConfigError as e:
         print(f"overlap_jax: error: {e}", file=sys.stderr)

@@ -41,7 +41,7 @@ def _read(path) -> str:
 
 def _rows_upto(csv_text: str, update: int) -> str:
     lines = csv_text.splitlines(keepends=True)
-    return "".join([lines[0]] + [ln for ln in lines[1:] if int(ln.split(",")[1]) <= update])
+    return "".join([lines[0]] + [ln for ln in lines[1:] if int(ln.split(",")[2]) <= update])
 
 
 def _assert_same_tree(a, b) -> None:
