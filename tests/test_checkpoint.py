@@ -1,7 +1,7 @@
 """Checkpoints, exact resume, SIGTERM, the NaN/Inf guard, determinism and bad input.
 
 One tiny CartPole configuration (32 updates, 4 per chunk) is compiled once per process and
-shared by every run here (``train._COMPILED``); the SIGTERM test compiles it once more in a
+shared by every run here (``train._program`` caches it); the SIGTERM test compiles it once more in a
 subprocess, which doubles as a cross-process determinism check.
 """
 
@@ -18,6 +18,7 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 
 from overlap_jax import checkpoint, config, runs, train
@@ -416,3 +417,124 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
     rc = evaluate.main([full[0], *argv], log=lambda *_: None)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err
+
+
+# ---- sweeps: rows, memory spans, static programs --------------------------------------------
+
+quiet = lambda *a, **k: None  # noqa: E731
+CSVS = ("metrics.csv", "eval.csv")
+
+
+def _frame(run_dir, f="metrics.csv"):
+    return runs.read_metrics(run_dir, f).sort_values(["row", "update"]).reset_index(drop=True)
+
+
+def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
+    """sweep.lr=[1e-3,1e30]: rows 2 and 3 (lr=1e30) fail at update 1 and are reported with their
+    hyperparameters; rows 0 and 1 (lr=1e-3, the default) equal the plain run exactly, and the
+    summary's mean leaves the failed rows out. evaluate lists every row with its lr."""
+    from overlap_jax import evaluate
+    from overlap_jax.trainer import METRIC_NAMES
+
+    d = str(tmp_path / "nan_sweep")
+    assert train.main(TINY + [f"run_dir={d}", "sweep.lr=[1e-3,1e30]"]) == 0
+    out = capsys.readouterr().out
+    assert "row 2 (seed 0, lr=1e+30): non-finite" in out and "row 3 (seed 1, lr=1e+30)" in out
+    s = runs.read_summary(d)
+    assert [(f["row"], f["seed"], f["update"], f["hyper"]) for f in s["failed"]] == [
+        (2, 0, 1, {"lr": 1e30}), (3, 1, 1, {"lr": 1e30})]
+    s_full = full[1]
+    assert s["final_return"][:2] == s_full["final_return"]
+    assert s["final_return_mean"] == pytest.approx(s_full["final_return_mean"])
+    assert set(METRIC_NAMES) <= set(_frame(full[0]).columns)
+    for f in CSVS:  # every column of the plain run's CSVs: row, seed, update, env_steps, metrics
+        mine, ref = _frame(d, f), _frame(full[0], f)
+        assert list(mine.columns[:3]) == ["row", "seed", "hp_lr"]
+        good = mine[mine.hp_lr == 1e-3].reset_index(drop=True)
+        pd.testing.assert_frame_equal(good[list(ref.columns)], ref, check_dtype=False)
+    df = _frame(d)
+    assert (df[df.row >= 2].nonfinite > 0).all() and (df[df.row < 2].nonfinite == 0).all()
+    lines = []
+    assert evaluate.main([d, "episodes=2"], log=lines.append) == 0
+    ev = json.loads(_read(f"{d}/eval_32.json"))
+    assert ev["seeds"] == [0, 1, 0, 1] and [r["hyper"]["lr"] for r in ev["rows"]] == [1e-3, 1e-3, 1e30, 1e30]
+    assert np.array(ev["return_det"]).shape == (4, 2) and len(ev["grid"]) == 2
+    assert any([c.strip() for c in ln.split("|")[:3]] == ["3", "1", "1e+30"] for ln in lines), lines
+
+
+@pytest.fixture(scope="module")
+def spans():
+    """seeds=4 with a memory limit that fits two rows per device: two spans of two rows, each
+    trained by the very 2-row program of the plain TINY run."""
+    from overlap_jax import sweep
+    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
+
+    cfg = config.load(TINY)
+    per_row = sweep.estimate_row_bytes(train._program(cfg.static, 4, sweep.row_mesh()).trainer,
+                                       cfg.hyper.as_arrays(), 4, len(METRIC_NAMES) + len(EVAL_NAMES))
+    return ["seeds=4", f"memory_limit_mb={2.5 * per_row / 2**20}"]
+
+
+def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
+    """Two spans of two rows: the checkpoints number span 0 as 1..32 and span 1 as 33..64 and
+    hold all four rows. Stopped at 40 (span 1, update 8) with checkpoint 40 lost, the run resumes
+    from 32 (span 0 finished): span 1's CSV lines are dropped and retrained, and everything ends
+    identical to the uninterrupted two-span run, whose span 0 is the plain 2-seed run."""
+    d_ref = str(tmp_path / "spans_ref")
+    s_ref = _run(d_ref, *spans)
+    assert s_ref["memory"]["row_chunks"] == 2 and s_ref["memory"]["rows_per_chunk"] == 2
+    assert s_ref["updates_done"] == 64 and checkpoint.updates(d_ref) == [48, 56, 64]
+    for f in CSVS:
+        ref = _frame(d_ref, f)
+        pd.testing.assert_frame_equal(ref[ref.row < 2], _frame(full[0], f))
+        assert sorted(set(ref.seed)) == [0, 1, 2, 3]
+    _assert_same_tree(jax.tree.map(lambda x: x[:2], s_ref["_state"]), full[1]["_state"])
+
+    d = str(tmp_path / "spans")
+    s = _run(d, *spans, stop_after=40)
+    assert s["interrupted"] and s["updates_done"] == 40 and checkpoint.updates(d) == [24, 32, 40]
+    meta = checkpoint.read_meta(d)
+    assert (meta["rows"], meta["host"]["span"], meta["host"]["span_update"]) == (4, 1, 8)
+    assert meta["host"]["row_updates"] == [32, 32, 8, 8]
+    shutil.rmtree(os.path.join(checkpoint.directory(d), "40"))
+    assert train.main([f"resume={d}"]) == 0
+    for f in CSVS:
+        assert _read(f"{d}/{f}") == _read(f"{d_ref}/{f}"), f
+    cfg = train.resume_config(d)
+    state, _ = checkpoint.restore(d, cfg, jax.eval_shape(lambda: s_ref["_state"]))
+    _assert_same_tree(state, s_ref["_state"])
+    assert runs.read_summary(d)["final_return"] == s_ref["final_return"]
+    assert runs.read_summary(d)["resumed_from"] == 32
+
+
+def test_resume_refuses_another_row_count(full, tmp_path, capsys):
+    d = _copy(full, tmp_path)
+    text = _read(f"{d}/config.yaml")
+    with open(f"{d}/config.yaml", "w") as f:
+        f.write(text.replace("seeds: 2", "seeds: 3"))
+    rc, err = _main_err([f"resume={d}"], capsys)
+    assert rc == 2 and "holds 2 seeds/rows but this run has 3" in err
+
+
+def test_static_sweep_stop_and_resume(tmp_path):
+    """sweep.num_steps=[16,8]: stopped after 8 updates of the first program, the sweep resumes
+    from RUN_DIR: program 0 from its checkpoint, program 1 from the start; both end identical
+    to the uninterrupted sweep. evaluate on RUN_DIR evaluates each program."""
+    from overlap_jax import evaluate
+
+    argv = TINY + ["sweep.num_steps=[16,8]"]
+    ref = tmp_path / "ref"
+    assert train.main(argv + [f"run_dir={ref}"]) == 0
+    d = tmp_path / "st"
+    cfg = config.load(argv + [f"run_dir={d}"])
+    out = train.run(cfg, runs.prepare(cfg), log=quiet, stop_after=8)
+    meta = json.loads((d / "sweep.json").read_text())
+    assert meta["interrupted"] and [p["dir"] for p in meta["programs"]] == ["p00-num_steps=16"]
+    assert out["summaries"][0]["interrupted"] and checkpoint.latest(str(d / "p00-num_steps=16")) == 8
+    assert train.main([f"resume={d}"]) == 0
+    for p in ("p00-num_steps=16", "p01-num_steps=8"):
+        for f in CSVS:
+            assert _read(f"{d}/{p}/{f}") == _read(f"{ref}/{p}/{f}"), (p, f)
+    assert not json.loads((d / "sweep.json").read_text())["interrupted"]
+    assert evaluate.main([str(d), "episodes=1"], log=quiet) == 0
+    assert (d / "p00-num_steps=16" / "eval_32.json").exists() and (d / "p01-num_steps=8" / "eval_64.json").exists()
