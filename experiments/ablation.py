@@ -126,11 +126,16 @@ def program_overrides(env: str, algo: str, bs: int, num_steps: int, table: Table
             f"sweep.{table.key}={fmt(values)}", f"sweep.lr={fmt(lrs)}", *args.set]
 
 
+def selected(args) -> list[Table]:
+    """The tables ``--tables`` names (default both), in the paper's order."""
+    return [t for t in TABLES if t.name in args.tables]
+
+
 def plan(args, env: str) -> list[tuple[Table, str, int, config_lib.Config]]:
     """Every program of one env, composed and validated before anything is trained."""
     num_steps = config_lib.load([f"env={env}"]).static.num_steps
     out = []
-    for table in TABLES:
+    for table in selected(args):
         values, sizes, lrs = grid(args, table)
         for algo in table.algos:
             for bs in sizes:
@@ -295,7 +300,7 @@ def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> 
         w = csv.DictWriter(f, fieldnames=list(recs[0]))
         w.writeheader()
         w.writerows(recs)
-    for t in TABLES:
+    for t in selected(args):
         heatmap(recs, t, args, env_id, os.path.join(out, f"heatmap_{t.name}.png"))
     runs.write_json(os.path.join(out, "metadata.json"), meta)
     settings = meta["settings"]
@@ -314,14 +319,15 @@ def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> 
             f"cores), JAX on {meta['machine']['platform']} ({len(meta['machine']['devices'])} device(s))  ",
             f"Wall time of this invocation: {meta['wall_time_s']:.0f} s; compile + train time of all "
             f"programs: {meta['program_time_s']:.0f} s ({meta['programs']} programs, {meta['rows']} rows)", ""]
-    for t in TABLES:
+    for t in selected(args):
         text += [table_markdown(recs, t, args, env_id), "", f"![{t.name}](heatmap_{t.name}.png)", ""]
     with open(os.path.join(out, "tables.md"), "w") as f:
         f.write("\n".join(text))
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write(f"# Ablation results: {env_id}\n\n{DISCREPANCY}\n\n"
-                f"- `tables.md`: the two tables in the paper's layout, the paper's numbers beside ours\n"
-                f"- `heatmap_clip.png`, `heatmap_beta.png`: one heatmap figure per table\n"
+                f"- `tables.md`: the tables run ({', '.join(t.name for t in selected(args))}) in the "
+                f"paper's layout, the paper's numbers beside ours\n"
+                f"- {', '.join(f'`heatmap_{t.name}.png`' for t in selected(args))}: one heatmap figure per table\n"
                 f"- `scores.csv`: every seed of every cell (eval det/stoch, training return)\n"
                 f"- `metadata.json`: command, machine, versions, wall time, settings\n\n"
                 f"Command: `{meta['command']}`\n\nMachine: {meta['machine']['host']}, "
@@ -346,6 +352,8 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--betas", type=float, nargs="+", default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra override for every program (repeatable), e.g. --set ent_coef=0")
+    p.add_argument("--tables", default="clip,beta",
+                   help="comma-separated tables to run: clip (BPPO vs PPO), beta (BTRPO vs TRPO-KL)")
     p.add_argument("--quick", action="store_true",
                    help="small check: batch sizes 512 1024, 2 seeds, 20480 steps (unless given)")
     p.add_argument("--out", default=None, help="results directory (default results/ablation/<env id>)")
@@ -356,6 +364,9 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     a.seeds = a.seeds or (2 if a.quick else 4)
     a.batch_sizes = a.batch_sizes or ([512, 1024] if a.quick else list(BATCH_SIZES))
     a.lrs = a.lrs or list(LRS)
+    a.tables = [x.strip() for x in a.tables.split(",") if x.strip()]
+    if not a.tables or set(a.tables) - {t.name for t in TABLES}:
+        p.error(f"--tables must be a comma-separated subset of {','.join(t.name for t in TABLES)}")
     return a
 
 
@@ -393,6 +404,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "finished": _dt.datetime.now().isoformat(timespec="seconds"),
                 "settings": {"total_steps": args.total_steps, "seeds": args.seeds,
                              "batch_sizes": args.batch_sizes, "lrs": args.lrs,
+                             "tables": [t.name for t in selected(args)],
                              "clips": list(grid(args, TABLES[0])[0]), "betas": list(grid(args, TABLES[1])[0]),
                              "num_steps": c0.static.num_steps, "epochs": c0.static.epochs,
                              "minibatches": c0.static.minibatches, "ent_coef": c0.hyper.ent_coef,

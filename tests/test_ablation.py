@@ -26,6 +26,13 @@ def test_full_plan_matches_the_paper_grids():
     assert len(progs) == 12 and sum(len(c.sweep[0][1]) * 3 * 4 for *_, c in progs) == 6 * 36 + 6 * 60
 
 
+def test_tables_option_selects_programs():
+    progs = ablation.plan(ablation.parse(["--tables", "clip"]), "mountain_car_continuous")
+    assert {t.name for t, *_ in progs} == {"clip"} and len(progs) == 6
+    with pytest.raises(SystemExit):
+        ablation.parse(["--tables", "clip,kl"])
+
+
 def test_paper_numbers_and_bad_batch():
     clip, beta = ablation.TABLES
     assert ablation.paper_value(clip, "bppo", 0.5, 8192, 3e-4) == -99.6
