@@ -295,7 +295,8 @@ def main(argv: Sequence[str] | None = None, log=print) -> int:
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
         return 0
-    try:
+
+    def body() -> None:
         run_dir, opts = parse_args(argv)
         if opts["render"]:
             _default_gl()
@@ -304,13 +305,8 @@ def main(argv: Sequence[str] | None = None, log=print) -> int:
             if len(dirs) > 1:
                 log(f"--- program {os.path.basename(d)}")
             evaluate_run(d, opts, log)
-    except ConfigError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 2
-    except runs.StorageError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 1
-    return 0
+
+    return runs.cli_exit(body)
 
 
 if __name__ == "__main__":

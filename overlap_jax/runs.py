@@ -27,7 +27,7 @@ import json
 import os
 import platform
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -272,3 +272,17 @@ def read_metrics(run_dir: str, filename: str = "metrics.csv"):
 
 def command_line() -> str:
     return " ".join([os.path.basename(sys.executable), "-m", "overlap_jax.train"] + sys.argv[1:])
+
+
+def cli_exit(body: Callable[[], Any]) -> int:
+    """Run a command-line entry point's ``body``: exit code 0, or the error's one line on
+    stderr and 2 for a ``ConfigError`` (the user's input) / 1 for a ``StorageError``."""
+    try:
+        body()
+    except ConfigError as e:
+        print(f"overlap_jax: error: {e}", file=sys.stderr)
+        return 2
+    except StorageError as e:
+        print(f"overlap_jax: error: {e}", file=sys.stderr)
+        return 1
+    return 0

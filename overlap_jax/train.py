@@ -603,7 +603,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("algo: " + ", ".join(config_lib.available("algo")))
         return 0
     resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
-    try:
+
+    def body() -> None:
         if resume not in (None, "", "null"):
             rest = [a for a in argv if not a.startswith("resume=")]
             cfg = resume_config(resume, rest)
@@ -615,13 +616,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
                 programs(cfg)
             run(cfg, runs.prepare(cfg))
-    except ConfigError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 2
-    except runs.StorageError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 1
-    return 0
+
+    return runs.cli_exit(body)
 
 
 if __name__ == "__main__":
