@@ -80,12 +80,32 @@ def _checkpointer():
     return ocp.Checkpointer(ocp.CompositeCheckpointHandler())
 
 
-def _remove_partial(d: str) -> None:
-    """Delete temporary directories left by interrupted writes."""
+def _remove_partial(d: str) -> int:
+    """Delete temporary directories left by interrupted writes; returns how many were found."""
+    found = 0
     if os.path.isdir(d):
         for n in os.listdir(d):
             if not n.isdigit() and ".orbax-checkpoint-tmp" in n:
+                found += 1
                 shutil.rmtree(os.path.join(d, n), ignore_errors=True)
+    return found
+
+
+def _remove_partial_settled(d: str, quiet_s: float = 0.6, limit_s: float = 20.0) -> None:
+    """After a failed save: orbax's pooled writer threads may still be finishing other items and
+    recreate parts of the temporary directory, so clean up until none has appeared for
+    ``quiet_s`` (at most ``limit_s``). Only plain-number directories count as checkpoints
+    anyway; this keeps the directory tidy."""
+    import time
+
+    t_end = time.monotonic() + limit_s
+    quiet_since = time.monotonic()
+    while time.monotonic() < t_end:
+        if _remove_partial(d):
+            quiet_since = time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s:
+            return
+        time.sleep(0.1)
 
 
 def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None = None,
@@ -129,7 +149,7 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
         # or they would recreate parts of the temporary directory
         for t in set(threading.enumerate()) - before:
             t.join(timeout=30)
-        _remove_partial(d)
+        _remove_partial_settled(d)
         kept = f"checkpoint {prev} is intact" if prev is not None else "no earlier checkpoint exists"
         raise StorageError(f"could not write checkpoint {path}: {_reason(e)}; {kept}") from None
     for u in updates(run_dir)[:-(keep or cfg.keep_checkpoints)]:
