@@ -148,7 +148,10 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
         # orbax writes items on background threads: let those of this save end before cleaning up,
         # or they would recreate parts of the temporary directory
         for t in set(threading.enumerate()) - before:
-            t.join(timeout=30)
+            try:
+                t.join(timeout=30)
+            except RuntimeError:  # listed while still starting: the settled clean-up covers it
+                pass
         _remove_partial_settled(d)
         kept = f"checkpoint {prev} is intact" if prev is not None else "no earlier checkpoint exists"
         raise StorageError(f"could not write checkpoint {path}: {_reason(e)}; {kept}") from None
