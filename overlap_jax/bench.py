@@ -69,7 +69,8 @@ PEER_NOTES = (
     "Matched: num_envs, batch layout (unroll_length x batch_size x num_minibatches = num_envs x "
     "num_steps), num_updates_per_batch = epochs, network sizes and activation, obs "
     "normalisation, gamma, gae_lambda, lr, entropy, value coefficient, reward scaling, clip eps, "
-    "max grad norm, time limit. Not matched: brax keeps lr constant (ours anneals if "
+    "max grad norm, time limit, no evaluation episodes on either side (ours eval_every=0 unless "
+    "overridden, brax run_evals=False). Not matched: brax keeps lr constant (ours anneals if "
     "anneal_lr), initialises with lecun_uniform (ours orthogonal), masks truncations in GAE "
     "(ours bootstraps V(final obs)), and computes no overlap diagnostics (ours does, per update)."
 )
@@ -129,13 +130,15 @@ def _log(msg: str) -> None:
 
 
 def load_config(env: str, overrides: Sequence[str] = ()) -> Config:
-    """``config.load(["env=<env>", *overrides])``; ``env``/``algo`` may not be overridden here
-    (the benchmark sets them)."""
+    """``config.load(["env=<env>", "eval_every=0", *overrides])``; ``env``/``algo`` may not be
+    overridden here (the benchmark sets them). Evaluation episodes are off unless an override
+    turns them on: the peer runs with ``run_evals=False``, so both sides time training alone
+    (and ours then compiles without the evaluation's second copy of the env step)."""
     for o in overrides:
         key = o.partition("=")[0].lstrip("+~")
         if key in ("env", "algo"):
             raise ConfigError(f"--override {o!r}: use --envs / --algos to choose {key}")
-    return config_lib.load([f"env={env}", *overrides])
+    return config_lib.load([f"env={env}", "eval_every=0", *overrides])
 
 
 def _with_algo(cfg: Config, algo: str | None) -> Config:

@@ -41,6 +41,12 @@ def peer_result():
     return cfg, bench.peer(cfg, steps=1500)
 
 
+def test_bench_times_training_without_evaluation():
+    """Brax runs with run_evals=False; ours matches with eval_every=0 unless overridden."""
+    assert bench.load_config("cartpole").static.eval_interval == 0
+    assert bench.load_config("cartpole", ["eval_every=5"]).static.eval_interval == 5
+
+
 def test_ceiling_times_real_steps(measured):
     cfg, ceil, _, _ = measured
     s = cfg.static
