@@ -190,9 +190,9 @@ class MetricsWriter:
         seeds (then the row is the seed's index). All or nothing (see ``append_text``)."""
         import io
 
-        from overlap_jax.sweep import Row, hp_text
+        from overlap_jax.sweep import as_rows, hp_text
 
-        rows = [r if isinstance(r, Row) else Row(i, int(r), {}) for i, r in enumerate(rows)]
+        rows = as_rows(rows)
         k = next(iter(metrics.values())).shape[1]
         updates = range(k) if updates is None else updates
         buf = io.StringIO()

@@ -55,6 +55,11 @@ class Row(NamedTuple):
 # ---- rows ---------------------------------------------------------------------------------
 
 
+def as_rows(rows: Sequence[Any], offset: int = 0) -> list[Row]:
+    """``Row``s as they are; plain seeds become rows ``offset + i`` with no swept values."""
+    return [r if isinstance(r, Row) else Row(offset + i, int(r), {}) for i, r in enumerate(rows)]
+
+
 def rows(cfg: Config) -> list[Row]:
     """The rows of ``cfg``: grid points of the traced sweep (first key slowest) x seeds. The
     values of a static-sweep program (``cfg.program``) are part of every row's ``hyper``."""

@@ -151,11 +151,12 @@ def report_nonfinite(nonfinite: np.ndarray, first_update: int, rows: Sequence[An
     """Record (once per row) the first update whose ``nonfinite`` bitmask is set; ``nonfinite``
     has shape [len(rows), K] for updates first_update+1 .. first_update+K. ``rows`` are
     ``sweep.Row``s or plain seeds (then row ``offset + i`` is seed ``rows[i]``)."""
-    from overlap_jax.sweep import Row, hp_text
+    from overlap_jax.sweep import as_rows, hp_text
     from overlap_jax.trainer import NONFINITE_BITS
 
+    rows = as_rows(rows, offset)
     for i in np.flatnonzero((nonfinite != 0).any(axis=1)):
-        r = rows[i] if isinstance(rows[i], Row) else Row(offset + int(i), int(rows[i]), {})
+        r = rows[i]
         if str(r.row) in failures:
             continue
         j = int(np.argmax(nonfinite[i] != 0))

@@ -80,6 +80,7 @@ def nonfinite_mask(losses: tuple[Array, ...], grad_norm: Array, params: Any) -> 
     return (loss_bad.astype(jnp.int32) + 2 * (~jnp.isfinite(grad_norm)).astype(jnp.int32)
             + 4 * params_bad.astype(jnp.int32))
 
+
 EVAL_NAMES = ("eval_return_det", "eval_return_stoch", "eval_length_det", "eval_length_stoch")
 """Per-update evaluation scalars (means over ``eval_episodes`` fresh episodes): NaN in updates
 without an evaluation (see ``Static.eval_interval``)."""
@@ -197,6 +198,10 @@ class Trainer:
             epoch, (params, opt_state), jax.random.split(key, s.epochs))
         return params, opt_state, jax.tree.map(jnp.mean, aux)
 
+    def _flat(self, x: Array) -> Array:
+        """[num_steps, num_envs, ...] -> [batch_size, ...]."""
+        return x.reshape((self.static.batch_size,) + x.shape[2:])
+
     def collect(self, params, stats: RunningStats, env_state: VecState, key: Array,
                 hyper: Hyper) -> tuple[VecState, Any, Batch]:
         """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch)``
@@ -211,7 +216,7 @@ class Trainer:
         done = traj.terminated | traj.truncated
         adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
                               traj.terminated, done, hyper.gamma, hyper.gae_lambda)
-        flat = lambda x: x.reshape((s.batch_size,) + x.shape[2:])  # noqa: E731
+        flat = self._flat
         batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
                       flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
         return env_state, traj, batch
@@ -243,7 +248,6 @@ class Trainer:
         stats = state.obs_stats
         env_state, traj, batch = self.collect(state.params, stats, state.env_state, k_roll, hyper)
         done = traj.terminated | traj.truncated
-        flat = lambda x: x.reshape((s.batch_size,) + x.shape[2:])  # noqa: E731
 
         frac = state.update.astype(jnp.float32) / s.num_updates
         lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
@@ -264,7 +268,7 @@ class Trainer:
         ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
                            state.last_length)
         var_t = jnp.var(batch.target)
-        explained = 1.0 - jnp.var(batch.target - flat(traj.value)) / jnp.maximum(var_t, 1e-8)
+        explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
 
         new_stats = stats.update(traj.obs) if s.normalize_obs else stats
         new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
