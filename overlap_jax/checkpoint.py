@@ -63,6 +63,23 @@ def digest(state: Any) -> str:
     return h.hexdigest()
 
 
+def _storable(tree: Any) -> Any:
+    """Orbax refuses zero-size arrays (e.g. a Brax pipeline state's ``act`` for a model without
+    activations): store a one-element placeholder of the same dtype instead."""
+    return jax.tree.map(lambda x: np.zeros((1,), x.dtype) if x.size == 0 else x, tree)
+
+
+def _abstract_storable(abstract: Any) -> Any:
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct((1,), a.dtype) if int(np.prod(a.shape)) == 0 else a,
+                        abstract)
+
+
+def _unstorable(abstract: Any, tree: Any) -> Any:
+    """Undo ``_storable``: zero-size leaves of ``abstract`` get back their empty arrays."""
+    return jax.tree.map(lambda a, x: np.zeros(a.shape, a.dtype) if int(np.prod(a.shape)) == 0 else x,
+                        abstract, tree)
+
+
 def _static_dict(cfg: Config) -> dict[str, Any]:
     # through JSON so tuples compare equal to the lists read back
     return json.loads(json.dumps(dataclasses.asdict(cfg.static)))
@@ -143,7 +160,7 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
         if os.path.exists(path):  # a stale copy of the same update (e.g. a resumed run redoing it)
             shutil.rmtree(path)
         _checkpointer().save(path, args=ocp.args.Composite(
-            state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)))
+            state=ocp.args.StandardSave(_storable(state)), meta=ocp.args.JsonSave(meta)))
     except Exception as e:  # orbax wraps OSError (ENOSPC, EIO) in its own errors
         # orbax writes items on background threads: let those of this save end before cleaning up,
         # or they would recreate parts of the temporary directory
@@ -226,13 +243,16 @@ def restore(run_dir: str, cfg: Config, abstract_state: Any, update: int | None =
     check_compatible(meta, cfg, int(jax.tree.leaves(abstract_state)[0].shape[0]))
     path = meta["path"]
     try:
+        stored = _abstract_storable(abstract_state)
         out = _checkpointer().restore(path, args=ocp.args.Composite(
-            state=ocp.args.StandardRestore(abstract_state)))
+            state=ocp.args.StandardRestore(stored)))
         state = out.state
         # orbax restores a mismatched tree loosely: check structure, shapes and dtypes exactly
         ok = jax.tree.structure(state) == jax.tree.structure(abstract_state) and all(
             a.shape == b.shape and a.dtype == b.dtype
-            for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(abstract_state)))
+            for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(stored)))
+        if ok:
+            state = _unstorable(abstract_state, state)
     except Exception as e:
         raise ConfigError(f"checkpoint {path} is corrupt or unreadable: {_reason(e)}") from None
     if not ok:

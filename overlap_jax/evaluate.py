@@ -16,8 +16,8 @@ and std per row, with its seed and swept hyperparameters (and, for a sweep, per 
 A static sweep's RUN_DIR evaluates each program directory in turn (its own latest checkpoint).
 
 Rendering: gymnax classic-control envs are drawn with Pillow (no GL needed). Brax and
-Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine, set when unset;
-``MUJOCO_GL=osmesa`` on a CPU machine with OSMesa); without a working GL, Brax envs fall back to Brax's HTML viewer
+Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine,
+``MUJOCO_GL=osmesa`` on a CPU machine with OSMesa; each set when unset); without a working GL, Brax envs fall back to Brax's HTML viewer
 (``render_*.html``). Errors are one line on stderr (exit code 2).
 """
 
@@ -216,14 +216,19 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
 
 
 def _default_gl() -> None:
-    """MUJOCO_GL must be set before MuJoCo is imported: EGL on a GPU machine. On CPU it is left
-    to the user (``osmesa`` where OSMesa is installed: naming a missing backend breaks
-    ``import mujoco`` itself); without GL the HTML fallback applies."""
+    """MUJOCO_GL must be set before MuJoCo is imported: EGL on a GPU machine, OSMesa on a CPU
+    machine where libOSMesa is installed (Debian: ``apt-get install libosmesa6``; naming a
+    missing backend breaks ``import mujoco`` itself, so it is only chosen when found). A value
+    the user set is kept; without GL the Brax HTML fallback applies."""
     if "MUJOCO_GL" not in os.environ:
+        import ctypes.util
+
         import jax
 
         if jax.devices()[0].platform == "gpu":
             os.environ["MUJOCO_GL"] = "egl"
+        elif ctypes.util.find_library("OSMesa"):
+            os.environ["MUJOCO_GL"] = "osmesa"
 
 
 def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any]:

@@ -276,6 +276,22 @@ def test_checkpoint_shapes_checked_beyond_metadata(full):
         checkpoint.restore(d, cfg, wrong)
 
 
+def test_zero_size_arrays_round_trip(full, tmp_path):
+    """Brax pipeline states hold zero-size arrays (``act`` of a model without activations, e.g.
+    inverted_pendulum), which orbax alone refuses to save: they round-trip, digest included."""
+    d, summary = full
+    cfg = config.load(TINY + [f"run_dir={d}"])
+    rows = summary["_state"].update.shape[0]
+    empty = {"act": np.zeros((rows, 4, 0), np.float32), "ids": np.zeros((rows, 0), np.int32)}
+    state = summary["_state"].replace(env_state=(summary["_state"].env_state, empty))
+    out = str(tmp_path / "run")
+    checkpoint.save(out, state, cfg, 32)
+    back, meta = checkpoint.restore(out, cfg, jax.eval_shape(lambda: state))
+    _assert_same_tree(back, state)
+    assert back.env_state[1]["act"].shape == (rows, 4, 0) and back.env_state[1]["ids"].dtype == np.int32
+    assert meta["digest"] == checkpoint.digest(state)
+
+
 def test_unfinished_write_is_not_a_checkpoint(full, tmp_path):
     """orbax writes into <update>.orbax-checkpoint-tmp-* and renames when complete: such a
     directory is never loaded, and the next save removes it."""
@@ -329,7 +345,7 @@ def test_disk_full_while_writing_metrics(full, tmp_path, capsys, monkeypatch):
     assert rc == 1 and "No space left on device" in err and "metrics.csv" in err
     assert f"resume with: python -m overlap_jax.train resume={d}" in err
     assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), 8)  # no partial row
-    assert checkpoint.updates(d) == [8]
+    assert checkpoint.latest(d) == 8
     assert train.main([f"resume={d}"]) == 0
     assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
 
@@ -417,6 +433,40 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
     rc = evaluate.main([full[0], *argv], log=lambda *_: None)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err
+
+
+def test_brax_train_checkpoint_evaluate_render(tmp_path):
+    """A Brax (MJX) run through both command lines: its checkpoints (zero-size pipeline arrays
+    included) load, and ``render=true`` draws one episode with MuJoCo's renderer where OSMesa is
+    installed (MUJOCO_GL chosen by ``evaluate``), else writes Brax's HTML viewer. Subprocesses:
+    MUJOCO_GL is read when MuJoCo is first imported."""
+    import ctypes.util
+
+    from PIL import Image
+
+    d = str(tmp_path / "ip")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    common = dict(cwd=ROOT, env=env, capture_output=True, text=True, timeout=480)
+    r = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=inverted_pendulum", "seeds=2",
+                        "total_steps=1024", "num_envs=8", "num_steps=16", "eval_every=0",
+                        "progress=false", f"run_dir={d}"], **common)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert checkpoint.latest(d) == 8
+    r = subprocess.run([sys.executable, "-m", "overlap_jax.evaluate", d, "episodes=2", "render=true",
+                        "render_seed=1"], **common)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(_read(f"{d}/eval_8.json"))
+    assert np.array(out["return_det"]).shape == (2, 2) and np.isfinite(out["return_det"]).all()
+    rend = out["render"]
+    if ctypes.util.find_library("OSMesa"):
+        assert rend["path"] == f"{d}/render_8_seed1.gif", rend
+        with Image.open(rend["path"]) as gif:
+            assert gif.n_frames == rend["frames"] >= 2 and gif.size == (320, 240)
+            gif.seek(gif.n_frames // 2)
+            assert np.asarray(gif.convert("RGB")).std() > 1.0  # a drawn scene, not a blank frame
+    else:
+        assert rend["path"] == f"{d}/render_8_seed1.html" and "MuJoCo renderer unavailable" in r.stdout
+        assert os.path.getsize(rend["path"]) > 1000
 
 
 # ---- sweeps: rows, memory spans, static programs --------------------------------------------
