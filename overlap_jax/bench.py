@@ -315,10 +315,57 @@ def _peer_env(static: Static):
     raise ValueError(f"env={static.env} is a {info.source} env; brax PPO needs a brax or playground env")
 
 
+def scalar_metrics(metrics: dict[str, Any]) -> dict[str, float]:
+    """The entries of a brax metrics dict that are scalars, as floats."""
+    out = {}
+    for k, v in metrics.items():
+        try:
+            out[k] = float(np.asarray(v))
+        except (TypeError, ValueError):
+            pass
+    return out
+
+
 def _activation(name: str) -> Callable:
     import flax.linen as nn
 
     return {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.swish, "elu": nn.elu}[name]
+
+
+def brax_ppo_train(cfg: Config, steps: int, seed: int, num_evals: int, progress: Callable,
+                   run_evals: bool = False, num_eval_envs: int | None = None,
+                   deterministic_eval: bool = False) -> None:
+    """Run ``brax.training.agents.ppo.train`` on ``cfg``'s env with the matched keyword arguments
+    (``peer_kwargs``) and network, single device, ``progress(num_steps, metrics)`` as brax's
+    ``progress_fn``; the ``device_put_replicated`` shim is active only inside."""
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+
+    kw = peer_kwargs(cfg)
+    net = kw["network"]
+    factory = functools.partial(
+        ppo_networks.make_ppo_networks,
+        **{**{k: v for k, v in net.items() if k != "activation"},
+           "policy_hidden_layer_sizes": tuple(net["policy_hidden_layer_sizes"]),
+           "value_hidden_layer_sizes": tuple(net["value_hidden_layer_sizes"]),
+           "activation": _activation(net["activation"])})
+    env, wrap_fn = _peer_env(cfg.static)
+    with device_put_replicated_shim():
+        ppo.train(
+            environment=env,
+            num_timesteps=int(steps),
+            max_devices_per_host=1,
+            wrap_env=True,
+            wrap_env_fn=wrap_fn,
+            network_factory=factory,
+            seed=int(seed),
+            num_evals=num_evals,
+            run_evals=run_evals,
+            num_eval_envs=num_eval_envs or cfg.static.num_envs,
+            deterministic_eval=deterministic_eval,
+            progress_fn=progress,
+            **{k: v for k, v in kw.items() if k != "network"},
+        )
 
 
 def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
@@ -330,49 +377,17 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
     ``block_until_ready``, as ``training/sps``). The first epoch contains the compilation; the
     steps/s is (steps of the later epochs) / (wall time from the first to the last
     ``progress_fn`` call). ``steps`` is the total budget (``num_timesteps``)."""
-    from brax.training.agents.ppo import networks as ppo_networks
-    from brax.training.agents.ppo import train as ppo
-
     if num_evals < 3:
         raise ValueError("num_evals must be >= 3 (the first epoch includes compilation)")
     kw = peer_kwargs(cfg)
-    net = kw["network"]
-    factory = functools.partial(
-        ppo_networks.make_ppo_networks,
-        **{**{k: v for k, v in net.items() if k != "activation"},
-           "policy_hidden_layer_sizes": tuple(net["policy_hidden_layer_sizes"]),
-           "value_hidden_layer_sizes": tuple(net["value_hidden_layer_sizes"]),
-           "activation": _activation(net["activation"])})
-    env, wrap_fn = _peer_env(cfg.static)
     calls: list[tuple[float, int, dict[str, float]]] = []
 
     def progress(num_steps, metrics):
         t = time.perf_counter()
-        m = {}
-        for k, v in metrics.items():
-            try:
-                m[k] = float(np.asarray(v))
-            except (TypeError, ValueError):
-                pass
-        calls.append((t, int(num_steps), m))
+        calls.append((t, int(num_steps), scalar_metrics(metrics)))
 
-    train_kw = {k: v for k, v in kw.items() if k != "network"}
     t0 = time.perf_counter()
-    with device_put_replicated_shim():
-        ppo.train(
-            environment=env,
-            num_timesteps=int(steps),
-            max_devices_per_host=1,
-            wrap_env=True,
-            wrap_env_fn=wrap_fn,
-            network_factory=factory,
-            seed=cfg.seed if seed is None else seed,
-            num_evals=num_evals,
-            run_evals=False,
-            num_eval_envs=cfg.static.num_envs,
-            progress_fn=progress,
-            **train_kw,
-        )
+    brax_ppo_train(cfg, steps, cfg.seed if seed is None else seed, num_evals, progress)
     total_time = time.perf_counter() - t0
     if len(calls) < 2:
         raise RuntimeError(f"brax PPO called progress_fn {len(calls)} times; need >= 2")
@@ -526,7 +541,7 @@ def ratios(env_result: dict[str, Any]) -> dict[str, dict[str, float | None]]:
     return out
 
 
-def metadata(argv: Sequence[str] | None = None) -> dict[str, Any]:
+def metadata(argv: Sequence[str] | None = None, module: str = "overlap_jax.bench") -> dict[str, Any]:
     d = _device()
     return {
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -535,7 +550,7 @@ def metadata(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "platform": d.platform,
         "device_count": jax.device_count(),
         "versions": runs.versions(),
-        "command": " ".join([sys.executable.rsplit("/", 1)[-1], "-m", "overlap_jax.bench",
+        "command": " ".join([sys.executable.rsplit("/", 1)[-1], "-m", module,
                              *(sys.argv[1:] if argv is None else argv)]),
         "notes": ("env_steps_per_sec excludes compilation. peak_bytes is the device's "
                   "process-wide peak so far (memory_stats; None on CPU), so it accumulates "

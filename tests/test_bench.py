@@ -165,3 +165,46 @@ def test_cli_args_and_override_guard():
     assert a.out == "bench_results.json"
     with pytest.raises(bench.ConfigError):
         bench.load_config("cartpole", ["algo=ppo"])
+
+
+# ---- learning parity (python -m overlap_jax.parity) -------------------------------------------
+
+
+def test_parity_schedule_and_compare():
+    from overlap_jax import parity
+
+    cfg = load("env=cartpole", "num_envs=4", "num_steps=16")  # batch 64
+    assert parity.schedule(cfg, 1000, 3) == (6, 18)  # ceil(1000 / 192) = 6 updates per block
+    assert parity.schedule(cfg, 64, 4) == (1, 4)
+    c = parity.compare([1.0, 3.0], [0.0, 0.0, 3.0])
+    # by hand: means 2 and 1, sample variances 2 and 3, se = sqrt(2/2 + 3/3) = sqrt(2)
+    assert c["mean_a"] == 2.0 and c["mean_b"] == 1.0 and c["diff"] == 1.0
+    assert c["std_a"] == pytest.approx(math.sqrt(2)) and c["std_b"] == pytest.approx(math.sqrt(3))
+    assert c["welch_t"] == pytest.approx(1 / math.sqrt(2))
+
+
+def test_parity_refuses_non_brax_env_before_compiling(capsys):
+    from overlap_jax import parity
+
+    assert parity.main(["--env", "cartpole", "--steps", "1000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "needs a brax or playground env" in err
+
+
+def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
+    """Brax PPO and ours on MJX inverted_pendulum, 2 evaluations, 1 seed each: both evaluate at
+    the same env steps, with finite returns on the env's scale (1 per step alive)."""
+    from overlap_jax import parity
+
+    out = tmp_path / "parity.json"
+    argv = ["--env", "inverted_pendulum", "--steps", "384", "--seeds", "1", "--evals", "2",
+            "--eval-episodes", "2", "--out", str(out)] + [f"--override={o}" for o in PENDULUM]
+    assert parity.main(argv) == 0
+    res = json.loads(out.read_text())
+    assert res["ours"]["steps"] == res["brax"]["steps"] == [192, 384]  # 6 updates of 32 per block
+    for side in ("ours", "brax"):
+        r = res[side]["returns"]
+        assert len(r) == 2 and all(len(x) == 1 for x in r)
+        assert all(1.0 <= v <= 1000.0 for x in r for v in x), r
+    assert res["final"]["diff"] == pytest.approx(res["ours"]["returns"][-1][0] - res["brax"]["returns"][-1][0])
+    assert "| 384 |" in capsys.readouterr().out

@@ -1,0 +1,188 @@
+"""Learning parity with brax.training PPO: ``python -m overlap_jax.parity --env humanoid ...``.
+
+Throughput (``overlap_jax.bench``) says nothing about learning. This measures, at equal env
+steps, the deterministic evaluation return of
+
+* **brax** -- ``brax.training.agents.ppo.train`` with the hyperparameters matched to ours
+  (``bench.peer_kwargs``), one call per seed (seeds 0 .. S-1), ``run_evals=True``,
+  ``deterministic_eval=True``;
+* **ours** -- ``algo=ppo`` (``--algo``) with the env's YAML, the S seeds vmapped in one compiled
+  ``make_train`` program;
+
+on the same protocol: after each of ``--evals`` equal blocks of training, ``--eval-episodes``
+fresh episodes of at most the env's time limit with the deterministic policy, their mean return
+per seed. Both sides train exactly ``evals x ceil(steps / (evals x batch)) x batch`` env steps
+(brax rounds its budget the same way; checked). Prints a table (mean ± sample std over seeds,
+the difference and Welch's t of the final returns) and writes the curves and per-seed numbers to
+``--out`` (JSON).
+
+Example (tiny, CPU)::
+
+    python -m overlap_jax.parity --env inverted_pendulum --steps 2048 --seeds 2 --evals 2 \\
+        --override num_envs=8 --override num_steps=16 --override minibatches=2
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from overlap_jax import bench
+from overlap_jax.config import Config, ConfigError
+
+
+def schedule(cfg: Config, steps: int, evals: int) -> tuple[int, int]:
+    """``(updates per evaluation block, total updates)`` for at least ``steps`` env steps in
+    ``evals`` equal blocks of whole updates (batches)."""
+    per_block = max(1, math.ceil(steps / (evals * cfg.static.batch_size)))
+    return per_block, per_block * evals
+
+
+def configure(env: str, steps: int, seeds: int, evals: int, eval_episodes: int, algo: str = "ppo",
+              overrides: Sequence[str] = ()) -> tuple[Config, int]:
+    """Our config for the parity run (validated before anything compiles) and the updates per
+    evaluation block."""
+    base = bench._with_algo(bench.load_config(env, overrides), algo)
+    per_block, n = schedule(base, steps, evals)
+    cfg = bench._with_algo(bench.load_config(env, [
+        *overrides, f"total_steps={n * base.static.batch_size}", f"eval_every={per_block}",
+        f"eval_episodes={eval_episodes}", f"seeds={seeds}", "seed=0"]), algo)
+    if cfg.static.num_updates != n:
+        raise ConfigError(f"total_steps={n * base.static.batch_size} gave {cfg.static.num_updates} updates, "
+                          f"expected {n}")
+    return cfg, per_block
+
+
+def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
+    """Train ``cfg.seeds`` vmapped seeds; the deterministic evaluation after each block."""
+    import jax
+
+    from overlap_jax.trainer import make_train, seed_keys
+
+    s = cfg.static
+    keys = seed_keys(cfg.seed, cfg.seeds)
+    train = jax.jit(jax.vmap(make_train(cfg)))
+    t0 = time.perf_counter()
+    compiled = train.lower(keys).compile()
+    t1 = time.perf_counter()
+    _, metrics = compiled(keys)
+    ret = np.asarray(jax.device_get(metrics["eval_return_det"]))  # [seeds, updates], NaN between evals
+    t2 = time.perf_counter()
+    at = np.arange(per_block - 1, s.num_updates, per_block)
+    if not np.isfinite(ret[:, at]).all():
+        raise RuntimeError("an evaluation returned a non-finite value (or ran off schedule)")
+    return {"steps": [int((u + 1) * s.batch_size) for u in at],
+            "returns": ret[:, at].T.tolist(),  # [evals][seeds]
+            "compile_time_s": t1 - t0, "train_time_s": t2 - t1,
+            "env_steps_per_sec": s.num_updates * s.batch_size * cfg.seeds / (t2 - t1)}
+
+
+def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int) -> dict[str, Any]:
+    """One brax PPO run per seed 0 .. seeds-1 on the same budget; its evaluations after each
+    of its ``evals`` training epochs (the one before training is dropped)."""
+    s = cfg.static
+    total = per_block * evals * s.batch_size
+    curves, times = [], []
+    for seed in range(cfg.seed, cfg.seed + cfg.seeds):
+        calls: list[tuple[int, float]] = []
+
+        def progress(num_steps, metrics, calls=calls):
+            calls.append((int(num_steps), bench.scalar_metrics(metrics)["eval/episode_reward"]))
+
+        t0 = time.perf_counter()
+        bench.brax_ppo_train(cfg, total, seed, evals + 1, progress, run_evals=True,
+                             num_eval_envs=eval_episodes, deterministic_eval=True)
+        times.append(time.perf_counter() - t0)
+        curves.append([c for c in calls if c[0] > 0])
+    steps = [n for n, _ in curves[0]]
+    want = [(i + 1) * per_block * s.batch_size for i in range(evals)]
+    if any([n for n, _ in c] != want for c in curves):
+        raise RuntimeError(f"brax PPO evaluated at steps {steps}, expected {want} (batch layout mismatch?)")
+    return {"steps": steps, "returns": [[c[i][1] for c in curves] for i in range(evals)],
+            "time_s_per_seed": times, "kwargs": bench.peer_kwargs(cfg)}
+
+
+def compare(a: Sequence[float], b: Sequence[float]) -> dict[str, float | None]:
+    """Means, sample std (ddof=1), ``a - b`` and Welch's t of two sets of per-seed returns."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    sa, sb = (float(x.std(ddof=1)) if x.size > 1 else float("nan") for x in (a, b))
+    se = math.sqrt(sa ** 2 / a.size + sb ** 2 / b.size) if a.size > 1 and b.size > 1 else float("nan")
+    diff = float(a.mean() - b.mean())
+    return {"mean_a": float(a.mean()), "std_a": sa, "mean_b": float(b.mean()), "std_b": sb,
+            "diff": diff, "welch_t": diff / se if se > 0 else None}
+
+
+def markdown(res: dict[str, Any]) -> str:
+    o, b = res["ours"], res.get("brax")
+    lines = [f"| env steps | ours {res['algo']} (mean ± std, {res['seeds']} seeds) | brax PPO (mean ± std) |",
+             "|---|---|---|"]
+    for i, n in enumerate(o["steps"]):
+        ours_i = np.asarray(o["returns"][i])
+        cell = f"{ours_i.mean():.1f} ± {ours_i.std(ddof=1) if ours_i.size > 1 else float('nan'):.1f}"
+        if b:
+            br = np.asarray(b["returns"][i])
+            bcell = f"{br.mean():.1f} ± {br.std(ddof=1) if br.size > 1 else float('nan'):.1f}"
+        else:
+            bcell = "not run"
+        lines.append(f"| {n:,} | {cell} | {bcell} |")
+    if b:
+        c = res["final"]
+        t = "n/a" if c["welch_t"] is None else f"{c['welch_t']:.2f}"
+        lines.append(f"\nFinal: ours - brax = {c['diff']:.1f} (Welch's t = {t}).")
+    return "\n".join(lines)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="humanoid", help="a Brax or Playground env name")
+    p.add_argument("--steps", type=float, default=50e6, help="env steps per seed (rounded up to whole blocks)")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--evals", type=int, default=10, help="evaluations (equal training blocks)")
+    p.add_argument("--eval-episodes", type=int, default=128)
+    p.add_argument("--algo", default="ppo", help="our algo (default ppo, the like-for-like one)")
+    p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override for ours (and, through the matched kwargs, brax)")
+    p.add_argument("--skip-brax", action="store_true")
+    p.add_argument("--out", default="parity_results.json")
+    a = p.parse_args(argv)
+    if a.seeds < 1 or a.evals < 1 or a.eval_episodes < 1 or a.steps <= 0:
+        p.error("--seeds, --evals, --eval-episodes and --steps must be positive")
+    return a
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        cfg, per_block = configure(a.env, int(a.steps), a.seeds, a.evals, a.eval_episodes, a.algo, a.override)
+        if not a.skip_brax:
+            from overlap_jax.envs import ENVS
+
+            if ENVS[cfg.static.env].source not in ("brax", "playground"):
+                raise ConfigError(f"env={cfg.static.env} is a {ENVS[cfg.static.env].source} env; brax PPO "
+                                  "needs a brax or playground env (or pass --skip-brax)")
+    except ConfigError as e:
+        print(f"overlap_jax.parity: error: {e}", file=sys.stderr)
+        return 2
+    bench._log(f"parity: env={a.env} {cfg.static.num_updates} updates x {cfg.static.batch_size} = "
+               f"{cfg.static.num_updates * cfg.static.batch_size:,} steps per seed, {a.seeds} seeds")
+    res: dict[str, Any] = {"meta": bench.metadata(argv, "overlap_jax.parity"), "env": cfg.static.env, "algo": cfg.static.algo,
+                           "seeds": a.seeds, "evals": a.evals, "eval_episodes": a.eval_episodes,
+                           "ours": run_ours(cfg, per_block)}
+    if not a.skip_brax:
+        res["brax"] = run_brax(cfg, per_block, a.evals, a.eval_episodes)
+        if res["brax"]["steps"] != res["ours"]["steps"]:
+            raise RuntimeError("brax and ours evaluated at different env steps")
+        res["final"] = compare(res["ours"]["returns"][-1], res["brax"]["returns"][-1])
+    bench.write_json(res, a.out)
+    bench._log(f"results written to {a.out}")
+    print(markdown(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
