@@ -19,6 +19,9 @@ numbers beside ours), ``scores.csv`` (every seed), ``heatmap_clip.png`` / ``heat
 ``metadata.json`` and ``README.md`` (command, machine, wall time). Run directories go to
 ``--runs-root`` (default ``runs/ablation/<env id>``); a program whose run directory already has a
 ``summary.json`` is not trained again, so an interrupted ablation resumes where it stopped.
+``--merge`` keeps the tables already in ``--out`` that this invocation does not run (e.g.
+``--tables beta --merge`` adds the beta table beside an earlier clip table); every table keeps
+its own command, machine and wall time.
 """
 
 from __future__ import annotations
@@ -150,7 +153,7 @@ def train_program(cfg: config_lib.Config, run_dir: str, log) -> dict[str, Any]:
 
     if os.path.exists(os.path.join(run_dir, "summary.json")):
         log(f"  done before: {run_dir}")
-        return runs.read_summary(run_dir)
+        return {**runs.read_summary(run_dir), "_read_back": True}
     if os.path.isdir(run_dir) and os.listdir(run_dir):  # interrupted: keep it aside, start over
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         shutil.move(run_dir, f"{run_dir}.incomplete-{stamp}")
@@ -294,16 +297,79 @@ def machine() -> dict[str, Any]:
             "versions": runs.versions()}
 
 
+CSV_TYPES = {"grid_value": float, "batch_size": int, "num_envs": int, "num_steps": int, "lr": float,
+             "row": int, "seed": int, "final_eval_return_det": float, "final_eval_return_stoch": float,
+             "final_return": float}
+
+
+def read_scores(path: str) -> list[dict[str, Any]]:
+    """``scores.csv`` back as records (empty cells: None)."""
+    with open(path, newline="") as f:
+        return [{k: (None if v == "" else CSV_TYPES.get(k, str)(v)) for k, v in r.items()}
+                for r in csv.DictReader(f)]
+
+
+def previous(out: str, args) -> tuple[list[dict[str, Any]], dict[str, dict]]:
+    """For ``--merge``: the records and per-table provenance of the tables in ``out`` that this
+    invocation does not run (they are kept; the ones it runs are replaced). ``ConfigError`` if
+    they were made with another budget, seed count or grid of batch sizes and lrs."""
+    scores, meta_path = os.path.join(out, "scores.csv"), os.path.join(out, "metadata.json")
+    if not os.path.exists(scores):
+        return [], {}
+    try:
+        with open(meta_path) as f:
+            old = json.load(f)
+        recs = read_scores(scores)
+    except (OSError, ValueError, KeyError) as e:
+        raise ConfigError(f"--merge: cannot read {out}'s scores.csv / metadata.json: {e}") from None
+    so = old["settings"]
+    for k, now in (("total_steps", args.total_steps), ("seeds", args.seeds),
+                   ("batch_sizes", list(args.batch_sizes)), ("lrs", list(args.lrs)),
+                   ("extra", list(args.set)), ("clips", list(grid(args, TABLES[0])[0])),
+                   ("betas", list(grid(args, TABLES[1])[0]))):
+        if so.get(k) != now:
+            raise ConfigError(f"--merge: {out} was made with {k}={so.get(k)}, this run has {k}={now}")
+    run_now = {t.name for t in selected(args)}
+    per_table = old.get("per_table") or {  # before per-table provenance: the whole invocation
+        t: {k: old.get(k) for k in ("command", "wall_time_s", "program_time_s", "programs", "rows",
+                                    "finished", "machine")} for t in so["tables"]}
+    return ([r for r in recs if r["table"] not in run_now],
+            {t: v for t, v in per_table.items() if t not in run_now})
+
+
+def _provenance(name: str, p: dict[str, Any]) -> list[str]:
+    m = p.get("machine") or {}
+    lines = [f"Table {name}: command `{p.get('command')}`  ",
+             f"Machine: {m.get('host')}, {m.get('cpu')} ({m.get('cpu_count')} cores), JAX on "
+             f"{m.get('platform')} ({len(m.get('devices') or [])} device(s))  ",
+             f"Wall time: {p.get('wall_time_s', 0):.0f} s; compile + train time of its programs: "
+             f"{p.get('program_time_s', 0):.0f} s ({p.get('programs')} programs, {p.get('rows')} rows); "
+             f"finished {p.get('finished')}"]
+    if p.get("read_back"):
+        lines[-1] += "  "
+        lines.append(f"({p['read_back']} of its programs were read back from run directories trained "
+                     "earlier: their compile + train time counts above, their wall time does not.)")
+    if p.get("note"):
+        lines[-1] += "  "
+        lines.append(p["note"])
+    return lines
+
+
 def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> None:
+    """``scores.csv``, a heatmap per table, ``metadata.json``, ``tables.md`` and ``README.md``
+    for every table that ``recs`` holds, each with its own provenance (``meta["per_table"]``).
+    A hand-written ``notes.md`` in ``out`` is left alone and linked."""
     os.makedirs(out, exist_ok=True)
+    tables = [t for t in TABLES if any(r["table"] == t.name for r in recs)]
     with open(os.path.join(out, "scores.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(recs[0]))
         w.writeheader()
         w.writerows(recs)
-    for t in selected(args):
+    for t in tables:
         heatmap(recs, t, args, env_id, os.path.join(out, f"heatmap_{t.name}.png"))
     runs.write_json(os.path.join(out, "metadata.json"), meta)
     settings = meta["settings"]
+    notes = os.path.exists(os.path.join(out, "notes.md"))
     text = [f"# Ablations on {env_id}", "",
             f"**Note on the paper.** {DISCREPANCY}", "",
             "Ours: mean over seeds of the last evaluation (deterministic policy, "
@@ -313,26 +379,27 @@ def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> 
             f"{settings['num_steps']} per env, num_envs = BS / num_steps, epochs={settings['epochs']}, "
             f"minibatches={settings['minibatches']}, ent_coef={settings['ent_coef']}, gamma="
             f"{settings['gamma']}, gae_lambda={settings['gae_lambda']}, lr annealed linearly: "
-            f"{settings['anneal_lr']}, extra overrides: {settings['extra'] or 'none'}.", "",
-            f"Command: `{meta['command']}`  ",
-            f"Machine: {meta['machine']['host']}, {meta['machine']['cpu']} ({meta['machine']['cpu_count']} "
-            f"cores), JAX on {meta['machine']['platform']} ({len(meta['machine']['devices'])} device(s))  ",
-            f"Wall time of this invocation: {meta['wall_time_s']:.0f} s; compile + train time of all "
-            f"programs: {meta['program_time_s']:.0f} s ({meta['programs']} programs, {meta['rows']} rows)", ""]
-    for t in selected(args):
-        text += [table_markdown(recs, t, args, env_id), "", f"![{t.name}](heatmap_{t.name}.png)", ""]
+            f"{settings['anneal_lr']}, extra overrides: {settings['extra'] or 'none'}.", ""]
+    if notes:
+        text += ["What the numbers show, and where they differ from the paper: [notes.md](notes.md).", ""]
+    for t in tables:
+        text += [table_markdown(recs, t, args, env_id), "", *_provenance(t.name, meta["per_table"][t.name]),
+                 "", f"![{t.name}](heatmap_{t.name}.png)", ""]
     with open(os.path.join(out, "tables.md"), "w") as f:
         f.write("\n".join(text))
+    readme = [f"# Ablation results: {env_id}", "", DISCREPANCY, "",
+              f"- `tables.md`: the tables ({', '.join(t.name for t in tables)}) in the paper's layout, the "
+              "paper's numbers beside ours, each with its command, machine and wall time",
+              f"- {', '.join(f'`heatmap_{t.name}.png`' for t in tables)}: one heatmap figure per table",
+              "- `scores.csv`: every seed of every cell (eval det/stoch, training return)",
+              "- `metadata.json`: commands, machine, versions, wall times, settings"]
+    if notes:
+        readme.append("- `notes.md`: what the numbers show")
+    readme.append("")
+    for t in tables:
+        readme += _provenance(t.name, meta["per_table"][t.name]) + [""]
     with open(os.path.join(out, "README.md"), "w") as f:
-        f.write(f"# Ablation results: {env_id}\n\n{DISCREPANCY}\n\n"
-                f"- `tables.md`: the tables run ({', '.join(t.name for t in selected(args))}) in the "
-                f"paper's layout, the paper's numbers beside ours\n"
-                f"- {', '.join(f'`heatmap_{t.name}.png`' for t in selected(args))}: one heatmap figure per table\n"
-                f"- `scores.csv`: every seed of every cell (eval det/stoch, training return)\n"
-                f"- `metadata.json`: command, machine, versions, wall time, settings\n\n"
-                f"Command: `{meta['command']}`\n\nMachine: {meta['machine']['host']}, "
-                f"{meta['machine']['cpu']}, {meta['machine']['platform']} x{len(meta['machine']['devices'])}\n\n"
-                f"Wall time: {meta['wall_time_s']:.0f} s\n")
+        f.write("\n".join(readme))
 
 
 # ---- main ---------------------------------------------------------------------------------
@@ -357,6 +424,9 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true",
                    help="small check: batch sizes 512 1024, 2 seeds, 20480 steps (unless given)")
     p.add_argument("--out", default=None, help="results directory (default results/ablation/<env id>)")
+    p.add_argument("--merge", action="store_true",
+                   help="keep the tables already in --out that --tables does not run (same budget, "
+                        "seeds and grid), e.g. --tables beta --merge adds the beta table to a clip one")
     p.add_argument("--runs-root", default=None,
                    help="run directories (default runs/ablation/<env id>; with two envs, <runs-root>/<env id>)")
     a = p.parse_args(argv)
@@ -370,41 +440,65 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     return a
 
 
+def _out_dirs(args, env: str, n_envs: int) -> tuple[str, str]:
+    """(results directory, runs root) of one env."""
+    env_id = ENVS[env].paper_name
+    if args.out:
+        out = args.out if n_envs == 1 else os.path.join(args.out, env_id)
+    else:
+        out = os.path.join("results", "ablation", env_id)
+    root = os.path.join(args.runs_root or os.path.join("runs", "ablation"), env_id) \
+        if n_envs > 1 or not args.runs_root else args.runs_root
+    return out, root
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     log = print
     try:
         envs = [resolve(args.env)] + (["cartpole"] if args.also_cartpole and resolve(args.env) != "cartpole" else [])
         plans = {env: plan(args, env) for env in envs}  # every program validated first
+        kept = {env: previous(_out_dirs(args, env, len(envs))[0], args) if args.merge else ([], {})
+                for env in envs}
     except (ConfigError, ValueError) as e:
         print(f"ablation: error: {e}", file=sys.stderr)
         return 2
     command = " ".join(["python", "experiments/ablation.py", *(sys.argv[1:] if argv is None else argv)])
+    host = machine()
     for env, progs in plans.items():
         env_id = ENVS[env].paper_name
-        if args.out:
-            out = args.out if len(envs) == 1 else os.path.join(args.out, env_id)
-        else:
-            out = os.path.join("results", "ablation", env_id)
-        root = os.path.join(args.runs_root or os.path.join("runs", "ablation"), env_id) \
-            if len(envs) > 1 or not args.runs_root else args.runs_root
+        out, root = _out_dirs(args, env, len(envs))
         t0 = time.perf_counter()
-        recs, program_time = [], 0.0
+        recs, per_table = [], {}
         for i, (table, algo, bs, cfg) in enumerate(progs):
             log(f"=== {env_id} [{i + 1}/{len(progs)}] table {table.name}: {ALGO_NAMES[algo]}, batch {bs} "
                 f"({cfg.static.num_envs} envs x {cfg.static.num_steps} steps), "
                 f"{len(cfg.sweep[0][1]) * len(cfg.sweep[1][1]) * cfg.seeds} rows")
+            t_prog = time.perf_counter()
             s = train_program(cfg, os.path.join(root, table.name, f"{algo}-bs{bs}"), log)
-            program_time += s["compile_time_s"] + s["train_time_s"]
-            recs += records(table, algo, bs, cfg, s)
+            new = records(table, algo, bs, cfg, s)
+            p = per_table.setdefault(table.name, {"command": command, "machine": host, "wall_time_s": 0.0,
+                                                  "program_time_s": 0.0, "programs": 0, "rows": 0})
+            p["wall_time_s"] += time.perf_counter() - t_prog
+            p["program_time_s"] += s["compile_time_s"] + s["train_time_s"]
+            p["programs"] += 1
+            p["read_back"] = p.get("read_back", 0) + int(bool(s.get("_read_back")))
+            p["rows"] += len(new)
+            p["finished"] = _dt.datetime.now().isoformat(timespec="seconds")
+            recs += new
+        old_recs, old_tables = kept[env]
+        recs = old_recs + recs
+        per_table = {t.name: {**old_tables, **per_table}[t.name] for t in TABLES
+                     if t.name in {**old_tables, **per_table}}
         c0 = progs[0][3]
-        meta = {"env": env_id, "command": command, "machine": machine(),
-                "wall_time_s": time.perf_counter() - t0, "program_time_s": program_time,
+        meta = {"env": env_id, "command": command, "machine": host,
+                "wall_time_s": time.perf_counter() - t0,
                 "programs": len(progs), "rows": len(recs), "runs_root": root,
                 "finished": _dt.datetime.now().isoformat(timespec="seconds"),
+                "per_table": per_table,
                 "settings": {"total_steps": args.total_steps, "seeds": args.seeds,
                              "batch_sizes": args.batch_sizes, "lrs": args.lrs,
-                             "tables": [t.name for t in selected(args)],
+                             "tables": list(per_table),
                              "clips": list(grid(args, TABLES[0])[0]), "betas": list(grid(args, TABLES[1])[0]),
                              "num_steps": c0.static.num_steps, "epochs": c0.static.epochs,
                              "minibatches": c0.static.minibatches, "ent_coef": c0.hyper.ent_coef,
@@ -412,7 +506,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "anneal_lr": c0.static.anneal_lr, "eval_episodes": c0.static.eval_episodes,
                              "extra": args.set}}
         write_outputs(out, env_id, recs, args, meta)
-        log(f"{env_id}: {len(progs)} programs, {len(recs)} rows in {meta['wall_time_s']:.0f} s -> {out}/tables.md")
+        log(f"{env_id}: {len(progs)} programs in {meta['wall_time_s']:.0f} s; {len(recs)} rows "
+            f"({', '.join(per_table)}) -> {out}/tables.md")
     return 0
 
 

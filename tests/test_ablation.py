@@ -58,3 +58,64 @@ def test_table_from_summaries():
     # without evaluation the training return is the score
     recs[0]["final_eval_return_det"] = None
     assert ablation.score(recs[0]) == 80.0
+
+
+def _fake_records(table, args, values=(90.0, 50.0)):
+    recs = []
+    for i, (t, algo, bs, cfg) in enumerate(p for p in ablation.plan(args, "mountain_car_continuous")
+                                           if p[0].name == table.name):
+        summary = {"rows": [{"row": r, "seed": r, "hyper": {table.key: v, "lr": lr}}
+                            for r, (v, lr) in enumerate((v, lr) for v in table.values for lr in args.lrs)],
+                   "run_dir": f"/x/{algo}-bs{bs}"}
+        n = len(summary["rows"])
+        summary.update(final_eval_return_det=[values[i % 2] + r for r in range(n)],
+                       final_eval_return_stoch=[None] * n, final_return=[1.5 * r for r in range(n)])
+        recs += ablation.records(t, algo, bs, cfg, summary)
+    return recs
+
+
+def _meta(args, per_table):
+    return {"per_table": per_table, "settings": {
+        "total_steps": args.total_steps, "seeds": args.seeds, "batch_sizes": args.batch_sizes,
+        "lrs": args.lrs, "tables": list(per_table), "clips": [0.1, 0.2, 0.5], "betas": [0.0, 0.1, 1.0, 2.0, 5.0],
+        "num_steps": 256, "epochs": 4, "minibatches": 32, "ent_coef": 0.01, "gamma": 0.99,
+        "gae_lambda": 0.95, "anneal_lr": True, "eval_episodes": 10, "extra": args.set}}
+
+
+def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
+    """--tables beta --merge: the clip table already in --out is kept (records round-trip through
+    scores.csv with their types), beside the new beta table, each with its own command; another
+    budget is refused before anything runs."""
+    clip, beta = ablation.TABLES
+    small = ["--batch-sizes", "8192", "--lrs", "3e-4", "--seeds", "1"]
+    out = str(tmp_path / "res")
+    a_clip = ablation.parse(small + ["--tables", "clip"])
+    clip_recs = _fake_records(clip, a_clip)
+    prov = {"command": "python experiments/ablation.py --tables clip", "wall_time_s": 60.0,
+            "program_time_s": 50.0, "programs": 2, "rows": len(clip_recs), "finished": "2026-12-13T06:06:37",
+            "machine": {"host": "h", "cpu": "c", "cpu_count": 2, "platform": "cpu", "devices": ["cpu:0"]}}
+    ablation.write_outputs(out, "MountainCarContinuous-v0", clip_recs, a_clip, _meta(a_clip, {"clip": prov}))
+
+    a_beta = ablation.parse(small + ["--tables", "beta", "--merge"])
+    kept, kept_prov = ablation.previous(out, a_beta)
+    assert kept == clip_recs and kept_prov == {"clip": prov}
+    beta_recs = _fake_records(beta, a_beta, (-20.0, 10.0))
+    prov_b = {**prov, "command": "python experiments/ablation.py --tables beta --merge", "read_back": 2}
+    ablation.write_outputs(out, "MountainCarContinuous-v0", kept + beta_recs, a_beta,
+                           _meta(a_beta, {"clip": prov, "beta": prov_b}))
+    md = open(os.path.join(out, "tables.md")).read()
+    assert clip.caption in md and beta.caption in md
+    assert "Table clip: command `python experiments/ablation.py --tables clip`" in md
+    assert "Table beta: command `python experiments/ablation.py --tables beta --merge`" in md
+    assert "2 of its programs were read back" in md
+    assert os.path.getsize(os.path.join(out, "heatmap_clip.png")) > 0
+    assert os.path.getsize(os.path.join(out, "heatmap_beta.png")) > 0
+    assert len(ablation.read_scores(os.path.join(out, "scores.csv"))) == len(clip_recs) + len(beta_recs)
+    # the beta rows are replaced, not duplicated, when beta runs again
+    again, _ = ablation.previous(out, a_beta)
+    assert again == clip_recs
+
+    rc = ablation.main(["--batch-sizes", "8192", "--lrs", "3e-4", "--seeds", "2", "--tables", "beta",
+                        "--merge", "--out", out])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "was made with seeds=1, this run has seeds=2" in err and len(err.splitlines()) == 1
