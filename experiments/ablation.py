@@ -297,6 +297,8 @@ def machine() -> dict[str, Any]:
             "versions": runs.versions()}
 
 
+CSV_FIELDS = ["env", "table", "algo", "grid_key", "grid_value", "batch_size", "num_envs", "num_steps", "lr",
+              "row", "seed", "final_eval_return_det", "final_eval_return_stoch", "final_return", "run_dir"]
 CSV_TYPES = {"grid_value": float, "batch_size": int, "num_envs": int, "num_steps": int, "lr": float,
              "row": int, "seed": int, "final_eval_return_det": float, "final_eval_return_stoch": float,
              "final_return": float}
@@ -309,32 +311,49 @@ def read_scores(path: str) -> list[dict[str, Any]]:
                 for r in csv.DictReader(f)]
 
 
-def previous(out: str, args) -> tuple[list[dict[str, Any]], dict[str, dict]]:
+def previous(out: str, args, settings_now: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, dict]]:
     """For ``--merge``: the records and per-table provenance of the tables in ``out`` that this
-    invocation does not run (they are kept; the ones it runs are replaced). ``ConfigError`` if
-    they were made with another budget, seed count or grid of batch sizes and lrs."""
+    invocation does not run (they are kept; the ones it runs are replaced). ``ConfigError`` (one
+    line) if ``out`` cannot be read or its kept tables were made with other settings (budget,
+    seeds, batch sizes, lrs, the env's YAML settings, extra overrides, their grid values)."""
     scores, meta_path = os.path.join(out, "scores.csv"), os.path.join(out, "metadata.json")
     if not os.path.exists(scores):
         return [], {}
+    run_now = {t.name for t in selected(args)}
     try:
         with open(meta_path) as f:
             old = json.load(f)
-        recs = read_scores(scores)
-    except (OSError, ValueError, KeyError) as e:
-        raise ConfigError(f"--merge: cannot read {out}'s scores.csv / metadata.json: {e}") from None
-    so = old["settings"]
-    for k, now in (("total_steps", args.total_steps), ("seeds", args.seeds),
-                   ("batch_sizes", list(args.batch_sizes)), ("lrs", list(args.lrs)),
-                   ("extra", list(args.set)), ("clips", list(grid(args, TABLES[0])[0])),
-                   ("betas", list(grid(args, TABLES[1])[0]))):
+        so = old["settings"]
+        kept_names = [t for t in so["tables"] if t not in run_now]
+        recs = [r for r in read_scores(scores) if r["table"] not in run_now]
+        per_table = old.get("per_table") or {  # before per-table provenance: the whole invocation
+            t: {**{k: old.get(k) for k in ("command", "wall_time_s", "program_time_s", "programs", "rows",
+                                           "finished", "machine")},
+                "note": "totals of the whole invocation (all its tables)"} for t in so["tables"]}
+        per_table = {t: per_table[t] for t in kept_names}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"--merge: cannot read {out}'s scores.csv / metadata.json: "
+                          f"{type(e).__name__}: {e}") from None
+    grid_keys = {"clip": "clips", "beta": "betas"}
+    for k, now in settings_now.items():
+        if k == "tables" or (k in grid_keys.values() and not any(grid_keys[t] == k for t in kept_names)):
+            continue
         if so.get(k) != now:
             raise ConfigError(f"--merge: {out} was made with {k}={so.get(k)}, this run has {k}={now}")
-    run_now = {t.name for t in selected(args)}
-    per_table = old.get("per_table") or {  # before per-table provenance: the whole invocation
-        t: {k: old.get(k) for k in ("command", "wall_time_s", "program_time_s", "programs", "rows",
-                                    "finished", "machine")} for t in so["tables"]}
-    return ([r for r in recs if r["table"] not in run_now],
-            {t: v for t, v in per_table.items() if t not in run_now})
+    return recs, per_table
+
+
+def settings(args, c0: config_lib.Config) -> dict[str, Any]:
+    """The settings every table of one results directory shares (``metadata.json``)."""
+    return {"total_steps": args.total_steps, "seeds": args.seeds, "seed": args.seed,
+            "batch_sizes": list(args.batch_sizes), "lrs": list(args.lrs),
+            "tables": [t.name for t in selected(args)],
+            "clips": list(grid(args, TABLES[0])[0]), "betas": list(grid(args, TABLES[1])[0]),
+            "num_steps": c0.static.num_steps, "epochs": c0.static.epochs,
+            "minibatches": c0.static.minibatches, "ent_coef": c0.hyper.ent_coef,
+            "gamma": c0.hyper.gamma, "gae_lambda": c0.hyper.gae_lambda,
+            "anneal_lr": c0.static.anneal_lr, "eval_episodes": c0.static.eval_episodes,
+            "extra": list(args.set)}
 
 
 def _provenance(name: str, p: dict[str, Any]) -> list[str]:
@@ -362,7 +381,7 @@ def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> 
     os.makedirs(out, exist_ok=True)
     tables = [t for t in TABLES if any(r["table"] == t.name for r in recs)]
     with open(os.path.join(out, "scores.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(recs[0]))
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         w.writeheader()
         w.writerows(recs)
     for t in tables:
@@ -458,8 +477,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         envs = [resolve(args.env)] + (["cartpole"] if args.also_cartpole and resolve(args.env) != "cartpole" else [])
         plans = {env: plan(args, env) for env in envs}  # every program validated first
-        kept = {env: previous(_out_dirs(args, env, len(envs))[0], args) if args.merge else ([], {})
-                for env in envs}
+        kept = {env: previous(_out_dirs(args, env, len(envs))[0], args, settings(args, plans[env][0][3]))
+                if args.merge else ([], {}) for env in envs}
     except (ConfigError, ValueError) as e:
         print(f"ablation: error: {e}", file=sys.stderr)
         return 2
@@ -490,23 +509,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         recs = old_recs + recs
         per_table = {t.name: {**old_tables, **per_table}[t.name] for t in TABLES
                      if t.name in {**old_tables, **per_table}}
-        c0 = progs[0][3]
-        meta = {"env": env_id, "command": command, "machine": host,
-                "wall_time_s": time.perf_counter() - t0,
-                "programs": len(progs), "rows": len(recs), "runs_root": root,
-                "finished": _dt.datetime.now().isoformat(timespec="seconds"),
+        meta = {"env": env_id, "machine": host, "rows": len(recs), "runs_root": root,
+                "invocation": {"command": command, "wall_time_s": time.perf_counter() - t0,
+                               "programs": len(progs),
+                               "finished": _dt.datetime.now().isoformat(timespec="seconds")},
                 "per_table": per_table,
-                "settings": {"total_steps": args.total_steps, "seeds": args.seeds,
-                             "batch_sizes": args.batch_sizes, "lrs": args.lrs,
-                             "tables": list(per_table),
-                             "clips": list(grid(args, TABLES[0])[0]), "betas": list(grid(args, TABLES[1])[0]),
-                             "num_steps": c0.static.num_steps, "epochs": c0.static.epochs,
-                             "minibatches": c0.static.minibatches, "ent_coef": c0.hyper.ent_coef,
-                             "gamma": c0.hyper.gamma, "gae_lambda": c0.hyper.gae_lambda,
-                             "anneal_lr": c0.static.anneal_lr, "eval_episodes": c0.static.eval_episodes,
-                             "extra": args.set}}
+                "settings": {**settings(args, progs[0][3]), "tables": list(per_table)}}
         write_outputs(out, env_id, recs, args, meta)
-        log(f"{env_id}: {len(progs)} programs in {meta['wall_time_s']:.0f} s; {len(recs)} rows "
+        log(f"{env_id}: {len(progs)} programs in {meta['invocation']['wall_time_s']:.0f} s; {len(recs)} rows "
             f"({', '.join(per_table)}) -> {out}/tables.md")
     return 0
 

@@ -66,7 +66,7 @@ def digest(state: Any) -> str:
 def _storable(tree: Any) -> Any:
     """Orbax refuses zero-size arrays (e.g. a Brax pipeline state's ``act`` for a model without
     activations): store a one-element placeholder of the same dtype instead."""
-    return jax.tree.map(lambda x: np.zeros((1,), x.dtype) if x.size == 0 else x, tree)
+    return jax.tree.map(lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree)
 
 
 def _abstract_storable(abstract: Any) -> Any:

@@ -215,19 +215,25 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
 # ---- command line ----------------------------------------------------------------------------
 
 
+def osmesa_available() -> bool:
+    """libOSMesa is installed and PyOpenGL is not pinned to another platform (MuJoCo's OSMesa
+    backend refuses to import then)."""
+    import ctypes.util
+
+    return bool(ctypes.util.find_library("OSMesa")) and os.environ.get("PYOPENGL_PLATFORM", "osmesa") == "osmesa"
+
+
 def _default_gl() -> None:
     """MUJOCO_GL must be set before MuJoCo is imported: EGL on a GPU machine, OSMesa on a CPU
     machine where libOSMesa is installed (Debian: ``apt-get install libosmesa6``; naming a
     missing backend breaks ``import mujoco`` itself, so it is only chosen when found). A value
     the user set is kept; without GL the Brax HTML fallback applies."""
     if "MUJOCO_GL" not in os.environ:
-        import ctypes.util
-
         import jax
 
         if jax.devices()[0].platform == "gpu":
             os.environ["MUJOCO_GL"] = "egl"
-        elif ctypes.util.find_library("OSMesa"):
+        elif osmesa_available():
             os.environ["MUJOCO_GL"] = "osmesa"
 
 

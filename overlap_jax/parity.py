@@ -82,9 +82,11 @@ def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
             "env_steps_per_sec": s.num_updates * s.batch_size * cfg.seeds / (t2 - t1)}
 
 
-def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int) -> dict[str, Any]:
+def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
+             after_seed=lambda partial: None) -> dict[str, Any]:
     """One brax PPO run per seed 0 .. seeds-1 on the same budget; its evaluations after each
-    of its ``evals`` training epochs (the one before training is dropped)."""
+    of its ``evals`` training epochs (the one before training is dropped). ``after_seed`` gets
+    the result so far after every seed (for partial writes)."""
     s = cfg.static
     total = per_block * evals * s.batch_size
     curves, times = [], []
@@ -98,21 +100,27 @@ def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int) -> dic
         bench.brax_ppo_train(cfg, total, seed, evals + 1, progress, run_evals=True,
                              num_eval_envs=eval_episodes, deterministic_eval=True)
         times.append(time.perf_counter() - t0)
-        curves.append([c for c in calls if c[0] > 0])
-    steps = [n for n, _ in curves[0]]
-    want = [(i + 1) * per_block * s.batch_size for i in range(evals)]
-    if any([n for n, _ in c] != want for c in curves):
-        raise RuntimeError(f"brax PPO evaluated at steps {steps}, expected {want} (batch layout mismatch?)")
-    return {"steps": steps, "returns": [[c[i][1] for c in curves] for i in range(evals)],
-            "time_s_per_seed": times, "kwargs": bench.peer_kwargs(cfg)}
+        curve = [c for c in calls if c[0] > 0]
+        want = [(i + 1) * per_block * s.batch_size for i in range(evals)]
+        if [n for n, _ in curve] != want:
+            raise RuntimeError(f"brax PPO (seed {seed}) evaluated at steps {[n for n, _ in curve]}, "
+                               f"expected {want} (batch layout mismatch?)")
+        if not np.isfinite([r for _, r in curve]).all():
+            raise RuntimeError(f"brax PPO (seed {seed}) returned a non-finite evaluation")
+        curves.append(curve)
+        result = {"steps": want, "returns": [[c[i][1] for c in curves] for i in range(evals)],
+                  "seeds_done": len(curves), "time_s_per_seed": list(times), "kwargs": bench.peer_kwargs(cfg)}
+        after_seed(result)
+    return result
 
 
 def compare(a: Sequence[float], b: Sequence[float]) -> dict[str, float | None]:
-    """Means, sample std (ddof=1), ``a - b`` and Welch's t of two sets of per-seed returns."""
+    """Means, sample std (ddof=1; None for one seed), ``a - b`` and Welch's t (None unless both
+    sides have >= 2 seeds and some spread) of two sets of per-seed returns."""
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    sa, sb = (float(x.std(ddof=1)) if x.size > 1 else float("nan") for x in (a, b))
-    se = math.sqrt(sa ** 2 / a.size + sb ** 2 / b.size) if a.size > 1 and b.size > 1 else float("nan")
+    sa, sb = (float(x.std(ddof=1)) if x.size > 1 else None for x in (a, b))
     diff = float(a.mean() - b.mean())
+    se = math.sqrt(sa ** 2 / a.size + sb ** 2 / b.size) if sa is not None and sb is not None else 0.0
     return {"mean_a": float(a.mean()), "std_a": sa, "mean_b": float(b.mean()), "std_b": sb,
             "diff": diff, "welch_t": diff / se if se > 0 else None}
 
@@ -121,15 +129,12 @@ def markdown(res: dict[str, Any]) -> str:
     o, b = res["ours"], res.get("brax")
     lines = [f"| env steps | ours {res['algo']} (mean ± std, {res['seeds']} seeds) | brax PPO (mean ± std) |",
              "|---|---|---|"]
+    def cell(x) -> str:
+        x = np.asarray(x, np.float64)
+        return f"{x.mean():.1f} ± {x.std(ddof=1):.1f}" if x.size > 1 else f"{x.mean():.1f}"
+
     for i, n in enumerate(o["steps"]):
-        ours_i = np.asarray(o["returns"][i])
-        cell = f"{ours_i.mean():.1f} ± {ours_i.std(ddof=1) if ours_i.size > 1 else float('nan'):.1f}"
-        if b:
-            br = np.asarray(b["returns"][i])
-            bcell = f"{br.mean():.1f} ± {br.std(ddof=1) if br.size > 1 else float('nan'):.1f}"
-        else:
-            bcell = "not run"
-        lines.append(f"| {n:,} | {cell} | {bcell} |")
+        lines.append(f"| {n:,} | {cell(o['returns'][i])} | {cell(b['returns'][i]) if b else 'not run'} |")
     if b:
         c = res["final"]
         t = "n/a" if c["welch_t"] is None else f"{c['welch_t']:.2f}"
@@ -170,15 +175,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     bench._log(f"parity: env={a.env} {cfg.static.num_updates} updates x {cfg.static.batch_size} = "
                f"{cfg.static.num_updates * cfg.static.batch_size:,} steps per seed, {a.seeds} seeds")
-    res: dict[str, Any] = {"meta": bench.metadata(argv, "overlap_jax.parity"), "env": cfg.static.env, "algo": cfg.static.algo,
-                           "seeds": a.seeds, "evals": a.evals, "eval_episodes": a.eval_episodes,
-                           "ours": run_ours(cfg, per_block)}
-    if not a.skip_brax:
-        res["brax"] = run_brax(cfg, per_block, a.evals, a.eval_episodes)
-        if res["brax"]["steps"] != res["ours"]["steps"]:
-            raise RuntimeError("brax and ours evaluated at different env steps")
-        res["final"] = compare(res["ours"]["returns"][-1], res["brax"]["returns"][-1])
-    bench.write_json(res, a.out)
+    res: dict[str, Any] = {"meta": bench.metadata(argv, "overlap_jax.parity"), "env": cfg.static.env,
+                           "algo": cfg.static.algo, "seeds": a.seeds, "evals": a.evals,
+                           "eval_episodes": a.eval_episodes}
+    try:
+        res["ours"] = run_ours(cfg, per_block)
+        bench.write_json(res, a.out)  # written again after every brax seed: a cut-off run keeps its part
+        if not a.skip_brax:
+            def partial(b: dict[str, Any]) -> None:
+                res["brax"] = b
+                bench.write_json(res, a.out)
+
+            run_brax(cfg, per_block, a.evals, a.eval_episodes, partial)
+            res["final"] = compare(res["ours"]["returns"][-1], res["brax"]["returns"][-1])
+            bench.write_json(res, a.out)
+    except RuntimeError as e:
+        print(f"overlap_jax.parity: error: {e}", file=sys.stderr)
+        return 1
     bench._log(f"results written to {a.out}")
     print(markdown(res))
     return 0

@@ -3,6 +3,7 @@ and the table built from (fake) summaries."""
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 
@@ -75,11 +76,13 @@ def _fake_records(table, args, values=(90.0, 50.0)):
 
 
 def _meta(args, per_table):
-    return {"per_table": per_table, "settings": {
-        "total_steps": args.total_steps, "seeds": args.seeds, "batch_sizes": args.batch_sizes,
-        "lrs": args.lrs, "tables": list(per_table), "clips": [0.1, 0.2, 0.5], "betas": [0.0, 0.1, 1.0, 2.0, 5.0],
-        "num_steps": 256, "epochs": 4, "minibatches": 32, "ent_coef": 0.01, "gamma": 0.99,
-        "gae_lambda": 0.95, "anneal_lr": True, "eval_episodes": 10, "extra": args.set}}
+    return {"per_table": per_table,
+            "settings": {**ablation.settings(args, ablation.plan(args, "mountain_car_continuous")[0][3]),
+                         "tables": list(per_table)}}
+
+
+def _settings(args):
+    return ablation.settings(args, ablation.plan(args, "mountain_car_continuous")[0][3])
 
 
 def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
@@ -97,7 +100,7 @@ def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
     ablation.write_outputs(out, "MountainCarContinuous-v0", clip_recs, a_clip, _meta(a_clip, {"clip": prov}))
 
     a_beta = ablation.parse(small + ["--tables", "beta", "--merge"])
-    kept, kept_prov = ablation.previous(out, a_beta)
+    kept, kept_prov = ablation.previous(out, a_beta, _settings(a_beta))
     assert kept == clip_recs and kept_prov == {"clip": prov}
     beta_recs = _fake_records(beta, a_beta, (-20.0, 10.0))
     prov_b = {**prov, "command": "python experiments/ablation.py --tables beta --merge", "read_back": 2}
@@ -111,11 +114,48 @@ def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
     assert os.path.getsize(os.path.join(out, "heatmap_clip.png")) > 0
     assert os.path.getsize(os.path.join(out, "heatmap_beta.png")) > 0
     assert len(ablation.read_scores(os.path.join(out, "scores.csv"))) == len(clip_recs) + len(beta_recs)
-    # the beta rows are replaced, not duplicated, when beta runs again
-    again, _ = ablation.previous(out, a_beta)
+    # the beta rows are replaced, not duplicated, when beta runs again (even with other betas)
+    again, _ = ablation.previous(out, ablation.parse(small + ["--tables", "beta", "--betas", "3"]),
+                                 _settings(ablation.parse(small + ["--tables", "beta", "--betas", "3"])))
     assert again == clip_recs
+    # kept tables must share the settings: other seeds, clips or extra overrides are refused
+    for extra, what in ((["--seeds", "2"], "seeds=1, this run has seeds=2"),
+                        (["--clips", "0.3"], "clips="), (["--set", "ent_coef=0"], "ent_coef=0.01")):
+        argv = ["--batch-sizes", "8192", "--lrs", "3e-4", "--seeds", "1", *extra, "--tables", "beta",
+                "--merge", "--out", out]
+        assert ablation.main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert what in err and len(err.splitlines()) == 1, err
 
-    rc = ablation.main(["--batch-sizes", "8192", "--lrs", "3e-4", "--seeds", "2", "--tables", "beta",
-                        "--merge", "--out", out])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and "was made with seeds=1, this run has seeds=2" in err and len(err.splitlines()) == 1
+
+def test_main_merge_end_to_end(tmp_path, monkeypatch):
+    """main() with --merge, training replaced by fake summaries: the second invocation keeps the
+    first one's table and provenance and records its own, read-back programs included."""
+    calls = []
+
+    def fake_train(cfg, run_dir, log):
+        calls.append(run_dir)
+        table = ablation.TABLES[0] if "/clip/" in run_dir else ablation.TABLES[1]
+        rows = [{"row": i, "seed": i % cfg.seeds, "hyper": {table.key: v, "lr": lr}}
+                for i, (v, lr) in enumerate((v, lr) for v in cfg.sweep[0][1] for lr in cfg.sweep[1][1]
+                                            for _ in range(cfg.seeds))]
+        n = len(rows)
+        return {"rows": rows, "final_eval_return_det": [float(i) for i in range(n)],
+                "final_eval_return_stoch": [0.0] * n, "final_return": [1.0] * n, "run_dir": run_dir,
+                "compile_time_s": 1.0, "train_time_s": 2.0, **({"_read_back": True} if "beta" in run_dir else {})}
+
+    monkeypatch.setattr(ablation, "train_program", fake_train)
+    out, root = str(tmp_path / "res"), str(tmp_path / "runs")
+    base = ["--batch-sizes", "8192", "16384", "--lrs", "3e-4", "--seeds", "2", "--out", out, "--runs-root", root]
+    assert ablation.main(base + ["--tables", "clip"]) == 0
+    assert ablation.main(base + ["--tables", "beta", "--merge"]) == 0
+    assert len(calls) == 8  # 2 algos x 2 batch sizes per table
+    meta = json.load(open(os.path.join(out, "metadata.json")))
+    assert list(meta["per_table"]) == ["clip", "beta"] and meta["settings"]["tables"] == ["clip", "beta"]
+    assert meta["per_table"]["clip"]["command"].endswith("--tables clip")
+    assert meta["per_table"]["beta"]["command"].endswith("--tables beta --merge")
+    assert meta["per_table"]["beta"]["read_back"] == 4 and meta["per_table"]["clip"].get("read_back") == 0
+    assert meta["per_table"]["clip"]["program_time_s"] == 4 * 3.0 and meta["per_table"]["beta"]["programs"] == 4
+    recs = ablation.read_scores(os.path.join(out, "scores.csv"))
+    assert sum(r["table"] == "clip" for r in recs) == 4 * 3 * 2 and sum(r["table"] == "beta" for r in recs) == 4 * 5 * 2
+    assert meta["rows"] == len(recs)

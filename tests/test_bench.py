@@ -181,6 +181,8 @@ def test_parity_schedule_and_compare():
     assert c["mean_a"] == 2.0 and c["mean_b"] == 1.0 and c["diff"] == 1.0
     assert c["std_a"] == pytest.approx(math.sqrt(2)) and c["std_b"] == pytest.approx(math.sqrt(3))
     assert c["welch_t"] == pytest.approx(1 / math.sqrt(2))
+    one = parity.compare([5.0], [2.0, 4.0])  # one seed: no std, no t (and no NaN in the JSON)
+    assert one["std_a"] is None and one["welch_t"] is None and one["diff"] == 2.0
 
 
 def test_parity_refuses_non_brax_env_before_compiling(capsys):

@@ -440,9 +440,9 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     included) load, and ``render=true`` draws one episode with MuJoCo's renderer where OSMesa is
     installed (MUJOCO_GL chosen by ``evaluate``), else writes Brax's HTML viewer. Subprocesses:
     MUJOCO_GL is read when MuJoCo is first imported."""
-    import ctypes.util
-
     from PIL import Image
+
+    from overlap_jax.evaluate import osmesa_available
 
     d = str(tmp_path / "ip")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
@@ -458,7 +458,7 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     out = json.loads(_read(f"{d}/eval_8.json"))
     assert np.array(out["return_det"]).shape == (2, 2) and np.isfinite(out["return_det"]).all()
     rend = out["render"]
-    if ctypes.util.find_library("OSMesa"):
+    if osmesa_available():
         assert rend["path"] == f"{d}/render_8_seed1.gif", rend
         with Image.open(rend["path"]) as gif:
             assert gif.n_frames == rend["frames"] >= 2 and gif.size == (320, 240)
