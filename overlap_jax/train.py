@@ -45,18 +45,24 @@ def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> in
     return max(d for d in range(1, target + 1) if num_updates % d == 0)
 
 
-def compile_concurrently(init, step, keys, hyper):
-    """Compile the init and the chunk program at the same time (XLA compiles release the GIL;
-    for MJX envs each takes tens of seconds): ``(compiled init, compiled step)``. ``init`` and
-    ``step`` are jitted functions of ``(keys, hyper)`` and ``(state, hyper, first_update)``."""
+def compile_concurrently(init, step, keys, hyper, evaluate=None):
+    """Compile the init, the chunk program and (if given) the evaluation program at the same
+    time (XLA compiles release the GIL; for MJX envs each takes tens of seconds): ``(compiled
+    init, compiled step, compiled evaluate or None)``. ``init``, ``step`` and ``evaluate`` are
+    jitted functions of ``(keys, hyper)``, ``(state, hyper, first_update)`` and of the
+    snapshots that ``step`` returns third."""
     from concurrent.futures import ThreadPoolExecutor
 
     abstract = jax.eval_shape(init, keys, hyper)
     first = jnp.zeros((), jnp.int32)
-    with ThreadPoolExecutor(2) as ex:
+    with ThreadPoolExecutor(3) as ex:
         f_init = ex.submit(lambda: init.lower(keys, hyper).compile())
         f_step = ex.submit(lambda: step.lower(abstract, hyper, first).compile())
-        return f_init.result(), f_step.result()
+        f_eval = None
+        if evaluate is not None:
+            snaps = jax.eval_shape(step, abstract, hyper, first)[2]
+            f_eval = ex.submit(lambda: evaluate.lower(snaps).compile())
+        return f_init.result(), f_step.result(), (f_eval.result() if f_eval else None)
 
 
 class _Progress:
@@ -307,7 +313,8 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
                 continue
             t0 = time.perf_counter()
             keys_c, hyper_c = inputs(a, b)
-            init, compiled = prog.compiled(keys_c, hyper_c, log)
+            compiled = prog.compiled(keys_c, hyper_c, log)
+            init = compiled[0]
             if i == span0 and restored is not None:
                 state = sweep.place(sweep.pad_rows(jax.tree.map(lambda x: x[a:b], restored),
                                                    plan.rows_per_chunk), mesh)
@@ -319,8 +326,8 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
 
             t1 = time.perf_counter()
             for c in range(first, n_chunks):
-                state, metrics = compiled(state, hyper_c, jnp.asarray(c * k, jnp.int32))
-                metrics = sweep.unpad(jax.device_get(metrics), b - a)
+                state, metrics = prog.chunk(compiled, state, hyper_c, c)
+                metrics = sweep.unpad(metrics, b - a)
                 returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
                 done = (c + 1) * k
                 row_done[a:b] = done
@@ -484,27 +491,65 @@ def _finished(run_dir: str) -> bool:
 
 
 class _Program:
-    """The jitted, row-sharded ``init`` and ``update_chunk`` of one static configuration, with
-    their compiled executables per row count (reused by later runs in the same process, so a
-    resumed run in the same process runs the very same executable)."""
+    """The jitted, row-sharded ``init``, ``update_chunk`` and evaluation of one static
+    configuration, with their compiled executables per row count (reused by later runs in the
+    same process, so a resumed run in the same process runs the very same executable).
+
+    With evaluation on, the chunk program does not hold the evaluation episodes: it returns the
+    ``eval_snapshot`` of each evaluated update (``Trainer.update_chunk_snapshots``) and a separate
+    program, compiled concurrently, evaluates them (``chunk``); the numbers are those of the
+    in-program evaluation of ``make_train``, and the chunk program compiles about twice as fast
+    on MJX envs."""
 
     def __init__(self, static, k: int, mesh):
         from overlap_jax import sweep
         from overlap_jax.trainer import Trainer
 
         self.trainer = trainer = Trainer(static)
+        self.k = k
         self.init = sweep.sharded(trainer.init, mesh, (0, 0))
-        self.step = sweep.sharded(lambda st, h, u: trainer.update_chunk(st, h, k, u), mesh,
-                                  (0, 0, None), donate=(0,))
+        # evaluated updates of each chunk (1-based update counts), and slots for the most of them
+        self.due = [[d for d in range(c * k + 1, (c + 1) * k + 1) if trainer.eval_due(d)]
+                    for c in range(static.num_updates // k)]
+        self.slots = max(map(len, self.due), default=0)
+        if self.slots:
+            self.step = sweep.sharded(
+                lambda st, h, u: trainer.update_chunk_snapshots(st, h, k, u, self.slots), mesh,
+                (0, 0, None), donate=(0,))
+            self.evaluate = sweep.sharded(jax.vmap(trainer.evaluate_snapshot), mesh, (0,))
+        else:
+            self.step = sweep.sharded(lambda st, h, u: trainer.update_chunk(st, h, k, u), mesh,
+                                      (0, 0, None), donate=(0,))
+            self.evaluate = None
         self._compiled: dict = {}
 
     def compiled(self, keys, hyper, log=print):
-        """``(init, step)`` compiled for ``len(keys)`` rows (compiling both at once if new)."""
+        """``(init, step, evaluate or None)`` compiled for ``len(keys)`` rows (all at once if new)."""
         n = keys.shape[0]
         if n not in self._compiled:
-            self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper)
+            self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper, self.evaluate)
             log_compiled_memory(self._compiled[n][1], log)
         return self._compiled[n]
+
+    def chunk(self, compiled, state, hyper, c: int):
+        """Chunk ``c`` (updates ``c*k+1 .. (c+1)*k``): ``(state, metrics on the host)``, with
+        EVAL_NAMES NaN except at the evaluated updates, as ``Trainer.update_chunk`` gives them."""
+        from overlap_jax.trainer import EVAL_NAMES
+
+        _, step, evaluate = compiled
+        out = step(state, hyper, jnp.asarray(c * self.k, jnp.int32))
+        if evaluate is None:
+            return out[0], jax.device_get(out[1])
+        state, metrics, snaps = out
+        metrics = jax.device_get(metrics)
+        rows = np.asarray(metrics["episode_return"]).shape[0]
+        ev = jax.device_get(evaluate(snaps)) if self.due[c] else {}
+        for name in EVAL_NAMES:
+            m = np.full((rows, self.k), np.nan, np.float32)
+            for slot, d in enumerate(self.due[c]):
+                m[:, d - c * self.k - 1] = ev[name][:, slot]
+            metrics[name] = m
+        return state, metrics
 
 
 @functools.lru_cache(maxsize=16)

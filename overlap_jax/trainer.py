@@ -322,14 +322,52 @@ class Trainer:
     def _eval_metrics(self, state: TrainState, due: Array) -> dict[str, Array]:
         """EVAL_NAMES for ``state`` if ``due`` (an unbatched bool: under vmap the ``cond`` stays a
         real branch, so updates without an evaluation cost nothing), else NaN."""
-        n = self.static.eval_episodes
-
         def run(st):
-            r = self.evaluate(st.params, st.obs_stats, jax.random.fold_in(st.key, 0x5EED), n)
-            return {name: jnp.mean(v) for name, v in zip(EVAL_NAMES, r)}
+            return self.evaluate_snapshot(self.eval_snapshot(st))
 
         skip = lambda st: {name: jnp.full((), jnp.nan) for name in EVAL_NAMES}  # noqa: E731
         return jax.lax.cond(due, run, skip, state)
+
+    def eval_due(self, done: Array | int) -> Array | bool:
+        """Whether the evaluation schedule evaluates after ``done`` updates: every
+        ``eval_interval``-th update and the last one (never with ``eval_every=0``)."""
+        every = self.static.eval_interval
+        if every <= 0:
+            return False
+        return (done % every == 0) | (done == self.static.num_updates)
+
+    def eval_snapshot(self, state: TrainState) -> tuple:
+        """What an evaluation of ``state`` reads (actor, normaliser, RNG key): evaluating the
+        snapshot (``evaluate_snapshot``) gives exactly the in-program evaluation's numbers."""
+        return {"actor": state.params["actor"]}, state.obs_stats, state.key
+
+    def evaluate_snapshot(self, snapshot: tuple) -> dict[str, Array]:
+        """EVAL_NAMES (means over ``eval_episodes`` episodes) of one ``eval_snapshot``."""
+        params, obs_stats, key = snapshot
+        r = self.evaluate(params, obs_stats, jax.random.fold_in(key, 0x5EED), self.static.eval_episodes)
+        return {name: jnp.mean(v) for name, v in zip(EVAL_NAMES, r)}
+
+    def update_chunk_snapshots(self, state: TrainState, hyper: Hyper, num_updates: int,
+                               first_update: Array | int, slots: int):
+        """``update_chunk`` without the evaluation episodes in the program: the ``eval_snapshot``
+        of every evaluated update (in order, at most ``slots`` per chunk) is returned instead,
+        ``(state, metrics, snapshots)``, for a separate evaluation program (``evaluate_snapshot``
+        vmapped over the slots). The chunk program then holds one copy of the env step, which
+        roughly halves its compile for MJX envs; unused slots hold zeros."""
+        template = self.eval_snapshot(state)
+        snaps = jax.tree.map(lambda x: jnp.zeros((slots,) + x.shape, x.dtype), template)
+
+        def step(carry, i):
+            st, snaps, j = carry
+            st, metrics = self.update(st, hyper)
+            due = self.eval_due(i + 1)
+            snaps = jax.tree.map(lambda buf, x: jnp.where(due, buf.at[j].set(x), buf),
+                                 snaps, self.eval_snapshot(st))
+            return (st, snaps, j + jnp.asarray(due, jnp.int32)), metrics
+
+        (state, snaps, _), metrics = jax.lax.scan(
+            step, (state, snaps, jnp.zeros((), jnp.int32)), first_update + jnp.arange(num_updates))
+        return state, metrics, snaps
 
     def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int,
                      first_update: Array | int = 0):
@@ -338,14 +376,10 @@ class Trainer:
         ``first_update`` is the number of updates done before this chunk, passed unbatched
         (``in_axes=None`` under vmap) so the evaluation schedule -- after every
         ``eval_interval``-th update and after the last one -- is a real branch."""
-        s = self.static
-        every = s.eval_interval
-
         def step(st, i):
             st, metrics = self.update(st, hyper)
-            if every > 0:
-                done = i + 1
-                metrics.update(self._eval_metrics(st, (done % every == 0) | (done == s.num_updates)))
+            if self.static.eval_interval > 0:
+                metrics.update(self._eval_metrics(st, self.eval_due(i + 1)))
             return st, metrics
 
         return jax.lax.scan(step, state, first_update + jnp.arange(num_updates))

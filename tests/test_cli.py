@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -113,6 +114,21 @@ def test_tiny_run_writes_run_directory(tmp_path):
     last = ev[ev["update"] == 4]
     assert summary["final_eval_return_det"] == pytest.approx(last["return_det"].tolist(), rel=1e-6)
     assert summary["final_eval_return_stoch_mean"] == pytest.approx(last["return_stoch"].mean(), rel=1e-6)
+    # the CLI evaluates in a separate program (snapshots of the chunk program): the numbers are
+    # those of make_train's in-program evaluation
+    import jax
+
+    from overlap_jax import config
+    from overlap_jax.trainer import make_train, seed_keys
+
+    c = config.load(["total_steps=2048", "seeds=2", "seed=3", "algo=ppo_js", "beta=0.5", "num_envs=4",
+                     "num_steps=128", "eval_every=3", "eval_episodes=2"])
+    _, m = jax.jit(jax.vmap(make_train(c)))(seed_keys(3, 2))
+    for col, name in (("return_det", "eval_return_det"), ("return_stoch", "eval_return_stoch"),
+                      ("length_det", "eval_length_det")):
+        ref = np.asarray(m[name])[:, [2, 3]].T.reshape(-1)  # updates 3, 4; seeds 3, 4
+        np.testing.assert_allclose(ev[col].to_numpy(), ref, rtol=1e-6)
+    assert np.isnan(np.asarray(m["eval_return_det"])[:, [0, 1]]).all()
 
 
 def test_env_aliases_resolve():
