@@ -420,9 +420,11 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
 
 
 def prepare_ours(cfg: Config, seeds: int, algo: str | None = None, chunk: int = 1) -> dict[str, Any]:
-    """Our training program as the CLI builds it (a jitted, vmapped ``update_chunk`` of
-    ``chunk`` updates, state donated, plus the vmapped init), lowered on abstract inputs but
-    not compiled: ``compile_prepared`` compiles several of these at once."""
+    """Our training program as the CLI builds it without evaluation (a jitted, vmapped
+    ``update_chunk`` of ``chunk`` updates, state donated, plus the vmapped init), lowered on
+    abstract inputs but not compiled: ``compile_prepared`` compiles several of these at once.
+    With ``--override eval_every=N`` the evaluation is compiled into this program, as in
+    ``make_train`` (the CLI compiles it as a program of its own)."""
     from overlap_jax.trainer import Trainer, seed_keys
 
     cfg = _with_algo(cfg, algo)
