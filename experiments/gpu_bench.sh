@@ -4,7 +4,7 @@
 source experiments/gpu_env.sh
 if [ -n "${PROFILE_ENV:-}" ]; then
   timeout ${PROFILE_TIMEOUT:-150} python3 experiments/profile_phases.py --env $PROFILE_ENV --seeds 1,9 --out $OUT/phases_$PROFILE_ENV.json \
-    --phases ${PHASES:-diag,update,update_noeval,sgd_bf16,quantile,niter} 2>&1 | grep -v -i warn \
+    --phases ${PHASES:-diag,update,update_noeval,quantile} 2>&1 | grep -v -i warn \
     | tee $OUT/phases_$PROFILE_ENV.log | tail -12
 fi
 timeout ${BENCH_TIMEOUT:-420} python3 -m overlap_jax.bench --envs ${ENVS:-humanoid} --seeds 9 --updates ${UPDATES:-2} \
