@@ -334,11 +334,10 @@ def previous(out: str, args, settings_now: dict[str, Any]) -> tuple[list[dict[st
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ConfigError(f"--merge: cannot read {out}'s scores.csv / metadata.json: "
                           f"{type(e).__name__}: {e}") from None
-    grid_keys = {"clip": "clips", "beta": "betas"}
+    # the grid values of a replaced table need not match; those of a kept one must
+    skip = {"tables"} | {key for t, key in (("clip", "clips"), ("beta", "betas")) if t not in kept_names}
     for k, now in settings_now.items():
-        if k == "tables" or (k in grid_keys.values() and not any(grid_keys[t] == k for t in kept_names)):
-            continue
-        if so.get(k) != now:
+        if k not in skip and so.get(k) != now:
             raise ConfigError(f"--merge: {out} was made with {k}={so.get(k)}, this run has {k}={now}")
     return recs, per_table
 
@@ -358,20 +357,18 @@ def settings(args, c0: config_lib.Config) -> dict[str, Any]:
 
 def _provenance(name: str, p: dict[str, Any]) -> list[str]:
     m = p.get("machine") or {}
-    lines = [f"Table {name}: command `{p.get('command')}`  ",
+    lines = [f"Table {name}: command `{p.get('command')}`",
              f"Machine: {m.get('host')}, {m.get('cpu')} ({m.get('cpu_count')} cores), JAX on "
-             f"{m.get('platform')} ({len(m.get('devices') or [])} device(s))  ",
+             f"{m.get('platform')} ({len(m.get('devices') or [])} device(s))",
              f"Wall time: {p.get('wall_time_s', 0):.0f} s; compile + train time of its programs: "
              f"{p.get('program_time_s', 0):.0f} s ({p.get('programs')} programs, {p.get('rows')} rows); "
              f"finished {p.get('finished')}"]
     if p.get("read_back"):
-        lines[-1] += "  "
         lines.append(f"({p['read_back']} of its programs were read back from run directories trained "
                      "earlier: their compile + train time counts above, their wall time does not.)")
     if p.get("note"):
-        lines[-1] += "  "
         lines.append(p["note"])
-    return lines
+    return [ln + "  " for ln in lines[:-1]] + lines[-1:]  # Markdown line breaks
 
 
 def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> None:
@@ -507,8 +504,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             recs += new
         old_recs, old_tables = kept[env]
         recs = old_recs + recs
-        per_table = {t.name: {**old_tables, **per_table}[t.name] for t in TABLES
-                     if t.name in {**old_tables, **per_table}}
+        merged = {**old_tables, **per_table}
+        per_table = {t.name: merged[t.name] for t in TABLES if t.name in merged}
         meta = {"env": env_id, "machine": host, "rows": len(recs), "runs_root": root,
                 "invocation": {"command": command, "wall_time_s": time.perf_counter() - t0,
                                "programs": len(progs),

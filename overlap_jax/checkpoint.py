@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import shutil
 import threading
@@ -63,21 +64,23 @@ def digest(state: Any) -> str:
     return h.hexdigest()
 
 
+def _empty(x: Any) -> bool:
+    return math.prod(np.shape(x)) == 0
+
+
 def _storable(tree: Any) -> Any:
     """Orbax refuses zero-size arrays (e.g. a Brax pipeline state's ``act`` for a model without
     activations): store a one-element placeholder of the same dtype instead."""
-    return jax.tree.map(lambda x: np.zeros((1,), np.asarray(x).dtype) if np.size(x) == 0 else x, tree)
+    return jax.tree.map(lambda x: np.zeros((1,), np.asarray(x).dtype) if _empty(x) else x, tree)
 
 
 def _abstract_storable(abstract: Any) -> Any:
-    return jax.tree.map(lambda a: jax.ShapeDtypeStruct((1,), a.dtype) if int(np.prod(a.shape)) == 0 else a,
-                        abstract)
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct((1,), a.dtype) if _empty(a) else a, abstract)
 
 
 def _unstorable(abstract: Any, tree: Any) -> Any:
     """Undo ``_storable``: zero-size leaves of ``abstract`` get back their empty arrays."""
-    return jax.tree.map(lambda a, x: np.zeros(a.shape, a.dtype) if int(np.prod(a.shape)) == 0 else x,
-                        abstract, tree)
+    return jax.tree.map(lambda a, x: np.zeros(a.shape, a.dtype) if _empty(a) else x, abstract, tree)
 
 
 def _static_dict(cfg: Config) -> dict[str, Any]:

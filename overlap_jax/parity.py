@@ -88,7 +88,8 @@ def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
     of its ``evals`` training epochs (the one before training is dropped). ``after_seed`` gets
     the result so far after every seed (for partial writes)."""
     s = cfg.static
-    total = per_block * evals * s.batch_size
+    want = [(i + 1) * per_block * s.batch_size for i in range(evals)]  # ours' evaluation steps
+    kwargs = bench.peer_kwargs(cfg)
     curves, times = [], []
     for seed in range(cfg.seed, cfg.seed + cfg.seeds):
         calls: list[tuple[int, float]] = []
@@ -97,11 +98,10 @@ def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
             calls.append((int(num_steps), bench.scalar_metrics(metrics)["eval/episode_reward"]))
 
         t0 = time.perf_counter()
-        bench.brax_ppo_train(cfg, total, seed, evals + 1, progress, run_evals=True,
+        bench.brax_ppo_train(cfg, want[-1], seed, evals + 1, progress, run_evals=True,
                              num_eval_envs=eval_episodes, deterministic_eval=True)
         times.append(time.perf_counter() - t0)
         curve = [c for c in calls if c[0] > 0]
-        want = [(i + 1) * per_block * s.batch_size for i in range(evals)]
         if [n for n, _ in curve] != want:
             raise RuntimeError(f"brax PPO (seed {seed}) evaluated at steps {[n for n, _ in curve]}, "
                                f"expected {want} (batch layout mismatch?)")
@@ -109,7 +109,7 @@ def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
             raise RuntimeError(f"brax PPO (seed {seed}) returned a non-finite evaluation")
         curves.append(curve)
         result = {"steps": want, "returns": [[c[i][1] for c in curves] for i in range(evals)],
-                  "seeds_done": len(curves), "time_s_per_seed": list(times), "kwargs": bench.peer_kwargs(cfg)}
+                  "seeds_done": len(curves), "time_s_per_seed": list(times), "kwargs": kwargs}
         after_seed(result)
     return result
 
