@@ -498,8 +498,8 @@ class _Program:
     With evaluation on, the chunk program does not hold the evaluation episodes: it returns the
     ``eval_snapshot`` of each evaluated update (``Trainer.update_chunk_snapshots``) and a separate
     program, compiled concurrently, evaluates them (``chunk``); the numbers are those of the
-    in-program evaluation of ``make_train``, and the chunk program compiles about twice as fast
-    on MJX envs."""
+    in-program evaluation of ``make_train``, and the chunk program compiles 2.4-2.6x faster on
+    MJX envs (CPU, BENCHMARKS.md)."""
 
     def __init__(self, static, k: int, mesh):
         from overlap_jax import sweep

@@ -352,8 +352,8 @@ class Trainer:
         """``update_chunk`` without the evaluation episodes in the program: the ``eval_snapshot``
         of every evaluated update (in order, at most ``slots`` per chunk) is returned instead,
         ``(state, metrics, snapshots)``, for a separate evaluation program (``evaluate_snapshot``
-        vmapped over the slots). The chunk program then holds one copy of the env step, which
-        roughly halves its compile for MJX envs; unused slots hold zeros."""
+        vmapped over the slots). The chunk program then holds one copy of the env step, so it
+        compiles 2.4-2.6x faster for MJX envs (CPU, BENCHMARKS.md); unused slots hold zeros."""
         template = self.eval_snapshot(state)
         snaps = jax.tree.map(lambda x: jnp.zeros((slots,) + x.shape, x.dtype), template)
 

@@ -210,3 +210,18 @@ def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
         assert all(1.0 <= v <= 1000.0 for x in r for v in x), r
     assert res["final"]["diff"] == pytest.approx(res["ours"]["returns"][-1][0] - res["brax"]["returns"][-1][0])
     assert "| 384 |" in capsys.readouterr().out
+
+
+def test_compile_programs_script_times_four_programs(tmp_path):
+    """experiments/compile_programs.py (the compile table in BENCHMARKS.md) on CartPole."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
+    import compile_programs
+
+    out = tmp_path / "c.json"
+    assert compile_programs.main(["--env", "cartpole", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["compile_s"]) == {"init", "chunk_with_eval", "chunk_snapshots", "eval_program"}
+    assert all(positive_finite(v) for v in res["compile_s"].values())
+    assert res["versions"]["jax"]

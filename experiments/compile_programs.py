@@ -1,0 +1,75 @@
+"""Compile time of each program the CLI builds, one at a time (no contention between them).
+
+    python experiments/compile_programs.py --env humanoid [--out compile.json]
+
+Programs (1 seed, ``num_envs=16 num_steps=16``, 1 update per chunk, ``eval_every=4
+eval_episodes=4`` unless overridden with ``--set``): ``init``; ``chunk_with_eval`` (the chunk
+with the evaluation episodes inside, as ``make_train`` and the CLI before 2026-12-14 built it);
+``chunk_snapshots`` (the CLI's chunk now, returning evaluation snapshots); ``eval_program`` (the
+CLI's separate evaluation of those snapshots). Prints one line per program and a JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+DEFAULTS = ["num_envs=16", "num_steps=16", "total_steps=4096", "eval_every=4", "eval_episodes=4", "seeds=1"]
+
+
+def compile_times(env: str, overrides: list[str] = ()) -> dict[str, float]:
+    """Seconds to compile each of the four programs, compiled one after another."""
+    import jax
+    import jax.numpy as jnp
+
+    from overlap_jax import config, sweep
+    from overlap_jax.trainer import Trainer, seed_keys
+
+    cfg = config.load([f"env={env}", *DEFAULTS, *overrides])
+    tr, mesh = Trainer(cfg.static), sweep.row_mesh()
+    keys = seed_keys(0, 1)
+    hyper = jax.tree.map(lambda x: jnp.asarray(x)[None], cfg.hyper.as_arrays())
+    init = sweep.sharded(tr.init, mesh, (0, 0))
+    with_eval = sweep.sharded(lambda st, h, u: tr.update_chunk(st, h, 1, u), mesh, (0, 0, None), donate=(0,))
+    snapshots = sweep.sharded(lambda st, h, u: tr.update_chunk_snapshots(st, h, 1, u, 1), mesh,
+                              (0, 0, None), donate=(0,))
+    evaluate = sweep.sharded(jax.vmap(tr.evaluate_snapshot), mesh, (0,))
+    state, first = jax.eval_shape(init, keys, hyper), jnp.zeros((), jnp.int32)
+    snaps = jax.eval_shape(snapshots, state, hyper, first)[2]
+    out = {}
+    for name, lower in (("init", lambda: init.lower(keys, hyper)),
+                        ("chunk_with_eval", lambda: with_eval.lower(state, hyper, first)),
+                        ("chunk_snapshots", lambda: snapshots.lower(state, hyper, first)),
+                        ("eval_program", lambda: evaluate.lower(snaps))):
+        t = time.perf_counter()
+        lower().compile()
+        out[name] = time.perf_counter() - t
+        print(f"{env} {name}: {out[name]:.1f} s", flush=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="humanoid")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", default=None, help="also write the JSON here")
+    a = p.parse_args(argv)
+    from overlap_jax import runs
+
+    res = {"env": a.env, "overrides": DEFAULTS + a.set, "compile_s": compile_times(a.env, a.set),
+           "versions": runs.versions()}
+    print(json.dumps(res["compile_s"]))
+    if a.out:
+        runs.write_json(a.out, res)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
