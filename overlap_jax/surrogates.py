@@ -206,12 +206,20 @@ def ratio_diagnostics(algo: str, logp: Array, logp_old: Array, adv: Array, clip_
     x = ratios(logp.ravel(), logp_old.ravel())
     adv = adv.ravel()
     bc_est = jnp.mean(x.q)
+    # One sort serves both p99s and the extremes: r = exp(log r) is monotone, so the sorted r
+    # is exp(sorted log r), and p99 interpolates linearly between the same two order statistics
+    # (numpy's default "linear" method, as jnp.quantile).
+    sorted_log_r = jnp.sort(x.log_r)
+    pos = 0.99 * (sorted_log_r.shape[0] - 1)
+    lo, frac = int(pos), pos - int(pos)
+    hi = min(lo + 1, sorted_log_r.shape[0] - 1)
     out = {}
-    for name, v in (("ratio", x.r), ("logr", x.log_r)):
+    for name, v, f in (("ratio", x.r, jnp.exp), ("logr", x.log_r, lambda u: u)):
+        a, b = f(sorted_log_r[lo]), f(sorted_log_r[hi])
         out[f"{name}_mean"] = jnp.mean(v)
-        out[f"{name}_p99"] = jnp.quantile(v, 0.99)
-        out[f"{name}_max"] = jnp.max(v)
-        out[f"{name}_min"] = jnp.min(v)
+        out[f"{name}_p99"] = a + (b - a) * frac
+        out[f"{name}_max"] = f(sorted_log_r[-1])
+        out[f"{name}_min"] = f(sorted_log_r[0])
     out["kl"] = jnp.mean(divergences.kl(x.log_r))
     out["bc"] = bc_est
     out["h2"] = 1.0 - bc_est
