@@ -150,12 +150,10 @@ def _with_algo(cfg: Config, algo: str | None) -> Config:
 # ---- (a) the ceiling ----------------------------------------------------------------------
 
 
-def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = None) -> dict[str, Any]:
-    """Env steps/s of ``num_envs`` auto-resetting envs under ``lax.scan`` over ``num_steps``,
-    acting with the trainer's initial policy (actor forward, sample, ``VecEnv.step``).
-
-    The scan is compiled once; ``warmup`` untimed calls, then ``repeats`` timed calls, each
-    carrying the env state (donated) into the next."""
+def prepare_ceiling(cfg: Config, seed: int | None = None) -> dict[str, Any]:
+    """The ceiling's program (see ``ceiling``) lowered but not compiled, with its inputs: the
+    trainer's initial state is built here (a small program of its own, timed into
+    ``setup_time_s``); ``compile_prepared`` compiles it beside other programs."""
     from overlap_jax.trainer import Trainer
 
     s = cfg.static
@@ -177,12 +175,29 @@ def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = N
 
     t0 = time.perf_counter()
     state = jax.jit(trainer.init)(k_init, hyper)
-    params, stats = state.params, state.obs_stats
     carry = (state.env_state, k_act)
-    run = jax.jit(scan_steps, donate_argnums=0)
-    compiled = run.lower(carry, params, stats).compile()
     jax.block_until_ready(carry)
-    compile_time = time.perf_counter() - t0
+    lowered = jax.jit(scan_steps, donate_argnums=0).lower(carry, state.params, state.obs_stats)
+    return {"cfg": cfg, "lowered": (lowered,), "inputs": (carry, state.params, state.obs_stats),
+            "setup_time_s": time.perf_counter() - t0}
+
+
+def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = None,
+            prepared: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Env steps/s of ``num_envs`` auto-resetting envs under ``lax.scan`` over ``num_steps``,
+    acting with the trainer's initial policy (actor forward, sample, ``VecEnv.step``).
+
+    The scan is compiled once (or taken from ``prepared``, see ``prepare_ceiling``);
+    ``warmup`` untimed calls, then ``repeats`` timed calls, each carrying the env state
+    (donated) into the next. ``compile_time_s`` includes building the initial state."""
+    p = prepared
+    if p is None:
+        p = prepare_ceiling(cfg, seed)
+        compile_prepared([p])
+    s = cfg.static
+    (compiled,) = p["compiled"]
+    carry, params, stats = p["inputs"]
+    compile_time = p["setup_time_s"] + p["compile_time_s"]
 
     for _ in range(warmup):
         carry, total = compiled(carry, params, stats)
@@ -204,6 +219,7 @@ def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = N
         "time_s": elapsed,
         "env_steps_per_sec": steps / elapsed,
         "compile_time_s": compile_time,
+        "compile_concurrency": p.get("compile_concurrency", 1),
         "reward_sum_last": float(total),
         "program_bytes": program_bytes(compiled),
         "peak_bytes": peak_memory_bytes(),
@@ -440,23 +456,24 @@ def prepare_ours(cfg: Config, seeds: int, algo: str | None = None, chunk: int = 
 
 
 def compile_prepared(preps: Sequence[dict[str, Any]], threads: int = 8) -> None:
-    """Compile every prepared program's init and step concurrently (XLA compiles release the
-    GIL). Each gets ``compiled`` and ``compile_time_s`` (the longer of its two compiles, timed
-    inside its thread, so it includes contention with the others; ``compile_concurrency``
-    says how many ran at once)."""
+    """Compile every prepared program (``prepare_ours``: init and step; ``prepare_ceiling``:
+    the scan) concurrently (XLA compiles release the GIL). Each gets ``compiled`` and
+    ``compile_time_s`` (the longest of its compiles, timed inside its thread, so it includes
+    contention with the others; ``compile_concurrency`` says how many preps compiled at once)."""
     import concurrent.futures as cf
 
     def one(low):
         t = time.perf_counter()
         return low.compile(), time.perf_counter() - t
 
-    jobs = [(i, j) for i in range(len(preps)) for j in range(2)]
+    jobs = [(i, j) for i, p in enumerate(preps) for j in range(len(p["lowered"]))]
     with cf.ThreadPoolExecutor(max(1, min(threads, len(jobs)))) as ex:
         futs = {job: ex.submit(one, preps[job[0]]["lowered"][job[1]]) for job in jobs}
         done = {job: f.result() for job, f in futs.items()}
     for i, p in enumerate(preps):
-        p["compiled"] = (done[(i, 0)][0], done[(i, 1)][0])
-        p["compile_time_s"] = max(done[(i, 0)][1], done[(i, 1)][1])
+        mine = [done[(i, j)] for j in range(len(p["lowered"]))]
+        p["compiled"] = tuple(c for c, _ in mine)
+        p["compile_time_s"] = max(t for _, t in mine)
         p["compile_concurrency"] = len(preps)
 
 
@@ -645,35 +662,49 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
                            "ours": {}, "errors": {}}
     out["config"].pop("yaml", None)
 
-    def attempt(name, fn):
+    def attempt(name, fn, report=True):
         try:
             res = fn()
-            log(f"{env} {name}: {res['env_steps_per_sec']:,.0f} env steps/s "
-                f"(compile {res['compile_time_s']:.1f}s)")
-            return res
         except Exception as e:  # keep going: one broken measurement should not lose the rest
             msg = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
             out["errors"][name] = msg
             log(f"{env} {name}: FAILED {msg}")
             return None
+        if report:
+            log(f"{env} {name}: {res['env_steps_per_sec']:,.0f} env steps/s "
+                f"(compile {res['compile_time_s']:.1f}s)")
+        return res
 
+    # Programs are lowered first, then compiled together: the first of ours (algo[0], 1 seed)
+    # alone, as the CLI compiles, so its compile time is the one a user waits for; then the
+    # rest of ours and the ceilings concurrently (their compile times include that contention).
+    seed_counts = [1] if seeds == 1 else [1, seeds]
+    ceilings = {}
     if "ceiling" in parts:
-        out["ceiling"] = attempt("ceiling", lambda: ceiling(cfg, repeats=ceiling_repeats))
+        ceilings["ceiling"] = cfg
     if "ceiling_n" in parts and seeds > 1:
         # the env alone at the N-seed run's batch (seeds x num_envs envs): what bounds the
         # N-seed / 1-seed ratio from the env side
-        big = dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, num_envs=seeds * cfg.static.num_envs))
-        out["ceiling_n"] = attempt(f"ceiling x{seeds} envs", lambda: ceiling(big, repeats=ceiling_repeats))
-    seed_counts = [1] if seeds == 1 else [1, seeds]
+        ceilings["ceiling_n"] = dataclasses.replace(
+            cfg, static=dataclasses.replace(cfg.static, num_envs=seeds * cfg.static.num_envs))
+    label = {"ceiling": "ceiling", "ceiling_n": f"ceiling x{seeds} envs"}
+    preps: dict[Any, Any] = {}
+    for name, c in ceilings.items():
+        preps[name] = attempt(label[name], lambda c=c: prepare_ceiling(c), report=False)
     if "ours" in parts:
-        # The first program (algo[0], 1 seed) compiles alone, as the CLI compiles: its
-        # compile time is the one a user waits for; the rest compile concurrently.
-        preps = {(a, n): prepare_ours(cfg, n, a, chunk) for a in algos for n in seed_counts}
-        first, rest = list(preps)[:1], list(preps)[1:]
-        t = time.perf_counter()
-        compile_prepared([preps[k] for k in first])
-        compile_prepared([preps[k] for k in rest])
-        log(f"{env}: {len(preps)} programs compiled in {time.perf_counter() - t:.1f}s")
+        for a in algos:
+            for n in seed_counts:
+                preps[(a, n)] = prepare_ours(cfg, n, a, chunk)
+    preps = {k: p for k, p in preps.items() if p is not None}
+    first = [k for k in preps if k not in ceilings][:1]
+    t = time.perf_counter()
+    compile_prepared([preps[k] for k in first])
+    compile_prepared([p for k, p in preps.items() if k not in first])
+    log(f"{env}: {len(preps)} programs compiled in {time.perf_counter() - t:.1f}s")
+    for name, c in ceilings.items():
+        if name in preps:
+            out[name] = attempt(label[name], lambda: ceiling(c, repeats=ceiling_repeats, prepared=preps[name]))
+            preps[name] = None
     for algo in algos if "ours" in parts else ():
         out["ours"][algo] = {}
         for n in seed_counts:
