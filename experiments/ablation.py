@@ -293,7 +293,8 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return {"host": platform.node(), "cpu": cpu, "cpu_count": os.cpu_count(),
-            "platform": jax.devices()[0].platform, "devices": [str(d) for d in jax.local_devices()],
+            "platform": jax.devices()[0].platform, "device_kind": jax.devices()[0].device_kind,
+            "devices": [str(d) for d in jax.local_devices()],
             "versions": runs.versions()}
 
 
@@ -359,7 +360,8 @@ def _provenance(name: str, p: dict[str, Any]) -> list[str]:
     m = p.get("machine") or {}
     lines = [f"Table {name}: command `{p.get('command')}`",
              f"Machine: {m.get('host')}, {m.get('cpu')} ({m.get('cpu_count')} cores), JAX on "
-             f"{m.get('platform')} ({len(m.get('devices') or [])} device(s))",
+             f"{m.get('platform')} ({len(m.get('devices') or [])} device(s)"
+             + (f": {m['device_kind']})" if m.get("device_kind") and m.get("platform") != "cpu" else ")"),
              f"Wall time: {p.get('wall_time_s', 0):.0f} s; compile + train time of its programs: "
              f"{p.get('program_time_s', 0):.0f} s ({p.get('programs')} programs, {p.get('rows')} rows); "
              f"finished {p.get('finished')}"]
