@@ -6,7 +6,8 @@
 # persistent compilation cache lets brax's second and later seeds reuse its first seed's compile.
 # With ABLATION_ENV set, `experiments/ablation.py --env $ABLATION_ENV` runs beside them (issue 6),
 # one process per table (their programs compile in parallel on the host's cores); the run
-# directories and per-table results come back as $OUT/ablation_$ABLATION_ENV.tgz, and
+# directories (without checkpoints) and per-table results come back as
+# $OUT/ablation_$ABLATION_ENV.tgz, and
 # `ablation.py --runs-root <unpacked>/runs` reads them back into one results directory.
 # Example: ENVS=humanoid,ant STEPS_humanoid=5000000 STEPS=8000000 SEEDS=3 PARITY_MEM=0.3 \
 #   ABLATION_ENV=cartpole ABLATION_MEM=0.12 bash experiments/gpu_parity.sh
@@ -33,7 +34,8 @@ wait
 for env in "${envs[@]}"; do echo "== $env"; tail -16 $OUT/parity_$env.log; done
 if [ ${#tables[@]} -gt 0 ]; then
   cp /tmp/ablation_*.log /tmp/ablation/
-  tar czf $OUT/ablation_$ABLATION_ENV.tgz -C /tmp/ablation .
+  # checkpoints stay behind: with them the tarball passes the 16 MB a returned file may have
+  tar czf $OUT/ablation_$ABLATION_ENV.tgz --exclude='checkpoint*' -C /tmp/ablation .
   for t in "${tables[@]}"; do echo "== ablation $ABLATION_ENV $t"; tail -4 /tmp/ablation_$t.log; done
 fi
 true
