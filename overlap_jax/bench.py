@@ -195,7 +195,7 @@ def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = N
         p = prepare_ceiling(cfg, seed)
         compile_prepared([p])
     s = cfg.static
-    (compiled,) = p["compiled"]
+    (compiled,) = _compiled(p)
     carry, params, stats = p["inputs"]
     compile_time = p["setup_time_s"] + p["compile_time_s"]
 
@@ -459,12 +459,17 @@ def compile_prepared(preps: Sequence[dict[str, Any]], threads: int = 8) -> None:
     """Compile every prepared program (``prepare_ours``: init and step; ``prepare_ceiling``:
     the scan) concurrently (XLA compiles release the GIL). Each gets ``compiled`` and
     ``compile_time_s`` (the longest of its compiles, timed inside its thread, so it includes
-    contention with the others; ``compile_concurrency`` says how many preps compiled at once)."""
+    contention with the others; ``compile_concurrency`` says how many preps compiled at once).
+    A failed compile is kept as ``compile_error`` (raised when that program is measured), so
+    one broken program does not stop the others."""
     import concurrent.futures as cf
 
     def one(low):
         t = time.perf_counter()
-        return low.compile(), time.perf_counter() - t
+        try:
+            return low.compile(), time.perf_counter() - t
+        except Exception as e:  # recorded on its prep: the others still compile and run
+            return e, time.perf_counter() - t
 
     jobs = [(i, j) for i, p in enumerate(preps) for j in range(len(p["lowered"]))]
     with cf.ThreadPoolExecutor(max(1, min(threads, len(jobs)))) as ex:
@@ -473,8 +478,16 @@ def compile_prepared(preps: Sequence[dict[str, Any]], threads: int = 8) -> None:
     for i, p in enumerate(preps):
         mine = [done[(i, j)] for j in range(len(p["lowered"]))]
         p["compiled"] = tuple(c for c, _ in mine)
+        p["compile_error"] = next((c for c, _ in mine if isinstance(c, Exception)), None)
         p["compile_time_s"] = max(t for _, t in mine)
         p["compile_concurrency"] = len(preps)
+
+
+def _compiled(prep: dict[str, Any]) -> tuple:
+    """A prep's compiled programs, or its ``compile_error`` raised."""
+    if prep.get("compile_error") is not None:
+        raise prep["compile_error"]
+    return prep["compiled"]
 
 
 def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
@@ -490,7 +503,7 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
         compile_prepared([p])
     cfg, chunk, hyper = p["cfg"], p["chunk"], p["hyper"]
     s = cfg.static
-    init_c, step_c = p["compiled"]
+    init_c, step_c = _compiled(p)
     n_chunks = max(1, -(-updates // chunk))
     state = init_c(p["keys"], hyper)
     done = 0

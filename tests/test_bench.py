@@ -132,6 +132,27 @@ def test_ratios_missing_sides_are_none():
     assert "| x | bppo |" in md and "boom" in md
 
 
+def test_compile_failure_stays_with_its_program():
+    """One program failing to compile is recorded on its prep (raised when it is measured); the
+    programs compiled beside it are unaffected."""
+    class Lowered:
+        def __init__(self, fail):
+            self.fail = fail
+
+        def compile(self):
+            if self.fail:
+                raise RuntimeError("no kernel for this shape")
+            return "executable"
+
+    good, bad = {"lowered": (Lowered(False), Lowered(False))}, {"lowered": (Lowered(False), Lowered(True))}
+    bench.compile_prepared([good, bad])
+    assert good["compiled"] == ("executable", "executable") and good["compile_error"] is None
+    assert good["compile_concurrency"] == bad["compile_concurrency"] == 2
+    assert bench._compiled(good) == ("executable", "executable")
+    with pytest.raises(RuntimeError, match="no kernel"):
+        bench._compiled(bad)
+
+
 @pytest.mark.parametrize("env,unroll,batch", [
     ("humanoid", 10, 1024), ("ant", 5, 2048), ("halfcheetah", 20, 512), ("cheetah_run", 30, 1024),
 ])
