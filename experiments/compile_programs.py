@@ -30,24 +30,24 @@ def compile_times(env: str, overrides: list[str] = ()) -> dict[str, float]:
     import jax.numpy as jnp
 
     from overlap_jax import config, sweep
-    from overlap_jax.trainer import Trainer, seed_keys
+    from overlap_jax.train import _Program
+    from overlap_jax.trainer import seed_keys
 
     cfg = config.load([f"env={env}", *DEFAULTS, *overrides])
-    tr, mesh = Trainer(cfg.static), sweep.row_mesh()
-    keys = seed_keys(0, 1)
+    mesh = sweep.row_mesh()
+    cli = _Program(cfg.static, 1, mesh)  # the CLI's own init, chunk (snapshots) and evaluation
+    if cli.evaluate is None:
+        raise ValueError("no update of this run is evaluated: pass --set eval_every=N")
+    tr, keys = cli.trainer, seed_keys(0, 1)
     hyper = jax.tree.map(lambda x: jnp.asarray(x)[None], cfg.hyper.as_arrays())
-    init = sweep.sharded(tr.init, mesh, (0, 0))
     with_eval = sweep.sharded(lambda st, h, u: tr.update_chunk(st, h, 1, u), mesh, (0, 0, None), donate=(0,))
-    snapshots = sweep.sharded(lambda st, h, u: tr.update_chunk_snapshots(st, h, 1, u, 1), mesh,
-                              (0, 0, None), donate=(0,))
-    evaluate = sweep.sharded(jax.vmap(tr.evaluate_snapshot), mesh, (0,))
-    state, first = jax.eval_shape(init, keys, hyper), jnp.zeros((), jnp.int32)
-    snaps = jax.eval_shape(snapshots, state, hyper, first)[2]
+    state, first = jax.eval_shape(cli.init, keys, hyper), jnp.zeros((), jnp.int32)
+    snaps = jax.eval_shape(cli.step, state, hyper, first)[2]
     out = {}
-    for name, lower in (("init", lambda: init.lower(keys, hyper)),
+    for name, lower in (("init", lambda: cli.init.lower(keys, hyper)),
                         ("chunk_with_eval", lambda: with_eval.lower(state, hyper, first)),
-                        ("chunk_snapshots", lambda: snapshots.lower(state, hyper, first)),
-                        ("eval_program", lambda: evaluate.lower(snaps))):
+                        ("chunk_snapshots", lambda: cli.step.lower(state, hyper, first)),
+                        ("eval_program", lambda: cli.evaluate.lower(snaps))):
         t = time.perf_counter()
         lower().compile()
         out[name] = time.perf_counter() - t
@@ -63,8 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     from overlap_jax import runs
 
-    res = {"env": a.env, "overrides": DEFAULTS + a.set, "compile_s": compile_times(a.env, a.set),
-           "versions": runs.versions()}
+    try:
+        times = compile_times(a.env, a.set)
+    except ValueError as e:  # ConfigError is one too
+        print(f"compile_programs: error: {e}", file=sys.stderr)
+        return 2
+    res = {"env": a.env, "overrides": DEFAULTS + a.set, "compile_s": times, "versions": runs.versions()}
     print(json.dumps(res["compile_s"]))
     if a.out:
         runs.write_json(a.out, res)

@@ -13,7 +13,8 @@ timeout ${BENCH_TIMEOUT:-420} python3 -m overlap_jax.bench --envs ${ENVS:-humano
   | grep -v -i warn | tee $OUT/bench.log | grep -v "^\[bench\] device" | tail -12
 if [ -n "${CLI_ENV:-}" ]; then
   # the CLI's own compile (chunk, init and evaluation programs compiled concurrently) and speed
-  # for one seed over 3 updates; the summary comes back as $OUT/cli_summary.json
+  # for one seed over CLI_STEPS env steps (default: 3 humanoid updates); the summary comes back
+  # as $OUT/cli_summary.json
   timeout ${CLI_TIMEOUT:-100} python3 -m overlap_jax.train env=$CLI_ENV algo=ppo seeds=1 \
     total_steps=${CLI_STEPS:-983040} progress=false run_dir=/tmp/cli_run 2>&1 | grep -v -i warn | tail -4
   cp /tmp/cli_run/summary.json $OUT/cli_summary.json 2>/dev/null

@@ -15,8 +15,9 @@ source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 envs=(${ENVS//,/ })
 tables=(${ABLATION_TABLES:-clip beta})
-# memory shares: the parity runs get PARITY_MEM each, every ablation table ABLATION_MEM
 [ -n "${ABLATION_ENV:-}" ] || tables=()
+# memory shares: the parity runs get PARITY_MEM each (default 0.9 split evenly), every ablation
+# table ABLATION_MEM
 for env in "${envs[@]}"; do
   steps_var=STEPS_$env
   ( export XLA_PYTHON_CLIENT_MEM_FRACTION=${PARITY_MEM:-$(python3 -c "print(round(0.9 / ${#envs[@]}, 2))")}
