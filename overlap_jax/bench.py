@@ -70,9 +70,13 @@ PEER_NOTES = (
     "num_steps), num_updates_per_batch = epochs, network sizes and activation, obs "
     "normalisation, gamma, gae_lambda, lr, entropy, value coefficient, reward scaling, clip eps, "
     "max grad norm, time limit, no evaluation episodes on either side (ours eval_every=0 unless "
-    "overridden, brax run_evals=False). Not matched: brax keeps lr constant (ours anneals if "
-    "anneal_lr), initialises with lecun_uniform (ours orthogonal), masks truncations in GAE "
-    "(ours bootstraps V(final obs)), and computes no overlap diagnostics (ours does, per update)."
+    "overridden, brax run_evals=False). Matched only where ours is configured so (the env YAML "
+    "or --override): GAE over unroll_length-step segments recomputed per minibatch "
+    "(unroll_length, recompute_adv), the normaliser updated before the SGD (obs_norm_update), "
+    "lecun_uniform init (network.init), Adam's eps 1e-8 (adam_eps), constant lr (anneal_lr). "
+    "Not matched: brax masks truncations in GAE (ours bootstraps V(final obs)), estimates the "
+    "tanh-Gaussian entropy with a sample (ours: the pre-squash Gaussian's), does not clip "
+    "normalised observations (ours at +-10), and computes no overlap diagnostics (ours does)."
 )
 
 TABLE_COLUMNS = (
@@ -231,9 +235,10 @@ def ceiling(cfg: Config, repeats: int = 3, warmup: int = 1, seed: int | None = N
 
 def peer_layout(static: Static) -> dict[str, int]:
     """Brax PPO's batch layout for our ``num_envs x num_steps`` batch, ``minibatches`` and
-    ``epochs``: ``unroll_length`` from ``PEER_UNROLL`` (the largest value <= it that divides the
-    batch evenly), ``batch_size = num_envs * num_steps / (unroll_length * num_minibatches)``."""
-    want = PEER_UNROLL.get(static.env, DEFAULT_UNROLL)
+    ``epochs``: ``unroll_length`` is ours where set, else from ``PEER_UNROLL`` (the largest value
+    <= it that divides the batch evenly), ``batch_size = num_envs * num_steps / (unroll_length *
+    num_minibatches)``."""
+    want = static.unroll_length or PEER_UNROLL.get(static.env, DEFAULT_UNROLL)
     for u in range(min(want, static.num_steps), 0, -1):
         if static.num_steps % u == 0 and (static.num_envs * static.num_steps // u) % static.minibatches == 0:
             break

@@ -23,7 +23,7 @@ from flax import struct
 
 from overlap_jax import surrogates
 from overlap_jax.envs import ALIASES, ENVS, resolve
-from overlap_jax.networks import ACTIVATIONS
+from overlap_jax.networks import ACTIVATIONS, INITS
 
 CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
 
@@ -52,7 +52,12 @@ class Static:
     std_type: str = "param"  # "param" (state-independent) | "state" (softplus head)
     init_std: float = 1.0
     squash: str = "clip"  # continuous actions: "tanh" | "clip"
+    init: str = "orthogonal"  # network weights: "orthogonal" | "lecun_uniform" (networks.INITS)
     normalize_obs: bool = True
+    obs_norm_update: str = "after"  # "after": the update trains on the rollout's normalisation;
+    # "before": the statistics absorb the batch first and the update re-normalises it (brax)
+    unroll_length: int = 0  # GAE segments: 0 = one per env over num_steps; L = cut every L steps
+    recompute_adv: bool = False  # GAE again in every minibatch with the current critic (brax)
     anneal_lr: bool = True
     adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
     eval_every: int | None = None  # updates between evaluations; None: ~10 per run; 0: none
@@ -65,6 +70,15 @@ class Static:
     @property
     def minibatch_size(self) -> int:
         return self.batch_size // self.minibatches
+
+    @property
+    def segment_length(self) -> int:
+        """Steps per GAE segment (``unroll_length``, or the whole rollout)."""
+        return self.unroll_length or self.num_steps
+
+    @property
+    def num_segments(self) -> int:
+        return self.batch_size // self.segment_length
 
     @property
     def num_updates(self) -> int:
@@ -92,6 +106,7 @@ class Hyper:
     gae_lambda: Any = 0.95
     max_grad_norm: Any = 0.5
     reward_scale: Any = 1.0
+    adam_eps: Any = 1e-5
 
     def as_arrays(self) -> "Hyper":
         """The same values as float32 arrays: the form the compiled program takes."""
@@ -161,6 +176,15 @@ def validate(cfg: Config) -> Config:
            f"unknown activation {s.activation!r}; allowed: {', '.join(ACTIVATIONS)}")
     _check(s.std_type in ("param", "state"), f"std_type must be 'param' or 'state', got {s.std_type!r}")
     _check(s.squash in ("tanh", "clip"), f"squash must be 'tanh' or 'clip', got {s.squash!r}")
+    _check(s.init in INITS, f"network.init must be one of {', '.join(INITS)}, got {s.init!r}")
+    _check(s.obs_norm_update in ("after", "before"),
+           f"obs_norm_update must be 'after' or 'before', got {s.obs_norm_update!r}")
+    _check(isinstance(s.unroll_length, int) and s.unroll_length >= 0 and
+           (s.unroll_length == 0 or s.num_steps % s.unroll_length == 0),
+           f"unroll_length must be 0 (whole rollout) or divide num_steps={s.num_steps}, got {s.unroll_length!r}")
+    _check(not s.recompute_adv or s.num_segments % s.minibatches == 0,
+           f"recompute_adv=true shuffles whole GAE segments: minibatches={s.minibatches} must divide the "
+           f"{s.num_segments} segments (num_envs*num_steps/unroll_length)")
     _check(s.reset_mode in (None, "fresh", "cached"),
            f"reset_mode must be fresh, cached or null, got {s.reset_mode!r}")
     _check(s.eval_every is None or (isinstance(s.eval_every, int) and s.eval_every >= 0),
@@ -192,6 +216,7 @@ def validate(cfg: Config) -> Config:
     _check(0 <= h.gae_lambda <= 1, f"gae_lambda must be in [0, 1], got {h.gae_lambda}")
     _check(h.max_grad_norm > 0, f"max_grad_norm must be > 0, got {h.max_grad_norm}")
     _check(h.reward_scale > 0, f"reward_scale must be > 0, got {h.reward_scale}")
+    _check(h.adam_eps > 0, f"adam_eps must be > 0, got {h.adam_eps}")
     _check(isinstance(cfg.seeds, int) and cfg.seeds >= 1, f"seeds must be an integer >= 1, got {cfg.seeds!r}")
     _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
     _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
@@ -262,13 +287,18 @@ def from_dict(d: dict) -> Config:
         std_type=str(net["std_type"]),
         init_std=float(net["init_std"]),
         squash=str(net["squash"]),
+        init=str(net.get("init", "orthogonal")),
         normalize_obs=flag("normalize_obs"),
+        obs_norm_update=str(d.get("obs_norm_update", "after")),
+        unroll_length=num("unroll_length", int) if "unroll_length" in d else 0,
+        recompute_adv=flag("recompute_adv") if "recompute_adv" in d else False,
         anneal_lr=flag("anneal_lr"),
         adaptive_beta=flag("adaptive_beta"),
         eval_every=None if d.get("eval_every") is None else num("eval_every", int),
         eval_episodes=num("eval_episodes", int),
     )
-    hyper = Hyper(**{k: num(k) for k in HYPER_FIELDS})
+    # keys added after a run directory was written take their defaults (older config.yaml)
+    hyper = Hyper(**{k: num(k) if k in d else getattr(Hyper(), k) for k in HYPER_FIELDS})
     upc = d.get("updates_per_chunk")
     ckpt_every = d.get("checkpoint_every")
     mem = d.get("memory_limit_mb")
@@ -297,8 +327,9 @@ def from_dict(d: dict) -> Config:
 SWEEP_STATIC = (
     "env", "algo", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
     "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
-    "network.init_std", "network.squash", "env.backend", "env.episode_length", "env.reset_mode",
-    "normalize_obs", "anneal_lr", "adaptive_beta",
+    "network.init_std", "network.squash", "network.init", "env.backend", "env.episode_length",
+    "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "anneal_lr",
+    "adaptive_beta",
 )
 SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program
 

@@ -20,6 +20,10 @@ import numpy as np
 Array = jax.Array
 
 ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.silu, "elu": nn.elu}
+INITS = ("orthogonal", "lecun_uniform")
+"""Weight initialisations: ``orthogonal`` (gain sqrt(2) for hidden layers, a small gain for the
+policy output, 1 for the value output: the usual PPO choice) or ``lecun_uniform`` for every
+layer, output included (brax.training's networks). Biases start at zero either way."""
 
 
 def orthogonal(scale: float = 1.0):
@@ -56,14 +60,19 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     activation: str = "tanh"
-    out_scale: float = 1.0
+    out_scale: float = 1.0  # orthogonal init only: the output layer's gain
+    weight_init: str = "orthogonal"  # see INITS
 
     @nn.compact
     def __call__(self, x: Array) -> Array:
         act = ACTIVATIONS[self.activation]
+
+        def kernel(gain):
+            return orthogonal(gain) if self.weight_init == "orthogonal" else nn.initializers.lecun_uniform()
+
         for h in self.hidden:
-            x = act(nn.Dense(h, kernel_init=orthogonal(np.sqrt(2.0)))(x))
-        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale))(x)
+            x = act(nn.Dense(h, kernel_init=kernel(np.sqrt(2.0)))(x))
+        return nn.Dense(self.out, kernel_init=kernel(self.out_scale))(x)
 
 
 class Actor(nn.Module):
@@ -76,19 +85,20 @@ class Actor(nn.Module):
     std_type: str = "param"  # "param": state-independent log-std; "state": softplus head
     init_std: float = 1.0
     min_std: float = 1e-3
+    weight_init: str = "orthogonal"  # see INITS
 
     @nn.compact
     def __call__(self, obs: Array):
         if self.discrete:
-            return MLP(self.hidden, self.action_dim, self.activation, 0.01)(obs)
+            return MLP(self.hidden, self.action_dim, self.activation, 0.01, self.weight_init)(obs)
         if self.std_type == "param":
-            mean = MLP(self.hidden, self.action_dim, self.activation, 0.01)(obs)
+            mean = MLP(self.hidden, self.action_dim, self.activation, 0.01, self.weight_init)(obs)
             log_std = self.param(
                 "log_std", nn.initializers.constant(np.log(self.init_std)), (self.action_dim,)
             )
             std = jnp.broadcast_to(jnp.exp(log_std), mean.shape) + self.min_std
             return mean, std
-        out = MLP(self.hidden, 2 * self.action_dim, self.activation, 0.01)(obs)
+        out = MLP(self.hidden, 2 * self.action_dim, self.activation, 0.01, self.weight_init)(obs)
         mean, pre_std = jnp.split(out, 2, axis=-1)
         # softplus(x + c) = init_std at x = 0 (the head starts near zero)
         shift = np.log(np.expm1(max(self.init_std - self.min_std, 1e-6)))
@@ -98,10 +108,11 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     hidden: Sequence[int] = (64, 64)
     activation: str = "tanh"
+    weight_init: str = "orthogonal"  # see INITS
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
-        return MLP(self.hidden, 1, self.activation, 1.0)(obs)[..., 0]
+        return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
 
 
 @dataclass(frozen=True)

@@ -44,14 +44,14 @@ def schedule(cfg: Config, steps: int, evals: int) -> tuple[int, int]:
 
 
 def configure(env: str, steps: int, seeds: int, evals: int, eval_episodes: int, algo: str = "ppo",
-              overrides: Sequence[str] = ()) -> tuple[Config, int]:
+              overrides: Sequence[str] = (), first_seed: int = 0) -> tuple[Config, int]:
     """Our config for the parity run (validated before anything compiles) and the updates per
-    evaluation block."""
+    evaluation block. Seeds are ``first_seed .. first_seed + seeds - 1`` on both sides."""
     base = bench._with_algo(bench.load_config(env, overrides), algo)
     per_block, n = schedule(base, steps, evals)
     cfg = bench._with_algo(bench.load_config(env, [
         *overrides, f"total_steps={n * base.static.batch_size}", f"eval_every={per_block}",
-        f"eval_episodes={eval_episodes}", f"seeds={seeds}", "seed=0"]), algo)
+        f"eval_episodes={eval_episodes}", f"seeds={seeds}", f"seed={first_seed}"]), algo)
     if cfg.static.num_updates != n:
         raise ConfigError(f"total_steps={n * base.static.batch_size} gave {cfg.static.num_updates} updates, "
                           f"expected {n}")
@@ -125,17 +125,51 @@ def compare(a: Sequence[float], b: Sequence[float]) -> dict[str, float | None]:
             "diff": diff, "welch_t": diff / se if se > 0 else None}
 
 
+def merge(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One result from several runs of the same schedule: brax's seeds concatenated in the order
+    given (e.g. one process per seed, ``--skip-ours --first-seed k``) and the one run that has
+    ``ours``; ``final`` recomputed. ``ValueError`` (one line) when they do not fit together."""
+    if not parts:
+        raise ValueError("nothing to merge")
+    ours = [p for p in parts if "ours" in p]
+    if len(ours) > 1:
+        raise ValueError(f"{len(ours)} of the files hold our runs; merge one of ours with brax's")
+    first = parts[0]
+    for p in parts[1:]:
+        for key in ("env", "evals", "eval_episodes"):
+            if p.get(key) != first.get(key):
+                raise ValueError(f"cannot merge runs with different {key}: {first.get(key)!r} vs {p.get(key)!r}")
+    out = {k: v for k, v in first.items() if k not in ("ours", "brax", "final")}
+    out["merged_from"] = [p.get("meta", {}).get("argv") for p in parts]
+    if ours:
+        out["ours"], out["algo"], out["seeds"] = ours[0]["ours"], ours[0]["algo"], ours[0]["seeds"]
+    braxes = [p["brax"] for p in parts if "brax" in p]
+    if braxes:
+        steps = braxes[0]["steps"]
+        if any(b["steps"] != steps for b in braxes) or (ours and ours[0]["ours"]["steps"] != steps):
+            raise ValueError("the runs evaluated at different env steps (different --steps or batch layout)")
+        out["brax"] = {"steps": steps,
+                       "returns": [sum((b["returns"][i] for b in braxes), []) for i in range(len(steps))],
+                       "seeds_done": sum(b["seeds_done"] for b in braxes),
+                       "time_s_per_seed": sum((b["time_s_per_seed"] for b in braxes), []),
+                       "kwargs": braxes[0]["kwargs"]}
+    if ours and braxes:
+        out["final"] = compare(out["ours"]["returns"][-1], out["brax"]["returns"][-1])
+    return out
+
+
 def markdown(res: dict[str, Any]) -> str:
-    o, b = res["ours"], res.get("brax")
-    lines = [f"| env steps | ours {res['algo']} (mean ± std, {res['seeds']} seeds) | brax PPO (mean ± std) |",
-             "|---|---|---|"]
+    o, b = res.get("ours"), res.get("brax")
+    ours_head = f"ours {res['algo']} (mean ± std, {res['seeds']} seeds)" if o else "ours"
+    lines = [f"| env steps | {ours_head} | brax PPO (mean ± std) |", "|---|---|---|"]
     def cell(x) -> str:
         x = np.asarray(x, np.float64)
         return f"{x.mean():.1f} ± {x.std(ddof=1):.1f}" if x.size > 1 else f"{x.mean():.1f}"
 
-    for i, n in enumerate(o["steps"]):
-        lines.append(f"| {n:,} | {cell(o['returns'][i])} | {cell(b['returns'][i]) if b else 'not run'} |")
-    if b:
+    for i, n in enumerate((o or b)["steps"]):
+        lines.append(f"| {n:,} | {cell(o['returns'][i]) if o else 'not run'} | "
+                     f"{cell(b['returns'][i]) if b else 'not run'} |")
+    if o and b:
         c = res["final"]
         t = "n/a" if c["welch_t"] is None else f"{c['welch_t']:.2f}"
         lines.append(f"\nFinal: ours - brax = {c['diff']:.1f} (Welch's t = {t}).")
@@ -153,17 +187,43 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="config override for ours (and, through the matched kwargs, brax)")
     p.add_argument("--skip-brax", action="store_true")
+    p.add_argument("--skip-ours", action="store_true", help="brax only (e.g. one process per brax seed)")
+    p.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
+    p.add_argument("--merge", nargs="+", metavar="JSON",
+                   help="combine earlier results (brax's seeds from each, ours from one) into --out")
     p.add_argument("--out", default="parity_results.json")
     a = p.parse_args(argv)
-    if a.seeds < 1 or a.evals < 1 or a.eval_episodes < 1 or a.steps <= 0:
-        p.error("--seeds, --evals, --eval-episodes and --steps must be positive")
+    if a.seeds < 1 or a.evals < 1 or a.eval_episodes < 1 or a.steps <= 0 or a.first_seed < 0:
+        p.error("--seeds, --evals, --eval-episodes and --steps must be positive, --first-seed >= 0")
+    if a.skip_brax and a.skip_ours:
+        p.error("--skip-brax and --skip-ours leave nothing to run")
     return a
+
+
+def main_merge(paths: Sequence[str], out: str) -> int:
+    import json
+
+    try:
+        parts = []
+        for path in paths:
+            with open(path) as f:
+                parts.append(json.load(f))
+        res = merge(parts)
+    except (OSError, ValueError, KeyError) as e:  # json.JSONDecodeError is a ValueError
+        print(f"overlap_jax.parity: error: cannot merge: {e}", file=sys.stderr)
+        return 2
+    bench.write_json(res, out)
+    print(markdown(res))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_args(sys.argv[1:] if argv is None else argv)
+    if a.merge:
+        return main_merge(a.merge, a.out)
     try:
-        cfg, per_block = configure(a.env, int(a.steps), a.seeds, a.evals, a.eval_episodes, a.algo, a.override)
+        cfg, per_block = configure(a.env, int(a.steps), a.seeds, a.evals, a.eval_episodes, a.algo,
+                                   a.override, a.first_seed)
         if not a.skip_brax:
             from overlap_jax.envs import ENVS
 
@@ -179,15 +239,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                            "algo": cfg.static.algo, "seeds": a.seeds, "evals": a.evals,
                            "eval_episodes": a.eval_episodes}
     try:
-        res["ours"] = run_ours(cfg, per_block)
-        bench.write_json(res, a.out)  # written again after every brax seed: a cut-off run keeps its part
+        if not a.skip_ours:
+            res["ours"] = run_ours(cfg, per_block)
+            bench.write_json(res, a.out)  # written again after every brax seed: a cut-off run keeps its part
         if not a.skip_brax:
             def partial(b: dict[str, Any]) -> None:
                 res["brax"] = b
                 bench.write_json(res, a.out)
 
             run_brax(cfg, per_block, a.evals, a.eval_episodes, partial)
-            res["final"] = compare(res["ours"]["returns"][-1], res["brax"]["returns"][-1])
+            if "ours" in res:
+                res["final"] = compare(res["ours"]["returns"][-1], res["brax"]["returns"][-1])
             bench.write_json(res, a.out)
     except RuntimeError as e:
         print(f"overlap_jax.parity: error: {e}", file=sys.stderr)

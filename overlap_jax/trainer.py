@@ -48,12 +48,27 @@ class TrainState:
 
 
 class Batch(NamedTuple):
-    obs: Array  # normalised with the rollout's statistics
+    obs: Array  # normalised (the rollout's statistics, or the updated ones: obs_norm_update)
     action: Array
     logp: Array
     adv: Array
     target: Array
     dist_params: Any
+
+
+class Segments(NamedTuple):
+    """The batch as ``num_segments`` GAE segments of ``segment_length`` steps ([n, L, ...]), for
+    ``recompute_adv``: each minibatch recomputes GAE over its segments with the current critic."""
+
+    obs: Array  # [n, L, obs_dim], normalised as Batch.obs
+    boot_obs: Array  # [n, obs_dim]: the observation after each segment's last step
+    action: Array
+    logp: Array
+    dist_params: Any
+    reward: Array  # scaled
+    terminated: Array
+    truncated: Array
+    trunc_value: Array  # V(final obs) under the rollout critic, used where truncated
 
 
 METRIC_NAMES = (
@@ -113,8 +128,8 @@ class Trainer:
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         self.head = ActionHead(self.spec.discrete, static.squash)
         self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
-                           static.activation, static.std_type, static.init_std)
-        self.critic = Critic(static.value_hidden, static.activation)
+                           static.activation, static.std_type, static.init_std, weight_init=static.init)
+        self.critic = Critic(static.value_hidden, static.activation, static.init)
 
     # ---- networks ------------------------------------------------------------------------
 
@@ -138,7 +153,7 @@ class Trainer:
         # The lr is applied by hand (it is annealed and reported); the state does not depend on
         # any traced value, so it can be built inside any trace.
         return optax.chain(optim.clip_by_global_norm(hyper.max_grad_norm),
-                           optim.scale_by_adam(eps=1e-5))
+                           optim.scale_by_adam(eps=hyper.adam_eps))
 
     # ---- program -------------------------------------------------------------------------
 
@@ -162,22 +177,48 @@ class Trainer:
             last_length=jnp.zeros(()),
         )
 
-    def _loss(self, params, mb: Batch, hyper: Hyper, beta: Array):
+    def _loss(self, params, mb: Batch | Segments, hyper: Hyper, beta: Array):
+        if isinstance(mb, Segments):
+            return self._segment_loss(params, mb, hyper, beta)
         dist_params, value = self.apply(params, mb.obs)
+        return self._loss_terms(dist_params, value, mb.action, mb.logp, mb.dist_params, mb.adv,
+                                mb.target, hyper, beta)
+
+    def _segment_loss(self, params, mb: Segments, hyper: Hyper, beta: Array):
+        """The loss with GAE recomputed over the minibatch's segments by the current critic
+        (targets and advantages are constants of the gradient, as in ``collect``)."""
+        dist_params, value = self.apply(params, mb.obs)  # value: [m, L]
+        v = jax.lax.stop_gradient(value)
+        boot = jax.lax.stop_gradient(self.value(params, mb.boot_obs))
+        nxt = jnp.where(mb.truncated, mb.trunc_value, jnp.concatenate([v[:, 1:], boot[:, None]], axis=1))
+        tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [m, L] <-> [L, m] (gae is time-major)
+        adv, target = gae.gae(tm(mb.reward), tm(v), tm(nxt), tm(mb.terminated),
+                              tm(mb.terminated | mb.truncated), hyper.gamma, hyper.gae_lambda)
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+        return self._loss_terms(jax.tree.map(flat, dist_params), flat(value), flat(mb.action),
+                                flat(mb.logp), jax.tree.map(flat, mb.dist_params), flat(tm(adv)),
+                                flat(tm(target)), hyper, beta)
+
+    def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target,
+                    hyper: Hyper, beta: Array):
         dist = self.head.dist(dist_params)
-        logp = dist.log_prob(mb.action)
-        adv = normalize_advantages(mb.adv)
+        logp = dist.log_prob(action)
+        adv = normalize_advantages(adv)
         wpo = self.surrogate.penalty == "w2"
         pl, info = surrogates.policy_loss(
-            self.static.algo, logp, mb.logp, adv, hyper.clip_eps, beta,
-            dist_old=mb.dist_params if wpo else None, dist_new=dist_params if wpo else None)
-        vl = 0.5 * jnp.mean(jnp.square(value - mb.target))
+            self.static.algo, logp, logp_old, adv, hyper.clip_eps, beta,
+            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None)
+        vl = 0.5 * jnp.mean(jnp.square(value - target))
         ent = jnp.mean(dist.entropy())
         total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
         return total, (pl, vl, ent)
 
-    def _sgd(self, params, opt_state, batch: Batch, hyper: Hyper, beta: Array, lr: Array, key: Array):
+    def _sgd(self, params, opt_state, batch: Batch | Segments, hyper: Hyper, beta: Array, lr: Array,
+             key: Array):
+        """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
+        or whole segments for ``Segments``)."""
         s = self.static
+        items = batch.logp.shape[0]
         opt = self.optimizer(hyper)
         grad_fn = jax.value_and_grad(self._loss, has_aux=True)
 
@@ -189,9 +230,9 @@ class Trainer:
             return (params, opt_state), aux + (optax.tree.norm(grads),)
 
         def epoch(carry, k):
-            perm = jax.random.permutation(k, s.batch_size)
+            perm = jax.random.permutation(k, items)
             mbs = jax.tree.map(
-                lambda x: x[perm].reshape((s.minibatches, s.minibatch_size) + x.shape[1:]), batch)
+                lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]), batch)
             return jax.lax.scan(minibatch, carry, mbs)
 
         (params, opt_state), aux = jax.lax.scan(
@@ -203,23 +244,45 @@ class Trainer:
         return x.reshape((self.static.batch_size,) + x.shape[2:])
 
     def collect(self, params, stats: RunningStats, env_state: VecState, key: Array,
-                hyper: Hyper) -> tuple[VecState, Any, Batch]:
-        """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch)``
-        with ``batch`` flattened to [batch_size, ...]. V(final obs) is bootstrapped on
-        truncation, never on termination."""
+                hyper: Hyper) -> tuple[VecState, Any, Batch, Array]:
+        """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch,
+        next_values)`` with ``batch`` flattened to [batch_size, ...] and ``next_values`` [T, N]
+        the values bootstrapped after each step: V(s_{t+1}), or V(final obs) on truncation
+        (never used on termination)."""
         s = self.static
         env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
                                   s.normalize_obs, env_state, key, s.num_steps)
         last_value = self.value(params, self.normalize(stats, env_state.obs))
         final_values = self.value(params, self.normalize(stats, traj.final_obs))
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
-        done = traj.terminated | traj.truncated
+        cut = traj.terminated | traj.truncated
+        if s.unroll_length:  # the recursion also stops at every segment end (V bootstraps there)
+            seg_end = (jnp.arange(s.num_steps) + 1) % s.unroll_length == 0
+            cut = cut | seg_end.reshape((-1,) + (1,) * (cut.ndim - 1))
         adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
-                              traj.terminated, done, hyper.gamma, hyper.gae_lambda)
+                              traj.terminated, cut, hyper.gamma, hyper.gae_lambda)
         flat = self._flat
         batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
                       flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
-        return env_state, traj, batch
+        return env_state, traj, batch, next_values
+
+    def segments(self, traj, env_state: VecState, next_values: Array, stats: RunningStats,
+                 hyper: Hyper) -> Segments:
+        """``collect``'s trajectory ([T, N, ...]) cut into [N * T / L, L, ...] segments,
+        env-major; observations normalised with ``stats``."""
+        s = self.static
+        L, n = s.segment_length, s.num_segments
+
+        def seg(x):  # [T, N, ...] -> [N, T/L, L, ...] -> [n, L, ...]
+            x = jnp.swapaxes(x, 0, 1)
+            return x.reshape((n, L) + x.shape[2:])
+
+        next_obs = jnp.concatenate([traj.obs[1:], env_state.obs[None]], axis=0)
+        boot = jnp.swapaxes(next_obs[L - 1::L], 0, 1).reshape((n,) + next_obs.shape[2:])
+        norm = lambda x: self.normalize(stats, x)  # noqa: E731
+        return Segments(seg(norm(traj.obs)), norm(boot), seg(traj.action), seg(traj.logp),
+                        jax.tree.map(seg, traj.dist_params), seg(traj.reward * hyper.reward_scale),
+                        seg(traj.terminated), seg(traj.truncated), seg(next_values))
 
     def diagnose(self, params, batch: Batch, hyper: Hyper) -> dict[str, Array]:
         """Ratio statistics, sample and closed-form divergences and the penalty between the
@@ -246,13 +309,25 @@ class Trainer:
         s = self.static
         key, k_roll, k_sgd = jax.random.split(state.key, 3)
         stats = state.obs_stats
-        env_state, traj, batch = self.collect(state.params, stats, state.env_state, k_roll, hyper)
+        env_state, traj, batch, next_values = self.collect(state.params, stats, state.env_state,
+                                                           k_roll, hyper)
         done = traj.terminated | traj.truncated
+
+        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
+        if s.normalize_obs and s.obs_norm_update == "before":
+            # brax's order: the update sees the batch normalised by statistics that include it
+            # (pi_old's log-probabilities stay those of the rollout)
+            batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
+            train_stats = new_stats
+        else:
+            train_stats = stats
+        data = (self.segments(traj, env_state, next_values, train_stats, hyper) if s.recompute_adv
+                else batch)
 
         frac = state.update.astype(jnp.float32) / s.num_updates
         lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
         params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
-            state.params, state.opt_state, batch, hyper, state.beta, lr, k_sgd)
+            state.params, state.opt_state, data, hyper, state.beta, lr, k_sgd)
 
         diag = self.diagnose(params, batch, hyper)
         penalty = diag.pop("penalty")
@@ -270,7 +345,6 @@ class Trainer:
         var_t = jnp.var(batch.target)
         explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
 
-        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
         new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
                                beta, ep_ret, ep_len)
         # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed

@@ -163,6 +163,12 @@ def test_peer_layout_matches_brax_tuned_configs(env, unroll, batch):
     assert lay["num_minibatches"] == s.minibatches and lay["num_updates_per_batch"] == s.epochs
 
 
+def test_peer_layout_follows_our_unroll_length():
+    s = load("env=humanoid", "unroll_length=20").static
+    lay = bench.peer_layout(s)
+    assert (lay["unroll_length"], lay["batch_size"]) == (20, 512)
+
+
 def test_peer_layout_falls_back_to_a_dividing_unroll():
     s = load("env=humanoid", "num_envs=8", "num_steps=16", "minibatches=2").static
     lay = bench.peer_layout(s)  # 10 does not divide 16: largest fitting unroll <= 10 is 8
@@ -231,6 +237,32 @@ def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
         assert all(1.0 <= v <= 1000.0 for x in r for v in x), r
     assert res["final"]["diff"] == pytest.approx(res["ours"]["returns"][-1][0] - res["brax"]["returns"][-1][0])
     assert "| 384 |" in capsys.readouterr().out
+
+
+def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
+    """Brax seeds run as separate processes (--skip-ours --first-seed k) merge with one run of
+    ours into the same table and Welch test as one run of both; mismatches refuse in one line."""
+    from overlap_jax import parity
+
+    base = {"env": "humanoid", "evals": 2, "eval_episodes": 8, "algo": "ppo", "seeds": 2}
+    brax = lambda rets: {"steps": [10, 20], "returns": rets, "seeds_done": len(rets[0]),  # noqa: E731
+                         "time_s_per_seed": [1.0] * len(rets[0]), "kwargs": {}}
+    parts = [dict(base, ours={"steps": [10, 20], "returns": [[1.0, 2.0], [3.0, 5.0]]}),
+             dict(base, seeds=1, brax=brax([[0.0], [1.0]])), dict(base, seeds=1, brax=brax([[2.0], [3.0]]))]
+    paths = []
+    for i, p in enumerate(parts):
+        paths.append(tmp_path / f"p{i}.json")
+        paths[-1].write_text(json.dumps(p))
+    out = tmp_path / "merged.json"
+    assert parity.main(["--merge", *map(str, paths), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["brax"]["returns"] == [[0.0, 2.0], [1.0, 3.0]] and res["brax"]["seeds_done"] == 2
+    assert res["final"] == parity.compare([3.0, 5.0], [1.0, 3.0]) and res["final"]["diff"] == 2.0
+    assert "| 20 | 4.0 ± 1.4 | 2.0 ± 1.4 |" in capsys.readouterr().out
+    paths[1].write_text(json.dumps(dict(base, evals=3, brax=brax([[0.0], [1.0]]))))
+    assert parity.main(["--merge", *map(str, paths), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "different evals" in err
 
 
 def test_compile_programs_script_times_four_programs(tmp_path):

@@ -34,6 +34,12 @@ BAD = [
     (["total_steps=10"], "smaller than one batch"),
     (["env.backend=cuda", "env=ant"], "unknown brax backend"),
     (["network.activation=gelu"], "unknown activation"),
+    (["network.init=xavier"], "network.init must be one of orthogonal, lecun_uniform"),
+    (["unroll_length=7", "num_steps=128"], "unroll_length must be 0 (whole rollout) or divide"),
+    (["recompute_adv=true", "num_envs=4", "num_steps=128", "unroll_length=64", "minibatches=16"],
+     "minibatches=16 must divide the 8 segments"),
+    (["obs_norm_update=during"], "obs_norm_update must be 'after' or 'before'"),
+    (["adam_eps=0"], "adam_eps must be > 0"),
     (["noequals"], "key=value"),
 ]
 

@@ -157,3 +157,105 @@ def test_learns_cartpole(algo):
     print(algo, final, evaluated)
     assert final.mean() >= 475, final
     assert evaluated.mean() >= 475, evaluated
+
+
+# ---- brax.training's conventions, as options (unroll_length, recompute_adv, obs_norm_update,
+# network.init, adam_eps) ----------------------------------------------------------------------
+
+SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64")
+
+
+def _one_update(*overrides):
+    cfg = load(*SMALL, *overrides)
+    tr, hyper = Trainer(cfg.static), cfg.hyper.as_arrays()
+    state = tr.init(jax.random.PRNGKey(0), hyper)
+    return tr, hyper, state, jax.jit(tr.update)(state, hyper)
+
+
+def _max_param_diff(a, b) -> float:
+    return max(float(np.max(np.abs(np.asarray(x) - np.asarray(y))))
+               for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)))
+
+
+@pytest.mark.parametrize("unroll", [0, 4])
+def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll):
+    """With one epoch of one minibatch the critic is still the rollout's when the loss recomputes
+    GAE, so recomputing must change nothing; with more minibatches it must."""
+    base = ("epochs=1", "minibatches=1", f"unroll_length={unroll}")
+    _, _, _, (fixed, _) = _one_update(*base)
+    _, _, _, (recomputed, _) = _one_update(*base, "recompute_adv=true")
+    assert _max_param_diff(fixed, recomputed) < 1e-6
+    more = ("epochs=2", "minibatches=2", f"unroll_length={unroll}")
+    _, _, _, (fixed, _) = _one_update(*more)
+    _, _, _, (recomputed, _) = _one_update(*more, "recompute_adv=true")
+    assert _max_param_diff(fixed, recomputed) > 1e-4
+
+
+def test_unroll_length_cuts_gae_into_independent_segments():
+    """GAE with unroll_length=L equals GAE run on each L-step segment alone, bootstrapping the
+    segment's last step from V(s_{t+1}); the segments tensor holds the same steps, env-major."""
+    from overlap_jax import gae
+
+    L = 4
+    tr, hyper, state, _ = _one_update(f"unroll_length={L}", "recompute_adv=true", "minibatches=2")
+    env_state, traj, batch, nxt = tr.collect(state.params, state.obs_stats, state.env_state,
+                                             state.key, hyper)
+    T, N = traj.reward.shape
+    adv = np.asarray(batch.adv).reshape(T, N)
+    for j in range(T // L):
+        sl = slice(j * L, (j + 1) * L)
+        ref, _ = gae.gae(traj.reward[sl] * hyper.reward_scale, traj.value[sl], nxt[sl], traj.terminated[sl],
+                         traj.terminated[sl] | traj.truncated[sl], hyper.gamma, hyper.gae_lambda)
+        np.testing.assert_allclose(adv[sl], ref, rtol=1e-5, atol=1e-6)
+    whole, _ = gae.gae(traj.reward * hyper.reward_scale, traj.value, nxt, traj.terminated,
+                       traj.terminated | traj.truncated, hyper.gamma, hyper.gae_lambda)
+    assert np.max(np.abs(np.asarray(whole) - adv)) > 1e-3  # the cut matters
+    seg = tr.segments(traj, env_state, nxt, state.obs_stats, hyper)
+    assert seg.obs.shape == (N * T // L, L, traj.obs.shape[-1])
+    e, j = 2, 1  # segment k = e * (T / L) + j holds env e's steps j*L .. j*L + L - 1
+    k = e * (T // L) + j
+    np.testing.assert_array_equal(seg.action[k], traj.action[j * L:(j + 1) * L, e])
+    np.testing.assert_allclose(seg.obs[k], state.obs_stats.normalize(traj.obs[j * L:(j + 1) * L, e]), rtol=1e-5)
+    np.testing.assert_allclose(seg.boot_obs[k], state.obs_stats.normalize(traj.obs[(j + 1) * L, e]), rtol=1e-5)
+    last = e * (T // L) + T // L - 1  # the env's last segment bootstraps from the state after the rollout
+    np.testing.assert_allclose(seg.boot_obs[last], state.obs_stats.normalize(env_state.obs[e]), rtol=1e-5)
+
+
+def test_obs_norm_update_before_trains_on_the_updated_normalisation():
+    """With a negligible lr the policy does not move, so the ratios are exactly 1 when the update
+    sees the rollout's normalisation ("after") and not 1 when the statistics absorbed the batch
+    first ("before", brax's order); the statistics after the update are the same."""
+    _, _, _, (after, m_after) = _one_update("lr=1e-12", "anneal_lr=false")
+    _, _, _, (before, m_before) = _one_update("lr=1e-12", "anneal_lr=false", "obs_norm_update=before")
+    assert abs(float(m_after["ratio_max"]) - 1) < 1e-5 and abs(float(m_after["ratio_min"]) - 1) < 1e-5
+    assert float(m_before["ratio_max"]) - float(m_before["ratio_min"]) > 1e-2
+    np.testing.assert_array_equal(after.obs_stats.mean, before.obs_stats.mean)
+
+
+def test_lecun_uniform_init_every_layer():
+    """network.init=lecun_uniform: every kernel within +-sqrt(3 / fan_in), output layers
+    included (orthogonal keeps the policy's output layer at gain 0.01)."""
+    for init, small_out in (("lecun_uniform", False), ("orthogonal", True)):
+        _, _, state, _ = _one_update(f"network.init={init}", "network.policy_hidden=[256,256]")
+        dense = state.params["actor"]["params"]["MLP_0"]
+        for name, layer in dense.items():
+            w = np.asarray(layer["kernel"])
+            if init == "lecun_uniform":
+                limit = np.sqrt(3.0 / w.shape[0])
+                assert np.abs(w).max() <= limit and np.abs(w).max() > 0.9 * limit, name
+        out = np.asarray(dense["Dense_2"]["kernel"])
+        assert (np.abs(out).max() < 0.02) == small_out
+
+
+def test_adam_eps_is_a_traced_hyperparameter():
+    """adam_eps enters the program as an argument: changing it changes the update, not the
+    compiled program."""
+    cfg = load(*SMALL)
+    tr = Trainer(cfg.static)
+    step = jax.jit(tr.update)
+    outs = []
+    for eps in (1e-5, 1.0):
+        hyper = cfg.hyper.replace(adam_eps=eps).as_arrays()
+        outs.append(step(tr.init(jax.random.PRNGKey(0), hyper), hyper)[0])
+    assert step._cache_size() == 1
+    assert _max_param_diff(*outs) > 1e-5

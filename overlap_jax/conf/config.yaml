@@ -29,8 +29,12 @@ network:
   std_type: param     # param: state-independent log-std; state: softplus head
   init_std: 1.0
   squash: clip        # continuous actions: tanh (pre-squash sample stored) | clip
+  init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
 
 normalize_obs: true
+obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
+unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
+recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)
 anneal_lr: true       # linear decay of lr to 0 over the run
 adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
 # evaluation episodes inside the compiled program (separate envs; training is unaffected)
@@ -48,6 +52,7 @@ gamma: 0.99
 gae_lambda: 0.95
 max_grad_norm: 0.5
 reward_scale: 1.0
+adam_eps: 1.0e-5
 
 # host side
 run_dir: null         # default: <runs_root>/<env>-<algo>-<timestamp>
