@@ -309,55 +309,61 @@ class Trainer:
         s = self.static
         key, k_roll, k_sgd = jax.random.split(state.key, 3)
         stats = state.obs_stats
-        env_state, traj, batch, next_values = self.collect(state.params, stats, state.env_state,
-                                                           k_roll, hyper)
+        with jax.named_scope("collect"):  # names the phases in profiles
+            env_state, traj, batch, next_values = self.collect(state.params, stats, state.env_state,
+                                                               k_roll, hyper)
+
         done = traj.terminated | traj.truncated
 
-        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
-        if s.normalize_obs and s.obs_norm_update == "before":
-            # brax's order: the update sees the batch normalised by statistics that include it
-            # (pi_old's log-probabilities stay those of the rollout)
-            batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
-            train_stats = new_stats
-        else:
-            train_stats = stats
-        data = (self.segments(traj, env_state, next_values, train_stats, hyper) if s.recompute_adv
-                else batch)
+        with jax.named_scope("prepare"):
+            new_stats = stats.update(traj.obs) if s.normalize_obs else stats
+            if s.normalize_obs and s.obs_norm_update == "before":
+                # brax's order: the update sees the batch normalised by statistics that include it
+                # (pi_old's log-probabilities stay those of the rollout)
+                batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
+                train_stats = new_stats
+            else:
+                train_stats = stats
+            data = (self.segments(traj, env_state, next_values, train_stats, hyper) if s.recompute_adv
+                    else batch)
 
-        frac = state.update.astype(jnp.float32) / s.num_updates
-        lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
-        params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
-            state.params, state.opt_state, data, hyper, state.beta, lr, k_sgd)
+        with jax.named_scope("sgd"):
+            frac = state.update.astype(jnp.float32) / s.num_updates
+            lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
+            params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
+                state.params, state.opt_state, data, hyper, state.beta, lr, k_sgd)
 
-        diag = self.diagnose(params, batch, hyper)
-        penalty = diag.pop("penalty")
+        with jax.named_scope("diagnose"):
+            diag = self.diagnose(params, batch, hyper)
+            penalty = diag.pop("penalty")
 
-        beta = state.beta
-        if s.adaptive_beta and self.surrogate.penalty is not None:
-            beta = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
-                             jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+        with jax.named_scope("bookkeeping"):
+            beta = state.beta
+            if s.adaptive_beta and self.surrogate.penalty is not None:
+                beta = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
+                                 jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
 
-        n_done = jnp.sum(done)
-        ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
-                           state.last_return)
-        ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
-                           state.last_length)
-        var_t = jnp.var(batch.target)
-        explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
+            n_done = jnp.sum(done)
+            ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
+                               state.last_return)
+            ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
+                               state.last_length)
+            var_t = jnp.var(batch.target)
+            explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
 
-        new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
-                               beta, ep_ret, ep_len)
-        # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed
-        # is then frozen: the same inputs fail again); the host reports and checkpoints it.
-        nonfinite = nonfinite_mask((pl, vl, ent), gnorm, params)
-        new_state = jax.tree.map(lambda new, old: jnp.where(nonfinite > 0, old, new), new_state, state)
-        metrics = {
-            **diag,
-            "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
-            "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
-            "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
-            "nonfinite": nonfinite,
-        }
+            new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
+                                   beta, ep_ret, ep_len)
+            # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed
+            # is then frozen: the same inputs fail again); the host reports and checkpoints it.
+            nonfinite = nonfinite_mask((pl, vl, ent), gnorm, params)
+            new_state = jax.tree.map(lambda new, old: jnp.where(nonfinite > 0, old, new), new_state, state)
+            metrics = {
+                **diag,
+                "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
+                "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
+                "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
+                "nonfinite": nonfinite,
+            }
         return new_state, {k: metrics[k] for k in METRIC_NAMES}
 
     def evaluate(self, params, obs_stats: RunningStats, key: Array, num_episodes: int) -> EvalResult:
