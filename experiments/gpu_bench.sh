@@ -1,8 +1,15 @@
 #!/usr/bin/env bash
 # One device-tool call for issue 3: the benchmark (ceiling at 1 and N seeds' batch, ours ppo/bppo
 # at 1 and N seeds, brax PPO) for $ENVS, after optional per-phase profiles ($PROFILE_ENV), then
-# the CLI's compile and speed for one seed ($CLI_ENV).
+# the CLI's compile and speed for one seed ($CLI_ENV). TRACE_ENV first traces our update
+# (experiments/profile_trace.py: device time per phase) for TRACE_SEEDS (default 1).
 source experiments/gpu_env.sh
+if [ -n "${TRACE_ENV:-}" ]; then
+  for s in ${TRACE_SEEDS:-1}; do
+    timeout ${TRACE_TIMEOUT:-120} python3 experiments/profile_trace.py --env $TRACE_ENV --seeds $s \
+      --out $OUT/trace_${TRACE_ENV}_$s.json ${TRACE_ARGS:-} 2>&1 | grep -v -i warn | tail -16
+  done
+fi
 if [ -n "${PROFILE_ENV:-}" ]; then
   timeout ${PROFILE_TIMEOUT:-150} python3 experiments/profile_phases.py --env $PROFILE_ENV --seeds ${PROFILE_SEEDS:-1,9} --out $OUT/phases_$PROFILE_ENV.json \
     --phases ${PHASES:-diag,update,update_noeval,quantile} 2>&1 | grep -v -i warn \

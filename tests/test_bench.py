@@ -278,3 +278,32 @@ def test_compile_programs_script_times_four_programs(tmp_path):
     assert set(res["compile_s"]) == {"init", "chunk_with_eval", "chunk_snapshots", "eval_program"}
     assert all(positive_finite(v) for v in res["compile_s"].values())
     assert res["versions"]["jax"]
+
+
+def test_profile_trace_summary_by_phase():
+    """experiments/profile_trace.py's summary on a hand-made trace: device time per phase (from
+    the name stacks Trainer.update sets), busy time as the union of overlapping ops, idle time."""
+    import sys
+    from types import SimpleNamespace as NS
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
+    import profile_trace
+
+    def ev(name, start, dur, scope):
+        return NS(name=name, start_ns=start, duration_ns=dur, stats=[("tf_op", scope)])
+
+    ops = NS(name="XLA Ops", events=[
+        ev("fusion.1", 0, 4_000_000, "jit(step)/vmap(update)/collect/while/body"),
+        ev("fusion.2", 2_000_000, 4_000_000, "jit(step)/vmap(update)/sgd/while/body"),  # overlaps
+        ev("fusion.1", 10_000_000, 2_000_000, "jit(step)/vmap(update)/collect/while/body"),
+        ev("copy.3", 12_000_000, 1_000_000, "jit(step)/vmap(update)/bookkeeping/select"),
+    ])
+    planes = [NS(name="/host:CPU", lines=[NS(name="python", events=[ev("x", 0, 99, "collect")])]),
+              NS(name="/device:GPU:0", lines=[ops, NS(name="Stream #1", events=[ev("k", 0, 5, "sgd")])])]
+    res = profile_trace.summarise(planes, updates=1)
+    assert res["phase_ms_per_update"] == {"collect": 6.0, "sgd": 4.0, "bookkeeping": 1.0}
+    assert res["per_update_ms"] == {"span": 13.0, "busy": 9.0, "idle": 4.0, "op_time_sum": 11.0}
+    top = res["top_ops"][0]
+    assert (top["op"], top["ms_per_update"], top["calls_per_update"]) == ("fusion.1", 6.0, 2)
+    assert profile_trace.phase_of("a/prepare/b") == "prepare" and profile_trace.phase_of("eval") == "other"
+    assert "error" in profile_trace.summarise(planes[:1], updates=1)

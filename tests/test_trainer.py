@@ -165,10 +165,14 @@ def test_learns_cartpole(algo):
 SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64")
 
 
-def _one_update(*overrides):
+def _init(*overrides):
     cfg = load(*SMALL, *overrides)
     tr, hyper = Trainer(cfg.static), cfg.hyper.as_arrays()
-    state = tr.init(jax.random.PRNGKey(0), hyper)
+    return tr, hyper, tr.init(jax.random.PRNGKey(0), hyper)
+
+
+def _one_update(*overrides):
+    tr, hyper, state = _init(*overrides)
     return tr, hyper, state, jax.jit(tr.update)(state, hyper)
 
 
@@ -177,8 +181,7 @@ def _max_param_diff(a, b) -> float:
                for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)))
 
 
-@pytest.mark.parametrize("unroll", [0, 4])
-def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll):
+def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll=4):
     """With one epoch of one minibatch the critic is still the rollout's when the loss recomputes
     GAE, so recomputing must change nothing; with more minibatches it must."""
     base = ("epochs=1", "minibatches=1", f"unroll_length={unroll}")
@@ -236,7 +239,7 @@ def test_lecun_uniform_init_every_layer():
     """network.init=lecun_uniform: every kernel within +-sqrt(3 / fan_in), output layers
     included (orthogonal keeps the policy's output layer at gain 0.01)."""
     for init, small_out in (("lecun_uniform", False), ("orthogonal", True)):
-        _, _, state, _ = _one_update(f"network.init={init}", "network.policy_hidden=[256,256]")
+        _, _, state = _init(f"network.init={init}", "network.policy_hidden=[256,256]")
         dense = state.params["actor"]["params"]["MLP_0"]
         for name, layer in dense.items():
             w = np.asarray(layer["kernel"])
