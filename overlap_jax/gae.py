@@ -16,6 +16,7 @@ def gae(
     done: Array,
     gamma: float | Array,
     lam: float | Array,
+    unroll: int | bool = 1,
 ) -> tuple[Array, Array]:
     """GAE(gamma, lambda) over a time-major batch ``[T, ...]``.
 
@@ -25,6 +26,8 @@ def gae(
         V(final obs) where the episode was truncated (time limit). Ignored where terminated.
       terminated: true terminal transitions (no bootstrap).
       done: terminated or truncated (the advantage recursion stops at episode ends).
+      unroll: ``lax.scan``'s unroll (``True`` for short segments: one fused kernel instead of a
+        loop of tiny ones, which matters inside every minibatch on a GPU).
 
     Returns:
       ``(advantages, returns)`` with returns = advantages + values (the value targets).
@@ -38,7 +41,8 @@ def gae(
         adv = delta + gamma * lam * nd * carry
         return adv, adv
 
-    _, adv = jax.lax.scan(step, jnp.zeros_like(values[0]), (deltas, not_done), reverse=True)
+    _, adv = jax.lax.scan(step, jnp.zeros_like(values[0]), (deltas, not_done), reverse=True,
+                          unroll=unroll)
     return adv, adv + values
 
 

@@ -193,7 +193,8 @@ class Trainer:
         nxt = jnp.where(mb.truncated, mb.trunc_value, jnp.concatenate([v[:, 1:], boot[:, None]], axis=1))
         tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [m, L] <-> [L, m] (gae is time-major)
         adv, target = gae.gae(tm(mb.reward), tm(v), tm(nxt), tm(mb.terminated),
-                              tm(mb.terminated | mb.truncated), hyper.gamma, hyper.gae_lambda)
+                              tm(mb.terminated | mb.truncated), hyper.gamma, hyper.gae_lambda,
+                              unroll=self.static.segment_length <= 32)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         return self._loss_terms(jax.tree.map(flat, dist_params), flat(value), flat(mb.action),
                                 flat(mb.logp), jax.tree.map(flat, mb.dist_params), flat(tm(adv)),
