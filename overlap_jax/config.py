@@ -424,7 +424,7 @@ def load(overrides: Sequence[str] = ()) -> Config:
             sweeps.append(o.lstrip("+~"))
             continue
         group = key.lstrip("+~")
-        if group in ("env", "algo") and value not in available(group):
+        if group in ("env", "algo", "conventions") and value not in available(group):
             if group == "env" and value in ALIASES:
                 # a source or paper id (CartPole-v1, CheetahRun, ...) -> its YAML's short name
                 o = f"{key}={ALIASES[value]}"

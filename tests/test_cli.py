@@ -40,6 +40,7 @@ BAD = [
      "minibatches=16 must divide the 8 segments"),
     (["obs_norm_update=during"], "obs_norm_update must be 'after' or 'before'"),
     (["adam_eps=0"], "adam_eps must be > 0"),
+    (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default"),
     (["noequals"], "key=value"),
 ]
 

@@ -250,6 +250,16 @@ def test_lecun_uniform_init_every_layer():
         assert (np.abs(out).max() < 0.02) == small_out
 
 
+def test_conventions_brax_sets_every_option_and_command_line_wins():
+    s, h = (lambda c: (c.static, c.hyper))(load("env=humanoid", "conventions=brax"))
+    assert (s.unroll_length, s.recompute_adv, s.obs_norm_update, s.init) == (10, True, "before", "lecun_uniform")
+    assert h.adam_eps == 1e-8 and s.num_steps == 160  # the env's own keys stay
+    default = load("env=humanoid").static
+    assert (default.unroll_length, default.recompute_adv, default.obs_norm_update, default.init) == (
+        0, False, "after", "orthogonal")
+    assert load("env=humanoid", "conventions=brax", "unroll_length=20").static.unroll_length == 20
+
+
 def test_adam_eps_is_a_traced_hyperparameter():
     """adam_eps enters the program as an argument: changing it changes the update, not the
     compiled program."""

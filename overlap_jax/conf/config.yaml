@@ -1,9 +1,11 @@
 # overlap_jax defaults. Every key is overridable on the command line as key=value.
-# env/<name>.yaml and algo/<name>.yaml override these top-level keys (package _global_).
+# env/<name>.yaml and algo/<name>.yaml override these top-level keys (package _global_), and
+# conventions/<name>.yaml (default | brax) overrides both.
 defaults:
   - _self_
   - env: cartpole
   - algo: bppo
+  - conventions: default
 
 algo: bppo            # set by algo/<name>.yaml; static: selects the surrogate
 seeds: 4              # independent seeds, vmapped in one compiled program
