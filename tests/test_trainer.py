@@ -147,10 +147,13 @@ def test_evaluate_matches_python_loop():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "bppo"])
-def test_learns_cartpole(algo):
-    """ppo and bppo reach mean return >= 475 on CartPole-v1 with the default budget."""
-    cfg = load("env=cartpole", f"algo={algo}")
+@pytest.mark.parametrize("algo,extra", [("ppo", ()), ("bppo", ()),
+                                        ("ppo", ("conventions=brax", "unroll_length=8"))],
+                         ids=["ppo", "bppo", "ppo-brax-conventions"])
+def test_learns_cartpole(algo, extra):
+    """ppo and bppo (and ppo with brax's conventions, 8-step GAE segments for CartPole's 32-step
+    rollouts) reach mean return >= 475 on CartPole-v1 with the default budget."""
+    cfg = load("env=cartpole", f"algo={algo}", *extra)
     _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
     evaluated = np.asarray(m["eval_return_det"])[:, -1]  # the last update is always evaluated
