@@ -14,12 +14,13 @@ source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 env=${ENV:-humanoid}; seeds=${SEEDS:-3}
 variants=(${VARIANTS:-base})
+brax_seeds=(${BRAX_SEEDS:-$(seq -s ' ' 0 $((seeds - 1)))})  # e.g. BRAX_SEEDS="1 2": the others ran earlier
 dir=/tmp/variants_$env; mkdir -p $dir
-procs=$(( ${#variants[@]} + seeds ))
+procs=$(( ${#variants[@]} + ${#brax_seeds[@]} ))
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM:-$(python3 -c "print(round(0.9 / $procs, 3))")}
 shared=(${OVERRIDES:-})  # overrides for every process (brax follows ours through the matched kwargs)
 common="--env $env --steps ${STEPS:-6000000} --evals ${EVALS:-10} --eval-episodes ${EPISODES:-128} ${shared[@]/#/--override=}"
-for ((k = 0; k < seeds; k++)); do
+for k in "${brax_seeds[@]}"; do
   ( timeout ${TIMEOUT:-540} python3 -m overlap_jax.parity $common --seeds 1 --first-seed $k --skip-ours \
       --out $dir/brax_$k.json 2>&1 | grep -v -i warn > $dir/brax_$k.log ) &
 done
