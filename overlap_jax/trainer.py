@@ -267,10 +267,11 @@ class Trainer:
                       flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
         return env_state, traj, batch, next_values
 
-    def segments(self, traj, env_state: VecState, next_values: Array, stats: RunningStats,
-                 hyper: Hyper) -> Segments:
+    def segments(self, traj, env_state: VecState, next_values: Array, batch: Batch,
+                 stats: RunningStats, hyper: Hyper) -> Segments:
         """``collect``'s trajectory ([T, N, ...]) cut into [N * T / L, L, ...] segments,
-        env-major; observations normalised with ``stats``."""
+        env-major. Observations are ``batch.obs`` (already normalised, T-major flat) in segment
+        order; the bootstrap observations are normalised with ``stats``, as ``batch.obs`` was."""
         s = self.static
         L, n = s.segment_length, s.num_segments
 
@@ -280,8 +281,8 @@ class Trainer:
 
         next_obs = jnp.concatenate([traj.obs[1:], env_state.obs[None]], axis=0)
         boot = jnp.swapaxes(next_obs[L - 1::L], 0, 1).reshape((n,) + next_obs.shape[2:])
-        norm = lambda x: self.normalize(stats, x)  # noqa: E731
-        return Segments(seg(norm(traj.obs)), norm(boot), seg(traj.action), seg(traj.logp),
+        obs = batch.obs.reshape(traj.obs.shape)
+        return Segments(seg(obs), self.normalize(stats, boot), seg(traj.action), seg(traj.logp),
                         jax.tree.map(seg, traj.dist_params), seg(traj.reward * hyper.reward_scale),
                         seg(traj.terminated), seg(traj.truncated), seg(next_values))
 
@@ -325,8 +326,8 @@ class Trainer:
                 train_stats = new_stats
             else:
                 train_stats = stats
-            data = (self.segments(traj, env_state, next_values, train_stats, hyper) if s.recompute_adv
-                    else batch)
+            data = (self.segments(traj, env_state, next_values, batch, train_stats, hyper)
+                    if s.recompute_adv else batch)
 
         with jax.named_scope("sgd"):
             frac = state.update.astype(jnp.float32) / s.num_updates

@@ -216,7 +216,7 @@ def test_unroll_length_cuts_gae_into_independent_segments():
     whole, _ = gae.gae(traj.reward * hyper.reward_scale, traj.value, nxt, traj.terminated,
                        traj.terminated | traj.truncated, hyper.gamma, hyper.gae_lambda)
     assert np.max(np.abs(np.asarray(whole) - adv)) > 1e-3  # the cut matters
-    seg = tr.segments(traj, env_state, nxt, state.obs_stats, hyper)
+    seg = tr.segments(traj, env_state, nxt, batch, state.obs_stats, hyper)
     assert seg.obs.shape == (N * T // L, L, traj.obs.shape[-1])
     e, j = 2, 1  # segment k = e * (T / L) + j holds env e's steps j*L .. j*L + L - 1
     k = e * (T // L) + j
