@@ -13,8 +13,9 @@
 source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 env=${ENV:-humanoid}; seeds=${SEEDS:-3}
-variants=(${VARIANTS:-base})
+variants=(${VARIANTS:-base}); [ "${variants[*]}" = "-" ] && variants=()  # "-": brax's seeds only
 brax_seeds=(${BRAX_SEEDS:-$(seq -s ' ' 0 $((seeds - 1)))})  # e.g. BRAX_SEEDS="1 2": the others ran earlier
+[ "${brax_seeds[*]}" = "-" ] && brax_seeds=()  # "-": our variants only
 dir=/tmp/variants_$env; mkdir -p $dir
 procs=$(( ${#variants[@]} + ${#brax_seeds[@]} ))
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM:-$(python3 -c "print(round(0.9 / $procs, 3))")}
@@ -32,6 +33,7 @@ done
 wait
 for v in "${variants[@]}"; do
   name=${v%%:*}; echo "== $name ($v)"
+  ls $dir/brax_*.json >/dev/null 2>&1 || continue  # no brax seeds in this call
   python3 -m overlap_jax.parity --merge $dir/ours_$name.json $dir/brax_*.json --out $dir/merged_$name.json \
     2>&1 | grep -v -i warn | tail -3
 done

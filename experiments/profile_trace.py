@@ -107,6 +107,10 @@ def summarise(planes: Iterable, updates: int, top: int = 25) -> dict[str, Any]:
     }
 
 
+def _progress(msg: str) -> None:
+    print(f"[profile_trace] {msg}", file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default="humanoid")
@@ -127,11 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     bench.compile_prepared([prep])
     init, step = bench._compiled(prep)
     compile_s = time.perf_counter() - t0
+    _progress(f"compiled in {compile_s:.1f} s")
     state = init(prep["keys"], prep["hyper"])
     zero = jax.numpy.zeros((), jax.numpy.int32)
     for _ in range(2):
         state, m = step(state, prep["hyper"], zero)
     jax.block_until_ready(m)
+    _progress("warmed up; tracing")
     trace_dir = a.keep_trace or tempfile.mkdtemp(prefix="overlap_trace_")
     walls = []
     with jax.profiler.trace(trace_dir):
@@ -144,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         print(f"profile_trace: error: no trace written under {trace_dir}", file=sys.stderr)
         return 1
+    _progress(f"trace written ({os.path.getsize(files[-1]) / 2**20:.1f} MiB); reading it")
     data = jax.profiler.ProfileData.from_file(files[-1])
     res = {"meta": bench.metadata(argv, "profile_trace"), "env": cfg.static.env, "algo": a.algo,
            "seeds": a.seeds, "updates": a.updates, "compile_s": compile_s,
