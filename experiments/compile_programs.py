@@ -2,7 +2,7 @@
 
     python experiments/compile_programs.py --env humanoid [--out compile.json]
 
-Programs (1 seed, ``num_envs=16 num_steps=16``, 1 update per chunk, ``eval_every=4
+Programs (1 seed, ``num_envs=16 num_steps=20``, 1 update per chunk, ``eval_every=4
 eval_episodes=4`` unless overridden with ``--set``): ``init``; ``chunk_with_eval`` (the chunk
 with the evaluation episodes inside, as ``make_train`` and the CLI before 2026-12-14 built it);
 ``chunk_snapshots`` (the CLI's chunk now, returning evaluation snapshots); ``eval_program`` (the
@@ -21,7 +21,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-DEFAULTS = ["num_envs=16", "num_steps=16", "total_steps=4096", "eval_every=4", "eval_episodes=4", "seeds=1"]
+DEFAULTS = ["num_envs=16", "num_steps=20", "total_steps=4096", "eval_every=4", "eval_episodes=4", "seeds=1"]
 
 
 def compile_times(env: str, overrides: list[str] = ()) -> dict[str, float]:

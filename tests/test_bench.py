@@ -170,7 +170,7 @@ def test_peer_layout_follows_our_unroll_length():
 
 
 def test_peer_layout_falls_back_to_a_dividing_unroll():
-    s = load("env=humanoid", "num_envs=8", "num_steps=16", "minibatches=2").static
+    s = load("env=humanoid", "num_envs=8", "num_steps=16", "minibatches=2", "unroll_length=0").static
     lay = bench.peer_layout(s)  # 10 does not divide 16: largest fitting unroll <= 10 is 8
     assert lay["unroll_length"] == 8 and lay["unroll_length_preferred"] == 10
     assert lay["unroll_length"] * lay["batch_size"] * lay["num_minibatches"] == s.batch_size

@@ -257,9 +257,11 @@ def test_conventions_brax_sets_every_option_and_command_line_wins():
     s, h = (lambda c: (c.static, c.hyper))(load("env=humanoid", "conventions=brax"))
     assert (s.unroll_length, s.recompute_adv, s.obs_norm_update, s.init) == (10, True, "before", "lecun_uniform")
     assert h.adam_eps == 1e-8 and s.num_steps == 160  # the env's own keys stay
-    default = load("env=humanoid").static
+    default = load("env=humanoid").static  # humanoid's YAML takes brax's segment GAE only
     assert (default.unroll_length, default.recompute_adv, default.obs_norm_update, default.init) == (
-        0, False, "after", "orthogonal")
+        10, True, "after", "orthogonal")
+    ant = load("env=ant").static
+    assert (ant.unroll_length, ant.recompute_adv, ant.obs_norm_update, ant.init) == (0, False, "after", "orthogonal")
     assert load("env=humanoid", "conventions=brax", "unroll_length=20").static.unroll_length == 20
 
 

@@ -4,6 +4,12 @@ env: {name: humanoid, backend: mjx}
 total_steps: 50000000
 num_envs: 2048
 num_steps: 160      # brax: unroll 10 x (1024 x 32 / 2048)
+# GAE over 10-step segments, recomputed by the current critic in every minibatch, as brax PPO does.
+# On an H100 (2026-12-15, 3 seeds, 6.55M steps) this lifted the deterministic eval return from
+# 768 +- 66 to 1203 +- 256 (BENCHMARKS.md, "brax.training's conventions as options").
+# unroll_length=0 recompute_adv=false gives the one-GAE-per-rollout layout of the other envs.
+unroll_length: 10
+recompute_adv: true
 epochs: 8
 minibatches: 32
 lr: 3.0e-4
