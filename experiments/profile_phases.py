@@ -5,7 +5,8 @@
 For each seed count S (vmapped, as the CLI runs them) it compiles and times:
 
 * ``ceiling``  -- VecEnv + the initial policy under ``lax.scan`` (``bench.ceiling``), S=1 only;
-* ``collect``  -- the trainer's rollout + GAE + batch flattening (``Trainer.collect``);
+* ``collect``  -- the trainer's rollout + GAE + batch flattening (``Trainer.collect``) and the
+  SGD's input (``Trainer.prepare``: normaliser update, segments when ``recompute_adv``);
 * ``sgd``      -- the epochs x minibatches of SGD on that batch (``Trainer._sgd``);
 * ``update``   -- one whole update (``update_chunk`` of 1, evaluation compiled in, not due);
 * ``flat``     -- ``collect`` for ONE seed with S x num_envs envs (is a nested seed x env vmap
@@ -59,19 +60,25 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
 
     def add(name, tag, S, kind):
         tr, st = trainers[tag], state_of(tag, S)
-        collect = jax.vmap(lambda st, h: tr.collect(st.params, st.obs_stats, st.env_state, st.key, h)[2],
-                           in_axes=(0, None))
+        # collect, then the SGD's and the diagnostics' inputs as Trainer.update prepares them
+        # (Segments when recompute_adv), so "sgd" and "diag" time those phases alone
+        def prepared_of(st, h):
+            env_state, traj, batch, next_values = tr.collect(st.params, st.obs_stats, st.env_state, st.key, h)
+            return tr.prepare(st.obs_stats, env_state, traj, batch, next_values, h)[:2]
+
+        collect = jax.vmap(prepared_of, in_axes=(0, None))
+        prepared = jax.eval_shape(collect, st, hyper)
         if kind == "collect":
             low = jax.jit(collect).lower(st, hyper)
         elif kind.startswith("sgd"):
-            batch = jax.eval_shape(collect, st, hyper)
+            batch = prepared[0]
             precision = {"sgd": None, "sgd_f32": "float32", "sgd_bf16": "bfloat16"}[kind]
             with jax.default_matmul_precision(precision):
                 low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
                                                                 h.lr, st.key)[:2],
                                        in_axes=(0, 0, None))).lower(st, batch, hyper)
         elif kind == "diag":
-            batch = jax.eval_shape(collect, st, hyper)
+            batch = prepared[1]
             low = jax.jit(jax.vmap(lambda st, b, h: tr.diagnose(st.params, b, h),
                                    in_axes=(0, 0, None))).lower(st, batch, hyper)
         else:
@@ -138,7 +145,7 @@ def _time(compiled, args, repeats: int) -> float:
     return (time.perf_counter() - t) / repeats
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--env", default="humanoid")
     p.add_argument("--algo", default="ppo")
@@ -150,7 +157,7 @@ def main() -> int:
     p.add_argument("--phases", default="ceiling,collect,sgd,diag,update,flat,update_noeval",
                    help="subset of ceiling,collect,sgd,sgd_f32,sgd_bf16,diag,update,flat,"
                         "update_noeval,quantile,niter")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     cfg = config.load([f"env={a.env}", f"algo={a.algo}", *a.override])
     s = cfg.static
     seeds = [int(x) for x in a.seeds.split(",")]
@@ -201,7 +208,7 @@ def main() -> int:
         elif kind.startswith("sgd") or kind == "diag":
             if (S, "batch") not in states:
                 states[(S, "batch")] = compiled[(f"collect/{S}",)](st, hyper)
-            args = (st, states[(S, "batch")], hyper)
+            args = (st, states[(S, "batch")][0 if kind.startswith("sgd") else 1], hyper)
         else:
             args = (st, hyper, jnp.zeros((), jnp.int32))
         dt = _time(compiled[(name,)], args, a.repeats)

@@ -306,6 +306,25 @@ class Trainer:
         out["kl_exact"], out["bc_exact"] = jnp.mean(kl_exact), jnp.mean(bc_exact)
         return out
 
+    def prepare(self, stats: RunningStats, env_state: VecState, traj, batch: Batch,
+                next_values: Array, hyper: Hyper) -> tuple[Batch | Segments, Batch, RunningStats]:
+        """From ``collect``'s outputs (rolled out under ``stats``) to the SGD's input:
+        ``(data, batch, new_stats)``. ``data`` is ``batch``, or its ``Segments`` when
+        ``recompute_adv``; ``batch`` is re-normalised with ``new_stats`` when
+        ``obs_norm_update=before``; ``new_stats`` have absorbed the rollout's observations."""
+        s = self.static
+        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
+        if s.normalize_obs and s.obs_norm_update == "before":
+            # brax's order: the update sees the batch normalised by statistics that include it
+            # (pi_old's log-probabilities stay those of the rollout)
+            batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
+            train_stats = new_stats
+        else:
+            train_stats = stats
+        data = (self.segments(traj, env_state, next_values, batch, train_stats, hyper)
+                if s.recompute_adv else batch)
+        return data, batch, new_stats
+
     def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
         """One update: rollout, GAE, epochs of minibatch SGD, batch diagnostics."""
         s = self.static
@@ -318,16 +337,7 @@ class Trainer:
         done = traj.terminated | traj.truncated
 
         with jax.named_scope("prepare"):
-            new_stats = stats.update(traj.obs) if s.normalize_obs else stats
-            if s.normalize_obs and s.obs_norm_update == "before":
-                # brax's order: the update sees the batch normalised by statistics that include it
-                # (pi_old's log-probabilities stay those of the rollout)
-                batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
-                train_stats = new_stats
-            else:
-                train_stats = stats
-            data = (self.segments(traj, env_state, next_values, batch, train_stats, hyper)
-                    if s.recompute_adv else batch)
+            data, batch, new_stats = self.prepare(stats, env_state, traj, batch, next_values, hyper)
 
         with jax.named_scope("sgd"):
             frac = state.update.astype(jnp.float32) / s.num_updates

@@ -280,6 +280,25 @@ def test_compile_programs_script_times_four_programs(tmp_path):
     assert res["versions"]["jax"]
 
 
+def test_profile_phases_times_segment_sgd(tmp_path):
+    """experiments/profile_phases.py feeds its SGD program what Trainer.update does: Segments
+    under recompute_adv (a transition batch there fails to run), and times every phase."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
+    import profile_phases
+
+    out = tmp_path / "p.json"
+    args = ["--env", "cartpole", "--seeds", "1", "--repeats", "1", "--phases", "collect,sgd,diag,update",
+            "--out", str(out)]
+    for o in ("num_envs=4", "num_steps=16", "minibatches=2", "unroll_length=8", "recompute_adv=true"):
+        args += ["--override", o]
+    assert profile_phases.main(args) == 0
+    rows = json.loads(out.read_text())["phases"]
+    assert set(rows) == {"collect/1", "sgd/1", "diag/1", "update/1"}
+    assert all(positive_finite(r["time_s"]) for r in rows.values())
+
+
 def test_profile_trace_summary_by_phase():
     """experiments/profile_trace.py's summary on a hand-made trace: device time per phase (from
     the name stacks Trainer.update sets), busy time as the union of overlapping ops, idle time."""
