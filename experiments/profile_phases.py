@@ -67,18 +67,17 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
             return tr.prepare(st.obs_stats, env_state, traj, batch, next_values, h)[:2]
 
         collect = jax.vmap(prepared_of, in_axes=(0, None))
-        prepared = jax.eval_shape(collect, st, hyper)
         if kind == "collect":
             low = jax.jit(collect).lower(st, hyper)
         elif kind.startswith("sgd"):
-            batch = prepared[0]
+            batch = jax.eval_shape(collect, st, hyper)[0]
             precision = {"sgd": None, "sgd_f32": "float32", "sgd_bf16": "bfloat16"}[kind]
             with jax.default_matmul_precision(precision):
                 low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
                                                                 h.lr, st.key)[:2],
                                        in_axes=(0, 0, None))).lower(st, batch, hyper)
         elif kind == "diag":
-            batch = prepared[1]
+            batch = jax.eval_shape(collect, st, hyper)[1]
             low = jax.jit(jax.vmap(lambda st, b, h: tr.diagnose(st.params, b, h),
                                    in_axes=(0, 0, None))).lower(st, batch, hyper)
         else:
