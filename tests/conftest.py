@@ -12,6 +12,18 @@ from overlap_jax import config
 
 
 @functools.lru_cache(maxsize=None)
+def experiment(name: str):
+    """A script of ``experiments/`` imported as a module."""
+    import importlib
+    import pathlib
+    import sys
+
+    path = str(pathlib.Path(__file__).parents[1] / "experiments")
+    if path not in sys.path:
+        sys.path.insert(0, path)
+    return importlib.import_module(name)
+
+
 def load(*overrides: str) -> config.Config:
     return config.load(list(overrides))
 

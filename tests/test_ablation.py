@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 
 import pytest
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments"))
-import ablation  # noqa: E402
+from conftest import experiment
+
+ablation = experiment("ablation")
 
 
 def test_full_plan_matches_the_paper_grids():

@@ -14,7 +14,7 @@ import pytest
 
 from overlap_jax import bench
 
-from conftest import load
+from conftest import experiment, load
 
 TINY_NET = ("network.policy_hidden=[8]", "network.value_hidden=[8]")
 CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=16", "minibatches=2", "epochs=1",
@@ -267,10 +267,7 @@ def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
 
 def test_compile_programs_script_times_four_programs(tmp_path):
     """experiments/compile_programs.py (the compile table in BENCHMARKS.md) on CartPole."""
-    import sys
-
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
-    import compile_programs
+    compile_programs = experiment("compile_programs")
 
     out = tmp_path / "c.json"
     assert compile_programs.main(["--env", "cartpole", "--out", str(out)]) == 0
@@ -283,10 +280,7 @@ def test_compile_programs_script_times_four_programs(tmp_path):
 def test_profile_phases_times_segment_sgd(tmp_path):
     """experiments/profile_phases.py feeds its SGD program what Trainer.update does: Segments
     under recompute_adv (a transition batch there fails to run), and times every phase."""
-    import sys
-
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
-    import profile_phases
+    profile_phases = experiment("profile_phases")
 
     out = tmp_path / "p.json"
     args = ["--env", "cartpole", "--seeds", "1", "--repeats", "1", "--phases", "collect,sgd,diag,update",
@@ -302,11 +296,9 @@ def test_profile_phases_times_segment_sgd(tmp_path):
 def test_profile_trace_summary_by_phase():
     """experiments/profile_trace.py's summary on a hand-made trace: device time per phase (from
     the name stacks Trainer.update sets), busy time as the union of overlapping ops, idle time."""
-    import sys
     from types import SimpleNamespace as NS
 
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "experiments"))
-    import profile_trace
+    profile_trace = experiment("profile_trace")
 
     def ev(name, start, dur, scope):
         return NS(name=name, start_ns=start, duration_ns=dur, stats=[("tf_op", scope)])
