@@ -12,7 +12,7 @@ import math
 import jax
 import pytest
 
-from overlap_jax import bench
+from overlap_jax import bench, networks
 
 from conftest import experiment, load
 
@@ -291,6 +291,18 @@ def test_profile_phases_times_segment_sgd(tmp_path):
     rows = json.loads(out.read_text())["phases"]
     assert set(rows) == {"collect/1", "sgd/1", "diag/1", "update/1"}
     assert all(positive_finite(r["time_s"]) for r in rows.values())
+
+
+def test_init_policy_stats_script():
+    """experiments/init_policy_stats.py (BENCHMARKS' init-time policy statistics): orthogonal's
+    0.01 output gain keeps the means near zero, lecun_uniform's does not; a state-independent std
+    head starts at init_std under both."""
+    stats = experiment("init_policy_stats").init_stats("mountain_car_continuous", seeds=2, n_obs=256)
+    orth, lecun = stats["orthogonal"], stats["lecun_uniform"]
+    assert orth["mean_abs_mu"] < 0.01 < 0.1 < lecun["mean_abs_mu"]
+    std = 1.0 + networks.Actor.min_std  # the YAML's init_std plus the floor
+    for r in (orth, lecun):
+        assert r["std_min"] == pytest.approx(std, abs=1e-6) and r["std_max"] == pytest.approx(std, abs=1e-6)
 
 
 def test_profile_trace_summary_by_phase():
