@@ -190,7 +190,8 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
         frames = _draw_classic(env_name, jax.device_get(states), n, rewards)
         _save_gif(frames, base + ".gif")
         return {"path": base + ".gif", "frames": len(frames), "return": float(rewards[:n].sum())}
-    seq = [jax.tree.map(lambda x: x[t], states) for t in range(n + 1)]
+    host = jax.device_get(states)  # slice on the host: per-step device slicing runs op by op
+    seq = [jax.tree.map(lambda x: x[t], host) for t in range(n + 1)]
     env = trainer.env.env._env
     pipeline = [s.pipeline_state for s in seq] if source == "brax" else seq
     try:

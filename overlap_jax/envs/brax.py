@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import jax
+
 from overlap_jax.envs.base import Env, EnvSpec
 
 BACKENDS = ("mjx", "generalized", "positional", "spring")
@@ -19,7 +21,10 @@ class BraxEnv(Env):
         if backend not in BACKENDS:
             raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
         self._env = brax_envs.get_environment(env_id, backend=backend)
-        self.spec = EnvSpec(name or env_id, int(self._env.observation_size), False,
+        # Brax's ``observation_size`` runs a reset op by op (MJX: ~30 s on CPU, one small compile
+        # per op); the reset's abstract output gives the same size for free.
+        obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
+        self.spec = EnvSpec(name or env_id, int(obs.shape[-1]), False,
                             int(self._env.action_size), int(episode_length))
 
     def reset(self, key):
