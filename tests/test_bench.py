@@ -2,7 +2,9 @@
 positive finite numbers, ratios come from the measured numbers and the table renders.
 
 The ceiling and our trainer run on gymnax CartPole (compiles in seconds); brax PPO needs a Brax
-env, so the peer runs on MJX inverted_pendulum with 4 envs and 8-unit networks (~30 s here)."""
+env, so the peer runs on inverted_pendulum with 4 envs and 8-unit networks, on Brax's spring
+backend: the harness does not depend on the backend, and spring compiles in about half MJX's time
+on CPU (MJX itself is covered by test_envs and test_checkpoint)."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from conftest import experiment, load
 TINY_NET = ("network.policy_hidden=[8]", "network.value_hidden=[8]")
 CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=16", "minibatches=2", "epochs=1",
             "total_steps=4096", *TINY_NET)
-PENDULUM = ("num_envs=4", "num_steps=8", "minibatches=1", "epochs=1", *TINY_NET)
+PENDULUM = ("env.backend=spring", "num_envs=4", "num_steps=8", "minibatches=1", "epochs=1", *TINY_NET)
 
 
 def positive_finite(x) -> bool:
@@ -221,7 +223,7 @@ def test_parity_refuses_non_brax_env_before_compiling(capsys):
 
 
 def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
-    """Brax PPO and ours on MJX inverted_pendulum, 2 evaluations, 1 seed each: both evaluate at
+    """Brax PPO and ours on inverted_pendulum (spring), 2 evaluations, 1 seed each: both evaluate at
     the same env steps, with finite returns on the env's scale (1 per step alive)."""
     from overlap_jax import parity
 
