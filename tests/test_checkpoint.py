@@ -22,7 +22,7 @@ import pandas as pd
 import pytest
 
 from overlap_jax import checkpoint, config, runs, train
-from overlap_jax.trainer import Trainer, seed_keys
+from overlap_jax.trainer import METRIC_NAMES, Trainer, seed_keys
 
 TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
         "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
@@ -436,8 +436,8 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
 
 
 def test_brax_train_checkpoint_evaluate_render(tmp_path):
-    """A Brax (MJX) run through both command lines: its checkpoints (zero-size pipeline arrays
-    included) load, and ``render=true`` draws one episode with MuJoCo's renderer where OSMesa is
+    """A Brax (MJX) bppo run through both command lines: every metric is finite, its checkpoints
+    (zero-size pipeline arrays included) load, and ``render=true`` draws one episode with MuJoCo's renderer where OSMesa is
     installed (MUJOCO_GL chosen by ``evaluate``), else writes Brax's HTML viewer. Subprocesses:
     MUJOCO_GL is read when MuJoCo is first imported."""
     from PIL import Image
@@ -447,11 +447,14 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     d = str(tmp_path / "ip")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     common = dict(cwd=ROOT, env=env, capture_output=True, text=True, timeout=480)
-    r = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=inverted_pendulum", "seeds=2",
-                        "total_steps=1024", "num_envs=8", "num_steps=16", "eval_every=0",
+    r = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=inverted_pendulum", "algo=bppo",
+                        "seeds=2", "total_steps=1024", "num_envs=8", "num_steps=16", "eval_every=0",
                         "progress=false", f"run_dir={d}"], **common)
     assert r.returncode == 0, r.stderr[-2000:]
     assert checkpoint.latest(d) == 8
+    m = runs.read_metrics(d)
+    assert len(m) == 2 * 8 and set(METRIC_NAMES) <= set(m.columns)
+    assert np.isfinite(m[list(METRIC_NAMES)].to_numpy(float)).all()
     r = subprocess.run([sys.executable, "-m", "overlap_jax.evaluate", d, "episodes=2", "render=true",
                         "render_seed=1"], **common)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -484,7 +487,6 @@ def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
     hyperparameters; rows 0 and 1 (lr=1e-3, the default) equal the plain run exactly, and the
     summary's mean leaves the failed rows out. evaluate lists every row with its lr."""
     from overlap_jax import evaluate
-    from overlap_jax.trainer import METRIC_NAMES
 
     d = str(tmp_path / "nan_sweep")
     assert train.main(TINY + [f"run_dir={d}", "sweep.lr=[1e-3,1e30]"]) == 0

@@ -89,9 +89,13 @@ def test_smoke_frozen_lake():
     assert spec.obs_dim == 16 and spec.action_dim == 4 and spec.discrete
 
 
-def test_smoke_brax_inverted_pendulum_mjx():
-    spec, _ = _smoke("inverted_pendulum", "bppo", "env.backend=mjx")
-    assert spec.obs_dim == 4 and spec.action_dim == 1 and spec.max_episode_steps == 1000
+def test_brax_adapter_spec_matches_a_real_reset():
+    """The Brax adapter reads its sizes from the reset's abstract output (no MJX reset runs);
+    they equal a real reset's. Training on MJX: test_checkpoint's Brax CLI test (bppo)."""
+    env = make_env("inverted_pendulum", "mjx")
+    assert (env.spec.obs_dim, env.spec.action_dim, env.spec.max_episode_steps) == (4, 1, 1000)
+    _, obs = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert obs.shape == (env.spec.obs_dim,)
 
 
 def test_smoke_playground_cartpole_swingup():
