@@ -21,8 +21,8 @@ class BraxEnv(Env):
         if backend not in BACKENDS:
             raise ValueError(f"unknown brax backend {backend!r}; allowed: {', '.join(BACKENDS)}")
         self._env = brax_envs.get_environment(env_id, backend=backend)
-        # Brax's ``observation_size`` runs a reset op by op (MJX humanoid: 68 s on CPU, one small compile
-        # per op); the reset's abstract output gives the same size for free.
+        # Brax's ``observation_size`` runs a reset op by op, one small compile per op (MJX
+        # humanoid: 68 s on CPU); the reset's abstract output gives the same size for free.
         obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
         self.spec = EnvSpec(name or env_id, int(obs.shape[-1]), False,
                             int(self._env.action_size), int(episode_length))
