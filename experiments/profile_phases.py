@@ -49,7 +49,7 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
         if S > 1:
             statics[f"flat{S}"] = dataclasses.replace(s, num_envs=S * s.num_envs)
     trainers = {tag: Trainer(st) for tag, st in statics.items()}
-    inits, progs, abstract = {}, {}, {}
+    inits, progs, abstract, inputs = {}, {}, {}, {}
 
     def state_of(tag, S):
         if (tag, S) not in inits:
@@ -58,26 +58,33 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
             abstract[(tag, S)] = jax.eval_shape(init, seed_keys(0, S), hyper)
         return abstract[(tag, S)]
 
-    def add(name, tag, S, kind):
-        tr, st = trainers[tag], state_of(tag, S)
+    def collect_of(tr):
         # collect, then the SGD's and the diagnostics' inputs as Trainer.update prepares them
         # (Segments when recompute_adv), so "sgd" and "diag" time those phases alone
         def prepared_of(st, h):
             env_state, traj, batch, next_values = tr.collect(st.params, st.obs_stats, st.env_state, st.key, h)
             return tr.prepare(st.obs_stats, env_state, traj, batch, next_values, h)[:2]
 
-        collect = jax.vmap(prepared_of, in_axes=(0, None))
+        return jax.vmap(prepared_of, in_axes=(0, None))
+
+    def inputs_of(tag, S):  # the abstract (SGD input, diagnostics input), traced once per (tag, S)
+        if (tag, S) not in inputs:
+            inputs[(tag, S)] = jax.eval_shape(collect_of(trainers[tag]), state_of(tag, S), hyper)
+        return inputs[(tag, S)]
+
+    def add(name, tag, S, kind):
+        tr, st = trainers[tag], state_of(tag, S)
         if kind == "collect":
-            low = jax.jit(collect).lower(st, hyper)
+            low = jax.jit(collect_of(tr)).lower(st, hyper)
         elif kind.startswith("sgd"):
-            batch = jax.eval_shape(collect, st, hyper)[0]
+            batch = inputs_of(tag, S)[0]
             precision = {"sgd": None, "sgd_f32": "float32", "sgd_bf16": "bfloat16"}[kind]
             with jax.default_matmul_precision(precision):
                 low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
                                                                 h.lr, st.key)[:2],
                                        in_axes=(0, 0, None))).lower(st, batch, hyper)
         elif kind == "diag":
-            batch = jax.eval_shape(collect, st, hyper)[1]
+            batch = inputs_of(tag, S)[1]
             low = jax.jit(jax.vmap(lambda st, b, h: tr.diagnose(st.params, b, h),
                                    in_axes=(0, 0, None))).lower(st, batch, hyper)
         else:

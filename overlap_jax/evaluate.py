@@ -186,11 +186,11 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
     n, rewards = int(n), np.asarray(rewards)
     base = os.path.join(run_dir, f"render_{update}_seed{row}")
     source, env_name = ENVS[cfg.static.env].source, cfg.static.env
+    host = jax.device_get(states)  # slice on the host: per-step device slicing runs op by op
     if source == "gymnax":
-        frames = _draw_classic(env_name, jax.device_get(states), n, rewards)
+        frames = _draw_classic(env_name, host, n, rewards)
         _save_gif(frames, base + ".gif")
         return {"path": base + ".gif", "frames": len(frames), "return": float(rewards[:n].sum())}
-    host = jax.device_get(states)  # slice on the host: per-step device slicing runs op by op
     seq = [jax.tree.map(lambda x: x[t], host) for t in range(n + 1)]
     env = trainer.env.env._env
     pipeline = [s.pipeline_state for s in seq] if source == "brax" else seq

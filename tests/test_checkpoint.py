@@ -437,9 +437,9 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
 
 def test_brax_train_checkpoint_evaluate_render(tmp_path):
     """A Brax (MJX) bppo run through both command lines: every metric is finite, its checkpoints
-    (zero-size pipeline arrays included) load, and ``render=true`` draws one episode with MuJoCo's renderer where OSMesa is
-    installed (MUJOCO_GL chosen by ``evaluate``), else writes Brax's HTML viewer. Subprocesses:
-    MUJOCO_GL is read when MuJoCo is first imported."""
+    (zero-size pipeline arrays included) load, and ``render=true`` draws one episode with
+    MuJoCo's renderer where OSMesa is installed (MUJOCO_GL chosen by ``evaluate``), else writes
+    Brax's HTML viewer. Subprocesses: MUJOCO_GL is read when MuJoCo is first imported."""
     from PIL import Image
 
     from overlap_jax.evaluate import osmesa_available
