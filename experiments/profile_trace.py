@@ -19,6 +19,7 @@ import collections
 import glob
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -65,12 +66,32 @@ def _union_ns(intervals: list[tuple[int, int]]) -> int:
     return total
 
 
-def summarise(planes: Iterable, updates: int, top: int = 25) -> dict[str, Any]:
+_HLO_LINE = re.compile(r'^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=.*\bmetadata=\{[^}]*op_name="([^"]*)"')
+
+
+def hlo_op_names(hlo_text: str) -> dict[str, str]:
+    """Instruction name -> ``op_name`` metadata (the jax name stack) of a compiled module's text
+    (``Compiled.as_text()``). GPU kernel events name their HLO instruction (``hlo_op``), not the
+    name stack, so this is how they find their phase."""
+    out = {}
+    for line in hlo_text.splitlines():
+        m = _HLO_LINE.match(line)
+        if m:
+            out[m.group(1)] = m.group(2)
+    return out
+
+
+def summarise(planes: Iterable, updates: int, top: int = 25,
+              op_names: dict[str, str] | None = None) -> dict[str, Any]:
     """Device time per phase, busy vs span, and the ``top`` costliest ops of the device planes'
-    op lines (``XLA Ops`` where the plane has one, else every line)."""
+    op lines (``XLA Ops`` where the plane has one, else every line). An event's name stack is
+    ``op_names[hlo_op]`` where given (see ``hlo_op_names``), else its ``tf_op`` stat. The idle
+    time before each op (the device busy with nothing) is charged to that op's phase."""
+    op_names = op_names or {}
     per_phase: dict[str, float] = collections.defaultdict(float)
     per_op: dict[tuple[str, str], list[float]] = collections.defaultdict(lambda: [0.0, 0])
     intervals: list[tuple[int, int]] = []
+    phases_of: list[str] = []
     lines_seen, sample_stats = [], {}
     for plane in planes:
         if not (plane.name.startswith("/device:") and "CPU" not in plane.name):
@@ -81,7 +102,8 @@ def summarise(planes: Iterable, updates: int, top: int = 25) -> dict[str, Any]:
             lines_seen.append(f"{plane.name}:{line.name}")
             for ev in line.events:
                 st = _stats(ev)
-                scope = str(st.get("tf_op") or st.get("name") or ev.name)
+                scope = str(op_names.get(str(st.get("hlo_op", ""))) or st.get("tf_op")
+                            or st.get("name") or ev.name)
                 sample_stats.setdefault("keys", sorted(st))
                 dur = float(ev.duration_ns)
                 per_phase[phase_of(scope)] += dur
@@ -90,8 +112,15 @@ def summarise(planes: Iterable, updates: int, top: int = 25) -> dict[str, Any]:
                 rec[1] += 1
                 start = int(ev.start_ns)
                 intervals.append((start, start + int(dur)))
+                phases_of.append(phase_of(scope))
     if not intervals:
         return {"device_lines": lines_seen, "error": "no device op events in the trace"}
+    idle_before: dict[str, float] = collections.defaultdict(float)
+    end = None
+    for (a, b), ph in sorted(zip(intervals, phases_of)):
+        if end is not None and a > end:
+            idle_before[ph] += a - end
+        end = b if end is None else max(end, b)
     span = max(b for _, b in intervals) - min(a for a, _ in intervals)
     busy = _union_ns(intervals)
     ms = 1e-6 / updates
@@ -102,6 +131,7 @@ def summarise(planes: Iterable, updates: int, top: int = 25) -> dict[str, Any]:
         "per_update_ms": {"span": span * ms, "busy": busy * ms, "idle": (span - busy) * ms,
                           "op_time_sum": sum(per_phase.values()) * ms},
         "phase_ms_per_update": {k: v * ms for k, v in sorted(per_phase.items(), key=lambda kv: -kv[1])},
+        "idle_ms_before_phase": {k: v * ms for k, v in sorted(idle_before.items(), key=lambda kv: -kv[1])},
         "top_ops": [{"op": name, "scope": scope, "ms_per_update": t * ms, "calls_per_update": n / updates}
                     for (name, scope), (t, n) in ranked],
     }
@@ -156,13 +186,15 @@ def main(argv: list[str] | None = None) -> int:
            "seeds": a.seeds, "updates": a.updates, "compile_s": compile_s,
            "wall_ms_per_update": [w * 1e3 for w in walls],
            "env_steps_per_sec": cfg.static.batch_size * a.seeds * len(walls) / sum(walls),
-           **summarise(data.planes, a.updates)}
+           "xla_flags": os.environ.get("XLA_FLAGS", ""),
+           **summarise(data.planes, a.updates, op_names=hlo_op_names(step.as_text()))}
     bench.write_json(res, a.out)
     print(f"{cfg.static.env} {a.algo} {a.seeds} seed(s): wall {min(walls) * 1e3:.1f} ms per update "
           f"({res['env_steps_per_sec']:,.0f} env steps/s), compile {compile_s:.1f} s")
     if "per_update_ms" in res:
         print("device per update: " + ", ".join(f"{k} {v:.1f} ms" for k, v in res["per_update_ms"].items()))
         print("by phase: " + ", ".join(f"{k} {v:.1f}" for k, v in res["phase_ms_per_update"].items()))
+        print("idle before: " + ", ".join(f"{k} {v:.1f}" for k, v in res["idle_ms_before_phase"].items()))
         for op in res["top_ops"][:12]:
             print(f"  {op['ms_per_update']:8.2f} ms  x{op['calls_per_update']:<6g} {op['op'][:40]:40s} {op['scope'][-90:]}")
     else:

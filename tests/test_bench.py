@@ -12,6 +12,7 @@ import json
 import math
 
 import jax
+import jax.numpy as jnp
 import pytest
 
 from overlap_jax import bench, networks
@@ -332,3 +333,27 @@ def test_profile_trace_summary_by_phase():
     assert (top["op"], top["ms_per_update"], top["calls_per_update"]) == ("fusion.1", 6.0, 2)
     assert profile_trace.phase_of("a/prepare/b") == "prepare" and profile_trace.phase_of("eval") == "other"
     assert "error" in profile_trace.summarise(planes[:1], updates=1)
+    assert res["idle_ms_before_phase"] == {"collect": 4.0}  # 6-10 ms idle, then collect's fusion.1
+
+
+def test_profile_trace_finds_phases_through_the_compiled_hlo():
+    """GPU kernel events name their HLO instruction (``hlo_op``), not the name stack: the
+    summary maps it back through the compiled module's metadata."""
+    from types import SimpleNamespace as NS
+
+    profile_trace = experiment("profile_trace")
+
+    def f(x):
+        with jax.named_scope("collect"):
+            x = jax.lax.scan(lambda c, _: (jnp.sin(c) * 2.0 + 1.0, None), x, None, length=3)[0]
+        with jax.named_scope("sgd"):
+            return x @ x.T
+
+    names = profile_trace.hlo_op_names(jax.jit(f).lower(jnp.ones((8, 8))).compile().as_text())
+    phases = {profile_trace.phase_of(v) for v in names.values()}
+    assert {"collect", "sgd"} <= phases
+    sgd_op = next(k for k, v in names.items() if profile_trace.phase_of(v) == "sgd")
+    ev = NS(name="kernel", start_ns=0, duration_ns=2_000_000, stats=[("hlo_op", sgd_op), ("tf_op", "XlaModule:")])
+    plane = NS(name="/device:GPU:0", lines=[NS(name="Stream #14", events=[ev])])
+    assert profile_trace.summarise([plane], 1, op_names=names)["phase_ms_per_update"] == {"sgd": 2.0}
+    assert profile_trace.summarise([plane], 1)["phase_ms_per_update"] == {"other": 2.0}
