@@ -73,9 +73,10 @@ PEER_NOTES = (
     "overridden, brax run_evals=False). Matched only where ours is configured so (the env YAML "
     "or --override): GAE over unroll_length-step segments recomputed per minibatch "
     "(unroll_length, recompute_adv), the normaliser updated before the SGD (obs_norm_update), "
-    "lecun_uniform init (network.init), Adam's eps 1e-8 (adam_eps), constant lr (anneal_lr). "
-    "Not matched: brax masks truncations in GAE (ours bootstraps V(final obs)), estimates the "
-    "tanh-Gaussian entropy with a sample (ours: the pre-squash Gaussian's), does not clip "
+    "lecun_uniform init (network.init), Adam's eps 1e-8 (adam_eps), constant lr (anneal_lr), "
+    "the entropy bonus of the tanh-squashed action estimated at one sample (entropy=tanh_sample; "
+    "ours by default: the pre-squash Gaussian's, exactly). "
+    "Not matched: brax masks truncations in GAE (ours bootstraps V(final obs)), does not clip "
     "normalised observations (ours at +-10), and computes no overlap diagnostics (ours does)."
 )
 

@@ -23,7 +23,7 @@ from flax import struct
 
 from overlap_jax import surrogates
 from overlap_jax.envs import ALIASES, ENVS, resolve
-from overlap_jax.networks import ACTIVATIONS, INITS
+from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS
 
 CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
 
@@ -58,6 +58,8 @@ class Static:
     # "before": the statistics absorb the batch first and the update re-normalises it (brax)
     unroll_length: int = 0  # GAE segments: 0 = one per env over num_steps; L = cut every L steps
     recompute_adv: bool = False  # GAE again in every minibatch with the current critic (brax)
+    entropy: str = "gaussian"  # the entropy bonus's estimate (networks.ENTROPY_ESTIMATES):
+    # "gaussian": exact, of the pre-squash Gaussian; "tanh_sample": of tanh(u), one sample (brax)
     anneal_lr: bool = True
     adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
     eval_every: int | None = None  # updates between evaluations; None: ~10 per run; 0: none
@@ -179,6 +181,11 @@ def validate(cfg: Config) -> Config:
     _check(s.init in INITS, f"network.init must be one of {', '.join(INITS)}, got {s.init!r}")
     _check(s.obs_norm_update in ("after", "before"),
            f"obs_norm_update must be 'after' or 'before', got {s.obs_norm_update!r}")
+    _check(s.entropy in ENTROPY_ESTIMATES,
+           f"entropy must be one of {', '.join(ENTROPY_ESTIMATES)}, got {s.entropy!r}")
+    _check(s.entropy != "tanh_sample" or s.squash == "tanh",
+           f"entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs "
+           f"network.squash=tanh, got {s.squash!r}")
     _check(isinstance(s.unroll_length, int) and s.unroll_length >= 0 and
            (s.unroll_length == 0 or s.num_steps % s.unroll_length == 0),
            f"unroll_length must be 0 (whole rollout) or divide num_steps={s.num_steps}, got {s.unroll_length!r}")
@@ -293,6 +300,7 @@ def from_dict(d: dict) -> Config:
         obs_norm_update=str(d.get("obs_norm_update", Static.obs_norm_update)),
         unroll_length=num("unroll_length", int) if "unroll_length" in d else Static.unroll_length,
         recompute_adv=flag("recompute_adv") if "recompute_adv" in d else Static.recompute_adv,
+        entropy=str(d.get("entropy", Static.entropy)),
         anneal_lr=flag("anneal_lr"),
         adaptive_beta=flag("adaptive_beta"),
         eval_every=None if d.get("eval_every") is None else num("eval_every", int),
@@ -329,7 +337,7 @@ SWEEP_STATIC = (
     "env", "algo", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
     "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
     "network.init_std", "network.squash", "network.init", "env.backend", "env.episode_length",
-    "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "anneal_lr",
+    "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "entropy", "anneal_lr",
     "adaptive_beta",
 )
 SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program

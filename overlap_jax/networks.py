@@ -115,6 +115,14 @@ class Critic(nn.Module):
         return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
 
 
+ENTROPY_ESTIMATES = ("gaussian", "tanh_sample")
+
+
+def tanh_log_det_jacobian(u: Array) -> Array:
+    """log(1 - tanh(u)^2), elementwise, without cancellation at large |u|."""
+    return 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+
+
 @dataclass(frozen=True)
 class ActionHead:
     """How distribution parameters become distrax distributions and env actions."""
@@ -135,6 +143,18 @@ class ActionHead:
         if self.squash == "tanh":
             return jnp.tanh(raw_action)
         return jnp.clip(raw_action, -1.0, 1.0)
+
+    def entropy(self, dist_params, estimate: str = "gaussian", noise: Array | None = None) -> Array:
+        """Entropy per sample. ``estimate="gaussian"``: the exact entropy of the distribution
+        the trainer samples from (for continuous actions the pre-squash Gaussian's).
+        ``"tanh_sample"`` (``squash="tanh"`` only): the entropy of the squashed action tanh(u),
+        H(u) + E[log |d tanh(u)/du|], the expectation estimated at the one reparameterised
+        sample u = mean + std * noise (brax.training's estimate; ``noise`` standard normal)."""
+        base = self.dist(dist_params).entropy()
+        if self.discrete or estimate == "gaussian":
+            return base
+        mean, std = dist_params
+        return base + jnp.sum(tanh_log_det_jacobian(mean + std * noise), axis=-1)
 
     def mode(self, dist_params) -> Array:
         """Deterministic action (argmax / mean), as a raw (pre-squash) sample."""

@@ -210,7 +210,12 @@ class Trainer:
             self.static.algo, logp, logp_old, adv, hyper.clip_eps, beta,
             dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None)
         vl = 0.5 * jnp.mean(jnp.square(value - target))
-        ent = jnp.mean(dist.entropy())
+        noise = None
+        if self.static.entropy == "tanh_sample" and not self.spec.discrete:
+            # the rollout's standard-normal draw, (u - mean_old) / std_old: a reparameterised
+            # sample of the current policy without a new key
+            noise = jax.lax.stop_gradient((action - dist_old[0]) / dist_old[1])
+        ent = jnp.mean(self.head.entropy(dist_params, self.static.entropy, noise))
         total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
         return total, (pl, vl, ent)
 

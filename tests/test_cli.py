@@ -40,6 +40,9 @@ BAD = [
      "minibatches=16 must divide the 8 segments"),
     (["obs_norm_update=during"], "obs_norm_update must be 'after' or 'before'"),
     (["adam_eps=0"], "adam_eps must be > 0"),
+    (["entropy=tanh"], "entropy must be one of gaussian, tanh_sample"),
+    (["env=mountain_car_continuous", "network.squash=clip", "entropy=tanh_sample"],
+     "entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs network.squash=tanh"),
     (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default"),
     (["noequals"], "key=value"),
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -163,7 +164,27 @@ def test_learns_cartpole(algo, extra):
 
 
 # ---- brax.training's conventions, as options (unroll_length, recompute_adv, obs_norm_update,
-# network.init, adam_eps) ----------------------------------------------------------------------
+# network.init, adam_eps, entropy) -------------------------------------------------------------
+
+
+def test_tanh_sample_entropy_against_hand_computed():
+    """entropy=tanh_sample: the pre-squash Gaussian's entropy plus log(1 - tanh(u)^2) at
+    u = mean + std * noise, summed over action dimensions; stable where tanh saturates; its
+    gradient pulls the mean towards 0 (the exact Gaussian entropy does not depend on it)."""
+    from overlap_jax.networks import ActionHead
+
+    head = ActionHead(discrete=False, squash="tanh")
+    mean, std, noise = np.array([0.5, -1.0]), np.array([0.3, 0.8]), np.array([1.0, -0.5])
+    u = mean + std * noise
+    gauss = np.sum(0.5 * np.log(2 * np.pi * np.e * std ** 2))
+    want = gauss + np.sum(np.log(1.0 - np.tanh(u) ** 2))
+    got = head.entropy((jnp.asarray(mean), jnp.asarray(std)), "tanh_sample", jnp.asarray(noise))
+    np.testing.assert_allclose(float(got), want, rtol=1e-5)
+    np.testing.assert_allclose(float(head.entropy((jnp.asarray(mean), jnp.asarray(std)))), gauss, rtol=1e-6)
+    far = head.entropy((jnp.array([30.0]), jnp.array([1.0])), "tanh_sample", jnp.zeros(1))
+    np.testing.assert_allclose(float(far), 0.5 * np.log(2 * np.pi * np.e) + 2 * (np.log(2) - 30), rtol=1e-5)
+    g = jax.grad(lambda m: head.entropy((m, jnp.asarray(std)), "tanh_sample", jnp.asarray(noise)))(jnp.asarray(mean))
+    assert float(g[0]) < 0 < float(g[1])  # u = 0.8 and -1.4: the bonus pushes both towards 0
 
 SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64")
 

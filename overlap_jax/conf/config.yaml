@@ -37,6 +37,7 @@ normalize_obs: true
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)
+entropy: gaussian     # entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of tanh(u), one sample: brax)
 anneal_lr: true       # linear decay of lr to 0 over the run
 adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
 # evaluation episodes inside the compiled program (separate envs; training is unaffected)
