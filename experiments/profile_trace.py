@@ -89,6 +89,7 @@ def summarise(planes: Iterable, updates: int, top: int = 25,
     time before each op (the device busy with nothing) is charged to that op's phase."""
     op_names = op_names or {}
     per_phase: dict[str, float] = collections.defaultdict(float)
+    ops_in_phase: dict[str, int] = collections.defaultdict(int)  # launches: a launch-bound phase has many short ones
     per_op: dict[tuple[str, str], list[float]] = collections.defaultdict(lambda: [0.0, 0])
     intervals: list[tuple[int, int]] = []
     phases_of: list[str] = []
@@ -107,6 +108,7 @@ def summarise(planes: Iterable, updates: int, top: int = 25,
                 sample_stats.setdefault("keys", sorted(st))
                 dur = float(ev.duration_ns)
                 per_phase[phase_of(scope)] += dur
+                ops_in_phase[phase_of(scope)] += 1
                 rec = per_op[(ev.name, scope)]
                 rec[0] += dur
                 rec[1] += 1
@@ -131,6 +133,7 @@ def summarise(planes: Iterable, updates: int, top: int = 25,
         "per_update_ms": {"span": span * ms, "busy": busy * ms, "idle": (span - busy) * ms,
                           "op_time_sum": sum(per_phase.values()) * ms},
         "phase_ms_per_update": {k: v * ms for k, v in sorted(per_phase.items(), key=lambda kv: -kv[1])},
+        "ops_per_update_by_phase": {k: v / updates for k, v in sorted(ops_in_phase.items(), key=lambda kv: -kv[1])},
         "idle_ms_before_phase": {k: v * ms for k, v in sorted(idle_before.items(), key=lambda kv: -kv[1])},
         "top_ops": [{"op": name, "scope": scope, "ms_per_update": t * ms, "calls_per_update": n / updates}
                     for (name, scope), (t, n) in ranked],
@@ -194,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     if "per_update_ms" in res:
         print("device per update: " + ", ".join(f"{k} {v:.1f} ms" for k, v in res["per_update_ms"].items()))
         print("by phase: " + ", ".join(f"{k} {v:.1f}" for k, v in res["phase_ms_per_update"].items()))
+        print("ops: " + ", ".join(f"{k} {v:g}" for k, v in res["ops_per_update_by_phase"].items()))
         print("idle before: " + ", ".join(f"{k} {v:.1f}" for k, v in res["idle_ms_before_phase"].items()))
         for op in res["top_ops"][:12]:
             print(f"  {op['ms_per_update']:8.2f} ms  x{op['calls_per_update']:<6g} {op['op'][:40]:40s} {op['scope'][-90:]}")

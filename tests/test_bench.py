@@ -333,6 +333,7 @@ def test_profile_trace_summary_by_phase():
     assert (top["op"], top["ms_per_update"], top["calls_per_update"]) == ("fusion.1", 6.0, 2)
     assert profile_trace.phase_of("a/prepare/b") == "prepare" and profile_trace.phase_of("eval") == "other"
     assert "error" in profile_trace.summarise(planes[:1], updates=1)
+    assert res["ops_per_update_by_phase"] == {"collect": 2, "sgd": 1, "bookkeeping": 1}
     assert res["idle_ms_before_phase"] == {"collect": 4.0}  # 6-10 ms idle, then collect's fusion.1
 
 
