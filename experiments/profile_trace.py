@@ -189,7 +189,6 @@ def main(argv: list[str] | None = None) -> int:
            "seeds": a.seeds, "updates": a.updates, "compile_s": compile_s,
            "wall_ms_per_update": [w * 1e3 for w in walls],
            "env_steps_per_sec": cfg.static.batch_size * a.seeds * len(walls) / sum(walls),
-           "xla_flags": os.environ.get("XLA_FLAGS", ""),
            **summarise(data.planes, a.updates, op_names=hlo_op_names(step.as_text()))}
     bench.write_json(res, a.out)
     print(f"{cfg.static.env} {a.algo} {a.seeds} seed(s): wall {min(walls) * 1e3:.1f} ms per update "

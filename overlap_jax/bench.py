@@ -32,6 +32,7 @@ import datetime as _dt
 import functools
 import json
 import math
+import os
 import sys
 import time
 from typing import Any, Callable, Sequence
@@ -588,6 +589,7 @@ def metadata(argv: Sequence[str] | None = None, module: str = "overlap_jax.bench
         "platform": d.platform,
         "device_count": jax.device_count(),
         "versions": runs.versions(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),  # e.g. command buffers change the timings
         "command": " ".join([sys.executable.rsplit("/", 1)[-1], "-m", module,
                              *(sys.argv[1:] if argv is None else argv)]),
         "notes": ("env_steps_per_sec excludes compilation. peak_bytes is the device's "
