@@ -186,6 +186,26 @@ def test_tanh_sample_entropy_against_hand_computed():
     g = jax.grad(lambda m: head.entropy((m, jnp.asarray(std)), "tanh_sample", jnp.asarray(noise)))(jnp.asarray(mean))
     assert float(g[0]) < 0 < float(g[1])  # u = 0.8 and -1.4: the bonus pushes both towards 0
 
+
+def test_tanh_sample_entropy_in_the_update_uses_the_rollout_noise():
+    """In the loss, entropy=tanh_sample evaluates log(1 - tanh(u)^2) at mean + std * noise with
+    the rollout's noise; with one epoch of one minibatch the loss sees the rollout's policy, so
+    u is the stored action and the reported entropy is computable from the batch alone."""
+    cfg = load("env=mountain_car_continuous", "algo=ppo", "num_envs=4", "num_steps=16",
+               "total_steps=64", "epochs=1", "minibatches=1", "network.squash=tanh",
+               "entropy=tanh_sample")
+    tr, hyper = Trainer(cfg.static), cfg.hyper.as_arrays()
+    state = tr.init(jax.random.PRNGKey(0), hyper)
+    _, k_roll, _ = jax.random.split(state.key, 3)
+    _, _, batch, _ = tr.collect(state.params, state.obs_stats, state.env_state, k_roll, hyper)
+    _, metrics = jax.jit(tr.update)(state, hyper)
+    std, u = np.asarray(batch.dist_params[1], np.float64), np.asarray(batch.action, np.float64)
+    want = np.mean(np.sum(0.5 * np.log(2 * np.pi * np.e * std ** 2) + np.log(1 - np.tanh(u) ** 2), axis=-1))
+    gauss = np.mean(np.sum(0.5 * np.log(2 * np.pi * np.e * std ** 2), axis=-1))
+    np.testing.assert_allclose(float(metrics["entropy"]), want, rtol=1e-4)
+    assert want < gauss - 1e-3  # the squashing term is really there
+
+
 SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64")
 
 
