@@ -53,17 +53,16 @@ def phase_of(scope: str) -> str:
     return "other"
 
 
-def _union_ns(intervals: list[tuple[int, int]]) -> int:
-    """Total length of the union of [start, end) intervals."""
-    total, end = 0, None
-    for a, b in sorted(intervals):
-        if end is None or a > end:
-            total += b - a
-            end = b
-        elif b > end:
-            total += b - end
-            end = b
-    return total
+def _gaps_before(ops: list[tuple[int, int, str]]) -> dict[str, float]:
+    """Idle time inside the span of [start, end) ``ops`` (start, end, phase): each gap where no
+    op runs, charged to the phase of the op that ends it. Busy time is the span minus their sum."""
+    gaps: dict[str, float] = collections.defaultdict(float)
+    end = None
+    for a, b, phase in sorted(ops):
+        if end is not None and a > end:
+            gaps[phase] += a - end
+        end = b if end is None else max(end, b)
+    return gaps
 
 
 _HLO_LINE = re.compile(r'^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=.*\bmetadata=\{[^}]*op_name="([^"]*)"')
@@ -91,8 +90,7 @@ def summarise(planes: Iterable, updates: int, top: int = 25,
     per_phase: dict[str, float] = collections.defaultdict(float)
     ops_in_phase: dict[str, int] = collections.defaultdict(int)  # launches: a launch-bound phase has many short ones
     per_op: dict[tuple[str, str], list[float]] = collections.defaultdict(lambda: [0.0, 0])
-    intervals: list[tuple[int, int]] = []
-    phases_of: list[str] = []
+    intervals: list[tuple[int, int, str]] = []  # (start, end, phase) per op
     lines_seen, sample_stats = [], {}
     for plane in planes:
         if not (plane.name.startswith("/device:") and "CPU" not in plane.name):
@@ -106,25 +104,19 @@ def summarise(planes: Iterable, updates: int, top: int = 25,
                 scope = str(op_names.get(str(st.get("hlo_op", ""))) or st.get("tf_op")
                             or st.get("name") or ev.name)
                 sample_stats.setdefault("keys", sorted(st))
-                dur = float(ev.duration_ns)
-                per_phase[phase_of(scope)] += dur
-                ops_in_phase[phase_of(scope)] += 1
+                dur, phase = float(ev.duration_ns), phase_of(scope)
+                per_phase[phase] += dur
+                ops_in_phase[phase] += 1
                 rec = per_op[(ev.name, scope)]
                 rec[0] += dur
                 rec[1] += 1
                 start = int(ev.start_ns)
-                intervals.append((start, start + int(dur)))
-                phases_of.append(phase_of(scope))
+                intervals.append((start, start + int(dur), phase))
     if not intervals:
         return {"device_lines": lines_seen, "error": "no device op events in the trace"}
-    idle_before: dict[str, float] = collections.defaultdict(float)
-    end = None
-    for (a, b), ph in sorted(zip(intervals, phases_of)):
-        if end is not None and a > end:
-            idle_before[ph] += a - end
-        end = b if end is None else max(end, b)
-    span = max(b for _, b in intervals) - min(a for a, _ in intervals)
-    busy = _union_ns(intervals)
+    idle_before = _gaps_before(intervals)
+    span = max(b for _, b, _ in intervals) - min(a for a, _, _ in intervals)
+    busy = span - sum(idle_before.values())
     ms = 1e-6 / updates
     ranked = sorted(per_op.items(), key=lambda kv: -kv[1][0])[:top]
     return {
