@@ -13,8 +13,9 @@ on the same protocol: after each of ``--evals`` equal blocks of training, ``--ev
 fresh episodes of at most the env's time limit with the deterministic policy, their mean return
 per seed. Both sides train exactly ``evals x ceil(steps / (evals x batch)) x batch`` env steps
 (brax rounds its budget the same way; checked). Prints a table (mean ± sample std over seeds,
-the difference and Welch's t of the final returns) and writes the curves and per-seed numbers to
-``--out`` (JSON).
+the difference and Welch's t of the final returns, each side's mean policy entropy per block)
+and writes the curves, per-seed numbers and per-block diagnostics (``DIAGNOSTICS`` for ours;
+brax's evaluation episode length and entropy) to ``--out`` (JSON).
 
 Example (tiny, CPU)::
 
@@ -58,6 +59,21 @@ def configure(env: str, steps: int, seeds: int, evals: int, eval_episodes: int, 
     return cfg, per_block
 
 
+# Training diagnostics recorded beside the returns, each the mean over an evaluation block's
+# updates ([evals][seeds]); with brax's entropy they show how the two policies' spread evolves.
+DIAGNOSTICS = ("entropy", "kl", "clip_frac", "episode_length")
+
+
+def _block_means(x: np.ndarray, per_block: int) -> list[list[float]]:
+    """[seeds, updates] -> [evals][seeds]: the mean of each block of ``per_block`` updates (NaN
+    entries, e.g. an episode length where no episode ended, left out)."""
+    blocks = x.reshape(x.shape[0], -1, per_block)
+    with np.errstate(all="ignore"):
+        counts = np.isfinite(blocks).sum(-1)
+        means = np.where(counts > 0, np.nansum(blocks, -1) / np.maximum(counts, 1), np.nan)
+    return means.T.tolist()
+
+
 def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
     """Train ``cfg.seeds`` vmapped seeds; the deterministic evaluation after each block."""
     import jax
@@ -76,8 +92,12 @@ def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
     at = np.arange(per_block - 1, s.num_updates, per_block)
     if not np.isfinite(ret[:, at]).all():
         raise RuntimeError("an evaluation returned a non-finite value (or ran off schedule)")
+    diag = {k: _block_means(np.asarray(jax.device_get(metrics[k]), np.float64), per_block)
+            for k in DIAGNOSTICS}
+    diag["eval_length"] = np.asarray(jax.device_get(metrics["eval_length_det"]))[:, at].T.tolist()
     return {"steps": [int((u + 1) * s.batch_size) for u in at],
             "returns": ret[:, at].T.tolist(),  # [evals][seeds]
+            "diagnostics": diag,
             "compile_time_s": t1 - t0, "train_time_s": t2 - t1,
             "env_steps_per_sec": s.num_updates * s.batch_size * cfg.seeds / (t2 - t1)}
 
@@ -95,20 +115,26 @@ def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
         calls: list[tuple[int, float]] = []
 
         def progress(num_steps, metrics, calls=calls):
-            calls.append((int(num_steps), bench.scalar_metrics(metrics)["eval/episode_reward"]))
+            m = bench.scalar_metrics(metrics)
+            calls.append((int(num_steps), m["eval/episode_reward"],
+                          m.get("eval/avg_episode_length", math.nan), m.get("training/entropy_loss", math.nan)))
 
         t0 = time.perf_counter()
         bench.brax_ppo_train(cfg, want[-1], seed, evals + 1, progress, run_evals=True,
                              num_eval_envs=eval_episodes, deterministic_eval=True)
         times.append(time.perf_counter() - t0)
         curve = [c for c in calls if c[0] > 0]
-        if [n for n, _ in curve] != want:
-            raise RuntimeError(f"brax PPO (seed {seed}) evaluated at steps {[n for n, _ in curve]}, "
+        if [c[0] for c in curve] != want:
+            raise RuntimeError(f"brax PPO (seed {seed}) evaluated at steps {[c[0] for c in curve]}, "
                                f"expected {want} (batch layout mismatch?)")
-        if not np.isfinite([r for _, r in curve]).all():
+        if not np.isfinite([c[1] for c in curve]).all():
             raise RuntimeError(f"brax PPO (seed {seed}) returned a non-finite evaluation")
         curves.append(curve)
-        result = {"steps": want, "returns": [[c[i][1] for c in curves] for i in range(evals)],
+        column = lambda j: [[c[i][j] for c in curves] for i in range(evals)]  # noqa: E731
+        # brax reports entropy_loss = -entropy_cost * entropy (its tanh-sample estimate)
+        cost = kwargs.get("entropy_cost") or math.nan
+        diag = {"eval_length": column(2), "entropy": [[-e / cost for e in x] for x in column(3)]}
+        result = {"steps": want, "returns": column(1), "diagnostics": diag,
                   "seeds_done": len(curves), "time_s_per_seed": list(times), "kwargs": kwargs}
         after_seed(result)
     return result
@@ -148,11 +174,14 @@ def merge(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
         steps = braxes[0]["steps"]
         if any(b["steps"] != steps for b in braxes) or (ours and ours[0]["ours"]["steps"] != steps):
             raise ValueError("the runs evaluated at different env steps (different --steps or batch layout)")
-        out["brax"] = {"steps": steps,
-                       "returns": [sum((b["returns"][i] for b in braxes), []) for i in range(len(steps))],
+        seeds_joined = lambda rows: [sum((r[i] for r in rows), []) for i in range(len(steps))]  # noqa: E731
+        out["brax"] = {"steps": steps, "returns": seeds_joined([b["returns"] for b in braxes]),
                        "seeds_done": sum(b["seeds_done"] for b in braxes),
                        "time_s_per_seed": sum((b["time_s_per_seed"] for b in braxes), []),
                        "kwargs": braxes[0]["kwargs"]}
+        names = set.intersection(*(set(b.get("diagnostics", {})) for b in braxes))
+        if names:
+            out["brax"]["diagnostics"] = {k: seeds_joined([b["diagnostics"][k] for b in braxes]) for k in sorted(names)}
     if ours and braxes:
         out["final"] = compare(out["ours"]["returns"][-1], out["brax"]["returns"][-1])
     return out
@@ -161,14 +190,18 @@ def merge(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def markdown(res: dict[str, Any]) -> str:
     o, b = res.get("ours"), res.get("brax")
     ours_head = f"ours {res['algo']} (mean ± std, {res['seeds']} seeds)" if o else "ours"
-    lines = [f"| env steps | {ours_head} | brax PPO (mean ± std) |", "|---|---|---|"]
+    ent = {name: side["diagnostics"]["entropy"] for name, side in (("ours", o), ("brax", b))
+           if side and "entropy" in side.get("diagnostics", {})}
+    lines = [f"| env steps | {ours_head} | brax PPO (mean ± std) |" + "".join(f" entropy, {k} |" for k in ent),
+             "|---|---|---|" + "---|" * len(ent)]
     def cell(x) -> str:
         x = np.asarray(x, np.float64)
         return f"{x.mean():.1f} ± {x.std(ddof=1):.1f}" if x.size > 1 else f"{x.mean():.1f}"
 
     for i, n in enumerate((o or b)["steps"]):
         lines.append(f"| {n:,} | {cell(o['returns'][i]) if o else 'not run'} | "
-                     f"{cell(b['returns'][i]) if b else 'not run'} |")
+                     f"{cell(b['returns'][i]) if b else 'not run'} |"
+                     + "".join(f" {np.nanmean(np.asarray(e[i], np.float64)):.2f} |" for e in ent.values()))
     if o and b:
         c = res["final"]
         t = "n/a" if c["welch_t"] is None else f"{c['welch_t']:.2f}"

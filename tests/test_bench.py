@@ -13,6 +13,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from overlap_jax import bench, networks
@@ -215,6 +216,16 @@ def test_parity_schedule_and_compare():
     assert one["std_a"] is None and one["welch_t"] is None and one["diff"] == 2.0
 
 
+def test_parity_block_means_skip_missing_entries():
+    """[seeds, updates] -> [evals][seeds] block means; NaN (no episode ended) left out, an
+    all-NaN block stays NaN."""
+    from overlap_jax import parity
+
+    x = np.array([[1.0, 2.0, np.nan, 4.0, np.nan, np.nan], [0.0, 0.0, 0.0, np.nan, np.nan, np.nan]])
+    got = np.array(parity._block_means(x, 3))
+    assert got.shape == (2, 2) and got[0].tolist() == [1.5, 0.0] and got[1, 0] == 4.0 and np.isnan(got[1, 1])
+
+
 def test_parity_refuses_non_brax_env_before_compiling(capsys):
     from overlap_jax import parity
 
@@ -239,7 +250,15 @@ def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
         assert len(r) == 2 and all(len(x) == 1 for x in r)
         assert all(1.0 <= v <= 1000.0 for x in r for v in x), r
     assert res["final"]["diff"] == pytest.approx(res["ours"]["returns"][-1][0] - res["brax"]["returns"][-1][0])
-    assert "| 384 |" in capsys.readouterr().out
+    # per-block diagnostics: [evals][seeds]; the pendulum's evaluation episodes last as long as
+    # they return (1 per step alive), on both sides
+    for side in ("ours", "brax"):
+        d = res[side]["diagnostics"]
+        assert np.allclose(d["eval_length"], res[side]["returns"]), (side, d)
+        assert len(d["entropy"]) == 2 and np.isfinite(d["entropy"]).all()
+    assert set(parity.DIAGNOSTICS) <= set(res["ours"]["diagnostics"])
+    out = capsys.readouterr().out
+    assert "| 384 |" in out and "entropy, ours | entropy, brax |" in out
 
 
 def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
@@ -249,7 +268,8 @@ def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
 
     base = {"env": "humanoid", "evals": 2, "eval_episodes": 8, "algo": "ppo", "seeds": 2}
     brax = lambda rets: {"steps": [10, 20], "returns": rets, "seeds_done": len(rets[0]),  # noqa: E731
-                         "time_s_per_seed": [1.0] * len(rets[0]), "kwargs": {}}
+                         "time_s_per_seed": [1.0] * len(rets[0]), "kwargs": {},
+                         "diagnostics": {"entropy": [[-x for x in row] for row in rets]}}
     parts = [dict(base, ours={"steps": [10, 20], "returns": [[1.0, 2.0], [3.0, 5.0]]}),
              dict(base, seeds=1, brax=brax([[0.0], [1.0]])), dict(base, seeds=1, brax=brax([[2.0], [3.0]]))]
     paths = []
@@ -260,6 +280,7 @@ def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
     assert parity.main(["--merge", *map(str, paths), "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res["brax"]["returns"] == [[0.0, 2.0], [1.0, 3.0]] and res["brax"]["seeds_done"] == 2
+    assert res["brax"]["diagnostics"] == {"entropy": [[-0.0, -2.0], [-1.0, -3.0]]}
     assert res["final"] == parity.compare([3.0, 5.0], [1.0, 3.0]) and res["final"]["diff"] == 2.0
     assert "| 20 | 4.0 ± 1.4 | 2.0 ± 1.4 |" in capsys.readouterr().out
     paths[1].write_text(json.dumps(dict(base, evals=3, brax=brax([[0.0], [1.0]]))))
