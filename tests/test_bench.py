@@ -358,6 +358,67 @@ def test_profile_trace_summary_by_phase():
     assert res["idle_ms_before_phase"] == {"collect": 4.0}  # 6-10 ms idle, then collect's fusion.1
 
 
+def test_hlo_loops_counts_instructions_through_nested_loops():
+    """experiments/hlo_loops.py: a compiled scan of 3 inside a fori_loop of 7 has a body that runs
+    21 times per call; on a hand-written module, exact multiplicities (a condition runs once
+    more than its body), launch counts and copy bytes, and a reduce's to_apply is not counted."""
+    hlo_loops = experiment("hlo_loops")
+
+    def f(x, w):
+        def outer(i, c):
+            inner = lambda y, _: (jnp.tanh(y @ w) + jnp.sum(y), None)  # noqa: E731
+            return jax.lax.scan(inner, c, None, length=3)[0]
+        return jax.lax.fori_loop(0, 7, outer, x)
+
+    text = jax.jit(f).lower(jnp.ones((16, 16)), jnp.ones((16, 16))).compile().as_text()
+    comps, entry = hlo_loops.computations(text)
+    mult = hlo_loops.multiplicities(comps, entry)
+    assert mult[entry] == 1 and 7 in mult.values() and 21 in mult.values(), mult
+    # exact counts on a hand-written module: a loop of 4 around a loop of 3, a top-level reduce
+    hand = """HloModule m
+
+%add (a: f32[], b: f32[]) -> f32[] {
+  %a = f32[] parameter(0)
+  %b = f32[] parameter(1)
+  ROOT %s = f32[] add(%a, %b)
+}
+
+%ib (p: f32[8]) -> f32[8] {
+  %p = f32[8] parameter(0)
+  ROOT %t = f32[8] tanh(%p)
+}
+
+%ic (p: f32[8]) -> pred[] {
+  %p = f32[8] parameter(0)
+  ROOT %c = pred[] constant(true)
+}
+
+%ob (q: f32[8]) -> f32[8] {
+  %q = f32[8] parameter(0)
+  %cp = f32[8] copy(%q)
+  %z = f32[] constant(0)
+  %r = f32[] reduce(%cp, %z), dimensions={0}, to_apply=%add
+  ROOT %w = f32[8] while(%cp), condition=%ic, body=%ib, backend_config={"known_trip_count":{"n":"3"}}
+}
+
+%oc (q: f32[8]) -> pred[] {
+  %q = f32[8] parameter(0)
+  ROOT %c = pred[] constant(true)
+}
+
+ENTRY %main (x: f32[8]) -> f32[8] {
+  %x = f32[8] parameter(0)
+  ROOT %w = f32[8] while(%x), condition=%oc, body=%ob, backend_config={"known_trip_count":{"n":"4"}}
+}
+"""
+    comps, entry = hlo_loops.computations(hand)
+    assert dict(hlo_loops.multiplicities(comps, entry)) == {"main": 1, "ob": 4, "oc": 5, "ib": 12, "ic": 16}
+    res = hlo_loops.summarise(hand)
+    assert res["launch_like_by_kind"] == {"tanh": 12, "copy": 4, "reduce": 4}
+    assert res["copy_bytes_per_run"] == 4 * 8 * 4 and res["largest_copies"][0]["times"] == 4
+    assert hlo_loops.shape_bytes("(f32[16,16], s32[])") == 16 * 16 * 4 + 4
+
+
 def test_profile_trace_finds_phases_through_the_compiled_hlo():
     """GPU kernel events name their HLO instruction (``hlo_op``), not the name stack: the
     summary maps it back through the compiled module's metadata."""
