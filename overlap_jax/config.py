@@ -37,7 +37,8 @@ class Static:
     """Trace-time configuration: decides the compiled program."""
 
     env: str = "cartpole"
-    algo: str = "bppo"
+    algo: str = "bppo"  # an ALGOS id; ids joined by "+" for a multi-algo program (sweep.algo),
+    # whose rows each select theirs by Hyper.algo_index
     env_backend: str | None = None  # Brax backend / Playground impl; None = source default
     episode_length: int | None = None  # time limit; None = the env's default
     reset_mode: str | None = None  # "fresh" | "cached"; None = the env's default
@@ -64,6 +65,11 @@ class Static:
     adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
     eval_every: int | None = None  # updates between evaluations; None: ~10 per run; 0: none
     eval_episodes: int = 10  # per seed and policy mode (deterministic and stochastic)
+
+    @property
+    def algo_ids(self) -> tuple[str, ...]:
+        """The surrogates of the program: one id, or the rows' ids of a multi-algo program."""
+        return tuple(self.algo.split("+"))
 
     @property
     def batch_size(self) -> int:
@@ -109,13 +115,19 @@ class Hyper:
     max_grad_norm: Any = 0.5
     reward_scale: Any = 1.0
     adam_eps: Any = 1e-5
+    # which of Static.algo_ids the row trains (int32): set per row by sweep.algo, 0 otherwise;
+    # not a hyperparameter of its own (not in HYPER_FIELDS, not sweepable by name)
+    algo_index: Any = 0
 
     def as_arrays(self) -> "Hyper":
-        """The same values as float32 arrays: the form the compiled program takes."""
-        return Hyper(**{k: jnp.asarray(getattr(self, k), jnp.float32) for k in HYPER_FIELDS})
+        """The same values as float32 arrays (``algo_index`` int32): the form the compiled
+        program takes."""
+        return Hyper(**{k: jnp.asarray(getattr(self, k), jnp.float32) for k in HYPER_FIELDS},
+                     algo_index=jnp.asarray(self.algo_index, jnp.int32))
 
 
-HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper))
+HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper) if f.name != "algo_index")
+"""The traced hyperparameters (float32), in declaration order."""
 STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Static))
 
 
@@ -141,6 +153,9 @@ class Config:
     sweep: tuple = ()
     static_sweep: tuple = ()
     program: tuple = ()  # ((static key, value), ...) this program of a static sweep stands for
+    # multi-algo programs (sweep.algo): ((algo id, Hyper), ...), each algo's traced values as
+    # `algo=<id>` with the same overrides composes them; a row takes its algo's, then its swept values
+    algo_hyper: tuple = ()
     overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
     logger: str = "csv"  # csv | tensorboard (csv is always written; tensorboard adds RUN_DIR/tb/)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
@@ -157,6 +172,15 @@ def _check(cond: bool, msg: str) -> None:
 def validate(cfg: Config) -> Config:
     """Raise ``ConfigError`` (one line) for any value a user can get wrong."""
     s, h = cfg.static, cfg.hyper
+    if len(s.algo_ids) > 1:  # a multi-algo program: valid when each algo's run would be
+        hypers = dict(cfg.algo_hyper)
+        _check(len(set(s.algo_ids)) == len(s.algo_ids), f"algo={s.algo} repeats an algo")
+        _check(set(hypers) == set(s.algo_ids),
+               f"algo={s.algo} holds several algos, but algo_hyper gives values for {sorted(hypers)}")
+        for a in s.algo_ids:
+            validate(dataclasses.replace(cfg, static=dataclasses.replace(s, algo=a), hyper=hypers[a],
+                                         algo_hyper=()))
+        return cfg
     _check(s.env in ENVS, f"unknown env {s.env!r}; allowed: {', '.join(ENVS)}")
     try:
         sur = surrogates.get(s.algo)
@@ -308,6 +332,11 @@ def from_dict(d: dict) -> Config:
     )
     # keys added after a run directory was written take their defaults (older config.yaml)
     hyper = Hyper(**{k: num(k) if k in d else getattr(Hyper(), k) for k in HYPER_FIELDS})
+    per_algo = d.get("algo_hyper") or {}
+    _check(isinstance(per_algo, dict), f"algo_hyper must be a mapping of algo: {{key: value}}, got {per_algo!r}")
+    algo_hyper = tuple((str(a), hyper.replace(**{k: float(v) for k, v in (vals or {}).items()
+                                                  if k in HYPER_FIELDS}))
+                       for a, vals in per_algo.items())
     upc = d.get("updates_per_chunk")
     ckpt_every = d.get("checkpoint_every")
     mem = d.get("memory_limit_mb")
@@ -325,6 +354,7 @@ def from_dict(d: dict) -> Config:
         overwrite=flag("overwrite") if "overwrite" in d else False,
         memory_limit_mb=None if mem is None else num("memory_limit_mb"),
         logger=str(d.get("logger", "csv")),
+        algo_hyper=algo_hyper,
         raw=d,
     )
     return validate(cfg)
@@ -334,13 +364,15 @@ def from_dict(d: dict) -> Config:
 
 # Keys that change shapes or code: swept as an outer loop of compiled programs.
 SWEEP_STATIC = (
-    "env", "algo", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
+    "env", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
     "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
     "network.init_std", "network.squash", "network.init", "env.backend", "env.episode_length",
     "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "entropy", "anneal_lr",
     "adaptive_beta",
 )
 SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program
+# The algo: rows of one program too (each row selects its surrogate), its values algo ids.
+SWEEP_ALGO = "algo"
 
 
 def hydra_value(v: Any) -> str:
@@ -359,12 +391,14 @@ def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.core.override_parser.types import ChoiceSweep
 
-    allowed = f"sweepable: {', '.join(SWEEP_TRACED)} (one program); {', '.join(SWEEP_STATIC)} (one program each)"
+    allowed = (f"sweepable: {SWEEP_ALGO}, {', '.join(SWEEP_TRACED)} (one program); "
+               f"{', '.join(SWEEP_STATIC)} (one program each)")
     parser = OverridesParser.create()
     traced, static, seen = [], [], set()
     for o in items:
         key = o.partition("=")[0][len("sweep."):]
-        _check(key in SWEEP_TRACED or key in SWEEP_STATIC, f"sweep.{key} cannot be swept; {allowed}")
+        _check(key in SWEEP_TRACED or key in SWEEP_STATIC or key == SWEEP_ALGO,
+               f"sweep.{key} cannot be swept; {allowed}")
         _check(key not in seen, f"sweep.{key} is given twice")
         seen.add(key)
         try:
@@ -376,7 +410,11 @@ def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
         _check(isinstance(value, list), f"sweep.{key} must be a list, e.g. sweep.{key}=[a,b], got {o.partition('=')[2]!r}")
         _check(len(value) > 0, f"sweep.{key} is an empty list; give at least one value")
         _check(len(set(map(repr, value))) == len(value), f"sweep.{key} repeats a value: {value}")
-        if key in SWEEP_TRACED:
+        if key == SWEEP_ALGO:
+            for v in value:
+                _check_algo_id(str(v))
+            traced.append((key, tuple(str(v) for v in value)))
+        elif key in SWEEP_TRACED:
             for v in value:
                 _check(isinstance(v, (int, float)) and not isinstance(v, bool),
                        f"sweep.{key} values must be numbers, got {v!r}")
@@ -386,11 +424,46 @@ def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
     return tuple(traced), tuple(static)
 
 
+def _check_algo_id(value: str) -> None:
+    if value in surrogates.NOT_IMPLEMENTED:
+        raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
+    _check(value in available("algo"), f"unknown algo {value!r}; allowed: {', '.join(available('algo'))}")
+
+
 def _check_traced_sweep(cfg: Config) -> None:
-    """Every swept value must be valid on its own (e.g. clip_eps < 1 for bppo)."""
+    """Every swept value must be valid on its own, with every algo of the program (e.g.
+    clip_eps < 1 for bppo)."""
+    per_algo = [(dataclasses.replace(cfg.static, algo=a), h) for a, h in cfg.algo_hyper] or [
+        (cfg.static, cfg.hyper)]
     for key, values in cfg.sweep:
-        for v in values:
-            validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(**{key: v})))
+        if key == SWEEP_ALGO:
+            continue
+        for static, hyper in per_algo:
+            for v in values:
+                validate(dataclasses.replace(cfg, static=static, hyper=hyper.replace(**{key: v}),
+                                             algo_hyper=()))
+
+
+def _static_differences(a: Static, b: Static) -> list[str]:
+    """The Static fields (other than the algo) in which ``a`` and ``b`` differ."""
+    return [f.name for f in dataclasses.fields(Static)
+            if f.name != "algo" and getattr(a, f.name) != getattr(b, f.name)]
+
+
+def _algo_rows(per_algo: dict[str, dict], ids: Sequence[str]) -> dict:
+    """The resolved mapping of a multi-algo program: ``d`` (composed with the first algo) with
+    ``algo`` = the ids joined by ``+`` and ``algo_hyper`` = each algo's traced values, as
+    ``per_algo[id]`` (composed with ``algo=<id>``) holds them. ``ConfigError`` (one line) if
+    two algos' compositions differ in a static key: they cannot share a program."""
+    base = from_dict(per_algo[ids[0]])
+    for a in ids[1:]:
+        diff = _static_differences(base.static, from_dict(per_algo[a]).static)
+        _check(not diff, f"sweep.algo: algo={ids[0]} and algo={a} set different static keys "
+               f"({', '.join(diff)}), so they cannot be rows of one program; train them as separate runs")
+    out = dict(per_algo[ids[0]])
+    out["algo"] = "+".join(ids)
+    out["algo_hyper"] = {a: {k: per_algo[a][k] for k in HYPER_FIELDS if k in per_algo[a]} for a in ids}
+    return out
 
 
 def from_saved(d: dict, program: dict | None = None) -> Config:
@@ -420,11 +493,9 @@ def _first_line(e: BaseException) -> str:
 
 
 def load(overrides: Sequence[str] = ()) -> Config:
-    """Compose ``conf/`` with Hydra-style ``key=value`` overrides and validate the result."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import OmegaConf
-
+    """Compose ``conf/`` with Hydra-style ``key=value`` overrides and validate the result.
+    ``sweep.algo=[a,b,...]`` composes each algo as ``algo=<id>`` would and makes them rows of
+    one program (``Static.algo`` = ``a+b+...``, their traced values in ``Config.algo_hyper``)."""
     checked, sweeps = [], []
     for o in overrides:
         key, sep, value = o.partition("=")
@@ -444,20 +515,36 @@ def load(overrides: Sequence[str] = ()) -> Config:
         checked.append(o)
     overrides = plain = tuple(checked)
     traced, static = _parse_sweeps(sweeps)
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
-            dc = compose(config_name="config", overrides=overrides)
-        d = OmegaConf.to_container(dc, resolve=True)
-    except Exception as e:  # Hydra/OmegaConf errors are multi-line; keep the first line
-        raise ConfigError(_first_line(e)) from None
-    finally:
-        GlobalHydra.instance().clear()
+    algos = dict(traced).get(SWEEP_ALGO)
+    if algos is None:
+        d = _compose(overrides)
+    else:  # each algo composed as `algo=<id>` with the same overrides would be
+        plain_algo = [o for o in overrides if o.partition("=")[0].lstrip("+~") == "algo"]
+        if plain_algo:
+            raise ConfigError(f"algo is given plainly ({plain_algo[0]}) and as sweep.algo; give one")
+        d = _algo_rows({a: _compose(overrides + (f"algo={a}",)) for a in algos}, algos)
     if traced or static:  # recorded in config.yaml as they were given
         d["sweep"] = {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in traced + static}
     cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
     _check_traced_sweep(cfg)
     return cfg
+
+
+def _compose(overrides: Sequence[str]) -> dict:
+    """``conf/config.yaml`` composed with Hydra ``overrides``, resolved to a plain mapping."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+            dc = compose(config_name="config", overrides=list(overrides))
+        return OmegaConf.to_container(dc, resolve=True)
+    except Exception as e:  # Hydra/OmegaConf errors are multi-line; keep the first line
+        raise ConfigError(_first_line(e)) from None
+    finally:
+        GlobalHydra.instance().clear()
 
 
 def to_dict(cfg: Config) -> dict:
@@ -474,6 +561,7 @@ def to_dict(cfg: Config) -> dict:
         "sweep": {k: list(v) for k, v in cfg.sweep},
         "static_sweep": {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in cfg.static_sweep},
         "program": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.program},
+        "algo_hyper": {a: {k: float(getattr(h, k)) for k in HYPER_FIELDS} for a, h in cfg.algo_hyper},
         "logger": cfg.logger,
         "yaml": cfg.raw,
     }

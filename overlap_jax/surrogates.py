@@ -7,17 +7,24 @@ Every algorithm is a *base term* (what multiplies the advantage) plus an optiona
     loss      = -objective
 
 with r = pi_theta / pi_old = exp(delta), q = sqrt(r) = exp(delta / 2). A new variant is one line
-in ``ALGOS``. The algo is a static (trace-time) choice, so a compiled program contains exactly
-one surrogate; ``clip_eps`` and ``beta`` are ordinary (traceable, vmappable) numbers.
+in ``ALGOS``. ``clip_eps`` and ``beta`` are ordinary (traceable, vmappable) numbers.
+
+The algo is a static (trace-time) choice: ``algo="ppo"`` compiles one surrogate. A program can
+also hold several (``algo=("ppo", "bppo")`` with a traced ``index`` per row, as ``sweep.algo``
+builds): every function below then computes each listed surrogate and selects the row's with
+``lax.switch`` (under vmap, a select). The selected value is the one-algo value; the others
+reach the gradient only through zero cotangents.
 
 Public API: ``policy_loss`` (loss + cheap diagnostics, differentiable), ``ratio_diagnostics``
-(the SPEC section 5 statistics of a batch), ``ALGOS`` and ``get``.
+(the SPEC section 5 statistics of a batch), ``penalty_value``, ``has_penalty``, ``ALGOS``,
+``get`` and ``algo_ids``.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -131,6 +138,36 @@ def get(algo: str) -> Surrogate:
     raise ValueError(f"unknown algo {algo!r}; allowed: {', '.join(ALGOS)}")
 
 
+def algo_ids(algo: str | Sequence[str]) -> tuple[str, ...]:
+    """The ids of ``algo``: one id, ids joined by ``+`` (``Static.algo`` of a multi-algo
+    program) or a sequence of ids; each is checked with ``get``."""
+    ids = tuple(algo.split("+")) if isinstance(algo, str) else tuple(algo)
+    for a in ids:
+        get(a)
+    return ids
+
+
+def needs_dists(algo: str | Sequence[str]) -> bool:
+    """Whether any surrogate of ``algo`` needs the Gaussians' (mean, std) (the W2 penalty)."""
+    return any(get(a).continuous_only for a in algo_ids(algo))
+
+
+def _select(algo: str | Sequence[str], index: Array | None, fn: Callable[..., Any], *args) -> Any:
+    """``fn(Surrogate, *args)`` for the row's surrogate: called once for a one-algo ``algo``;
+    else every listed surrogate's value is computed and ``index`` (int32) picks one."""
+    surs = [get(a) for a in algo_ids(algo)]
+    if len(surs) == 1:
+        return fn(surs[0], *args)
+    if index is None:
+        raise ValueError(f"algo={'+'.join(algo_ids(algo))} holds {len(surs)} surrogates: pass index")
+    return jax.lax.switch(index, [functools.partial(fn, sur) for sur in surs], *args)
+
+
+def has_penalty(algo: str | Sequence[str], index: Array | None = None) -> Array:
+    """Whether the row's surrogate has a penalty (bool scalar; adaptive beta acts only then)."""
+    return _select(algo, index, lambda sur: jnp.asarray(sur.penalty is not None))
+
+
 def clip_active(sur: Surrogate, x: Ratios, adv: Array, eps: Array) -> Array:
     """Boolean per sample: the clipped branch of the min is the active one (zero gradient).
 
@@ -142,12 +179,16 @@ def clip_active(sur: Surrogate, x: Ratios, adv: Array, eps: Array) -> Array:
 
 
 def penalty_value(
-    sur: Surrogate,
+    sur: Surrogate | str | Sequence[str],
     x: Ratios,
     dist_old: tuple[Array, Array] | None = None,
     dist_new: tuple[Array, Array] | None = None,
+    index: Array | None = None,
 ) -> Array:
-    """The mean penalty D (0 for unpenalised algos)."""
+    """The mean penalty D (0 for unpenalised algos) of a ``Surrogate``, or of the row's
+    surrogate among the ids ``sur`` (see ``policy_loss``)."""
+    if not isinstance(sur, Surrogate):
+        return _select(sur, index, penalty_value, x, dist_old, dist_new)
     if sur.penalty is None:
         return jnp.zeros((), x.r.dtype)
     if sur.penalty == "w2":
@@ -158,7 +199,7 @@ def penalty_value(
 
 
 def policy_loss(
-    algo: str,
+    algo: str | Sequence[str],
     logp: Array,
     logp_old: Array,
     adv: Array,
@@ -166,11 +207,13 @@ def policy_loss(
     beta: float | Array = 0.0,
     dist_old: tuple[Array, Array] | None = None,
     dist_new: tuple[Array, Array] | None = None,
+    index: Array | None = None,
 ) -> tuple[Array, dict[str, Array]]:
     """Policy loss (negative surrogate objective) of ``algo`` and cheap diagnostics.
 
     Args:
-      algo: a key of ``ALGOS`` (static).
+      algo: a key of ``ALGOS`` (static); or several (a sequence, or ids joined by ``+``), of
+        which ``index`` selects the row's.
       logp: log pi_theta(a|s) of the batch actions under the current parameters.
       logp_old: log pi_old(a|s) cached at rollout time.
       adv: advantages, already normalised as the caller wants (the trainer centres and scales
@@ -179,30 +222,36 @@ def policy_loss(
         [(1-eps)^2, (1+eps)^2]).
       beta: penalty weight (ignored by unpenalised algos).
       dist_old, dist_new: ``(mean, std)`` of the diagonal Gaussians, needed by ``wpo`` only.
+      index: int32 scalar, which of several algos this row trains (ignored for one algo).
 
     Returns:
       ``(loss, info)`` with info keys ``objective`` (the base term), ``penalty`` (D, before
       beta), ``clip_frac``, ``approx_kl`` and ``ratio_mean``.
     """
-    sur = get(algo)
     x = ratios(logp, logp_old)
-    base = jnp.mean(BASES[sur.base](x, adv, clip_eps))
-    pen = penalty_value(sur, x, dist_old, dist_new)
+    base, pen, clipped = _select(algo, index, _terms, x, adv, clip_eps, dist_old, dist_new)
     loss = -(base - beta * pen)
     info = {
         "objective": base,
         "penalty": pen,
-        "clip_frac": jnp.mean(clip_active(sur, x, adv, clip_eps)),
+        "clip_frac": clipped,
         "approx_kl": jnp.mean(divergences.kl(x.log_r)),
         "ratio_mean": jnp.mean(x.r),
     }
     return loss, info
 
 
-def ratio_diagnostics(algo: str, logp: Array, logp_old: Array, adv: Array, clip_eps) -> dict[str, Array]:
+def _terms(sur: Surrogate, x: Ratios, adv: Array, eps: Array, dist_old, dist_new):
+    """(mean base term, mean penalty, clip fraction) of one surrogate."""
+    base = jnp.mean(BASES[sur.base](x, adv, eps))
+    return base, penalty_value(sur, x, dist_old, dist_new), jnp.mean(clip_active(sur, x, adv, eps))
+
+
+def ratio_diagnostics(algo: str | Sequence[str], logp: Array, logp_old: Array, adv: Array, clip_eps,
+                      index: Array | None = None) -> dict[str, Array]:
     """SPEC section 5 statistics over a whole batch (flattened): mean/p99/max/min of r and
-    log r, the KL(old||new) and BC / H^2 estimates, and the clip fraction."""
-    sur = get(algo)
+    log r, the KL(old||new) and BC / H^2 estimates, and the clip fraction (of the row's
+    surrogate, ``index`` selecting among several as in ``policy_loss``)."""
     x = ratios(logp.ravel(), logp_old.ravel())
     adv = adv.ravel()
     bc_est = jnp.mean(x.q)
@@ -223,5 +272,5 @@ def ratio_diagnostics(algo: str, logp: Array, logp_old: Array, adv: Array, clip_
     out["kl"] = jnp.mean(divergences.kl(x.log_r))
     out["bc"] = bc_est
     out["h2"] = 1.0 - bc_est
-    out["clip_frac"] = jnp.mean(clip_active(sur, x, adv, clip_eps))
+    out["clip_frac"] = _select(algo, index, lambda sur: jnp.mean(clip_active(sur, x, adv, clip_eps)))
     return out

@@ -74,11 +74,19 @@ def rows(cfg: Config) -> list[Row]:
 
 
 def row_inputs(cfg: Config, rows: Sequence[Row]) -> tuple[jax.Array, Hyper]:
-    """PRNG keys [R, 2] and a ``Hyper`` of float32 arrays [R] for ``rows``."""
+    """PRNG keys [R, 2] and a ``Hyper`` of float32 arrays [R] for ``rows``. A row's value of a
+    key is its swept value, else its algo's (multi-algo programs: ``cfg.algo_hyper``, as
+    ``algo=<id>`` would give), else ``cfg.hyper``'s; ``algo_index`` says which of
+    ``cfg.static.algo_ids`` it trains."""
     keys = jnp.stack([jax.random.PRNGKey(r.seed) for r in rows])
-    cols = {name: [float(r.hyper.get(name, getattr(cfg.hyper, name))) for r in rows]
+    ids = cfg.static.algo_ids
+    per_algo = dict(cfg.algo_hyper)
+    base = [per_algo.get(r.hyper.get("algo"), cfg.hyper) for r in rows]
+    cols = {name: [float(r.hyper.get(name, getattr(b, name))) for r, b in zip(rows, base)]
             for name in HYPER_FIELDS}
-    return keys, Hyper(**{k: jnp.asarray(v, jnp.float32) for k, v in cols.items()})
+    index = [ids.index(r.hyper["algo"]) if len(ids) > 1 else 0 for r in rows]
+    return keys, Hyper(**{k: jnp.asarray(v, jnp.float32) for k, v in cols.items()},
+                       algo_index=jnp.asarray(index, jnp.int32))
 
 
 def hp_keys(cfg: Config) -> list[str]:

@@ -120,11 +120,12 @@ class Trainer:
 
     def __init__(self, static: Static):
         self.static = static
-        self.surrogate = surrogates.get(static.algo)
+        self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
+        self.needs_dists = surrogates.needs_dists(self.algos)  # the W2 penalty reads the Gaussians
         base_env = make_env(static.env, static.env_backend, static.episode_length)
         self.env = VecEnv(base_env, static.num_envs, static.reset_mode, static.episode_length)
         self.spec = base_env.spec
-        if self.surrogate.continuous_only and self.spec.discrete:
+        if self.needs_dists and self.spec.discrete:
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         self.head = ActionHead(self.spec.discrete, static.squash)
         self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
@@ -205,10 +206,11 @@ class Trainer:
         dist = self.head.dist(dist_params)
         logp = dist.log_prob(action)
         adv = normalize_advantages(adv)
-        wpo = self.surrogate.penalty == "w2"
+        wpo = self.needs_dists
         pl, info = surrogates.policy_loss(
-            self.static.algo, logp, logp_old, adv, hyper.clip_eps, beta,
-            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None)
+            self.algos, logp, logp_old, adv, hyper.clip_eps, beta,
+            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None,
+            index=hyper.algo_index)
         vl = 0.5 * jnp.mean(jnp.square(value - target))
         noise = None
         if self.static.entropy == "tanh_sample" and not self.spec.discrete:
@@ -296,18 +298,19 @@ class Trainer:
         rollout policy (``batch``) and ``params``, over the whole batch (SPEC section 5)."""
         new_dist = self.actor.apply(params["actor"], batch.obs)
         logp_new = self.head.dist(new_dist).log_prob(batch.action)
-        out = surrogates.ratio_diagnostics(self.static.algo, logp_new, batch.logp,
-                                           normalize_advantages(batch.adv), hyper.clip_eps)
+        out = surrogates.ratio_diagnostics(self.algos, logp_new, batch.logp,
+                                           normalize_advantages(batch.adv), hyper.clip_eps,
+                                           index=hyper.algo_index)
         if self.spec.discrete:
             kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
             bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
         else:
             kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
             bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
-        w2 = self.surrogate.penalty == "w2"
+        w2 = self.needs_dists
         out["penalty"] = surrogates.penalty_value(
-            self.surrogate, surrogates.ratios(logp_new, batch.logp),
-            batch.dist_params if w2 else None, new_dist if w2 else None)
+            self.algos, surrogates.ratios(logp_new, batch.logp),
+            batch.dist_params if w2 else None, new_dist if w2 else None, index=hyper.algo_index)
         out["kl_exact"], out["bc_exact"] = jnp.mean(kl_exact), jnp.mean(bc_exact)
         return out
 
@@ -356,9 +359,10 @@ class Trainer:
 
         with jax.named_scope("bookkeeping"):
             beta = state.beta
-            if s.adaptive_beta and self.surrogate.penalty is not None:
-                beta = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
-                                 jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+            if s.adaptive_beta:
+                adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
+                                    jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+                beta = jnp.where(surrogates.has_penalty(self.algos, hyper.algo_index), adapted, beta)
 
             n_done = jnp.sum(done)
             ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
