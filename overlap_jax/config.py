@@ -14,6 +14,7 @@ overrides the CLI takes) and returns a validated ``Config``; every user error ra
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -496,12 +497,15 @@ def load(overrides: Sequence[str] = ()) -> Config:
     """Compose ``conf/`` with Hydra-style ``key=value`` overrides and validate the result.
     ``sweep.algo=[a,b,...]`` composes each algo as ``algo=<id>`` would and makes them rows of
     one program (``Static.algo`` = ``a+b+...``, their traced values in ``Config.algo_hyper``)."""
-    checked, sweeps = [], []
+    checked, sweeps, per_algo = [], [], []
     for o in overrides:
         key, sep, value = o.partition("=")
         _check(bool(sep), f"override {o!r} is not of the form key=value")
         if key.lstrip("+~").startswith("sweep."):
             sweeps.append(o.lstrip("+~"))
+            continue
+        if key.startswith("algo_hyper."):
+            per_algo.append(o)
             continue
         group = key.lstrip("+~")
         if group in ("env", "algo", "conventions") and value not in available(group):
@@ -523,11 +527,30 @@ def load(overrides: Sequence[str] = ()) -> Config:
         if plain_algo:
             raise ConfigError(f"algo is given plainly ({plain_algo[0]}) and as sweep.algo; give one")
         d = _algo_rows({a: _compose(overrides + (f"algo={a}",)) for a in algos}, algos)
+    _apply_algo_hyper(d, per_algo, algos or ())
     if traced or static:  # recorded in config.yaml as they were given
         d["sweep"] = {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in traced + static}
     cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
     _check_traced_sweep(cfg)
     return cfg
+
+
+def _apply_algo_hyper(d: dict, items: Sequence[str], algos: Sequence[str]) -> None:
+    """``algo_hyper.<id>.<key>=<number>`` overrides: one algo's traced value in a multi-algo
+    program (``sweep.algo=[...]``), e.g. ``algo_hyper.btrpo.beta=2.0``; set in ``d``."""
+    for o in items:
+        key, _, value = o.partition("=")
+        parts = key.split(".")
+        _check(len(parts) == 3 and parts[2] in HYPER_FIELDS,
+               f"{key}: expected algo_hyper.<algo>.<key> with key one of {', '.join(HYPER_FIELDS)}")
+        _check(parts[1] in algos, f"{key}: algo {parts[1]!r} is not one of sweep.algo "
+               f"({', '.join(algos) if algos else 'none given'})")
+        try:
+            v = float(value)
+        except ValueError:
+            raise ConfigError(f"{key} must be a number, got {value!r}") from None
+        _check(math.isfinite(v), f"{key} must be a finite number, got {value!r}")
+        d["algo_hyper"][parts[1]][parts[2]] = v
 
 
 def _compose(overrides: Sequence[str]) -> dict:

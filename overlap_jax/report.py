@@ -212,7 +212,8 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
                     return float(lst[i])
                 return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
 
-            rec = {"run": rd, "env": env, "algo": algo, "row": r["row"], "seed": r["seed"],
+            # a multi-algo program's rows each carry their own algo (hp_algo)
+            rec = {"run": rd, "env": env, "algo": str(r["hyper"].get("algo", algo)), "row": r["row"], "seed": r["seed"],
                    "final_return": float(summary["final_return"][i]),
                    "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
                    "_config": {**cfg, **r["hyper"]}}
@@ -232,13 +233,14 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
     chosen = scores[f"eval_{eval}"]
     scores["score"] = chosen.where(chosen.notna(), scores["final_return"])
     scores["score_source"] = np.where(chosen.notna(), f"eval_{eval}", "final_return")
-    key = scores.set_index(["run", "row"])["method"]
+    key = scores.set_index(["run", "row"])
 
     def tag(df):
         df = df.copy()
         df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
-        df.insert(2, "algo", df["run"].map(dict(zip(scores["run"], scores["algo"]))))
-        df.insert(3, "method", [key.get((a, b)) for a, b in zip(df["run"], df["row"])])
+        at = list(zip(df["run"], df["row"]))
+        df.insert(2, "algo", [key["algo"].get(x) for x in at])
+        df.insert(3, "method", [key["method"].get(x) for x in at])
         return df
 
     curves_df = tag(pd.concat(curves, ignore_index=True))

@@ -114,6 +114,11 @@ def _write_atomic(path: str, text: str) -> None:
         raise StorageError(f"could not write {path}: {e.strerror or e}; its previous version is intact") from None
 
 
+def write_text(path: str, text: str) -> None:
+    """Write ``path`` all or nothing (a temporary file renamed into place)."""
+    _write_atomic(path, text)
+
+
 def write_config(run_dir: str, cfg: Config) -> None:
     import yaml
 

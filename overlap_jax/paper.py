@@ -1,0 +1,673 @@
+"""The paper's comparisons, one command per table.
+
+    python -m overlap_jax.paper SUITE [--budget-scale F] [--seeds N] [--out DIR] [--envs a,b]
+                                      [--algos a,b] [--dry-run] [--summarize] [OVERRIDE ...]
+
+SUITE is ``mujoco`` (Brax), ``dmc`` (MuJoCo Playground) or ``classic`` (gymnax). Each env of the
+suite is ONE compiled program: its algorithms (x the entropy coefficients, for ``classic``) x
+seeds are rows (``sweep.algo``), with the env's YAML layout and shared hyperparameters and each
+algo's own values (its YAML's beta; for ``classic`` the beta the paper's table states). The paper
+swept hyperparameters per method; this command does not: it runs each method at one setting.
+
+The command is resumable: an env whose run finished is read back, one with a checkpoint is
+continued, the others are trained, in the suite's order. Then it writes, under ``--out``
+(default ``results/paper/SUITE``):
+
+* ``<env>/run/``: the run directory (``metrics.csv``, ``eval.csv``, ``summary.json``, ...);
+* ``scores.csv``: the per-seed final evaluation returns (deterministic and stochastic policy),
+  one line per row, with the row's status (ok / failed / interrupted);
+* ``report/``: ``overlap_jax.report`` over the suite's runs (RLiable IQM with 95% stratified
+  bootstrap CIs, optimality gap, probability of improvement, learning curves);
+* ``RESULTS.md``: per env, our IQM [95% CI] beside the paper's number; the Mean IQM across envs
+  with its CI; each of the paper's claims with a verdict (holds at our budget / does not hold /
+  inconclusive: the CIs overlap) and the budget and command behind every number.
+
+``--summarize`` trains nothing and rewrites the outputs from the finished envs (e.g. after run
+directories came back from a GPU machine); ``--dry-run`` prints the plan (envs, rows, steps, the
+estimated wall time where a throughput was measured) and exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from overlap_jax import config as config_lib
+from overlap_jax import runs
+from overlap_jax.config import ConfigError
+
+# ---- the suites (data) ----------------------------------------------------------------------
+
+PAPER_ALGOS = ("ppo", "trpo_kl", "btrpo", "bppo")
+# Every loss-family id of the appendix tables, with the beta each table states for it.
+APPENDIX_BETA = {"bppo": 0.0, "bppo_bc": 2.0, "bppo_kl": 0.1, "btrpo": 2.0, "ppo": 0.0, "ppo_chi2": 1.0,
+                 "ppo_bc": 2.0, "ppo_js": 1.0, "ppo_jeffreys": 1.0, "ppo_kl": 1.0, "ppo_reverse_kl": 1.0,
+                 "trpo_kl": 0.1, "wpo": 1.0}
+LABELS = {"ppo": "PPO", "trpo_kl": "TRPO (trpo_kl)", "btrpo": "BTRPO", "bppo": "BPPO",
+          "bppo_bc": "BPPO-BC", "bppo_kl": "BPPO-KL", "ppo_chi2": "PPO-chi2", "ppo_bc": "PPO-BC",
+          "ppo_js": "PPO-JS", "ppo_jeffreys": "PPO-Jeffreys", "ppo_kl": "PPO-KL",
+          "ppo_reverse_kl": "PPO-Reverse KL", "wpo": "WPO"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims, checked on our numbers. ``kind`` ``best``: method ``a`` has
+    the highest IQM on ``envs[0]`` (``mean``: the Mean IQM over the suite's envs); ``gt``: ``a``
+    above ``b`` on each of ``envs`` (``()``: every env of the suite). Methods are report labels
+    (the algo id, plus ``(key=value)`` where a suite sweeps a value)."""
+
+    text: str
+    kind: str
+    a: str
+    b: str = ""
+    envs: tuple[str, ...] = ("mean",)
+
+
+@dataclasses.dataclass(frozen=True)
+class Suite:
+    name: str
+    title: str
+    envs: tuple[str, ...]
+    algos: tuple[str, ...]
+    seeds: int
+    steps: dict[str, int]  # env steps per seed, per env
+    budget_note: str
+    source_note: str
+    paper: dict[str, dict[str, float]]  # env -> method key -> the paper's IQM
+    claims: tuple[Claim, ...] = ()
+    ent_coefs: tuple[float, ...] = ()  # swept entropy coefficients (classic); () = the env's YAML
+    betas: dict[str, float] = dataclasses.field(default_factory=dict)  # per-algo beta; {} = YAMLs
+    platform: str = "gpu"
+    # measured env steps/s (all rows of the env's program together) for --dry-run estimates
+    throughput: dict[str, tuple[float, str]] = dataclasses.field(default_factory=dict)
+
+
+def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
+    """Paper table rows (env, PPO, TRPO, BTRPO, BPPO) -> {env: {algo: IQM}}."""
+    return {env: dict(zip(PAPER_ALGOS, vals)) for env, *vals in rows}
+
+
+MUJOCO = Suite(
+    name="mujoco", title="MuJoCo (Brax, MJX backend)",
+    envs=("ant", "halfcheetah", "hopper", "humanoid", "inverted_pendulum", "walker2d"),
+    algos=PAPER_ALGOS, seeds=9, steps={e: 10_000_000 for e in (
+        "ant", "halfcheetah", "hopper", "humanoid", "inverted_pendulum", "walker2d")},
+    budget_note="10M env steps per seed: the budget the paper's Humanoid figure states (its MuJoCo "
+                "table states none).",
+    source_note="Brax's MJX ports of the MuJoCo tasks, not Gymnasium's -v5 tasks the paper ran: "
+                "the dynamics, rewards, termination and episode lengths differ, so the two columns "
+                "are not on one scale; compare the orderings, not the numbers.",
+    paper=_cols(("ant", 1470.8, 816.7, 1169.1, 1293.9), ("halfcheetah", 3451.3, 2819.2, 3299.2, 3856.3),
+                ("hopper", 617.5, 913.2, 928.9, 1321.6), ("humanoid", 147.5, 204.9, 110.2, 1099.2),
+                ("inverted_pendulum", 977.4, 992.8, 979.6, 997.0), ("walker2d", 1765.4, 1076.7, 1397.0, 2697.3)),
+    claims=(Claim("BPPO has the best Mean IQM over the six tasks (1877.5 vs PPO 1405.0)", "best", "bppo"),
+            Claim("BPPO beats PPO on Humanoid by a wide margin (1099.2 vs 147.5)", "gt", "bppo", "ppo", ("humanoid",)),
+            Claim("BPPO has the best IQM on Walker2d (2697.3)", "best", "bppo", envs=("walker2d",)),
+            Claim("BPPO has the best IQM on Hopper (1321.6)", "best", "bppo", envs=("hopper",)),
+            Claim("PPO has the best IQM on Ant (1470.8)", "best", "ppo", envs=("ant",)),
+            Claim("BTRPO beats TRPO on Ant, HalfCheetah, Hopper and Walker2d", "gt", "btrpo", "trpo_kl",
+                  ("ant", "halfcheetah", "hopper", "walker2d"))),
+    throughput={"humanoid": (951_882.0, "H100, 9 rows, 2026-12-13 (BENCHMARKS.md)")},
+)
+
+DMC = Suite(
+    name="dmc", title="DM Control (MuJoCo Playground, MJX)",
+    envs=("cartpole_swingup", "cheetah_run", "hopper_hop", "walker_walk", "humanoid_walk"),
+    algos=PAPER_ALGOS, seeds=9, steps={e: 10_000_000 for e in (
+        "cartpole_swingup", "cheetah_run", "hopper_hop", "walker_walk", "humanoid_walk")},
+    budget_note="10M env steps per seed, the MuJoCo suite's budget: the paper states no DM Control "
+                "budget, and Playground's own PPO runs 60M; 10M x 36 rows per task is what one GPU "
+                "session can hold for five tasks.",
+    source_note="MuJoCo Playground's MJX ports of the dm_control tasks, not dm_control itself: "
+                "rewards are on the same 0-1000 scale but the physics and resets differ.",
+    paper={"cartpole_swingup": {"ppo": 806.21, "btrpo": 799.39, "trpo_kl": 804.93, "bppo": 778.72},
+           "cheetah_run": {"ppo": 513.10, "btrpo": 441.62, "trpo_kl": 429.83, "bppo": 513.22},
+           "hopper_hop": {"ppo": 0.91, "btrpo": 0.69, "trpo_kl": 0.57, "bppo": 13.23},
+           "humanoid_walk": {"ppo": 1.98, "btrpo": 1.88, "trpo_kl": 1.47, "bppo": 2.10},
+           "walker_walk": {"ppo": 656.94, "btrpo": 626.75, "trpo_kl": 550.04, "bppo": 673.23}},
+    claims=(Claim("BPPO has the best Mean IQM over the five tasks (396.10 vs PPO 395.83)", "best", "bppo"),
+            Claim("BTRPO beats TRPO on all five tasks", "gt", "btrpo", "trpo_kl", ()),
+            Claim("BPPO's large gain on hopper_hop (13.23 vs PPO 0.91)", "gt", "bppo", "ppo", ("hopper_hop",)),
+            Claim("PPO has the best IQM on cartpole_swingup (806.21)", "best", "ppo", envs=("cartpole_swingup",))),
+)
+
+_CLASSIC_ALGOS = tuple(APPENDIX_BETA)
+
+
+def _appendix(*rows: tuple[str, float, float]) -> dict[str, float]:
+    """Appendix table rows (algo id, IQM at entropy 0, IQM at entropy 0.01) -> {method key: IQM}."""
+    out = {}
+    for algo, e0, e1 in rows:
+        out[f"{algo} (ent_coef=0)"], out[f"{algo} (ent_coef=0.01)"] = e0, e1
+    return out
+
+
+CLASSIC = Suite(
+    name="classic", title="Classic control (gymnax)",
+    envs=("cartpole", "mountain_car_continuous", "frozen_lake"),
+    algos=_CLASSIC_ALGOS, seeds=4,
+    steps={"cartpole": 200_000, "mountain_car_continuous": 1_000_000, "frozen_lake": 500_000},
+    budget_note="The appendix states no budget for these tables. Ours: the env YAMLs' (CartPole-v1 "
+                "200k steps, at which ppo and bppo already reach 500 on 8/8 seeds; "
+                "MountainCarContinuous-v0 1M, the budget its ablation section states; FrozenLake-v1 500k).",
+    source_note="gymnax's ports of the Gymnasium tasks (CartPole-v1, MountainCarContinuous-v0, "
+                "FrozenLake-v1 4x4 slippery): the same dynamics and rewards. wpo's closed-form W2 "
+                "needs Gaussian policies, so it runs on MountainCarContinuous only (the paper also "
+                "lists it for CartPole and FrozenLake without saying how).",
+    paper={
+        "cartpole": _appendix(("bppo", 383.85, 448.21), ("bppo_bc", 458.66, 492.09), ("bppo_kl", 480.47, 482.86),
+                              ("btrpo", 490.21, 483.43), ("ppo", 487.00, 477.38), ("ppo_chi2", 491.66, 482.37),
+                              ("ppo_bc", 489.57, 489.09), ("ppo_js", 465.42, 462.86), ("ppo_jeffreys", 462.69, 482.52),
+                              ("ppo_kl", 485.52, 483.01), ("ppo_reverse_kl", 460.91, 469.60),
+                              ("trpo_kl", 488.66, 480.65), ("wpo", 462.32, 440.34)),
+        "mountain_car_continuous": _appendix(
+            ("bppo", -14.05, 91.77), ("bppo_bc", -14.30, -14.14), ("bppo_kl", -14.13, 38.98),
+            ("btrpo", -14.16, -14.19), ("ppo", -14.07, -13.94), ("ppo_chi2", -14.30, -14.26),
+            ("ppo_bc", -14.08, -14.24), ("ppo_js", -14.12, -14.29), ("ppo_jeffreys", -14.12, -14.25),
+            ("ppo_kl", -14.22, -14.32), ("ppo_reverse_kl", -14.00, -14.33), ("trpo_kl", -14.08, -14.14),
+            ("wpo", -14.30, -14.16)),
+        "frozen_lake": _appendix(("bppo", 0.13, 0.15), ("bppo_bc", 0.08, 0.07), ("bppo_kl", 0.16, 0.15),
+                                 ("btrpo", 0.09, 0.08), ("ppo", 0.13, 0.14), ("ppo_chi2", 0.06, 0.06),
+                                 ("ppo_bc", 0.08, 0.08), ("ppo_js", 0.13, 0.12), ("ppo_jeffreys", 0.06, 0.05),
+                                 ("ppo_kl", 0.07, 0.07), ("ppo_reverse_kl", 0.06, 0.06), ("trpo_kl", 0.13, 0.12),
+                                 ("wpo", 0.09, 0.08)),
+    },
+    claims=(Claim("MountainCarContinuous: BPPO with entropy 0.01 has the best IQM (91.77; most others "
+                  "near -14)", "best", "bppo (ent_coef=0.01)", envs=("mountain_car_continuous",)),
+            Claim("MountainCarContinuous: BPPO (entropy 0.01) beats PPO (entropy 0.01)", "gt",
+                  "bppo (ent_coef=0.01)", "ppo (ent_coef=0.01)", ("mountain_car_continuous",)),
+            Claim("CartPole: BPPO-BC with entropy 0.01 has the best IQM (492.09)", "best",
+                  "bppo_bc (ent_coef=0.01)", envs=("cartpole",)),
+            Claim("FrozenLake: BPPO-KL without entropy has the best IQM (0.16)", "best",
+                  "bppo_kl (ent_coef=0)", envs=("frozen_lake",))),
+    ent_coefs=(0.0, 0.01), betas=APPENDIX_BETA, platform="cpu",
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC)}
+
+
+# ---- planning -------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvJob:
+    """One env of a suite: its program's overrides, run directory and what is there now."""
+
+    env: str
+    algos: tuple[str, ...]
+    overrides: tuple[str, ...]
+    run_dir: str
+    rows: int
+    steps: int  # env steps per row
+    status: str  # finished | resume | new | incomplete
+
+
+def env_algos(suite: Suite, env: str, algos: Sequence[str] | None = None) -> tuple[str, ...]:
+    """The suite's algos that ``env`` can train (wpo needs continuous actions)."""
+    from overlap_jax.envs import ENVS
+    from overlap_jax.surrogates import get
+
+    chosen = suite.algos if algos is None else tuple(algos)
+    return tuple(a for a in chosen if not (get(a).continuous_only and ENVS[env].discrete))
+
+
+def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scale: float,
+                  extra: Sequence[str] = ()) -> tuple[str, ...]:
+    """The command-line overrides of ``env``'s program (``extra`` last, so it wins)."""
+    steps = max(1, int(round(suite.steps[env] * scale)))
+    out = [f"env={env}", f"seeds={seeds}", f"total_steps={steps}", f"sweep.algo=[{','.join(algos)}]"]
+    if suite.ent_coefs:
+        out.append("sweep.ent_coef=[" + ",".join(f"{e:g}" for e in suite.ent_coefs) + "]")
+    out += [f"algo_hyper.{a}.beta={suite.betas[a]:g}" for a in algos if a in suite.betas]
+    return tuple(out) + tuple(extra)
+
+
+def _status(run_dir: str) -> str:
+    from overlap_jax import checkpoint
+
+    if os.path.isfile(os.path.join(run_dir, "summary.json")):
+        s = runs.read_summary(run_dir)
+        if not s.get("interrupted"):
+            return "finished"
+    if os.path.isdir(run_dir) and checkpoint.latest(run_dir) is not None:
+        return "resume"
+    return "incomplete" if os.path.isdir(run_dir) else "new"
+
+
+def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Sequence[str] | None = None,
+         seeds: int | None = None, scale: float = 1.0, extra: Sequence[str] = ()) -> list[EnvJob]:
+    """The suite's envs (or ``envs``, in the suite's order) as jobs; ``ConfigError`` for an env
+    or algo the suite does not have, before anything trains."""
+    chosen = suite.envs if envs is None else tuple(envs)
+    for e in chosen:
+        if e not in suite.envs:
+            raise ConfigError(f"the {suite.name} suite has no env {e!r}; its envs: {', '.join(suite.envs)}")
+    for a in algos or ():
+        if a not in suite.algos:
+            raise ConfigError(f"the {suite.name} suite has no algo {a!r}; its algos: {', '.join(suite.algos)}")
+    _check_number(scale, "--budget-scale")
+    seeds = suite.seeds if seeds is None else seeds
+    jobs = []
+    for env in (e for e in suite.envs if e in chosen):
+        ids = env_algos(suite, env, algos)
+        ov = env_overrides(suite, env, ids, seeds, scale, extra)
+        rd = os.path.join(out, env, "run")
+        rows = len(ids) * max(1, len(suite.ent_coefs)) * seeds
+        steps = max(1, int(round(suite.steps[env] * scale)))
+        jobs.append(EnvJob(env, ids, ov, rd, rows, steps, _status(rd)))
+    return jobs
+
+
+def _check_number(x: float, name: str) -> None:
+    if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+        raise ConfigError(f"{name} must be a positive number, got {x!r}")
+
+
+def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
+    """The plan as text: per env its rows, steps and status, and the wall time estimated from
+    a measured throughput where the suite has one."""
+    lines = [f"{suite.title}: {len(jobs)} env(s), one program each ({suite.platform})"]
+    for j in jobs:
+        total = j.rows * j.steps
+        est = ""
+        if j.env in suite.throughput:
+            sps, where = suite.throughput[j.env]
+            est = f", ~{total / sps / 60:.1f} min of training at {sps:,.0f} steps/s ({where})"
+        ent = f" x {len(suite.ent_coefs)} entropies" if suite.ent_coefs else ""
+        seeds = j.rows // max(1, len(j.algos) * max(1, len(suite.ent_coefs)))
+        lines.append(f"  {j.env}: {len(j.algos)} algos{ent} x {seeds} seeds = {j.rows} rows x "
+                     f"{j.steps:,} steps = {total:,} env steps [{j.status}]{est}")
+        lines.append(f"    python -m overlap_jax.train {' '.join(j.overrides)} run_dir={j.run_dir}")
+    return "\n".join(lines)
+
+
+# ---- training -------------------------------------------------------------------------------
+
+
+def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = False) -> dict[str, Any]:
+    """Train (or continue, or read back) one env's program; returns its summary."""
+    from overlap_jax import train
+
+    if job.status in ("finished", "resume"):
+        _check_same_program(job)
+    if job.status == "finished":
+        log(f"{job.env}: finished, read back from {job.run_dir}")
+        return runs.read_summary(job.run_dir)
+    if job.status == "resume":
+        log(f"{job.env}: continuing {job.run_dir} from its checkpoint")
+        return train.run(train.resume_config(job.run_dir), job.run_dir, log=log, resume=True)
+    if job.status == "incomplete" and not restart:
+        raise ConfigError(f"{job.run_dir} holds an unfinished run without a checkpoint (e.g. brought "
+                          f"back without it); pass --restart to train {job.env} again from the start")
+    cfg = config_lib.load(list(job.overrides) + [f"run_dir={job.run_dir}"]
+                          + (["overwrite=true"] if job.status == "incomplete" else []))
+    log(f"{job.env}: training {job.rows} rows x {job.steps:,} steps")
+    return train.run(cfg, runs.prepare(cfg), log=log)
+
+
+def _check_same_program(job: EnvJob) -> None:
+    """A run directory found under --out must be the program the plan asks for (same static
+    config, rows and per-algo values); else one line says which settings differ."""
+    from overlap_jax import train
+
+    saved = train.read_run_config(job.run_dir)
+    want = config_lib.load(list(job.overrides))
+    fields = [f for f in ("static", "seeds", "seed", "sweep", "algo_hyper")
+              if getattr(saved, f) != getattr(want, f)]
+    if fields:
+        raise ConfigError(f"{job.run_dir} was trained with other settings ({', '.join(fields)} differ "
+                          f"from this command's); use another --out, or remove that directory")
+
+
+# ---- scores and statistics ------------------------------------------------------------------
+
+
+def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
+    """``report.load`` over the finished envs' run directories, with each row's ``status``
+    (ok / failed: the NaN guard froze it / interrupted) added. Empty without finished envs."""
+    import pandas as pd
+
+    from overlap_jax import report
+
+    done = [j for j in jobs if j.status == "finished"]
+    if not done:
+        return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
+                                     "final_return", "score", "status"])
+    scores = report.load([j.run_dir for j in done], eval).scores
+    status = {}
+    for j in done:
+        s = runs.read_summary(j.run_dir)
+        failed = {int(f["row"]) for f in s.get("failed", [])}
+        for r in s.get("rows", []):
+            status[(j.run_dir, int(r["row"]))] = ("failed" if int(r["row"]) in failed
+                                                  else "interrupted" if s.get("interrupted") else "ok")
+    scores["status"] = [status.get((a, int(b)), "ok") for a, b in zip(scores["run"], scores["row"])]
+    return scores
+
+
+def write_scores(scores, path: str) -> None:
+    """The per-seed final returns as CSV (one line per row of every env's program)."""
+    cols = ["env", "algo", "method", "row", "seed"] + [c for c in scores.columns if c.startswith("hp_")
+                                                       and c != "hp_algo"]
+    cols += ["eval_det", "eval_stoch", "final_return", "score", "status"]
+    scores[[c for c in cols if c in scores.columns]].to_csv(path, index=False, lineterminator="\n",
+                                                            float_format="%.6g")
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """An IQM with its 95% stratified-bootstrap CI over ``n`` runs (``failed`` rows left out)."""
+
+    iqm: float
+    lo: float
+    hi: float
+    n: int
+    failed: int = 0
+
+    def text(self, digits: int = 1) -> str:
+        if self.n == 0:
+            return "no healthy row"
+        ci = "" if math.isnan(self.lo) else f" [{self.lo:.{digits}f}, {self.hi:.{digits}f}]"
+        mark = f" ({self.failed} failed row{'s' * (self.failed > 1)} left out)" if self.failed else ""
+        return f"{self.iqm:.{digits}f}{ci}{mark}"
+
+
+def estimates(scores, reps: int = 2000, seed: int = 0) -> dict[str, dict[str, Estimate]]:
+    """env -> method -> IQM [CI] of the healthy rows (rliable, one task each)."""
+    from overlap_jax import report
+
+    out: dict[str, dict[str, Estimate]] = {}
+    ok = scores[scores["status"] == "ok"]
+    table = report.env_table(ok, reps=reps, seed=seed) if len(ok) else None
+    for (env, method), grp in scores.groupby(["env", "method"], sort=False):
+        failed = int((grp["status"] != "ok").sum())
+        if table is not None and (env, method) in table.index:
+            t = table.loc[(env, method)]
+            e = Estimate(float(t["IQM"]), float(t["IQM lo"]), float(t["IQM hi"]), int(t["n"]), failed)
+        else:
+            e = Estimate(math.nan, math.nan, math.nan, 0, failed)
+        out.setdefault(env, {})[method] = e
+    return out
+
+
+def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> dict[str, Estimate]:
+    """method -> the mean over ``envs`` of the per-env IQMs (the paper's "Mean IQM" row), with a
+    stratified-bootstrap CI from rliable (runs resampled within each env). A method needs the
+    same number of healthy rows on every env; else it gets no CI."""
+    from rliable import library as rly
+
+    from overlap_jax import report
+
+    ok = scores[(scores["status"] == "ok") & scores["env"].isin(envs)]
+    out = {}
+    for method, grp in ok.groupby("method", sort=False):
+        cols = [grp[grp["env"] == e]["score"].to_numpy(np.float64) for e in envs]
+        if any(len(c) == 0 for c in cols):
+            continue
+        point = float(np.mean([report.iqm(c) for c in cols]))
+        lo = hi = math.nan
+        if len({len(c) for c in cols}) == 1 and len(cols[0]) > 1:
+            def func(x: np.ndarray) -> np.ndarray:
+                return np.array([np.mean([report.iqm(x[:, j]) for j in range(x.shape[1])])])
+
+            with report._numpy_seed(seed):
+                _, ci = rly.get_interval_estimates({method: np.stack(cols, axis=1)}, func, reps=reps)
+            lo, hi = (float(v) for v in np.ravel(ci[method]))
+        failed = int((scores[(scores["method"] == method) & scores["env"].isin(envs)]["status"] != "ok").sum())
+        out[method] = Estimate(point, lo, hi, sum(len(c) for c in cols), failed)
+    return out
+
+
+# ---- the paper's claims ---------------------------------------------------------------------
+
+HOLDS, FAILS, OPEN, NOT_RUN = "holds at our budget", "does not hold", "inconclusive (the CIs overlap)", "not run"
+
+
+def _above(a: Estimate, b: Estimate) -> str:
+    """HOLDS if a's CI lies wholly above b's, FAILS if b's lies wholly above a's, else OPEN."""
+    if a.lo > b.hi:
+        return HOLDS
+    if b.lo > a.hi:
+        return FAILS
+    return OPEN
+
+
+def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
+            suite_envs: Sequence[str]) -> tuple[str, str]:
+    """(verdict, the numbers it rests on) for ``claim``."""
+    if claim.kind == "best":
+        env = claim.envs[0]
+        table = means if env == "mean" else est.get(env, {})
+        if claim.a not in table or len(table) < 2:
+            return NOT_RUN, f"{claim.a} or its rivals have no result on {env}"
+        a = table[claim.a]
+        rivals = {m: e for m, e in table.items() if m != claim.a}
+        parts = [_above(a, e) for e in rivals.values()]
+        best = max(table, key=lambda m: table[m].iqm)
+        why = f"ours: {claim.a} {a.text()}; best is {best} ({table[best].text()})"
+        if FAILS in parts:
+            return FAILS, why
+        return (HOLDS if all(p == HOLDS for p in parts) else OPEN), why
+    envs = claim.envs or tuple(suite_envs)
+    parts, why = [], []
+    for env in envs:
+        t = est.get(env, {})
+        if claim.a not in t or claim.b not in t:
+            return NOT_RUN, f"no result for {claim.a} and {claim.b} on {env}"
+        parts.append(_above(t[claim.a], t[claim.b]))
+        why.append(f"{env}: {claim.a} {t[claim.a].text()} vs {claim.b} {t[claim.b].text()}")
+    v = FAILS if FAILS in parts else HOLDS if all(p == HOLDS for p in parts) else OPEN
+    return v, "; ".join(why)
+
+
+# ---- RESULTS.md -----------------------------------------------------------------------------
+
+
+def methods(suite: Suite, env: str) -> list[str]:
+    """The method labels of ``env``'s program, in the suite's order."""
+    algos = env_algos(suite, env)
+    if not suite.ent_coefs:
+        return list(algos)
+    return [f"{a} (ent_coef={e:g})" for a in algos for e in suite.ent_coefs]
+
+
+def _paper_cell(suite: Suite, env: str, method: str) -> str:
+    v = suite.paper.get(env, {}).get(method)
+    return "—" if v is None else f"{v:g}"
+
+
+def _digits(suite: Suite, env: str) -> int:
+    vals = [abs(v) for v in suite.paper.get(env, {}).values()]
+    return 2 if vals and max(vals) < 20 else 1
+
+
+def env_section(suite: Suite, job: EnvJob, est: dict[str, Estimate], not_run: str) -> list[str]:
+    """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's IQM."""
+    lines = [f"### {job.env}", ""]
+    if job.status != "finished":
+        lines += [f"not run: {not_run} (`{job.run_dir}` is {job.status}).", ""]
+        return lines
+    s = runs.read_summary(job.run_dir)
+    lines += [f"{job.steps:,} env steps per row, {len(set(s.get('seeds', [])))} seeds, trained on "
+              f"{s.get('device', '?')}.", "",
+              "| method | ours: IQM [95% CI] | n | paper IQM |", "|---|---|---|---|"]
+    d = _digits(suite, job.env)
+    for m in methods(suite, job.env):
+        e = est.get(m)
+        cell = "not in this run" if e is None else e.text(d)
+        lines.append(f"| {m} | {cell} | {0 if e is None else e.n} | {_paper_cell(suite, job.env, m)} |")
+    lines.append("")
+    return lines
+
+
+def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate]) -> list[str]:
+    done = [j.env for j in jobs if j.status == "finished"]
+    lines = ["## Mean IQM over envs", ""]
+    if not done:
+        return lines + ["not run: no env of this suite has finished.", ""]
+    missing = [e for e in suite.envs if e not in done]
+    lines += [f"Over {', '.join(done)}" + (f" (not run: {', '.join(missing)}; the paper's mean is over all "
+                                            f"{len(suite.envs)})" if missing else "") + ".", "",
+              "| method | ours: mean of IQMs [95% CI] | paper Mean IQM |", "|---|---|---|"]
+    for m in suite.algos:
+        paper = [suite.paper.get(e, {}).get(m) for e in suite.envs]
+        pm = f"{np.mean(paper):.1f}" if all(p is not None for p in paper) else "—"
+        lines.append(f"| {m} | {means[m].text() if m in means else 'not run'} | {pm} |")
+    return lines + [""]
+
+
+def claims_section(suite: Suite, est, means) -> list[str]:
+    lines = ["## The paper's claims", "",
+             "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
+             "against it, and is inconclusive when they overlap.", "",
+             "| claim (the paper) | verdict | our numbers |", "|---|---|---|"]
+    for c in suite.claims:
+        v, why = verdict(c, est, means, suite.envs)
+        lines.append(f"| {c.text} | **{v}** | {why} |")
+    return lines + [""]
+
+
+def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, command: str,
+                  not_run: str) -> str:
+    """``out/RESULTS.md``; returns its path."""
+    est = estimates(scores) if len(scores) else {}
+    done = [j.env for j in jobs if j.status == "finished"]
+    means = mean_iqm(scores, done) if done else {}
+    lines = [f"# {suite.title}: the paper's comparison, re-run", "",
+             f"Command: `{command}`", "",
+             f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
+             f"- Rows: {', '.join(suite.algos)}" + (f" x entropy {suite.ent_coefs}" if suite.ent_coefs else "")
+             + f"; every env is one compiled program. The paper swept hyperparameters per method; here each "
+             "method runs at one setting: the env's YAML layout and shared values, and "
+             + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
+             "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "
+             "bootstrap CIs (rliable, 2000 resamples). Failed (NaN-guarded) rows are left out and counted.",
+             "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
+             "curves: `report/report.md`.", ""]
+    lines += claims_section(suite, est, means)
+    if not suite.ent_coefs:  # the appendix tables have no mean over envs (their scales differ)
+        lines += mean_section(suite, jobs, means)
+    lines += ["## Per env", ""]
+    for j in jobs:
+        lines += env_section(suite, j, est.get(j.env, {}), not_run)
+    path = os.path.join(out, "RESULTS.md")
+    runs.write_text(path, "\n".join(lines))
+    return path
+
+
+# ---- the mechanistic figure -----------------------------------------------------------------
+
+
+def ratio_figure(job: EnvJob, out_png: str, algos: Sequence[str] = ("ppo", "bppo")) -> str | None:
+    """The paper's Humanoid figure from our run: the episode return, the mean and the p99 of the
+    likelihood ratio r over training, for ``algos`` (median across seeds, interquartile band).
+    Returns the PNG's path, or None if the run has not finished or lacks those algos."""
+    from overlap_jax import report
+
+    if job.status != "finished":
+        return None
+    df = runs.read_metrics(job.run_dir)
+    if "hp_algo" not in df.columns or not set(algos) <= set(df["hp_algo"]):
+        return None
+    plt = report._plt()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, (metric, title) in zip(axes, (("episode_return", "return (training episodes)"),
+                                          ("ratio_mean", "mean r"), ("ratio_p99", "p99 of r"))):
+        for algo in algos:
+            g = df[df["hp_algo"] == algo].groupby("env_steps")[metric]
+            q = g.quantile([0.25, 0.5, 0.75]).unstack()
+            ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo))
+            ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25)
+        ax.set_title(title)
+        ax.set_xlabel("env steps per seed")
+    axes[0].legend()
+    n = df["seed"].nunique()
+    fig.suptitle(f"{job.env}: {n} seeds, median and interquartile range across seeds")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=120)
+    plt.close(fig)
+    return out_png
+
+
+# ---- command line ---------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m overlap_jax.paper", description=__doc__.split("\n\n")[0])
+    p.add_argument("suite", help=f"one of {', '.join(SUITES)}")
+    p.add_argument("--out", help="output directory (default results/paper/SUITE)")
+    p.add_argument("--budget-scale", type=float, default=1.0, help="multiply every env's steps by F")
+    p.add_argument("--seeds", type=int, help="seeds per method (default: the suite's)")
+    p.add_argument("--envs", help="comma-separated subset of the suite's envs")
+    p.add_argument("--algos", help="comma-separated subset of the suite's algos")
+    p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
+    p.add_argument("--summarize", action="store_true", help="train nothing; rewrite the outputs")
+    p.add_argument("--train-only", action="store_true",
+                   help="train, then stop without writing scores/report/RESULTS.md (GPU calls)")
+    p.add_argument("--restart", action="store_true", help="retrain envs left without a checkpoint")
+    p.add_argument("--not-run-reason", default="no finished run under --out yet",
+                   help="what RESULTS.md says for an env that has not been run")
+    p.add_argument("overrides", nargs="*", help="key=value overrides for every env (e.g. num_envs=64)")
+    return p
+
+
+def _split(x: str | None) -> list[str] | None:
+    return None if x is None else [v for v in x.split(",") if v]
+
+
+def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_run: str,
+              log: Callable[[str], None] = print) -> str:
+    """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
+    from overlap_jax import report
+
+    os.makedirs(out, exist_ok=True)
+    scores = collect_scores(jobs)
+    write_scores(scores, os.path.join(out, "scores.csv"))
+    done = [j.run_dir for j in jobs if j.status == "finished"]
+    if done:
+        report.write_report(done, os.path.join(out, "report"), baseline="ppo")
+    if suite.name == "mujoco":
+        fig = ratio_figure(next((j for j in jobs if j.env == "humanoid"), jobs[0]),
+                           os.path.join(out, "humanoid_ratios.png"))
+        log(f"figure: {fig}" if fig else "figure: humanoid (ppo, bppo) has not finished")
+    path = write_results(suite, jobs, out, scores, command, not_run)
+    log(f"wrote {path}")
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = _parser().parse_intermixed_args(argv)
+
+    def body() -> None:
+        if a.suite not in SUITES:
+            raise ConfigError(f"unknown suite {a.suite!r}; allowed: {', '.join(SUITES)}")
+        suite = SUITES[a.suite]
+        if a.seeds is not None and a.seeds < 1:
+            raise ConfigError(f"--seeds must be >= 1, got {a.seeds}")
+        out = a.out or os.path.join("results", "paper", suite.name)
+        jobs = plan(suite, out, _split(a.envs), _split(a.algos), a.seeds, a.budget_scale, a.overrides)
+        for j in jobs:  # every program composes and validates before anything trains
+            config_lib.load(list(j.overrides))
+        print(describe(suite, jobs))
+        if a.dry_run:
+            return
+        command = "python -m overlap_jax.paper " + " ".join(argv if argv is not None else sys.argv[1:])
+        if not a.summarize:
+            for j in jobs:
+                train_env(j, restart=a.restart)
+            if a.train_only:
+                return
+            jobs = plan(suite, out, _split(a.envs), _split(a.algos), a.seeds, a.budget_scale, a.overrides)
+        summarize(suite, jobs, out, command, a.not_run_reason)
+
+    return runs.cli_exit(body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
