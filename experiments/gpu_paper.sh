@@ -1,24 +1,46 @@
 #!/usr/bin/env bash
-# One device-tool call of the paper-tables plan (issue 21): train the envs $ENVS (comma-separated)
-# of suite $SUITE through `python -m overlap_jax.paper` (each env one program: algos x seeds as
-# rows), then bring the run directories back WITHOUT checkpoints as $OUT/paper_<suite>.tgz
-# (paper/<suite>/<env>/run/...), with the GPU memory log. Merge here with
-#   tar xzf paper_<suite>.tgz -C /tmp && cp -r /tmp/paper/<suite>/<env> results/paper/<suite>/ \
-#   && python -m overlap_jax.paper <suite> --summarize --not-run-reason "..."
-# Extra arguments for the paper command (e.g. --budget-scale 0.5) go in $ARGS.
-# Example: SUITE=mujoco ENVS=humanoid bash experiments/gpu_paper.sh
+# One device-tool call of the paper-tables plan (issue 21). CALL=n picks the n-th call of the plan
+# below; or give SUITE, ENVS (comma-separated) and ARGS (more `overlap_jax.paper` arguments, e.g.
+# "--algos ppo,bppo") yourself. The call trains through `python -m overlap_jax.paper SUITE --envs
+# ENVS --out results/paper/SUITE` in the device's copy of the checkout, so the envs whose runs are
+# already committed there are read back, not retrained; then results/paper/SUITE comes back
+# WITHOUT checkpoints as $OUT/paper_<suite>.tgz, with the training log and a GPU memory log.
+# Merge here:  tar xzf paper_<suite>.tgz   (in the repo root; it holds results/paper/<suite>/...)
+#              python -m overlap_jax.paper <suite> --summarize
+#
+# The plan, one call each (well inside 10 minutes; the humanoid estimate is from 9-row throughput):
+#   1  mujoco humanoid, ppo + bppo              18 rows x 10M steps, ~3.2 min at 0.95M steps/s
+#   2  mujoco humanoid, trpo_kl + btrpo         18 rows x 10M
+#   3  mujoco hopper, inverted_pendulum         36 rows x 10M each (throughput not yet measured)
+#   4  mujoco walker2d, halfcheetah             36 rows x 10M each
+#   5  mujoco ant                               36 rows x 10M
+#   6  dmc cartpole_swingup, walker_walk        36 rows x 10M each
+#   7  dmc cheetah_run, hopper_hop              36 rows x 10M each
+#   8  dmc humanoid_walk                        36 rows x 10M
 source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
-suite=${SUITE:?SUITE=mujoco|dmc}; envs=${ENVS:?ENVS=env,env}; root=/tmp/paper; mkdir -p $root/$suite
-log=$root/$suite/train_${envs//,/_}.log
-nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 5 > $root/$suite/gpu_memory_${envs//,/_}.csv 2>&1 &
+case ${CALL:-} in
+  1) SUITE=mujoco ENVS=humanoid ARGS="--algos ppo,bppo" ;;
+  2) SUITE=mujoco ENVS=humanoid ARGS="--algos trpo_kl,btrpo" ;;
+  3) SUITE=mujoco ENVS=hopper,inverted_pendulum ;;
+  4) SUITE=mujoco ENVS=walker2d,halfcheetah ;;
+  5) SUITE=mujoco ENVS=ant ;;
+  6) SUITE=dmc ENVS=cartpole_swingup,walker_walk ;;
+  7) SUITE=dmc ENVS=cheetah_run,hopper_hop ;;
+  8) SUITE=dmc ENVS=humanoid_walk ;;
+  "") ;;
+  *) echo "CALL must be 1-8"; exit 2 ;;
+esac
+suite=${SUITE:?SUITE=mujoco|dmc}; envs=${ENVS:?ENVS=env,env}; out=results/paper/$suite; mkdir -p $out
+tag=${envs//,/_}${ARGS:+_${ARGS//[^a-z_,]/}}; log=$out/train_$tag.log
+nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 5 > $out/gpu_memory_$tag.csv 2>&1 &
 smi=$!
-timeout ${TIMEOUT:-560} python3 -m overlap_jax.paper $suite --envs $envs --out $root/$suite --train-only \
+timeout ${TIMEOUT:-560} python3 -m overlap_jax.paper $suite --envs $envs --out $out --train-only \
   ${ARGS:-} progress=true > $log 2>&1
 rc=$?
 kill $smi 2>/dev/null
 grep -v -i warn $log | grep -v "^  update" | tail -40
 grep "^  update" $log | tail -3
 echo "rc=$rc"
-tar czf $OUT/paper_$suite.tgz --exclude=checkpoints -C /tmp paper
+tar czf $OUT/paper_$suite.tgz --exclude=checkpoints $out
 ls -la $OUT

@@ -209,12 +209,13 @@ class EnvJob:
 
 
 def env_algos(suite: Suite, env: str, algos: Sequence[str] | None = None) -> tuple[str, ...]:
-    """The suite's algos that ``env`` can train (wpo needs continuous actions)."""
+    """The suite's algos (or those of ``algos``) that ``env`` can train (wpo needs continuous
+    actions), in the suite's order."""
     from overlap_jax.envs import ENVS
     from overlap_jax.surrogates import get
 
     chosen = suite.algos if algos is None else tuple(algos)
-    return tuple(a for a in chosen if not (get(a).continuous_only and ENVS[env].discrete))
+    return tuple(a for a in suite.algos if a in chosen and not (get(a).continuous_only and ENVS[env].discrete))
 
 
 def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scale: float,
@@ -240,10 +241,17 @@ def _status(run_dir: str) -> str:
     return "incomplete" if os.path.isdir(run_dir) else "new"
 
 
+def run_dir_name(suite: Suite, env: str, algos: Sequence[str]) -> str:
+    """``run`` for the env's whole program; ``run-a+b`` for a program of some of its algos (an
+    env split over several calls): the env's results are then read from all of them."""
+    return "run" if tuple(algos) == env_algos(suite, env) else "run-" + "+".join(algos)
+
+
 def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Sequence[str] | None = None,
          seeds: int | None = None, scale: float = 1.0, extra: Sequence[str] = ()) -> list[EnvJob]:
-    """The suite's envs (or ``envs``, in the suite's order) as jobs; ``ConfigError`` for an env
-    or algo the suite does not have, before anything trains."""
+    """The programs to train: the suite's envs (or ``envs``, in the suite's order), each with the
+    suite's algos (or ``algos``); ``ConfigError`` for an env or algo the suite does not have,
+    before anything trains."""
     chosen = suite.envs if envs is None else tuple(envs)
     for e in chosen:
         if e not in suite.envs:
@@ -253,14 +261,36 @@ def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Seque
             raise ConfigError(f"the {suite.name} suite has no algo {a!r}; its algos: {', '.join(suite.algos)}")
     _check_number(scale, "--budget-scale")
     seeds = suite.seeds if seeds is None else seeds
+    return [_job(suite, out, env, env_algos(suite, env, algos), seeds, scale, extra)
+            for env in suite.envs if env in chosen]
+
+
+def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
+         extra: Sequence[str], run_dir: str | None = None) -> EnvJob:
+    rd = run_dir or os.path.join(out, env, run_dir_name(suite, env, ids))
+    rows = len(ids) * max(1, len(suite.ent_coefs)) * seeds
+    steps = max(1, int(round(suite.steps[env] * scale)))
+    return EnvJob(env, tuple(ids), env_overrides(suite, env, ids, seeds, scale, extra), rd, rows, steps,
+                  _status(rd))
+
+
+def discover(suite: Suite, out: str, seeds: int | None = None, scale: float = 1.0,
+             extra: Sequence[str] = ()) -> list[EnvJob]:
+    """Every program found under ``out`` (``<env>/run*``), each with the algos its config
+    holds; an env with none found gets the plan's job (status ``new``)."""
+    from overlap_jax import train
+
+    seeds = suite.seeds if seeds is None else seeds
     jobs = []
-    for env in (e for e in suite.envs if e in chosen):
-        ids = env_algos(suite, env, algos)
-        ov = env_overrides(suite, env, ids, seeds, scale, extra)
-        rd = os.path.join(out, env, "run")
-        rows = len(ids) * max(1, len(suite.ent_coefs)) * seeds
-        steps = max(1, int(round(suite.steps[env] * scale)))
-        jobs.append(EnvJob(env, ids, ov, rd, rows, steps, _status(rd)))
+    for env in suite.envs:
+        d = os.path.join(out, env)
+        found = sorted(x for x in os.listdir(d) if x.startswith("run")) if os.path.isdir(d) else []
+        for name in found:
+            rd = os.path.join(d, name)
+            ids = train.read_run_config(rd).static.algo_ids
+            jobs.append(_job(suite, out, env, ids, seeds, scale, extra, rd))
+        if not found:
+            jobs.append(_job(suite, out, env, env_algos(suite, env), seeds, scale, extra))
     return jobs
 
 
@@ -340,6 +370,11 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
         return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
                                      "final_return", "score", "status"])
     scores = report.load([j.run_dir for j in done], eval).scores
+    runs_of = scores.groupby(["env", "method"])["run"].nunique()
+    if (runs_of > 1).any():
+        (env, method), _ = next((k, v) for k, v in runs_of.items() if v > 1)
+        raise ConfigError(f"{env}: {method} was trained in more than one run directory under --out; "
+                          f"keep one of them")
     status = {}
     for j in done:
         s = runs.read_summary(j.run_dir)
@@ -487,23 +522,25 @@ def _digits(suite: Suite, env: str) -> int:
     return 2 if vals and max(vals) < 20 else 1
 
 
-def env_section(suite: Suite, job: EnvJob, est: dict[str, Estimate], not_run: str) -> list[str]:
+def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, Estimate],
+                not_run: str) -> list[str]:
     """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's IQM."""
-    lines = [f"### {job.env}", ""]
-    if job.status != "finished":
-        lines += [f"not run: {not_run} (`{job.run_dir}` is {job.status}).", ""]
-        return lines
-    s = runs.read_summary(job.run_dir)
-    lines += [f"{job.steps:,} env steps per row, {len(set(s.get('seeds', [])))} seeds, trained on "
-              f"{s.get('device', '?')}.", "",
-              "| method | ours: IQM [95% CI] | n | paper IQM |", "|---|---|---|---|"]
-    d = _digits(suite, job.env)
-    for m in methods(suite, job.env):
+    lines = [f"### {env}", ""]
+    done = [j for j in jobs if j.status == "finished"]
+    if not done:
+        return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).", ""]
+    for j in done:
+        s = runs.read_summary(j.run_dir)
+        lines.append(f"- `{os.path.basename(j.run_dir)}`: {', '.join(j.algos)}; {j.steps:,} env steps per row, "
+                     f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device', '?')}, "
+                     f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
+    lines += ["", "| method | ours: IQM [95% CI] | n | paper IQM |", "|---|---|---|---|"]
+    d = _digits(suite, env)
+    for m in methods(suite, env):
         e = est.get(m)
-        cell = "not in this run" if e is None else e.text(d)
-        lines.append(f"| {m} | {cell} | {0 if e is None else e.n} | {_paper_cell(suite, job.env, m)} |")
-    lines.append("")
-    return lines
+        cell = f"not run: {not_run}" if e is None else e.text(d)
+        lines.append(f"| {m} | {cell} | {0 if e is None else e.n} | {_paper_cell(suite, env, m)} |")
+    return lines + [""]
 
 
 def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate]) -> list[str]:
@@ -554,8 +591,8 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     if not suite.ent_coefs:  # the appendix tables have no mean over envs (their scales differ)
         lines += mean_section(suite, jobs, means)
     lines += ["## Per env", ""]
-    for j in jobs:
-        lines += env_section(suite, j, est.get(j.env, {}), not_run)
+    for env in suite.envs:
+        lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run)
     path = os.path.join(out, "RESULTS.md")
     runs.write_text(path, "\n".join(lines))
     return path
@@ -633,8 +670,8 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
     if done:
         report.write_report(done, os.path.join(out, "report"), baseline="ppo")
     if suite.name == "mujoco":
-        fig = ratio_figure(next((j for j in jobs if j.env == "humanoid"), jobs[0]),
-                           os.path.join(out, "humanoid_ratios.png"))
+        fig = next((f for f in (ratio_figure(j, os.path.join(out, "humanoid_ratios.png"))
+                                for j in jobs if j.env == "humanoid") if f), None)
         log(f"figure: {fig}" if fig else "figure: humanoid (ppo, bppo) has not finished")
     path = write_results(suite, jobs, out, scores, command, not_run)
     log(f"wrote {path}")
@@ -663,7 +700,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 train_env(j, restart=a.restart)
             if a.train_only:
                 return
-            jobs = plan(suite, out, _split(a.envs), _split(a.algos), a.seeds, a.budget_scale, a.overrides)
+        jobs = discover(suite, out, a.seeds, a.budget_scale, a.overrides)
+        for j in jobs:  # results of other settings are never mixed into the tables
+            if j.status == "finished":
+                _check_same_program(j)
         summarize(suite, jobs, out, command, a.not_run_reason)
 
     return runs.cli_exit(body)

@@ -140,13 +140,17 @@ def test_algos_with_different_static_keys_cannot_share_a_program():
 quiet = lambda *a, **k: None  # noqa: E731
 
 
-def _compare_rows(multi: dict, alone: dict, k: int, seeds: int) -> None:
-    """Rows k*seeds ... of ``multi`` against ``alone``: the same episodes (returns, lengths and
-    evaluation returns: identical sampled actions), parameters to float32 rounding (the two
-    programs fuse the loss differently)."""
+def _compare_rows(multi: dict, alone: dict, k: int, seeds: int, discrete: bool = True) -> None:
+    """Rows k*seeds ... of ``multi`` against ``alone``: parameters to float32 rounding (the two
+    programs fuse the loss differently). Discrete actions: the same episodes (identical sampled
+    actions give identical integer-valued returns); continuous actions: the rewards depend on
+    the action values, so the returns too agree to float32 rounding."""
     sl = slice(k * seeds, (k + 1) * seeds)
-    assert multi["final_return"][sl] == alone["final_return"]
-    assert multi["final_eval_return_det"][sl] == alone["final_eval_return_det"]
+    for key in ("final_return", "final_eval_return_det"):
+        if discrete:
+            assert multi[key][sl] == alone[key], key
+        else:
+            np.testing.assert_allclose(multi[key][sl], alone[key], rtol=1e-4, atol=1e-5, err_msg=key)
     for a, b in zip(jax.tree.leaves(multi["_state"]), jax.tree.leaves(alone["_state"])):
         a, b = np.asarray(a)[sl], np.asarray(b)
         if np.issubdtype(b.dtype, np.floating):
@@ -174,7 +178,8 @@ def test_continuous_algo_rows_with_wpo_equal_runs_alone():
     env = ["env=mountain_car_continuous", *TINY, "seeds=1"]
     multi = train.run(config.load(env + ["sweep.algo=[ppo,wpo]"]), None, log=quiet)
     for k, algo in enumerate(["ppo", "wpo"]):
-        _compare_rows(multi, train.run(config.load(env + [f"algo={algo}"]), None, log=quiet), k, 1)
+        _compare_rows(multi, train.run(config.load(env + [f"algo={algo}"]), None, log=quiet), k, 1,
+                      discrete=False)
 
 
 def test_algo_rows_carry_hp_algo_and_resume_config(cartpole_algo_rows):
