@@ -348,7 +348,7 @@ def _check_same_program(job: EnvJob) -> None:
 
     saved = train.read_run_config(job.run_dir)
     want = config_lib.load(list(job.overrides))
-    fields = [f for f in ("static", "seeds", "seed", "sweep", "algo_hyper")
+    fields = [f for f in ("static", "hyper", "seeds", "seed", "sweep", "algo_hyper")
               if getattr(saved, f) != getattr(want, f)]
     if fields:
         raise ConfigError(f"{job.run_dir} was trained with other settings ({', '.join(fields)} differ "

@@ -1,0 +1,148 @@
+"""``python -m overlap_jax.paper``: the plan of each suite, one-line errors, the claim verdicts on
+hand-made estimates, and a tiny run of each suite end to end (CPU, tiny layouts via overrides)."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from overlap_jax import paper, runs
+from overlap_jax.paper import FAILS, HOLDS, NOT_RUN, OPEN, Claim, Estimate
+
+TINY = ["num_envs=4", "num_steps=8", "epochs=2", "minibatches=2", "network.policy_hidden=[16]",
+        "network.value_hidden=[16]", "eval_episodes=2", "progress=false"]
+
+
+def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
+    """mujoco: six envs of 4 algos x 9 seeds at 10M steps; classic: wpo only where actions are
+    continuous, each algo with the beta of the paper's table, two entropies x 4 seeds."""
+    assert paper.main(["mujoco", "--dry-run", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for env in paper.MUJOCO.envs:
+        assert f"  {env}: 4 algos x 9 seeds = 36 rows x 10,000,000 steps = 360,000,000 env steps [new]" in out
+    assert "sweep.algo=[ppo,trpo_kl,btrpo,bppo]" in out
+    assert paper.main(["classic", "--dry-run", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "cartpole: 12 algos x 2 entropies x 4 seeds = 96 rows" in out
+    assert "mountain_car_continuous: 13 algos x 2 entropies x 4 seeds = 104 rows" in out
+    assert "algo_hyper.btrpo.beta=2 " in out and "algo_hyper.trpo_kl.beta=0.1 " in out
+    assert "sweep.ent_coef=[0,0.01]" in out
+    assert not os.listdir(tmp_path)  # a dry run writes nothing
+
+
+@pytest.mark.parametrize("args, message", [
+    (["atari"], "unknown suite 'atari'; allowed: mujoco, dmc, classic"),
+    (["mujoco", "--envs", "pong"], "the mujoco suite has no env 'pong'"),
+    (["dmc", "--algos", "ppo,wpo"], "the dmc suite has no algo 'wpo'"),
+    (["classic", "--budget-scale", "0"], "--budget-scale must be a positive number"),
+    (["classic", "--seeds", "0"], "--seeds must be >= 1"),
+    (["classic", "--envs", "cartpole", "lr=-1"], "lr must be > 0"),
+])
+def test_bad_arguments_end_in_one_line(capsys, args, message):
+    assert paper.main(args + ["--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+# ---- verdicts ---------------------------------------------------------------------------------
+
+
+def _e(iqm: float, half: float, n: int = 9) -> Estimate:
+    return Estimate(iqm, iqm - half, iqm + half, n)
+
+
+def test_verdicts_follow_the_confidence_intervals():
+    est = {"hopper": {"ppo": _e(600, 50), "bppo": _e(1300, 100), "btrpo": _e(900, 50)},
+           "ant": {"ppo": _e(1400, 100), "bppo": _e(1300, 150), "btrpo": _e(800, 50)}}
+    best_hopper = Claim("", "best", "bppo", envs=("hopper",))
+    assert paper.verdict(best_hopper, est, {}, ["hopper", "ant"])[0] == HOLDS
+    assert paper.verdict(Claim("", "best", "ppo", envs=("hopper",)), est, {}, [])[0] == FAILS
+    assert paper.verdict(Claim("", "best", "bppo", envs=("ant",)), est, {}, [])[0] == OPEN  # CIs overlap
+    # gt on several envs: holds only if it holds on each; one reversal decides against it
+    assert paper.verdict(Claim("", "gt", "bppo", "btrpo", ("hopper", "ant")), est, {}, [])[0] == HOLDS
+    assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("hopper", "ant")), est, {}, [])[0] == OPEN
+    assert paper.verdict(Claim("", "gt", "btrpo", "ppo", ()), est, {}, ["hopper", "ant"])[0] == FAILS
+    assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("walker2d",)), est, {}, [])[0] == NOT_RUN
+    # the Mean IQM claim reads the means
+    means = {"ppo": _e(1000, 30), "bppo": _e(1300, 40)}
+    v, why = paper.verdict(Claim("", "best", "bppo"), est, means, [])
+    assert v == HOLDS and "bppo 1300.0 [1260.0, 1340.0]" in why
+    # one seed: no CI, so nothing separates
+    assert paper.verdict(best_hopper, {"hopper": {"bppo": Estimate(5, math.nan, math.nan, 1),
+                                                  "ppo": Estimate(1, math.nan, math.nan, 1)}}, {}, [])[0] == OPEN
+
+
+def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
+    rng = np.random.default_rng(0)
+    recs = [{"env": env, "method": m, "score": float(rng.normal(loc, 1.0)), "status": "ok"}
+            for env, shift in (("a", 0.0), ("b", 100.0)) for m, loc in (("ppo", 10 + shift), ("bppo", 20 + shift))
+            for _ in range(8)]
+    recs.append({"env": "a", "method": "bppo", "score": 1e6, "status": "failed"})  # left out, counted
+    scores = pd.DataFrame(recs)
+    means = paper.mean_iqm(scores, ["a", "b"], reps=200)
+    from overlap_jax import report
+
+    for m in ("ppo", "bppo"):
+        ok = scores[(scores.method == m) & (scores.status == "ok")]
+        want = np.mean([report.iqm(ok[ok.env == e].score.to_numpy()) for e in ("a", "b")])
+        assert means[m].iqm == pytest.approx(want)
+        assert means[m].lo < means[m].iqm < means[m].hi and means[m].hi - means[m].lo < 5
+    assert means["bppo"].failed == 1 and means["ppo"].failed == 0
+    assert "(1 failed row left out)" in means["bppo"].text()
+
+
+# ---- tiny runs of each suite ------------------------------------------------------------------
+
+
+def _tiny(suite: str, env: str, scale: float, out: str, *more: str) -> int:
+    return paper.main([suite, "--envs", env, "--algos", "ppo,bppo", "--seeds", "2", "--out", out,
+                       "--budget-scale", str(scale), *TINY, *more])
+
+
+def _check_outputs(out: str, suite: paper.Suite, env: str) -> str:
+    scores = pd.read_csv(os.path.join(out, "scores.csv"))
+    assert set(scores.algo) == {"ppo", "bppo"} and (scores.status == "ok").all()
+    assert len(scores) == 2 * 2 * max(1, len(suite.ent_coefs)) and scores.eval_det.notna().all()
+    assert os.path.isfile(os.path.join(out, "report", "report.md"))
+    text = open(os.path.join(out, "RESULTS.md")).read()
+    for other in suite.envs:
+        assert f"### {other}" in text
+    assert text.count("not run: no finished run under --out yet") >= len(suite.envs) - 1
+    assert "## The paper's claims" in text and "| claim (the paper) | verdict | our numbers |" in text
+    return text
+
+
+def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
+    out = str(tmp_path / "classic")
+    assert _tiny("classic", "cartpole", 0.005, out) == 0
+    text = _check_outputs(out, paper.CLASSIC, "cartpole")
+    s = runs.read_summary(os.path.join(out, "cartpole", "run-bppo+ppo"))
+    row = next(line for line in text.splitlines() if line.startswith("| bppo (ent_coef=0.01) |"))
+    assert row.endswith("| 2 | 448.21 |")  # ours beside the paper's number
+    assert f"{np.mean(s['final_eval_return_det'][2:4]):.1f}" in row  # rows 2, 3: bppo at ent 0.01
+    capsys.readouterr()
+    # again: the finished env is read back, nothing trains
+    assert _tiny("classic", "cartpole", 0.005, out) == 0
+    assert "cartpole: finished, read back from" in capsys.readouterr().out
+    # other settings are refused, not mixed in
+    assert _tiny("classic", "cartpole", 0.005, out, "lr=1e-2") == 2
+    err = capsys.readouterr().err
+    assert "was trained with other settings (" in err and "algo_hyper" in err
+
+
+@pytest.mark.slow
+def test_mujoco_tiny_run(tmp_path):
+    out = str(tmp_path / "mujoco")
+    assert _tiny("mujoco", "inverted_pendulum", 6.4e-6, out) == 0  # 64 steps: 2 updates
+    _check_outputs(out, paper.MUJOCO, "inverted_pendulum")
+
+
+@pytest.mark.slow
+def test_dmc_tiny_run(tmp_path):
+    out = str(tmp_path / "dmc")
+    assert _tiny("dmc", "cartpole_swingup", 6.4e-6, out) == 0
+    _check_outputs(out, paper.DMC, "cartpole_swingup")
