@@ -31,8 +31,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime as _dt
 import math
 import os
+import shlex
 import sys
 from typing import Any, Callable, Sequence
 
@@ -577,7 +579,9 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     done = [j.env for j in jobs if j.status == "finished"]
     means = mean_iqm(scores, done) if done else {}
     lines = [f"# {suite.title}: the paper's comparison, re-run", "",
-             f"Command: `{command}`", "",
+             f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable; the GPU calls that ran it: "
+             "`experiments/gpu_paper.sh`). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
+             "the versions and device of each run are in its `summary.json`.", "",
              f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
              f"- Rows: {', '.join(suite.algos)}" + (f" x entropy {suite.ent_coefs}" if suite.ent_coefs else "")
              + f"; every env is one compiled program. The paper swept hyperparameters per method; here each "
@@ -694,7 +698,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(describe(suite, jobs))
         if a.dry_run:
             return
-        command = "python -m overlap_jax.paper " + " ".join(argv if argv is not None else sys.argv[1:])
+        command = "python -m overlap_jax.paper " + shlex.join(argv if argv is not None else sys.argv[1:])
         if not a.summarize:
             for j in jobs:
                 train_env(j, restart=a.restart)

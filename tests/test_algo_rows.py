@@ -18,8 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 
-from overlap_jax import config, runs, surrogates, sweep, train
+from overlap_jax import config, report, runs, surrogates, sweep, train
 from overlap_jax.config import ConfigError
 
 IDS = tuple(surrogates.ALGOS)
@@ -193,8 +194,11 @@ def test_algo_rows_carry_hp_algo_and_resume_config(cartpole_algo_rows):
     assert (df[df.hp_algo == "btrpo"].beta == 1.0).all() and (df[df.hp_algo == "ppo"].beta == 0.0).all()
     assert "hp_algo" in runs.read_metrics(d, "eval.csv").columns
     assert [g["hyper"]["algo"] for g in summary["grid"]] == ["ppo", "bppo", "btrpo", "trpo_kl", "vpg"]
-    import yaml
-
+    # the report groups the rows by their algo and names each method after it
+    res = report.load([d])
+    assert res.scores.groupby("method").size().to_dict() == {a: 2 for a in ["ppo", "bppo", "btrpo", "trpo_kl", "vpg"]}
+    assert (res.scores.algo == res.scores.method).all()
+    assert set(res.curves.algo) == {"ppo", "bppo", "btrpo", "trpo_kl", "vpg"}
     with open(f"{d}/config.yaml") as f:
         saved = config.from_saved(yaml.safe_load(f))
     cfg = config.load(["env=cartpole", *TINY, "sweep.algo=[ppo,bppo,btrpo,trpo_kl,vpg]", f"run_dir={d}"])
