@@ -80,8 +80,8 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
             batch = inputs_of(tag, S)[0]
             precision = {"sgd": None, "sgd_f32": "float32", "sgd_bf16": "bfloat16"}[kind]
             with jax.default_matmul_precision(precision):
-                low = jax.jit(jax.vmap(lambda st, b, h: tr._sgd(st.params, st.opt_state, b, h, st.beta,
-                                                                h.lr, st.key)[:2],
+                low = jax.jit(jax.vmap(lambda st, b, h: tr.rule.step(st.params, st.opt_state, b, h, st.beta,
+                                                                    h.lr, st.key)[:2],
                                        in_axes=(0, 0, None))).lower(st, batch, hyper)
         elif kind == "diag":
             batch = inputs_of(tag, S)[1]

@@ -584,7 +584,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              "the versions and device of each run are in its `summary.json`.", "",
              f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
              f"- Rows: {', '.join(suite.algos)}" + (f" x entropy {suite.ent_coefs}" if suite.ent_coefs else "")
-             + f"; every env is one compiled program. The paper swept hyperparameters per method; here each "
+             + "; every env is one compiled program. The paper swept hyperparameters per method; here each "
              "method runs at one setting: the env's YAML layout and shared values, and "
              + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
              "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "

@@ -90,12 +90,14 @@ class Surrogate:
     """One row of the family: a base term and an optional penalty.
 
     ``penalty`` is a key of ``divergences.ESTIMATORS`` or ``"w2"`` (squared 2-Wasserstein
-    distance in closed form between diagonal Gaussians; continuous actions only).
+    distance in closed form between diagonal Gaussians; continuous actions only). ``rule`` is
+    the update rule that optimises it (a key of ``overlap_jax.rules.RULES``).
     """
 
     base: str
     penalty: str | None = None
     paper_name: str = ""
+    rule: str = "sgd"
 
     @property
     def continuous_only(self) -> bool:

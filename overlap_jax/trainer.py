@@ -1,6 +1,7 @@
-"""The pure training program: rollout -> GAE -> epochs x shuffled minibatches -> diagnostics.
+"""The pure training program: rollout -> GAE -> the update rule -> diagnostics.
 
-``Trainer(static)`` builds the env, networks and surrogate for one static configuration and
+``Trainer(static)`` builds the env, networks and update rule (``overlap_jax.rules``: for every
+surrogate of the table, epochs x shuffled minibatches of SGD) for one static configuration and
 exposes pure functions:
 
     init(key, hyper) -> TrainState
@@ -19,15 +20,15 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
-from overlap_jax import divergences, gae, optim, surrogates
+from overlap_jax import divergences, gae, rules, surrogates
 from overlap_jax.config import Config, Hyper, Static
 from overlap_jax.envs import ENVS, VecEnv, VecState, make_env
 from overlap_jax.networks import Actor, ActionHead, Critic
 from overlap_jax.normalize import RunningStats
 from overlap_jax.rollout import rollout
+from overlap_jax.rules import Batch, Segments, normalize_advantages  # noqa: F401  (part of this module's API)
 
 Array = jax.Array
 
@@ -45,30 +46,6 @@ class TrainState:
     beta: Array  # penalty weight in force (adapted if static.adaptive_beta)
     last_return: Array  # mean return of the most recent batch that finished an episode
     last_length: Array
-
-
-class Batch(NamedTuple):
-    obs: Array  # normalised (the rollout's statistics, or the updated ones: obs_norm_update)
-    action: Array
-    logp: Array
-    adv: Array
-    target: Array
-    dist_params: Any
-
-
-class Segments(NamedTuple):
-    """The batch as ``num_segments`` GAE segments of ``segment_length`` steps ([n, L, ...]), for
-    ``recompute_adv``: each minibatch recomputes GAE over its segments with the current critic."""
-
-    obs: Array  # [n, L, obs_dim], normalised as Batch.obs
-    boot_obs: Array  # [n, obs_dim]: the observation after each segment's last step
-    action: Array
-    logp: Array
-    dist_params: Any
-    reward: Array  # scaled
-    terminated: Array
-    truncated: Array
-    trunc_value: Array  # V(final obs) under the rollout critic, used where truncated
 
 
 METRIC_NAMES = (
@@ -110,11 +87,6 @@ class EvalResult(NamedTuple):
     length_stoch: Array
 
 
-def normalize_advantages(adv: Array) -> Array:
-    """(A - mean) / (std + 1e-8), scaled by a reciprocal (see optim.py on vmap exactness)."""
-    return (adv - adv.mean()) * (1.0 / (adv.std() + 1e-8))
-
-
 class Trainer:
     """The compiled-program factory for one ``Static`` configuration."""
 
@@ -131,6 +103,7 @@ class Trainer:
         self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
                            static.activation, static.std_type, static.init_std, weight_init=static.init)
         self.critic = Critic(static.value_hidden, static.activation, static.init)
+        self.rule = rules.make_rule(self)  # the update: owns the optimiser state and the loss
 
     # ---- networks ------------------------------------------------------------------------
 
@@ -149,13 +122,6 @@ class Trainer:
         raw = self.head.mode(dist_params) if key is None else self.head.dist(dist_params).sample(seed=key)
         return self.head.env_action(raw)
 
-    @staticmethod
-    def optimizer(hyper: Hyper) -> optax.GradientTransformation:
-        # The lr is applied by hand (it is annealed and reported); the state does not depend on
-        # any traced value, so it can be built inside any trace.
-        return optax.chain(optim.clip_by_global_norm(hyper.max_grad_norm),
-                           optim.scale_by_adam(eps=hyper.adam_eps))
-
     # ---- program -------------------------------------------------------------------------
 
     def init(self, key: Array, hyper: Hyper) -> TrainState:
@@ -168,7 +134,7 @@ class Trainer:
             stats = stats.update(env_state.obs)
         return TrainState(
             params=params,
-            opt_state=self.optimizer(hyper).init(params),
+            opt_state=self.rule.init(params, hyper),
             obs_stats=stats,
             env_state=env_state,
             key=key,
@@ -177,75 +143,6 @@ class Trainer:
             last_return=jnp.zeros(()),
             last_length=jnp.zeros(()),
         )
-
-    def _loss(self, params, mb: Batch | Segments, hyper: Hyper, beta: Array):
-        if isinstance(mb, Segments):
-            return self._segment_loss(params, mb, hyper, beta)
-        dist_params, value = self.apply(params, mb.obs)
-        return self._loss_terms(dist_params, value, mb.action, mb.logp, mb.dist_params, mb.adv,
-                                mb.target, hyper, beta)
-
-    def _segment_loss(self, params, mb: Segments, hyper: Hyper, beta: Array):
-        """The loss with GAE recomputed over the minibatch's segments by the current critic
-        (targets and advantages are constants of the gradient, as in ``collect``)."""
-        dist_params, value = self.apply(params, mb.obs)  # value: [m, L]
-        v = jax.lax.stop_gradient(value)
-        boot = jax.lax.stop_gradient(self.value(params, mb.boot_obs))
-        nxt = jnp.where(mb.truncated, mb.trunc_value, jnp.concatenate([v[:, 1:], boot[:, None]], axis=1))
-        tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [m, L] <-> [L, m] (gae is time-major)
-        adv, target = gae.gae(tm(mb.reward), tm(v), tm(nxt), tm(mb.terminated),
-                              tm(mb.terminated | mb.truncated), hyper.gamma, hyper.gae_lambda,
-                              unroll=self.static.segment_length <= 32)
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-        return self._loss_terms(jax.tree.map(flat, dist_params), flat(value), flat(mb.action),
-                                flat(mb.logp), jax.tree.map(flat, mb.dist_params), flat(tm(adv)),
-                                flat(tm(target)), hyper, beta)
-
-    def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target,
-                    hyper: Hyper, beta: Array):
-        dist = self.head.dist(dist_params)
-        logp = dist.log_prob(action)
-        adv = normalize_advantages(adv)
-        wpo = self.needs_dists
-        pl, info = surrogates.policy_loss(
-            self.algos, logp, logp_old, adv, hyper.clip_eps, beta,
-            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None,
-            index=hyper.algo_index)
-        vl = 0.5 * jnp.mean(jnp.square(value - target))
-        noise = None
-        if self.static.entropy == "tanh_sample" and not self.spec.discrete:
-            # the rollout's standard-normal draw, (u - mean_old) / std_old: a reparameterised
-            # sample of the current policy without a new key
-            noise = jax.lax.stop_gradient((action - dist_old[0]) / dist_old[1])
-        ent = jnp.mean(self.head.entropy(dist_params, self.static.entropy, noise))
-        total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
-        return total, (pl, vl, ent)
-
-    def _sgd(self, params, opt_state, batch: Batch | Segments, hyper: Hyper, beta: Array, lr: Array,
-             key: Array):
-        """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
-        or whole segments for ``Segments``)."""
-        s = self.static
-        items = batch.logp.shape[0]
-        opt = self.optimizer(hyper)
-        grad_fn = jax.value_and_grad(self._loss, has_aux=True)
-
-        def minibatch(carry, mb):
-            params, opt_state = carry
-            (_, aux), grads = grad_fn(params, mb, hyper, beta)
-            updates, opt_state = opt.update(grads, opt_state, params)
-            params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
-            return (params, opt_state), aux + (optax.tree.norm(grads),)
-
-        def epoch(carry, k):
-            perm = jax.random.permutation(k, items)
-            mbs = jax.tree.map(
-                lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]), batch)
-            return jax.lax.scan(minibatch, carry, mbs)
-
-        (params, opt_state), aux = jax.lax.scan(
-            epoch, (params, opt_state), jax.random.split(key, s.epochs))
-        return params, opt_state, jax.tree.map(jnp.mean, aux)
 
     def _flat(self, x: Array) -> Array:
         """[num_steps, num_envs, ...] -> [batch_size, ...]."""
@@ -350,7 +247,7 @@ class Trainer:
         with jax.named_scope("sgd"):
             frac = state.update.astype(jnp.float32) / s.num_updates
             lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
-            params, opt_state, (pl, vl, ent, gnorm) = self._sgd(
+            params, opt_state, (pl, vl, ent, gnorm) = self.rule.step(
                 state.params, state.opt_state, data, hyper, state.beta, lr, k_sgd)
 
         with jax.named_scope("diagnose"):
@@ -358,11 +255,7 @@ class Trainer:
             penalty = diag.pop("penalty")
 
         with jax.named_scope("bookkeeping"):
-            beta = state.beta
-            if s.adaptive_beta:
-                adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
-                                    jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
-                beta = jnp.where(surrogates.has_penalty(self.algos, hyper.algo_index), adapted, beta)
+            beta = self.rule.next_beta(state.beta, penalty, hyper)
 
             n_done = jnp.sum(done)
             ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),

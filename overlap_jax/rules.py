@@ -1,0 +1,186 @@
+"""Update rules: how one prepared on-policy batch becomes new parameters.
+
+The trainer is collect -> prepare -> rule -> diagnose. A rule owns its optimiser state (the
+``opt_state`` of ``TrainState``), its loss and the per-update numbers it reports; the trainer
+owns the envs, the networks, the batch and the diagnostics. A rule is built from the trainer
+(networks, action head, static configuration) and exposes
+
+    init(params, hyper) -> opt_state
+    step(params, opt_state, data, hyper, beta, lr, key) -> (params, opt_state, RuleMetrics)
+    next_beta(beta, penalty, hyper) -> beta          the penalty weight for the next update
+
+``MinibatchSGD`` is the paper's Algorithm 1 update for every surrogate of
+``overlap_jax.surrogates`` (epochs x shuffled minibatches, actor and critic under one loss and
+one Adam). A rule of another kind (a natural-gradient step, real TRPO) implements the same three
+functions; which rule an algo uses is a column of the surrogate table (``Surrogate.rule``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from overlap_jax import gae, optim, surrogates
+from overlap_jax.config import Hyper
+
+if TYPE_CHECKING:  # the trainer builds the rule (and imports this module); annotations only
+    from overlap_jax.trainer import Trainer
+
+Array = jax.Array
+
+
+class Batch(NamedTuple):
+    """A rule's input: the rollout flattened to [batch_size, ...]."""
+
+    obs: Array  # normalised (the rollout's statistics, or the updated ones: obs_norm_update)
+    action: Array
+    logp: Array
+    adv: Array
+    target: Array
+    dist_params: Any
+
+
+class Segments(NamedTuple):
+    """The batch as ``num_segments`` GAE segments of ``segment_length`` steps ([n, L, ...]), for
+    ``recompute_adv``: each minibatch recomputes GAE over its segments with the current critic."""
+
+    obs: Array  # [n, L, obs_dim], normalised as Batch.obs
+    boot_obs: Array  # [n, obs_dim]: the observation after each segment's last step
+    action: Array
+    logp: Array
+    dist_params: Any
+    reward: Array  # scaled
+    terminated: Array
+    truncated: Array
+    trunc_value: Array  # V(final obs) under the rollout critic, used where truncated
+
+
+class RuleMetrics(NamedTuple):
+    """What every rule reports per update (means over its steps)."""
+
+    policy_loss: Array
+    value_loss: Array
+    entropy: Array
+    grad_norm: Array
+
+
+def normalize_advantages(adv: Array) -> Array:
+    """(A - mean) / (std + 1e-8), scaled by a reciprocal (see optim.py on vmap exactness)."""
+    return (adv - adv.mean()) * (1.0 / (adv.std() + 1e-8))
+
+
+class MinibatchSGD:
+    """``epochs`` passes of shuffled minibatches of the surrogate + value loss - entropy bonus,
+    one clipped Adam for actor and critic (SPEC section 4)."""
+
+    def __init__(self, trainer: "Trainer"):
+        self.tr = trainer
+        self.static = trainer.static
+
+    @staticmethod
+    def optimizer(hyper: Hyper) -> optax.GradientTransformation:
+        # The lr is applied by hand (it is annealed and reported); the state does not depend on
+        # any traced value, so it can be built inside any trace.
+        return optax.chain(optim.clip_by_global_norm(hyper.max_grad_norm),
+                           optim.scale_by_adam(eps=hyper.adam_eps))
+
+    def init(self, params, hyper: Hyper):
+        return self.optimizer(hyper).init(params)
+
+    def next_beta(self, beta: Array, penalty: Array, hyper: Hyper) -> Array:
+        """Adaptive beta (``adaptive_beta=true``): doubled when the measured penalty is above
+        1.5 x ``beta_target``, halved below ``beta_target`` / 1.5, for penalised surrogates."""
+        if not self.static.adaptive_beta:
+            return beta
+        adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
+                            jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+        return jnp.where(surrogates.has_penalty(self.tr.algos, hyper.algo_index), adapted, beta)
+
+    # ---- the loss ------------------------------------------------------------------------
+
+    def loss(self, params, mb: Batch | Segments, hyper: Hyper, beta: Array):
+        if isinstance(mb, Segments):
+            return self._segment_loss(params, mb, hyper, beta)
+        dist_params, value = self.tr.apply(params, mb.obs)
+        return self._loss_terms(dist_params, value, mb.action, mb.logp, mb.dist_params, mb.adv,
+                                mb.target, hyper, beta)
+
+    def _segment_loss(self, params, mb: Segments, hyper: Hyper, beta: Array):
+        """The loss with GAE recomputed over the minibatch's segments by the current critic
+        (targets and advantages are constants of the gradient, as in ``collect``)."""
+        dist_params, value = self.tr.apply(params, mb.obs)  # value: [m, L]
+        v = jax.lax.stop_gradient(value)
+        boot = jax.lax.stop_gradient(self.tr.value(params, mb.boot_obs))
+        nxt = jnp.where(mb.truncated, mb.trunc_value, jnp.concatenate([v[:, 1:], boot[:, None]], axis=1))
+        tm = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [m, L] <-> [L, m] (gae is time-major)
+        adv, target = gae.gae(tm(mb.reward), tm(v), tm(nxt), tm(mb.terminated),
+                              tm(mb.terminated | mb.truncated), hyper.gamma, hyper.gae_lambda,
+                              unroll=self.static.segment_length <= 32)
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+        return self._loss_terms(jax.tree.map(flat, dist_params), flat(value), flat(mb.action),
+                                flat(mb.logp), jax.tree.map(flat, mb.dist_params), flat(tm(adv)),
+                                flat(tm(target)), hyper, beta)
+
+    def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target,
+                    hyper: Hyper, beta: Array):
+        head = self.tr.head
+        logp = head.dist(dist_params).log_prob(action)
+        adv = normalize_advantages(adv)
+        wpo = self.tr.needs_dists
+        pl, _ = surrogates.policy_loss(
+            self.tr.algos, logp, logp_old, adv, hyper.clip_eps, beta,
+            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None,
+            index=hyper.algo_index)
+        vl = 0.5 * jnp.mean(jnp.square(value - target))
+        noise = None
+        if self.static.entropy == "tanh_sample" and not self.tr.spec.discrete:
+            # the rollout's standard-normal draw, (u - mean_old) / std_old: a reparameterised
+            # sample of the current policy without a new key
+            noise = jax.lax.stop_gradient((action - dist_old[0]) / dist_old[1])
+        ent = jnp.mean(head.entropy(dist_params, self.static.entropy, noise))
+        total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
+        return total, (pl, vl, ent)
+
+    # ---- the step ------------------------------------------------------------------------
+
+    def step(self, params, opt_state, batch: Batch | Segments, hyper: Hyper, beta: Array, lr: Array,
+             key: Array) -> tuple[Any, Any, RuleMetrics]:
+        """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
+        or whole segments for ``Segments``)."""
+        s = self.static
+        items = batch.logp.shape[0]
+        opt = self.optimizer(hyper)
+        grad_fn = jax.value_and_grad(self.loss, has_aux=True)
+
+        def minibatch(carry, mb):
+            params, opt_state = carry
+            (_, aux), grads = grad_fn(params, mb, hyper, beta)
+            updates, opt_state = opt.update(grads, opt_state, params)
+            params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
+            return (params, opt_state), aux + (optax.tree.norm(grads),)
+
+        def epoch(carry, k):
+            perm = jax.random.permutation(k, items)
+            mbs = jax.tree.map(
+                lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]), batch)
+            return jax.lax.scan(minibatch, carry, mbs)
+
+        (params, opt_state), aux = jax.lax.scan(
+            epoch, (params, opt_state), jax.random.split(key, s.epochs))
+        return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
+
+
+RULES = {"sgd": MinibatchSGD}
+"""Surrogate.rule -> the rule class."""
+
+
+def make_rule(trainer: "Trainer") -> Any:
+    """The update rule of the trainer's algos (all of a multi-algo program's algos share one)."""
+    kinds = {surrogates.get(a).rule for a in trainer.algos}
+    if len(kinds) > 1:
+        raise ValueError(f"algo={trainer.static.algo}: its algos use different update rules "
+                         f"({', '.join(sorted(kinds))}) and cannot share a program")
+    return RULES[kinds.pop()](trainer)
