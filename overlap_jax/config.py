@@ -14,7 +14,10 @@ overrides the CLI takes) and returns a validated ``Config``; every user error ra
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -30,6 +33,41 @@ CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
 
 class ConfigError(ValueError):
     """A user-caused configuration error; its message is one line."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a numeric option allows: a finite number in [lo, hi] (an open end excludes
+    it; None: unbounded). inf and nan are never allowed."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def text(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return (f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}"
+                    f"{')' if self.hi_open else ']'}")
+        if self.lo is not None:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        if self.hi is not None:
+            return f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        return "of any sign"
+
+    def check(self, name: str, v: Any, alternative: str = "") -> None:
+        """``ConfigError`` (one line, with the allowed range, then ``alternative`` such as
+        " or null") unless ``v`` is allowed."""
+        x = float(v)
+        if not math.isfinite(x):
+            raise ConfigError(f"{name} must be a finite number {self.text()}{alternative}, got {v}")
+        ok = ((self.lo is None or (x > self.lo if self.lo_open else x >= self.lo))
+              and (self.hi is None or (x < self.hi if self.hi_open else x <= self.hi)))
+        if not ok:
+            raise ConfigError(f"{name} must be {self.text()}{alternative}, got {v}")
+
+
+POSITIVE, NON_NEGATIVE = Range(0, lo_open=True), Range(0)
 
 
 @dataclass(frozen=True)
@@ -115,6 +153,13 @@ class Hyper:
         return Hyper(**{k: jnp.asarray(getattr(self, k), jnp.float32) for k in HYPER_FIELDS})
 
 
+# The allowed values of every traced hyperparameter (checked by ``validate``, sweeps included).
+HYPER_RANGES: dict[str, Range] = {
+    "lr": POSITIVE, "clip_eps": POSITIVE, "beta": NON_NEGATIVE, "beta_target": POSITIVE,
+    "ent_coef": NON_NEGATIVE, "vf_coef": NON_NEGATIVE, "gamma": Range(0, 1, lo_open=True),
+    "gae_lambda": Range(0, 1), "max_grad_norm": POSITIVE, "reward_scale": POSITIVE,
+    "adam_eps": POSITIVE,
+}
 HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper))
 STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Static))
 
@@ -198,7 +243,11 @@ def validate(cfg: Config) -> Config:
            f"eval_every must be an integer >= 0 (0: no evaluation) or null, got {s.eval_every!r}")
     _check(isinstance(s.eval_episodes, int) and s.eval_episodes >= 1,
            f"eval_episodes must be a positive integer, got {s.eval_episodes!r}")
-    _check(s.init_std > 0, f"init_std must be > 0, got {s.init_std}")
+    POSITIVE.check("network.init_std", s.init_std)
+    _check(s.episode_length is None or (isinstance(s.episode_length, int) and not isinstance(s.episode_length, bool)
+                                        and s.episode_length >= 1),
+           f"env.episode_length must be a positive integer (steps per episode) or null (the env's own "
+           f"time limit), got {s.episode_length!r}")
     _check(all(isinstance(x, int) and x > 0 for x in s.policy_hidden + s.value_hidden),
            "network.policy_hidden / network.value_hidden must be lists of positive integers")
     if info.source == "brax":
@@ -211,19 +260,10 @@ def validate(cfg: Config) -> Config:
 
         _check(s.env_backend in (None,) + IMPLS,
                f"unknown playground impl {s.env_backend!r}; allowed: {', '.join(IMPLS)}")
-    _check(h.lr > 0, f"lr must be > 0, got {h.lr}")
-    _check(h.clip_eps > 0, f"clip_eps must be > 0, got {h.clip_eps}")
+    for name in HYPER_FIELDS:
+        HYPER_RANGES[name].check(name, getattr(h, name))
     _check(sur.base != "sqrt_clip" or h.clip_eps < 1,
            f"clip_eps must be < 1 for {s.algo} (it clips q = sqrt(r) to [1-eps, 1+eps]), got {h.clip_eps}")
-    _check(h.beta >= 0, f"beta must be >= 0, got {h.beta}")
-    _check(h.beta_target > 0, f"beta_target must be > 0, got {h.beta_target}")
-    _check(h.ent_coef >= 0, f"ent_coef must be >= 0, got {h.ent_coef}")
-    _check(h.vf_coef >= 0, f"vf_coef must be >= 0, got {h.vf_coef}")
-    _check(0 < h.gamma <= 1, f"gamma must be in (0, 1], got {h.gamma}")
-    _check(0 <= h.gae_lambda <= 1, f"gae_lambda must be in [0, 1], got {h.gae_lambda}")
-    _check(h.max_grad_norm > 0, f"max_grad_norm must be > 0, got {h.max_grad_norm}")
-    _check(h.reward_scale > 0, f"reward_scale must be > 0, got {h.reward_scale}")
-    _check(h.adam_eps > 0, f"adam_eps must be > 0, got {h.adam_eps}")
     _check(isinstance(cfg.seeds, int) and cfg.seeds >= 1, f"seeds must be an integer >= 1, got {cfg.seeds!r}")
     _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
     _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
@@ -232,8 +272,8 @@ def validate(cfg: Config) -> Config:
            f"checkpoint_every must be a positive integer or null, got {cfg.checkpoint_every!r}")
     _check(isinstance(cfg.keep_checkpoints, int) and cfg.keep_checkpoints >= 1,
            f"keep_checkpoints must be an integer >= 1, got {cfg.keep_checkpoints!r}")
-    _check(cfg.memory_limit_mb is None or cfg.memory_limit_mb > 0,
-           f"memory_limit_mb must be > 0 or null, got {cfg.memory_limit_mb!r}")
+    if cfg.memory_limit_mb is not None:
+        POSITIVE.check("memory_limit_mb", cfg.memory_limit_mb, " or null")
     _check(cfg.logger in ("csv", "tensorboard"),
            f"logger must be csv or tensorboard, got {cfg.logger!r}")
     return cfg
@@ -255,11 +295,17 @@ def from_dict(d: dict) -> Config:
     def num(key, kind=float):
         v = d[key]
         if kind is int:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or int(v) != v:
                 raise ConfigError(f"{key} must be an integer, got {v!r}")
             return int(v)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ConfigError(f"{key} must be a number, got {v!r}")
+        return float(v)
+
+    def num_in(node, key, name):
+        v = node[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{name} must be a number, got {v!r}")
         return float(v)
 
     def flag(key):
@@ -292,7 +338,7 @@ def from_dict(d: dict) -> Config:
         value_hidden=ints("value_hidden"),
         activation=str(net["activation"]),
         std_type=str(net["std_type"]),
-        init_std=float(net["init_std"]),
+        init_std=num_in(net, "init_std", "network.init_std"),
         squash=str(net["squash"]),
         # keys added after a run directory was written take Static's defaults (older config.yaml)
         init=str(net.get("init", Static.init)),
@@ -390,7 +436,10 @@ def _check_traced_sweep(cfg: Config) -> None:
     """Every swept value must be valid on its own (e.g. clip_eps < 1 for bppo)."""
     for key, values in cfg.sweep:
         for v in values:
-            validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(**{key: v})))
+            try:
+                validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(**{key: v})))
+            except ConfigError as e:
+                raise ConfigError(f"sweep.{key}: {e}") from None
 
 
 def from_saved(d: dict, program: dict | None = None) -> Config:
@@ -419,6 +468,95 @@ def _first_line(e: BaseException) -> str:
     return msg.splitlines()[0]
 
 
+# ---- command-line overrides, checked before Hydra sees them ------------------------------
+
+GROUPS = ("env", "algo", "conventions")  # config groups: group=<yaml name>
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def _leaves(d: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in d.items():
+        if k != "defaults":
+            out += _leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"]
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def known_keys() -> tuple[str, ...]:
+    """Every key an override may set: the config groups, config.yaml's leaves (nested ones as
+    ``network.policy_hidden``) and whatever a group's YAML sets."""
+    import glob
+
+    import yaml
+
+    keys = dict.fromkeys(GROUPS)
+    for path in [os.path.join(CONF_DIR, "config.yaml")] + sorted(
+            glob.glob(os.path.join(CONF_DIR, "*", "*.yaml"))):
+        with open(path) as f:
+            keys.update(dict.fromkeys(_leaves(yaml.safe_load(f) or {})))
+    return tuple(keys)
+
+
+def close_keys(key: str, keys: Sequence[str]) -> list[str]:
+    """Up to three of ``keys`` that ``key`` was probably meant to be: close spellings of the
+    whole key or of its last part (``policy_hidden`` -> ``network.policy_hidden``), or the key
+    its words abbreviate (``learning_rate`` -> ``lr``)."""
+    import difflib
+
+    last: dict[str, str] = {}
+    for k in keys:
+        last.setdefault(k.rsplit(".", 1)[-1], k)
+    out = difflib.get_close_matches(key, keys, n=3, cutoff=0.6)
+    out += [last[m] for m in difflib.get_close_matches(key.rsplit(".", 1)[-1], list(last), n=3, cutoff=0.6)]
+    initials = "".join(w[0] for w in re.split(r"[._]+", key) if w)
+    out += [k for k in keys if len(initials) > 1 and k.rsplit(".", 1)[-1] == initials]
+    return list(dict.fromkeys(out))[:3]
+
+
+def check_override(o: str) -> None:
+    """``ConfigError`` (one line: what is wrong, what is allowed) for an override Hydra would
+    answer with its own messages: no ``=``, no key, dashes, ``+``/``~``, an unknown key (with
+    the closest valid keys), a mapping instead of a leaf, or a value it cannot parse."""
+    key, sep, value = o.partition("=")
+    if o.startswith("-"):
+        bare = o.lstrip("-")
+        raise ConfigError(f"{o!r}: options are key=value without dashes, e.g. "
+                          f"{bare if sep else bare + '=VALUE'}")
+    _check(bool(sep), f"override {o!r} is not of the form key=value")
+    _check(bool(key), f"override {o!r} has no key before '='; give key=value, e.g. lr=3e-4")
+    _check(key[0] not in "+~", f"{o!r}: '+' / '~' (add or delete a config key) are not supported; "
+                               f"every option exists already, give it as {key.lstrip('+~')}=VALUE")
+    if key.startswith("sweep."):
+        return  # _parse_sweeps checks the swept key and the list
+    keys = known_keys()
+    if key not in keys:
+        inner = sorted(k for k in keys if k.startswith(key + "."))
+        _check(not inner, f"{key} is a group of keys ({', '.join(inner)}); set one of them, "
+                          f"e.g. {inner[0] if inner else key}=VALUE")
+        syntax = "" if _KEY.fullmatch(key) else " (keys are ASCII letters, digits, '_' and '.')"
+        near = close_keys(key, keys) if not syntax else []
+        hint = f" (did you mean {' or '.join(near)}?)" if near else ""
+        raise ConfigError(f"unknown key {key!r}{syntax}{hint}; allowed keys: {', '.join(keys)}; "
+                          "and sweep.<key>=[values]")
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        OverridesParser.create().parse_override(o)
+    except Exception as e:  # Hydra's lexer/parser messages name no key and span lines
+        raise ConfigError(f"cannot parse the value of {o!r} ({_first_line(e)}); a value is a number, "
+                          "true/false, null, a string or a list such as [64,64]") from None
+
+
+def check_unique(overrides: Sequence[str]) -> None:
+    """``ConfigError`` if a key is given twice (Hydra would silently take the last one)."""
+    seen: dict[str, str] = {}
+    for o in overrides:
+        key = o.partition("=")[0]
+        _check(key not in seen, f"{key} is given twice ({seen.get(key)!r} and {o!r}); give each key once")
+        seen[key] = o
+
+
 def load(overrides: Sequence[str] = ()) -> Config:
     """Compose ``conf/`` with Hydra-style ``key=value`` overrides and validate the result."""
     from hydra import compose, initialize_config_dir
@@ -427,13 +565,13 @@ def load(overrides: Sequence[str] = ()) -> Config:
 
     checked, sweeps = [], []
     for o in overrides:
-        key, sep, value = o.partition("=")
-        _check(bool(sep), f"override {o!r} is not of the form key=value")
-        if key.lstrip("+~").startswith("sweep."):
-            sweeps.append(o.lstrip("+~"))
+        check_override(o)
+        key, _, value = o.partition("=")
+        if key.startswith("sweep."):
+            sweeps.append(o)
             continue
-        group = key.lstrip("+~")
-        if group in ("env", "algo", "conventions") and value not in available(group):
+        group = key
+        if group in GROUPS and value not in available(group):
             if group == "env" and value in ALIASES:
                 # a source or paper id (CartPole-v1, CheetahRun, ...) -> its YAML's short name
                 o = f"{key}={ALIASES[value]}"
