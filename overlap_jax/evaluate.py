@@ -46,12 +46,17 @@ def parse_args(argv: Sequence[str]) -> tuple[str, dict[str, Any]]:
                           "[episodes=N] [key=SEED] [render=true] [render_seed=ROW]")
     opts: dict[str, Any] = {"checkpoint": None, "episodes": 10, "key": 0, "render": False,
                             "render_seed": 0}
+    from overlap_jax.config import check_unique, close_keys
+
+    check_unique([a for a in argv if "=" in a])
     for a in argv:
         if "=" not in a:
             continue
         k, _, v = a.partition("=")
         if k not in KEYS:
-            raise ConfigError(f"unknown key {k!r}; allowed: {', '.join(KEYS)}")
+            near = close_keys(k, KEYS)
+            raise ConfigError(f"unknown key {k!r}" + (f" (did you mean {' or '.join(near)}?)" if near else "")
+                              + f"; allowed: {', '.join(KEYS)}")
         opts[k] = yaml.safe_load(v)
     for k in ("checkpoint", "episodes", "key", "render_seed"):
         v = opts[k]
@@ -238,6 +243,24 @@ def _default_gl() -> None:
             os.environ["MUJOCO_GL"] = "osmesa"
 
 
+def _log_table(res: dict[str, np.ndarray], rows, hp: Sequence[str], trained, failed: dict, log) -> None:
+    """One line per row: seed, swept values, mean ± std per mode, and (where it applies) the
+    updates it trained and whether the NaN/Inf guard stopped it."""
+    from overlap_jax import sweep
+
+    log(f"{'row':>6} | {'seed':>5} | " + "".join(f"{h:>10} | " for h in hp)
+        + f"{'deterministic':>20} | {'stochastic':>20} | {'length det':>10}"
+        + (f" | {'updates':>7}" if trained else "") + (" | status" if failed else ""))
+    for i, r in enumerate(rows):
+        rd, rs = res["return_det"][i], res["return_stoch"][i]
+        f = failed.get(r.row)
+        status = (f" | failed at update {f['update']} (frozen after {f['update'] - 1}; left out of the IQM)"
+                  if f else " | ok") if failed else ""
+        log(f"{r.row:>6} | {r.seed:>5} | " + "".join(f"{sweep.hp_text(r.hyper[h]):>10} | " for h in hp)
+            + f"{rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
+            f"{res['length_det'][i].mean():>10.1f}" + (f" | {trained[i]:>7}" if trained else "") + status)
+
+
 def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any]:
     """Evaluate (and render) one run directory's checkpoint: the per-row table on ``log`` and
     ``RUN_DIR/eval_<update>.json``; returns what was written."""
@@ -247,29 +270,25 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
     update = meta["update"]
     res = evaluate(trainer, state, opts["episodes"], opts["key"])
     trained = meta["host"].get("row_updates")  # per row; rows of a later memory span may have 0
-    hp = sweep.hp_keys(cfg)
+    # rows the NaN/Inf guard stopped: evaluated at their frozen state, marked, left out of IQMs
+    failed = {int(k): f for k, f in meta["host"].get("failures", {}).items()}
     log(f"{run_dir}: checkpoint {update}, {opts['episodes']} episodes per row and mode")
-    log(f"{'row':>6} | {'seed':>5} | " + "".join(f"{h:>10} | " for h in hp)
-        + f"{'deterministic':>20} | {'stochastic':>20} | {'length det':>10}"
-        + (f" | {'updates':>7}" if trained else ""))
-    for i, r in enumerate(rows):
-        rd, rs = res["return_det"][i], res["return_stoch"][i]
-        log(f"{r.row:>6} | {r.seed:>5} | " + "".join(f"{sweep.hp_text(r.hyper[h]):>10} | " for h in hp)
-            + f"{rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
-            f"{res['length_det'][i].mean():>10.1f}" + (f" | {trained[i]:>7}" if trained else ""))
+    _log_table(res, rows, sweep.hp_keys(cfg), trained, failed, log)
+    ok = np.array([r.row not in failed for r in rows], bool)
     out = {
         "run_dir": run_dir, "checkpoint": update, "episodes": opts["episodes"], "key": opts["key"],
         "seeds": [r.seed for r in rows],
         "rows": sweep.row_records(rows),
         "row_updates": trained,
+        "failed_rows": sorted(failed),
         **{k: v.tolist() for k, v in res.items()},
         **{f"{k}_mean": v.mean(axis=1).tolist() for k, v in res.items()},
         **{f"{k}_std": v.std(axis=1).tolist() for k, v in res.items()},
-        "return_det_iqm": runs.iqm(res["return_det"].mean(axis=1)),
-        "return_stoch_iqm": runs.iqm(res["return_stoch"].mean(axis=1)),
+        **{f"{k}_iqm": runs.iqm(res[k].mean(axis=1)[ok]) if ok.any() else None
+           for k in ("return_det", "return_stoch")},
     }
     if cfg.sweep or cfg.program:
-        out["grid"] = sweep.grid_summary(rows, res["return_det"].mean(axis=1))
+        out["grid"] = sweep.grid_summary(rows, res["return_det"].mean(axis=1), failed=set(failed))
     if opts["render"]:
         out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
         log(f"rendered row {opts['render_seed']}: {out['render']['path']} "
@@ -308,11 +327,12 @@ def main(argv: Sequence[str] | None = None, log=print) -> int:
         print(__doc__)
         return 0
 
-    def body() -> None:
+    def body(edge: runs.Boundary) -> None:
         run_dir, opts = parse_args(argv)
         if opts["render"]:
             _default_gl()
         dirs = program_dirs(run_dir)
+        edge.run_dir = run_dir  # an overlap_jax run directory: error.log may go there
         for d in dirs:  # one for a plain run or a traced sweep; each program of a static sweep
             if len(dirs) > 1:
                 log(f"--- program {os.path.basename(d)}")

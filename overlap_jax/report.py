@@ -154,6 +154,19 @@ def _row_table(summary: dict, path: str) -> list[dict]:
     return rows
 
 
+def _run_status(summary: dict) -> dict[str, Any]:
+    """What a summary says about how its run ended: ``failed`` {row: update of the failure}
+    (rows the NaN/Inf guard froze), ``interrupted`` (stopped before its last update) and
+    ``updates_done`` / ``num_updates`` (over all memory spans)."""
+    failed = {int(f["row"]): int(f.get("update", 0)) for f in summary.get("failed") or []
+              if isinstance(f, dict) and "row" in f}
+    chunks = (summary.get("memory") or {}).get("row_chunks", 1)
+    total = int(summary.get("num_updates", 0) or 0) * int(chunks or 1)
+    done = int(summary.get("updates_done", total) or 0)
+    return {"failed": failed, "updates_done": done, "num_updates": total,
+            "interrupted": bool(summary.get("interrupted")) or done < total}
+
+
 def _flat_config(run_dir: str) -> dict:
     """Static and hyper values of the run (config.json), flat, for telling methods apart."""
     p = os.path.join(run_dir, "config.json")
@@ -201,6 +214,7 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
         if ev is not None and "row" not in ev.columns:
             ev.insert(0, "row", ev["seed"].map({r["seed"]: r["row"] for r in rows}))
         cfg = _flat_config(rd)
+        st = _run_status(summary)
         last_eval = {}
         if ev is not None:
             last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
@@ -215,7 +229,10 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
             rec = {"run": rd, "env": env, "algo": algo, "row": r["row"], "seed": r["seed"],
                    "final_return": float(summary["final_return"][i]),
                    "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
-                   "_config": {**cfg, **r["hyper"]}}
+                   "failed": r["row"] in st["failed"],
+                   "failed_update": st["failed"].get(r["row"], math.nan),
+                   "interrupted": st["interrupted"], "updates_done": st["updates_done"],
+                   "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
             rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
             score_rows.append(rec)
         metrics.insert(0, "run", rd)
@@ -225,13 +242,16 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
             evals.append(ev)
         runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
                           "env_steps": int(metrics["env_steps"].max()),
-                          "eval": ev is not None or "final_eval_return_det" in summary})
+                          "eval": ev is not None or "final_eval_return_det" in summary,
+                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"])})
     scores = pd.DataFrame(score_rows)
     scores["method"] = _method_labels(scores)
     scores = scores.drop(columns="_config")
     chosen = scores[f"eval_{eval}"]
     scores["score"] = chosen.where(chosen.notna(), scores["final_return"])
     scores["score_source"] = np.where(chosen.notna(), f"eval_{eval}", "final_return")
+    # failed rows (NaN/Inf guard) and rows without a score enter no statistic
+    scores["scored"] = ~scores["failed"] & np.isfinite(scores["score"].to_numpy(np.float64))
     key = scores.set_index(["run", "row"])["method"]
 
     def tag(df):
@@ -410,21 +430,33 @@ def iqm(x: np.ndarray) -> float:
     return float(metrics.aggregate_iqm(np.asarray(x, np.float64)))
 
 
+def scored_mask(scores) -> np.ndarray:
+    """Rows that enter statistics: not failed (NaN/Inf guard) and with a finite score. Frames
+    without a ``failed`` column (built by hand) count every finite score."""
+    ok = np.isfinite(scores["score"].to_numpy(np.float64))
+    if "failed" in scores:
+        ok &= ~scores["failed"].to_numpy(bool)
+    return ok
+
+
 def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
-    """Per (env, method): number of rows, IQM of ``score`` across them and its bootstrap CI
-    (rliable, one task), mean and std. A long DataFrame indexed by (env, method)."""
+    """Per (env, method): number of scored rows ``n`` (failed rows left out, counted in
+    ``failed`` of ``rows``), IQM of ``score`` across them and its bootstrap CI (rliable, one
+    task), mean and std; NaN statistics where no row is left. A long DataFrame indexed by
+    (env, method)."""
     import pandas as pd
 
     recs = []
     for (env, method), grp in scores.groupby(["env", "method"], sort=False):
-        x = grp["score"].to_numpy(np.float64)[:, None]
+        x = grp["score"].to_numpy(np.float64)[scored_mask(grp)][:, None]
+        lo = hi = math.nan
         if len(x) > 1:
             point, interval = _iqm_ci({method: x}, reps, seed, ci)
             lo, hi = (float(v) for v in np.ravel(interval[method]))
-        else:
-            lo = hi = math.nan
-        recs.append({"env": env, "method": method, "n": len(x), "IQM": iqm(x), "IQM lo": lo,
-                     "IQM hi": hi, "mean": float(x.mean()), "std": float(x.std())})
+        stats = ({"IQM": iqm(x), "mean": float(x.mean()), "std": float(x.std())} if len(x) else
+                 {"IQM": math.nan, "mean": math.nan, "std": math.nan})
+        recs.append({"env": env, "method": method, "n": len(x), "IQM lo": lo, "IQM hi": hi,
+                     "rows": len(grp), "failed": int(len(grp) - len(x)), **stats})
     return pd.DataFrame(recs).set_index(["env", "method"])
 
 
@@ -441,8 +473,9 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
                    envs: Sequence[str] | None = None) -> tuple[dict[str, np.ndarray], list[str], list[str]]:
     """Normalised ``[num_runs, num_tasks]`` matrices per method, as rliable wants them.
 
-    Normalised score = (score - min) / (max - min) with the per-env reference. Only envs with a
-    reference enter; methods that lack one of those envs are left out; where a method has
+    Normalised score = (score - min) / (max - min) with the per-env reference. Failed rows
+    (``scored_mask``) are left out first; only envs with a reference enter; methods that lack
+    one of those envs (or whose every row failed there) are left out; where a method has
     different numbers of rows on different envs, the first ``min`` rows (by seed) of each are
     used. Returns ``(matrices, envs used, notes)``.
     """
@@ -454,13 +487,20 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
         notes.append("no reference score, left out of the normalised aggregates: " + ", ".join(unref))
     envs = [e for e in envs if e in reference]
     methods = list(methods or dict.fromkeys(scores["method"]))
+    had = {(e, m) for e, m in zip(scores["env"], scores["method"])}
+    scores = scores[scored_mask(scores)]
     out = {}
     for m in methods:
         sub = scores[scores["method"] == m]
         have = set(sub["env"])
         lacking = [e for e in envs if e not in have]
+        dead = [e for e in lacking if (e, m) in had]
+        if dead:
+            notes.append(f"{m}: every row failed on {', '.join(dead)}; shown as failed, not scored")
+        if len(lacking) > len(dead):
+            notes.append(f"{m}: no runs on {', '.join(e for e in lacking if e not in dead)}; "
+                         "left out of the aggregates")
         if lacking:
-            notes.append(f"{m}: no runs on {', '.join(lacking)}; left out of the aggregates")
             continue
         cols = [sub[sub["env"] == e].sort_values(["seed", "run"])["score"].to_numpy(np.float64)
                 for e in envs]
@@ -503,10 +543,26 @@ def _env_title(env: str) -> str:
     return ENVS[env].paper_name if env in ENVS else env
 
 
+BAND = "IQM across seeds; shaded: interquartile range (25th-75th percentile) across seeds"
+
+
+def curve_band(g, x: str, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per value of ``x``: (xs, IQM, 25th and 75th percentile) of ``metric`` across rows. All
+    three are within the rows' own range, so the band never crosses a physical limit (a
+    return above CartPole's 500, a value loss below 0), as mean +- std does."""
+    from scipy.stats import trim_mean
+
+    grp = g.groupby(x)[metric]
+    q = grp.quantile([0.25, 0.75]).unstack().sort_index()
+    mid = grp.agg(lambda v: trim_mean(v.dropna().to_numpy(np.float64), 0.25) if v.notna().any()
+                  else np.nan).reindex(q.index)
+    return q.index.to_numpy(), mid.to_numpy(np.float64), q[0.25].to_numpy(np.float64), q[0.75].to_numpy(np.float64)
+
+
 def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
                 logy: Sequence[str] = (), ncols: int = 3):
-    """One panel per (env, metric), one line per method: the mean across rows (seeds) at each
-    x, shaded +- one std. Several metrics: a row of panels per env; one metric: the envs
+    """One panel per (env, metric), one line per method: the IQM across rows (seeds) at each
+    x, shaded between the 25th and 75th percentiles (``curve_band``). Several metrics: a row of panels per env; one metric: the envs
     wrapped into ``ncols`` columns."""
     plt = _plt()
     from matplotlib.ticker import EngFormatter, MaxNLocator
@@ -531,13 +587,11 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
         for method, g in sub.groupby("method", sort=False):
-            st = g.groupby(x)[metric].agg(["mean", "std"]).sort_index()
-            xs, mu, sd = st.index.to_numpy(), st["mean"].to_numpy(), st["std"].fillna(0).to_numpy()
-            lo = mu - sd
-            if metric in logy:  # a band below zero has no place on a log axis: floor it at the data
+            xs, mid, lo, hi = curve_band(g, x, metric)
+            if metric in logy:  # a log axis cannot show values <= 0: floor the band at the data
                 lo = np.maximum(lo, np.nanmin(g[metric].to_numpy()[g[metric].to_numpy() > 0], initial=np.inf))
-            ax.plot(xs, mu, color=colors.get(method), label=method, lw=1.5)
-            ax.fill_between(xs, lo, mu + sd, color=colors.get(method), alpha=0.2, lw=0)
+            ax.plot(xs, mid, color=colors.get(method), label=method, lw=1.5)
+            ax.fill_between(xs, lo, hi, color=colors.get(method), alpha=0.2, lw=0)
         if metric in logy:
             ax.set_yscale("log")
         ax.set_xlabel("env steps" if x == "env_steps" else x)
@@ -556,8 +610,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
 
 
 def plot_learning_curves(curves, metric: str = "episode_return", colors=None):
-    """Training-episode return (or ``metric``) vs env steps, mean +- std across seeds, one
-    panel per env."""
+    """Training-episode return (or ``metric``) vs env steps, IQM and interquartile range across
+    seeds, one panel per env."""
     fig = _curve_grid(curves, [metric], colors)
     for ax in fig.axes:
         ax.set_ylabel(metric.replace("_", " "))
@@ -565,7 +619,8 @@ def plot_learning_curves(curves, metric: str = "episode_return", colors=None):
 
 
 def plot_eval_curves(evals, kind: str = "det", colors=None):
-    """Evaluation return (``return_det``/``return_stoch``) vs env steps, mean +- std across seeds."""
+    """Evaluation return (``return_det``/``return_stoch``) vs env steps, IQM and interquartile
+    range across seeds."""
     fig = _curve_grid(evals, [f"return_{kind}"], colors)
     for ax in fig.axes:
         ax.set_ylabel(f"eval return ({'deterministic' if kind == 'det' else 'stochastic'})")
@@ -676,11 +731,88 @@ def _order_envs(envs: Sequence[str]) -> list[str]:
     return sorted(dict.fromkeys(envs), key=lambda e: (order.get(e, len(order)), e))
 
 
+FAILED_MARK, INTERRUPTED_MARK = "†", "‡"
+
+
+@dataclasses.dataclass
+class Marks:
+    """How the rows of each (env, method) ended, for markers and footnotes: every table cell
+    and method name that shows a number of failed rows (left out) carries ``FAILED_MARK``, of
+    an interrupted run ``INTERRUPTED_MARK``."""
+
+    failed: dict[tuple[str, str], tuple[int, int, int]]  # (env, method) -> failed, rows, first update
+    interrupted: dict[tuple[str, str], list[str]]  # (env, method) -> ["RUN: 8/16 updates", ...]
+
+    @classmethod
+    def of(cls, scores) -> "Marks":
+        failed, interrupted = {}, {}
+        for (env, m), g in scores.groupby(["env", "method"], sort=False):
+            bad = g[g["failed"]] if "failed" in g else g.iloc[:0]
+            if len(bad):
+                failed[(env, m)] = (len(bad), len(g), int(np.nanmin(bad["failed_update"])))
+            if "interrupted" in g and g["interrupted"].any():
+                runs_ = g[g["interrupted"]].drop_duplicates("run")
+                interrupted[(env, m)] = [f"`{r.run}`: {r.updates_done}/{r.num_updates} updates"
+                                         for r in runs_.itertuples()]
+        return cls(failed, interrupted)
+
+    def cell(self, env: str, m: str) -> str:
+        return ((f" {FAILED_MARK}" if (env, m) in self.failed else "")
+                + (f" {INTERRUPTED_MARK}" if (env, m) in self.interrupted else ""))
+
+    def label(self, m: str) -> str:
+        """``m`` with the markers of any of its envs."""
+        f = any(k[1] == m for k in self.failed)
+        i = any(k[1] == m for k in self.interrupted)
+        return m + (f" {FAILED_MARK}" if f else "") + (f" {INTERRUPTED_MARK}" if i else "")
+
+    def all_failed(self, env: str, m: str) -> bool:
+        f = self.failed.get((env, m))
+        return f is not None and f[0] == f[1]
+
+    def footnotes(self) -> list[str]:
+        out = []
+        for (env, m), (k, n, u) in self.failed.items():
+            what = ("every row failed: not scored, shown as failed" if k == n else
+                    f"{k} of {n} rows failed and are left out of every statistic")
+            out.append(f"{FAILED_MARK} {m} on {_env_title(env)}: {what} (NaN/Inf guard; first "
+                       f"failure at update {u}).")
+        for (env, m), lst in self.interrupted.items():
+            out.append(f"{INTERRUPTED_MARK} {m} on {_env_title(env)}: interrupted run, scored where "
+                       f"it stopped ({'; '.join(lst)}); resume it with `python -m overlap_jax.train "
+                       "resume=RUN_DIR`.")
+        return out
+
+    def caption(self, curves: bool = True) -> str:
+        """What a figure caption adds: which rows are left out and which runs stopped early."""
+        text = ""
+        if self.failed:
+            k = sum(v[0] for v in self.failed.values())
+            dead = sorted({m for (e, m) in self.failed if self.all_failed(e, m)})
+            text += (f" {FAILED_MARK} {k} failed row(s) (NaN/Inf guard) are left out"
+                     + (f"; every row of {', '.join(dead)} failed, so it is not drawn" if dead and curves else "")
+                     + ".")
+        if self.interrupted:
+            text += f" {INTERRUPTED_MARK} interrupted run(s): " + "; ".join(
+                f"{m} {', '.join(v)}" for (e, m), v in self.interrupted.items()) + "."
+        return text
+
+
+def _run_status_text(r: dict) -> str:
+    parts = []
+    if r.get("failed_rows"):
+        parts.append(f"{r['failed_rows']} of {r['rows']} rows failed {FAILED_MARK}")
+    if r.get("interrupted"):
+        parts.append(f"interrupted at {r['updates_done']}/{r['num_updates']} updates {INTERRUPTED_MARK}")
+    return "; ".join(parts) or "complete"
+
+
 def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: str = "det",
                  reps: int = 2000, seed: int = 0, reference: str | None = None,
                  log=print) -> str:
     """Build ``out/report.md`` and ``out/figures/*`` from run directories; returns the path of
-    report.md. Input errors raise ``ConfigError`` before anything is written."""
+    report.md. Input errors raise ``ConfigError`` before anything is written. Failed rows and
+    interrupted runs are marked wherever a number of theirs is shown (``Marks``)."""
     res = load(paths, eval)
     ref = load_reference(reference)
     if not isinstance(reps, int) or reps < 10:
@@ -689,21 +821,57 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
         os.makedirs(os.path.join(out, "figures"), exist_ok=True)
     except OSError as e:
         raise ConfigError(f"cannot write to {out!r}: {e.strerror or e}") from None
-    fig_dir = os.path.join(out, "figures")
     scores = res.scores
     envs = _order_envs(scores["env"])
     methods = _order_methods(scores["method"], baseline)
-    colors = method_colors(methods)
+    marks = Marks.of(scores)
     notes: list[str] = []
-    md: list[str] = []
-    kind = "deterministic" if eval == "det" else "stochastic"
+    md = _intro_md(res, envs, methods, marks, eval, reps, seed, notes)
+    md += _env_table_md(scores, envs, methods, marks, reps, seed)
+    figures: list[tuple[str, str, str]] = []
+    md += _aggregates_md(scores, ref, envs, methods, marks, baseline, reps, seed, reference,
+                         os.path.join(out, "figures"), notes, figures)
+    figures = _curve_figures(res, methods, marks, eval, os.path.join(out, "figures")) + figures
+    md.append("## Figures\n")
+    md.append("Each figure is also written as SVG next to its PNG.\n")
+    for name, caption, path in figures:
+        md.append(f"### {caption}\n\n![{name}](figures/{os.path.basename(path)})\n")
+    md.append("## Run directories\n")
+    md.append(_md_table(["Run directory", "env", "algo", "rows", "env steps per row", "eval", "status"], [
+        [f"`{r['run']}`", r["env"], r["algo"], r["rows"], r["env_steps"],
+         "yes" if r["eval"] else "no", _run_status_text(r)] for r in res.runs]) + "\n")
+    if notes:
+        md.append("## Notes\n")
+        md.append("\n".join(f"- {n}" for n in notes) + "\n")
 
+    path = os.path.join(out, "report.md")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write("\n".join(md))
+    os.replace(tmp, path)
+    scores.to_csv(os.path.join(out, "scores.csv"), index=False)
+    log(f"report: {path} ({len(figures)} figures, {len(res.runs)} run directories)")
+    return path
+
+
+def _intro_md(res: Results, envs, methods, marks: Marks, eval: str, reps: int, seed: int,
+              notes: list[str]) -> list[str]:
+    scores = res.scores
     src = scores["score_source"]
-    md.append("# overlap_jax report\n")
+    kind = "deterministic" if eval == "det" else "stochastic"
+    md = ["# overlap_jax report\n"]
     md.append(f"{len(res.runs)} run directories, {len(scores)} rows (seeds x grid points); "
-              f"envs: {', '.join(envs)}; methods: {', '.join(methods)}. "
+              f"envs: {', '.join(envs)}; methods: {', '.join(marks.label(m) for m in methods)}. "
               f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by "
               f"`python -m overlap_jax.report`.\n")
+    n_failed = int(scores["failed"].sum())
+    if n_failed or marks.interrupted:
+        md.append((f"**{n_failed} of {len(scores)} rows failed** (stopped by the NaN/Inf guard, "
+                   f"marked {FAILED_MARK}) and are left out of every statistic and figure. "
+                   if n_failed else "")
+                  + (f"**{sum(len(v) for v in marks.interrupted.values())} interrupted run(s)** "
+                     f"(marked {INTERRUPTED_MARK}) are scored where they stopped. "
+                     if marks.interrupted else "") + "See the footnotes under each table.\n")
     if (src == "final_return").all():
         md.append("Score: **training-episode return** (`final_return`: mean over the last updates' "
                   "finished episodes, stochastic policy); these runs have no evaluation episodes.\n")
@@ -717,125 +885,154 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     md.append(f"Aggregate statistics, bootstrap CIs (95%, {reps} replications, numpy seed {seed}), "
               "probabilities of improvement and performance profiles are computed with "
               "[rliable](https://github.com/google-research/rliable) (Agarwal et al., 2021).\n")
+    return md
 
-    # per-env table
+
+def _env_table_md(scores, envs, methods, marks: Marks, reps: int, seed: int) -> list[str]:
     et = env_table(scores, reps, seed)
-    md.append("## Final return per environment\n")
-    md.append("IQM across seeds [95% bootstrap CI] (number of seeds); best IQM per environment in bold.\n")
-    rows = []
+    md = ["## Final return per environment\n",
+          "IQM across seeds [95% bootstrap CI] (number of seeds scored); best IQM per environment "
+          "in bold.\n"]
+    rows, mean_iqm = [], {}
     for env in envs:
         cells = []
         vals = {m: et.loc[(env, m), "IQM"] for m in methods if (env, m) in et.index}
-        best = max(vals.values()) if vals else None
+        finite = [v for v in vals.values() if not math.isnan(v)]
+        best = max(finite) if finite else None
         for m in methods:
             if m not in vals:
                 cells.append("—")
                 continue
             r = et.loc[(env, m)]
+            if r["n"] == 0:
+                cells.append(f"failed ({int(r['failed'])}/{int(r['rows'])} rows){marks.cell(env, m)}")
+                continue
             v = _num(r["IQM"])
             v = f"**{v}**" if np.isclose(r["IQM"], best, rtol=1e-9, atol=0) else v
             ci_txt = f" [{_num(r['IQM lo'])}, {_num(r['IQM hi'])}]" if r["n"] > 1 else ""
-            cells.append(f"{v}{ci_txt} ({int(r['n'])})")
+            cells.append(f"{v}{ci_txt} ({int(r['n'])}){marks.cell(env, m)}")
         rows.append([_env_title(env)] + cells)
-    mean_iqm = {}
     for m in methods:
         v = [et.loc[(e, m), "IQM"] for e in envs if (e, m) in et.index]
         mean_iqm[m] = float(np.mean(v)) if len(v) == len(envs) else math.nan
     finite = [v for v in mean_iqm.values() if not math.isnan(v)]
     best_mean = max(finite) if finite else None
-    rows.append(["**Mean IQM**"] + [
-        ("—" if math.isnan(v) else (f"**{_num(v)}**" if np.isclose(v, best_mean, rtol=1e-9, atol=0)
-                                    else _num(v))) for v in mean_iqm.values()])
+
+    def mean_cell(m: str, v: float) -> str:
+        if any(marks.all_failed(e, m) for e in envs):
+            return f"failed {FAILED_MARK}"
+        if math.isnan(v):
+            return "—"
+        return f"**{_num(v)}**" if np.isclose(v, best_mean, rtol=1e-9, atol=0) else _num(v)
+
+    rows.append(["**Mean IQM**"] + [mean_cell(m, v) for m, v in mean_iqm.items()])
     md.append(_md_table(["Environment"] + methods, rows) + "\n")
     md.append("Mean IQM: the unweighted mean over environments of the per-environment IQM (raw "
               "returns, as in the paper's tables); only for methods run on every environment.\n")
+    md += [f"{n}\n" for n in marks.footnotes()]
+    return md
 
-    # normalised aggregates
+
+def _aggregates_md(scores, ref, envs, methods, marks: Marks, baseline: str, reps: int, seed: int,
+                   reference: str | None, fig_dir: str, notes: list[str],
+                   figures: list[tuple[str, str, str]]) -> list[str]:
+    """The normalised aggregates, P(X > baseline) and performance profiles (figures appended
+    to ``figures``); failed rows are left out and counted, all-failed methods shown as failed."""
     mats, ref_envs, mnotes = score_matrices(scores, ref, methods, envs)
     notes += mnotes
-    figures: list[tuple[str, str, str]] = []
-    md.append("## Aggregates across environments (normalised scores)\n")
-    if mats:
-        ref_name = reference or "overlap_jax/conf/reference_scores.yaml"
-        md.append("Normalised score = (return − min) / (max − min), per environment, from "
-                  f"`{ref_name}`:\n")
-        md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
-            [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
-             ref[e]["max_source"]] for e in ref_envs]) + "\n")
-        point, interval = aggregate(mats, reps, seed)
-        at = aggregate_table(point, interval)
-        md.append(f"Over {len(ref_envs)} environment(s); stratified-bootstrap 95% CIs in brackets. "
-                  "Optimality gap: mean shortfall below a normalised score of 1 (lower is better).\n")
-        md.append(_md_table(["Method", "runs x envs"] + list(AGGREGATE_NAMES), [
-            [m, "x".join(str(s) for s in mats[m].shape)] +
-            [f"{_num(at.loc[m, n])} [{_num(at.loc[m, n + ' lo'])}, {_num(at.loc[m, n + ' hi'])}]"
-             for n in AGGREGATE_NAMES] for m in at.index]) + "\n")
-        figures.append(("aggregates", "Aggregate metrics with 95% CIs",
-                        save_figure(plot_aggregates(point, interval, colors), fig_dir, "aggregates")[0]))
-        base = [m for m in mats if m == baseline]
-        md.append(f"### Probability of improvement over {baseline}\n")
-        if base:
-            pp, pi = probability_of_improvement(mats, baseline, reps, seed)
-            if pp:
-                md.append(_md_table(["X", f"P(X > {baseline})", "95% CI"], [
-                    [k.split(",")[0], _num(float(np.ravel(v)[0])),
-                     f"[{_num(float(np.ravel(pi[k])[0]))}, {_num(float(np.ravel(pi[k])[1]))}]"]
-                    for k, v in pp.items()]) + "\n")
-                md.append("P(X > Y): the probability that a run of X on a task scores higher than a "
-                          "run of Y (Mann-Whitney U statistic), averaged over tasks.\n")
-                figures.append(("probability_of_improvement", f"P(X > {baseline})",
-                                save_figure(plot_improvement(pp, pi), fig_dir,
-                                            "probability_of_improvement")[0]))
-            else:
-                md.append(f"Only {baseline} is in the aggregates; nothing to compare.\n")
-        else:
-            md.append(f"The baseline `{baseline}` is not among the aggregated methods "
-                      f"({', '.join(mats)}); choose one with `--baseline`.\n")
-        taus, prof, pcis = performance_profiles(mats, reps=min(reps, 2000), seed=seed)
-        figures.append(("performance_profiles", "Performance profiles",
-                        save_figure(plot_profiles(taus, prof, pcis, colors), fig_dir,
-                                    "performance_profiles")[0]))
-    else:
+    colors = {marks.label(m): c for m, c in method_colors(methods).items()}
+    md = ["## Aggregates across environments (normalised scores)\n"]
+    if not mats:
         md.append("No normalised aggregates: " + ("; ".join(mnotes) if mnotes else
                   "no environment has a reference score") + ".\n")
+        return md
+    ref_name = reference or "overlap_jax/conf/reference_scores.yaml"
+    md.append("Normalised score = (return − min) / (max − min), per environment, from "
+              f"`{ref_name}`:\n")
+    md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
+        [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
+         ref[e]["max_source"]] for e in ref_envs]) + "\n")
+    point, interval = aggregate(mats, reps, seed)
+    at = aggregate_table(point, interval)
+    used = scores["env"].isin(ref_envs)
+    n_failed = int((used & scores["failed"]).sum()) if "failed" in scores else 0
+    left = (f" {FAILED_MARK} {n_failed} failed row(s) of {int(used.sum())} are left out." if n_failed else "")
+    md.append(f"Over {len(ref_envs)} environment(s); stratified-bootstrap 95% CIs in brackets. "
+              f"Optimality gap: mean shortfall below a normalised score of 1 (lower is better).{left}\n")
+    table = [[marks.label(m), "x".join(str(s) for s in mats[m].shape)] +
+             [f"{_num(at.loc[m, n])} [{_num(at.loc[m, n + ' lo'])}, {_num(at.loc[m, n + ' hi'])}]"
+              for n in AGGREGATE_NAMES] for m in at.index]
+    dead = [m for m in methods if m not in mats and any(marks.all_failed(e, m) for e in ref_envs)]
+    table += [[marks.label(m), "—"] + ["failed"] * len(AGGREGATE_NAMES) for m in dead]
+    md.append(_md_table(["Method", "runs x envs"] + list(AGGREGATE_NAMES), table) + "\n")
+    md += [f"{n}\n" for n in marks.footnotes()]
+    labelled = {marks.label(m): v for m, v in point.items()}
+    figures.append(("aggregates", "Aggregate metrics with 95% CIs." + marks.caption(False),
+                    save_figure(plot_aggregates(labelled, {marks.label(m): v for m, v in interval.items()},
+                                                colors), fig_dir, "aggregates")[0]))
+    md += _improvement_md(mats, marks, baseline, dead, reps, seed, fig_dir, figures)
+    taus, prof, pcis = performance_profiles(mats, reps=min(reps, 2000), seed=seed)
+    figures.append(("performance_profiles", "Performance profiles." + marks.caption(False),
+                    save_figure(plot_profiles(taus, {marks.label(m): v for m, v in prof.items()},
+                                              {marks.label(m): v for m, v in pcis.items()}, colors),
+                                fig_dir, "performance_profiles")[0]))
+    return md
 
-    # curves
-    curves = res.curves.copy()
-    figures.insert(0, ("learning_curves", "Learning curves: training-episode return, mean ± std across seeds",
-                       save_figure(plot_learning_curves(curves, colors=colors), fig_dir,
-                                   "learning_curves")[0]))
+
+def _improvement_md(mats, marks: Marks, baseline: str, dead: Sequence[str], reps: int, seed: int,
+                    fig_dir: str, figures: list) -> list[str]:
+    md = [f"### Probability of improvement over {baseline}\n"]
+    if baseline in dead:
+        return md + [f"Every row of the baseline `{baseline}` failed {FAILED_MARK}: nothing to "
+                     "compare against; choose another with `--baseline`.\n"]
+    if baseline not in mats:
+        return md + [f"The baseline `{baseline}` is not among the aggregated methods "
+                     f"({', '.join(mats)}); choose one with `--baseline`.\n"]
+    pp, pi = probability_of_improvement(mats, baseline, reps, seed)
+    if not pp:
+        return md + [f"Only {baseline} is in the aggregates; nothing to compare.\n"]
+    md.append(_md_table(["X", f"P(X > {baseline})", "95% CI"], [
+        [marks.label(k.split(",")[0]), _num(float(np.ravel(v)[0])),
+         f"[{_num(float(np.ravel(pi[k])[0]))}, {_num(float(np.ravel(pi[k])[1]))}]"]
+        for k, v in pp.items()]
+        + [[marks.label(m), "failed", "—"] for m in dead]) + "\n")
+    md.append("P(X > Y): the probability that a run of X on a task scores higher than a "
+              "run of Y (Mann-Whitney U statistic), averaged over tasks; failed rows are left "
+              "out of both.\n")
+    relabel = {k: f"{marks.label(k.split(',')[0])},{marks.label(baseline)}" for k in pp}
+    figures.append(("probability_of_improvement", f"P(X > {baseline})." + marks.caption(False),
+                    save_figure(plot_improvement({relabel[k]: v for k, v in pp.items()},
+                                                 {relabel[k]: v for k, v in pi.items()}), fig_dir,
+                                "probability_of_improvement")[0]))
+    return md
+
+
+def _curve_figures(res: Results, methods, marks: Marks, eval: str, fig_dir: str) -> list[tuple[str, str, str]]:
+    """Learning, evaluation, ratio, trust-region and loss curves of the rows that did not fail,
+    one line per method (labelled with its markers)."""
+    failed = set(zip(res.scores.loc[res.scores["failed"], "run"], res.scores.loc[res.scores["failed"], "row"]))
+
+    def keep(df):
+        df = df[[(a, b) not in failed for a, b in zip(df["run"], df["row"])]].copy()
+        df["method"] = df["method"].map(marks.label)
+        return df
+
+    colors = {marks.label(m): c for m, c in method_colors(methods).items()}
+    curves, note = keep(res.curves), marks.caption()
+    kind = "deterministic" if eval == "det" else "stochastic"
+    figs = [("learning_curves", f"Learning curves: training-episode return, {BAND}.{note}",
+             save_figure(plot_learning_curves(curves, colors=colors), fig_dir, "learning_curves")[0])]
     if len(res.evals):
-        figures.insert(1, ("eval_curves", f"Evaluation return ({kind}), mean ± std across seeds",
-                           save_figure(plot_eval_curves(res.evals, eval, colors), fig_dir,
-                                       "eval_curves")[0]))
-    figures.append(("ratio_diagnostics", "Ratio diagnostics: mean, p99, max (log scale) and min "
-                    "of r = π_θ/π_old per update, mean ± std across seeds",
-                    save_figure(plot_ratio_diagnostics(curves, colors), fig_dir, "ratio_diagnostics")[0]))
-    figures.append(("trust_region", "Clip fraction, KL(old‖new), BC and H² per update",
-                    save_figure(plot_trust_region(curves, colors), fig_dir, "trust_region")[0]))
-    figures.append(("losses", "Policy loss, value loss, entropy and penalty per update",
-                    save_figure(plot_losses(curves, colors), fig_dir, "losses")[0]))
-    md.append("## Figures\n")
-    md.append("Each figure is also written as SVG next to its PNG.\n")
-    for name, caption, path in figures:
-        md.append(f"### {caption}\n\n![{name}](figures/{os.path.basename(path)})\n")
-
-    md.append("## Run directories\n")
-    md.append(_md_table(["Run directory", "env", "algo", "rows", "env steps per row", "eval"], [
-        [f"`{r['run']}`", r["env"], r["algo"], r["rows"], r["env_steps"],
-         "yes" if r["eval"] else "no"] for r in res.runs]) + "\n")
-    if notes:
-        md.append("## Notes\n")
-        md.append("\n".join(f"- {n}" for n in notes) + "\n")
-
-    path = os.path.join(out, "report.md")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write("\n".join(md))
-    os.replace(tmp, path)
-    scores.to_csv(os.path.join(out, "scores.csv"), index=False)
-    log(f"report: {path} ({len(figures)} figures, {len(res.runs)} run directories)")
-    return path
+        figs.append(("eval_curves", f"Evaluation return ({kind}), {BAND}.{note}",
+                     save_figure(plot_eval_curves(keep(res.evals), eval, colors), fig_dir, "eval_curves")[0]))
+    figs.append(("ratio_diagnostics", "Ratio diagnostics: mean, p99, max (log scale) and min "
+                 f"of r = π_θ/π_old per update, {BAND}.{note}",
+                 save_figure(plot_ratio_diagnostics(curves, colors), fig_dir, "ratio_diagnostics")[0]))
+    figs.append(("trust_region", f"Clip fraction, KL(old‖new), BC and H² per update, {BAND}.{note}",
+                 save_figure(plot_trust_region(curves, colors), fig_dir, "trust_region")[0]))
+    figs.append(("losses", f"Policy loss, value loss, entropy and penalty per update, {BAND}.{note}",
+                 save_figure(plot_losses(curves, colors), fig_dir, "losses")[0]))
+    return figs
 
 
 def main(argv: Sequence[str] | None = None) -> int:

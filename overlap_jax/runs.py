@@ -25,8 +25,11 @@ import csv
 import datetime as _dt
 import json
 import os
+import logging
 import platform
 import sys
+import threading
+import traceback
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -35,7 +38,7 @@ from overlap_jax.config import Config, ConfigError, to_dict
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
-             "tb", "sweep.json")
+             "tb", "sweep.json", "error.log")
 CSV_FILES = ("metrics.csv", "eval.csv")  # per-update rows; a resume drops those after its checkpoint
 RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp",
                      "p[0-9][0-9]-*")  # the last: the program directories of a static sweep
@@ -44,6 +47,11 @@ RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.ht
 class StorageError(RuntimeError):
     """Writing results failed (disk full, I/O error); its message is one line and says what
     survived."""
+
+
+class RunFailed(RuntimeError):
+    """Training ended but nothing can be scored: every row was stopped by the NaN/Inf guard.
+    Its message is one line; the command line exits with code 3."""
 
 
 def default_run_dir(cfg: Config) -> str:
@@ -102,6 +110,7 @@ def _write_atomic(path: str, text: str) -> None:
     """Write ``path`` through a temporary file and a rename: the old content survives a failure
     (``StorageError``)."""
     tmp = path + ".tmp"
+    existed = os.path.exists(path)
     try:
         with open(tmp, "w") as f:
             f.write(text)
@@ -111,7 +120,8 @@ def _write_atomic(path: str, text: str) -> None:
             os.remove(tmp)
         except OSError:
             pass
-        raise StorageError(f"could not write {path}: {e.strerror or e}; its previous version is intact") from None
+        kept = "its previous version is intact" if existed else "it was not created"
+        raise StorageError(f"could not write {path}: {e.strerror or e}; {kept}") from None
 
 
 def write_config(run_dir: str, cfg: Config) -> None:
@@ -182,6 +192,7 @@ class MetricsWriter:
         self.columns = list(names)  # CSV header
         self.hp_keys = list(hp_keys)
         self._header = not os.path.exists(self.path)
+        self._newline = "\n" if self._header else _line_end(self.path)
 
     def append(self, rows: Sequence[Any], first_update: int, batch_size: int,
                metrics: dict[str, np.ndarray], updates: Sequence[int] | None = None) -> None:
@@ -196,7 +207,7 @@ class MetricsWriter:
         k = next(iter(metrics.values())).shape[1]
         updates = range(k) if updates is None else updates
         buf = io.StringIO()
-        w = csv.writer(buf)
+        w = csv.writer(buf, lineterminator=self._newline)
         if self._header:
             w.writerow(["row", "seed"] + [f"hp_{h}" for h in self.hp_keys]
                        + ["update", "env_steps"] + self.columns)
@@ -208,6 +219,13 @@ class MetricsWriter:
                 w.writerow(head + [u, u * batch_size] + [f"{c[i, j]:.7g}" for c in cols])
         append_text(self.path, buf.getvalue())
         self._header = False
+
+
+def _line_end(path: str) -> str:
+    """The line ending of an existing CSV ("\r\n" in files written before LF was the rule), so
+    that appended lines (a resume) match it."""
+    with open(path, "rb") as f:
+        return "\r\n" if f.readline().endswith(b"\r\n") else "\n"
 
 
 def eval_rows(metrics: dict[str, np.ndarray], names: Sequence[str]) -> np.ndarray:
@@ -274,15 +292,150 @@ def command_line() -> str:
     return " ".join([os.path.basename(sys.executable), "-m", "overlap_jax.train"] + sys.argv[1:])
 
 
-def cli_exit(body: Callable[[], Any]) -> int:
-    """Run a command-line entry point's ``body``: exit code 0, or the error's one line on
-    stderr and 2 for a ``ConfigError`` (the user's input) / 1 for a ``StorageError``."""
-    try:
-        body()
-    except ConfigError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 2
-    except StorageError as e:
-        print(f"overlap_jax: error: {e}", file=sys.stderr)
-        return 1
-    return 0
+# ---- the command line's edge: one line per error -----------------------------------------
+
+# Libraries that print on their own (orbax logs through absl's logger; asyncio its task errors).
+THIRD_PARTY_LOGGERS = ("absl", "orbax", "asyncio", "tensorstore")
+
+
+class _Hold(logging.Handler):
+    def __init__(self, held: list[str]) -> None:
+        super().__init__()
+        self.held = held
+        self.setFormatter(logging.Formatter("%(levelname)s:%(name)s:%(message)s"))
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.held.append(self.format(record))
+
+
+class Boundary:
+    """The edge of a command-line entry point (``cli_exit`` opens one around its body).
+
+    While the command runs, what third-party libraries print by themselves is held back: the
+    records of ``THIRD_PARTY_LOGGERS``, exceptions of background threads, and "unraisable" ones
+    (tensorstore's callbacks into orbax's closed event loops). If the command succeeds, it is
+    printed to stderr afterwards as it would have been; if it fails, it goes into
+    ``RUN_DIR/error.log`` with the full traceback, once the body has set ``run_dir`` (a run
+    directory it validated). Python callers of ``train.run`` & co. are not affected."""
+
+    def __init__(self) -> None:
+        self.run_dir: str | None = None
+        self.held: list[str] = []
+        self._handler = _Hold(self.held)
+        self._saved: list = []
+
+    def __enter__(self) -> "Boundary":
+        for name in THIRD_PARTY_LOGGERS:
+            lg = logging.getLogger(name)
+            self._saved.append((lg, lg.propagate, list(lg.handlers)))
+            for h in list(lg.handlers):
+                lg.removeHandler(h)
+            lg.addHandler(self._handler)
+            lg.propagate = False
+        self._hooks = (sys.unraisablehook, threading.excepthook)
+        sys.unraisablehook = self._unraisable
+        threading.excepthook = self._thread_exception
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for lg, propagate, handlers in self._saved:
+            lg.removeHandler(self._handler)
+            for h in handlers:
+                lg.addHandler(h)
+            lg.propagate = propagate
+        sys.unraisablehook, threading.excepthook = self._hooks
+
+    def _unraisable(self, u) -> None:
+        head = f"Exception ignored in: {u.object!r}\n" if u.object is not None else ""
+        self.held.append(head + "".join(traceback.format_exception(u.exc_type, u.exc_value, u.exc_traceback)))
+
+    def _thread_exception(self, a) -> None:
+        name = a.thread.name if a.thread is not None else "?"
+        self.held.append(f"Exception in thread {name}:\n"
+                         + "".join(traceback.format_exception(a.exc_type, a.exc_value, a.exc_traceback)))
+
+    def release(self) -> None:
+        """Print what was held back to stderr (the command did not fail)."""
+        for text in self.held:
+            print(text.rstrip("\n"), file=sys.stderr)
+        self.held.clear()
+
+    def write_log(self, exc: BaseException) -> str:
+        """Append ``exc``'s whole chain of tracebacks and the held-back output (identical ones
+        once, with a count) to RUN_DIR/error.log (a temporary file before a run directory is
+        known); returns the clause the error line ends with."""
+        import tempfile
+        from collections import Counter
+
+        path = (os.path.join(self.run_dir, "error.log") if self.run_dir else  # before one exists
+                os.path.join(tempfile.gettempdir(), f"overlap_jax-error-{os.getpid()}.log"))
+        parts = [f"==== {_dt.datetime.now().isoformat(timespec='seconds')} {command_line()}",
+                 full_traceback(exc)]
+        if self.held:
+            parts.append("---- printed meanwhile by third-party libraries:")
+        for text, n in Counter(self.held).items():
+            parts.append(text.rstrip("\n") + (f"\n(the same {n} times)" if n > 1 else ""))
+        try:
+            with open(path, "a") as f:
+                f.write("\n".join(parts) + "\n")
+        except OSError as e:
+            return f"; the full traceback could not be written to {path} ({e.strerror or e})"
+        self.held.clear()
+        return f"; full traceback in {path}"
+
+
+def full_traceback(exc: BaseException) -> str:
+    """Every exception of ``exc``'s chain, oldest first, including those a ``raise ... from
+    None`` hides (the orbax / tensorstore error behind a one-line ``StorageError``)."""
+    chain: list[BaseException] = []
+    e: BaseException | None = exc
+    while e is not None and all(e is not c for c in chain):
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    return "\nwhich led to:\n".join(
+        "".join(traceback.format_exception(type(c), c, c.__traceback__, chain=False))
+        for c in reversed(chain))
+
+
+def _third_party(exc: BaseException) -> bool:
+    """Whether an exception of ``exc``'s chain was raised inside an installed library."""
+    e: BaseException | None = exc
+    seen: list[BaseException] = []
+    while e is not None and all(e is not c for c in seen):
+        seen.append(e)
+        if any("-packages" + os.sep in fr.filename for fr in traceback.extract_tb(e.__traceback__)):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
+EXIT_CODES = ((ConfigError, 2), (StorageError, 1), (RunFailed, 3))
+
+
+def cli_exit(body: Callable[[Boundary], Any]) -> int:
+    """Run a command-line entry point's ``body(boundary)``: exit code 0, or one line on stderr
+    and 2 for a ``ConfigError`` (the user's input), 1 for a ``StorageError`` (or an unexpected
+    error once ``boundary.run_dir`` is set), 3 for ``RunFailed`` (every row failed). Where a
+    third-party library was involved, the full traceback and what it printed go to
+    RUN_DIR/error.log, which the line names (see ``Boundary``)."""
+    with Boundary() as b:
+        try:
+            body(b)
+            exc: Exception | None = None
+        except Exception as e:  # noqa: BLE001 - the one place where errors become exit codes
+            exc = e
+    known = next((c for t, c in EXIT_CODES if isinstance(exc, t)), None)
+    if exc is None or (known is None and b.run_dir is None):
+        b.release()
+        if exc is not None:  # a bug before any run directory exists: the ordinary traceback
+            raise exc
+        return 0
+    if known is None:
+        text = str(exc).strip()
+        msg = f"unexpected {type(exc).__name__}" + (f": {text.splitlines()[0]}" if text else "")
+    else:
+        msg = str(exc)
+    if b.held or known is None or (b.run_dir and _third_party(exc)):
+        msg += b.write_log(exc)
+    print(f"overlap_jax: error: {msg}", file=sys.stderr)
+    return 1 if known is None else known

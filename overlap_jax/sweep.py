@@ -31,7 +31,7 @@ import math
 import os
 import re
 import time
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, Collection, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -272,10 +272,12 @@ def row_records(rows: Sequence[Row]) -> list[dict[str, Any]]:
     return [{"row": r.row, "seed": r.seed, "hyper": jsonable(r.hyper)} for r in rows]
 
 
-def grid_summary(rows: Sequence[Row], final: np.ndarray, eval_det: np.ndarray | None = None
-                 ) -> list[dict[str, Any]]:
+def grid_summary(rows: Sequence[Row], final: np.ndarray, eval_det: np.ndarray | None = None,
+                 failed: Collection[int] = ()) -> list[dict[str, Any]]:
     """Per grid point (rows with equal ``hyper``): its rows, seeds, mean and IQM of ``final``
-    (training episodes) and of ``eval_det`` (the last deterministic evaluation), if given."""
+    (training episodes) and of ``eval_det`` (the last deterministic evaluation), if given. Rows
+    whose ``row`` is in ``failed`` (stopped by the NaN/Inf guard) are left out of the means and
+    listed as ``failed_rows``; a point whose rows all failed has None for them."""
     from overlap_jax.runs import iqm
 
     groups: dict[str, list[int]] = {}
@@ -283,13 +285,18 @@ def grid_summary(rows: Sequence[Row], final: np.ndarray, eval_det: np.ndarray | 
         groups.setdefault(json.dumps(jsonable(r.hyper)), []).append(i)
     out = []
     for key, idx in groups.items():
-        x = np.asarray(final)[idx]
+        ok = [i for i in idx if rows[i].row not in failed]
+        x = np.asarray(final)[ok]
         g = {"hyper": json.loads(key), "rows": [rows[i].row for i in idx],
-             "seeds": [rows[i].seed for i in idx], "final_return_mean": float(x.mean()),
-             "final_return_iqm": iqm(x)}
+             "seeds": [rows[i].seed for i in idx],
+             "final_return_mean": float(x.mean()) if ok else None,
+             "final_return_iqm": iqm(x) if ok else None}
         if eval_det is not None:
-            e = np.asarray(eval_det)[idx]
-            g.update(final_eval_return_det_mean=float(e.mean()), final_eval_return_det_iqm=iqm(e))
+            e = np.asarray(eval_det)[ok]
+            g.update(final_eval_return_det_mean=float(e.mean()) if ok else None,
+                     final_eval_return_det_iqm=iqm(e) if ok else None)
+        if len(ok) < len(idx):
+            g["failed_rows"] = [rows[i].row for i in idx if rows[i].row in failed]
         out.append(g)
     return out
 

@@ -10,7 +10,10 @@ Examples::
 The host loop calls one compiled, row-vmapped chunk of updates at a time, writes the metrics
 of every chunk to the run directory, checkpoints the train state of every row and updates the
 progress bar. Configuration errors end with one line on stderr and exit code 2, before anything
-is compiled; storage errors (disk full, ...) with one line and exit code 1.
+is compiled; storage errors (disk full, ...) with one line and exit code 1 (where a third-party
+library failed, its full traceback goes to RUN_DIR/error.log, named in that line); a run whose
+every row the NaN/Inf guard stopped with one line and exit code 3. Resuming a finished run says
+so and changes nothing.
 """
 
 from __future__ import annotations
@@ -91,15 +94,60 @@ class _Progress:
 
 def _eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:
     """summary.json fields of the last evaluation (empty when evaluation is off); mean and IQM
-    over the rows ``use`` (default all)."""
+    over the rows ``use`` (default all; None when it selects none)."""
     out: dict[str, Any] = {}
     for mode in ("det", "stoch") if last_eval else ():
         x = np.asarray(last_eval[f"eval_return_{mode}"], np.float32)
-        y = x if use is None or not use.any() else x[use]
+        y = x if use is None else x[use]
         out[f"final_eval_return_{mode}"] = [float(v) for v in x]
-        out[f"final_eval_return_{mode}_mean"] = float(y.mean())
-        out[f"final_eval_return_{mode}_iqm"] = runs.iqm(y)
+        out[f"final_eval_return_{mode}_mean"] = float(y.mean()) if len(y) else None
+        out[f"final_eval_return_{mode}_iqm"] = runs.iqm(y) if len(y) else None
     return out
+
+
+def _means_text(d: dict[str, Any], ev: bool) -> str:
+    """"return mean .. IQM .. | eval mean .. IQM .." of a summary or grid point."""
+    text = f"return mean {d['final_return_mean']:.1f} IQM {d['final_return_iqm']:.1f}"
+    if ev:
+        text += f" | eval mean {d['final_eval_return_det_mean']:.1f} IQM {d['final_eval_return_det_iqm']:.1f}"
+    return text
+
+
+def _log_results(summary: dict[str, Any], cfg: Config, log) -> None:
+    """The CLI's result lines; rows stopped by the NaN/Inf guard are marked wherever a number
+    of theirs is shown and left out of every mean (a run whose rows all failed prints none:
+    ``main`` ends it with one error line)."""
+    from overlap_jax import sweep
+
+    failed = {f["row"] for f in summary["failed"]}
+    ev = "final_eval_return_det" in summary
+    n = len(summary["rows"])
+    if failed:
+        log("failed rows (excluded from mean/IQM): "
+            + ", ".join(f"row {f['row']} (seed {f['seed']})" for f in summary["failed"]))
+    if cfg.sweep:
+        for g in summary["grid"]:
+            head = "  " + " ".join(f"{h}={sweep.hp_text(v)}" for h, v in g["hyper"].items())
+            bad = len(g.get("failed_rows", []))
+            if bad == len(g["rows"]):
+                log(f"{head}: failed ({bad}/{bad} rows)")
+            else:
+                log(f"{head}: {_means_text(g, ev)}" + (f" ({bad} of {len(g['rows'])} rows failed)" if bad else ""))
+    else:
+        def per_row(xs) -> str:
+            return " ".join(f"{x:.1f}" + ("*" if r["row"] in failed else "")
+                            for x, r in zip(xs, summary["rows"])) + (" (* failed)" if failed else "")
+
+        log(f"final return (mean of last {summary['final_window_updates']} updates) per seed: "
+            + per_row(summary["final_return"]))
+        if ev:
+            log(f"final eval return (deterministic, {cfg.static.eval_episodes} episodes) per seed: "
+                + per_row(summary["final_eval_return_det"]))
+    if summary["scored_rows"]:
+        rows = f"{summary['scored_rows']} of {n} rows ({n - summary['scored_rows']} left out)" \
+            if summary["scored_rows"] < n else f"{n} rows"
+        log(f"final {_means_text(summary, ev)} over {rows} | {summary['env_steps_per_sec']:,.0f} env steps/s "
+            f"(compile {summary['compile_time_s']:.1f}s, train {summary['train_time_s']:.1f}s)")
 
 
 # ---- checkpoints, stop requests, the NaN/Inf guard (host side) ----------------------------
@@ -373,7 +421,8 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
     final = np.array([returns[i, max(0, d - window):d].mean() if d else np.nan
                       for i, d in enumerate(row_done)], np.float32)
     healthy = np.array([str(r.row) not in failures for r in rows]) & (row_done > 0)
-    good = final[healthy] if healthy.any() else final
+    good = final[healthy]  # failed rows never enter a mean; with none left the means are None
+    scored = bool(healthy.any())
     env_steps = N * s.batch_size
     steps_now = int(row_done.sum() * s.batch_size) - (
         0 if restored is None else int(np.asarray(host["row_updates"]).sum() * s.batch_size))
@@ -383,9 +432,11 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
         "seeds": list(range(cfg.seed, cfg.seed + cfg.seeds)),
         "rows": sweep.row_records(rows),
         "final_return": [float(x) for x in final],
-        "final_return_mean": float(good.mean()),
-        "final_return_std": float(good.std()),
-        "final_return_iqm": runs.iqm(good),
+        "final_return_mean": float(good.mean()) if scored else None,
+        "final_return_std": float(good.std()) if scored else None,
+        "final_return_iqm": runs.iqm(good) if scored else None,
+        "scored_rows": int(healthy.sum()),  # rows in the means: trained and not failed
+        "all_failed": len(failures) == n,
         "final_window_updates": window,
         **_eval_summary(last_eval, healthy),
         "num_updates": N,
@@ -411,29 +462,11 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
         "run_dir": run_dir,
     }
     if cfg.sweep or cfg.program:
-        summary["grid"] = sweep.grid_summary(rows, final, last_eval.get("eval_return_det"))
+        summary["grid"] = sweep.grid_summary(rows, final, last_eval.get("eval_return_det"),
+                                             {f["row"] for f in failures.values()})
     if run_dir:
         runs.write_summary(run_dir, summary)
-    if failures:
-        log("failed rows (excluded from mean/IQM): "
-            + ", ".join(f"row {f['row']} (seed {f['seed']})" for f in summary["failed"]))
-    if cfg.sweep:
-        for g in summary["grid"]:
-            log("  " + " ".join(f"{h}={sweep.hp_text(v)}" for h, v in g["hyper"].items())
-                + f": return mean {g['final_return_mean']:.1f} IQM {g['final_return_iqm']:.1f}"
-                + (f" | eval mean {g['final_eval_return_det_mean']:.1f} "
-                   f"IQM {g['final_eval_return_det_iqm']:.1f}" if last_eval else ""))
-    else:
-        log(f"final return (mean of last {window} updates) per seed: "
-            + " ".join(f"{x:.1f}" for x in final))
-        if last_eval:
-            log(f"final eval return (deterministic, {s.eval_episodes} episodes) per seed: "
-                + " ".join(f"{x:.1f}" for x in summary["final_eval_return_det"]))
-    log(f"final return mean {summary['final_return_mean']:.1f} IQM {summary['final_return_iqm']:.1f}"
-        + (f" | eval mean {summary['final_eval_return_det_mean']:.1f} "
-           f"IQM {summary['final_eval_return_det_iqm']:.1f}" if last_eval else "")
-        + f" over {n} rows | {summary['env_steps_per_sec']:,.0f} env steps/s "
-        f"(compile {compile_time:.1f}s, train {train_time:.1f}s)")
+    _log_results(summary, cfg, log)
     if run_dir:
         log(f"run directory: {run_dir}")
     if stopped:
@@ -527,6 +560,9 @@ class _Program:
         """``(init, step, evaluate or None)`` compiled for ``len(keys)`` rows (all at once if new)."""
         n = keys.shape[0]
         if n not in self._compiled:
+            log(f"compiling the init, the {self.k}-update chunk"
+                + (" and the evaluation" if self.evaluate is not None else "")
+                + f" for {n} rows (tens of seconds on MJX envs) ...")
             self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper, self.evaluate)
             log_compiled_memory(self._compiled[n][1], log)
         return self._compiled[n]
@@ -641,27 +677,72 @@ def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
     return cfg
 
 
+def finished_note(run_dir: str, cfg: Config) -> str | None:
+    """One line when ``run_dir`` (a run, or every program of a static sweep) finished: a resume
+    has nothing to do there and must not touch it. None otherwise."""
+    from overlap_jax import sweep
+
+    if cfg.static_sweep:
+        subs = [os.path.join(run_dir, sweep.program_dirname(i, p.program))
+                for i, p in enumerate(sweep.programs(cfg))]
+        if not all(_finished(d) for d in subs):
+            return None
+        what = f"all {len(subs)} programs of this static sweep"
+    elif _finished(run_dir):
+        s = runs.read_summary(run_dir)
+        what = f"all {s.get('updates_done')} updates"
+    else:
+        return None
+    return (f"overlap_jax: {run_dir} finished {what} earlier; nothing to resume, nothing was "
+            f"changed (train longer with a new run_dir)")
+
+
+def _check_scored(summary: dict[str, Any], run_dir: str | None) -> None:
+    """``RunFailed`` (one line, exit code 3) when the NaN/Inf guard stopped every row: of the
+    run, or of every program of a static sweep."""
+    parts = summary.get("summaries", [summary])
+    if not parts or not all(p.get("all_failed") for p in parts):
+        return
+    failed = [f for p in parts for f in p["failed"]]
+    what = list(dict.fromkeys(q for f in failed for q in f["quantity"]))
+    first = min(f["update"] for f in failed)
+    where = f"; results in {run_dir}" if run_dir else ""
+    raise runs.RunFailed(
+        f"every row failed ({len(failed)} of {len(failed)}: non-finite {' / '.join(what)}, first at "
+        f"update {first}; the NaN/Inf guard froze them), so nothing is scored: summary.json has "
+        f"all_failed=true and no means{where}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
         print("env:  " + ", ".join(config_lib.available("env")))
         print("algo: " + ", ".join(config_lib.available("algo")))
+        print("keys: " + ", ".join(config_lib.known_keys()))
         return 0
-    resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
 
-    def body() -> None:
+    def body(edge: runs.Boundary) -> None:
+        config_lib.check_unique(argv)  # Hydra would silently take the last of a repeated key
+        resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
         if resume not in (None, "", "null"):
             rest = [a for a in argv if not a.startswith("resume=")]
+            note = finished_note(resume, read_run_config(resume, rest))
+            if note:
+                print(note)
+                return
             cfg = resume_config(resume, rest)
-            run(cfg, resume, resume=True)
+            edge.run_dir = resume
+            summary = run(cfg, resume, resume=True)
         else:
             cfg = config_lib.load(argv)
             if cfg.static_sweep:  # compose and validate every program before anything is created
                 from overlap_jax.sweep import programs
 
                 programs(cfg)
-            run(cfg, runs.prepare(cfg))
+            edge.run_dir = runs.prepare(cfg)
+            summary = run(cfg, edge.run_dir)
+        _check_scored(summary, edge.run_dir)
 
     return runs.cli_exit(body)
 
