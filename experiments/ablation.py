@@ -31,6 +31,7 @@ import csv
 import dataclasses
 import datetime as _dt
 import json
+import math
 import os
 import platform
 import shutil
@@ -167,6 +168,7 @@ def records(table: Table, algo: str, bs: int, cfg, summary: dict) -> list[dict[s
     """One record per row (seed) of a program's summary."""
     det = summary.get("final_eval_return_det")
     stoch = summary.get("final_eval_return_stoch")
+    failed = {f["row"] for f in summary.get("failed") or []}  # stopped by the NaN/Inf guard
     out = []
     for i, r in enumerate(summary["rows"]):
         out.append({
@@ -176,6 +178,7 @@ def records(table: Table, algo: str, bs: int, cfg, summary: dict) -> list[dict[s
             "seed": r["seed"], "final_eval_return_det": det[i] if det else None,
             "final_eval_return_stoch": stoch[i] if stoch else None,
             "final_return": summary["final_return"][i], "run_dir": summary.get("run_dir"),
+            "failed": r["row"] in failed,
         })
     return out
 
@@ -189,14 +192,33 @@ def score(rec: dict) -> float:
     return rec["final_return"] if v is None else v
 
 
+def _cell(r: dict) -> tuple:
+    return (r["algo"], float(r["grid_value"]), r["batch_size"], float(r["lr"]))
+
+
 def cell_means(recs: list[dict], table: Table, field=score) -> dict[tuple, float]:
+    """Mean over the seeds of each cell; rows the NaN/Inf guard stopped are left out (NaN
+    where every row of a cell failed)."""
     import numpy as np
 
     groups: dict[tuple, list[float]] = {}
     for r in recs:
         if r["table"] == table.name:
-            groups.setdefault((r["algo"], float(r["grid_value"]), r["batch_size"], float(r["lr"])), []).append(field(r))
-    return {k: float(np.mean(v)) for k, v in groups.items()}
+            groups.setdefault(_cell(r), [])
+            if not r.get("failed"):
+                groups[_cell(r)].append(field(r))
+    return {k: float(np.mean(v)) if v else math.nan for k, v in groups.items()}
+
+
+def cell_failures(recs: list[dict], table: Table) -> dict[tuple, tuple[int, int]]:
+    """(failed rows, rows) of each cell that has a failed row."""
+    out: dict[tuple, list[int]] = {}
+    for r in recs:
+        if r["table"] == table.name:
+            c = out.setdefault(_cell(r), [0, 0])
+            c[0] += bool(r.get("failed"))
+            c[1] += 1
+    return {k: (a, b) for k, (a, b) in out.items() if a}
 
 
 def _key(v: float, bs: int, lr: float) -> tuple:
@@ -210,13 +232,14 @@ def paper_value(table: Table, algo: str, v: float, bs: int, lr: float) -> float 
 
 
 def _fmt(x: float | None) -> str:
-    return "—" if x is None else f"{x:.1f}"
+    return "—" if x is None else "failed" if math.isnan(x) else f"{x:.1f}"
 
 
 def table_markdown(recs: list[dict], table: Table, args, env_id: str) -> str:
     values, sizes, lrs = grid(args, table)
     ev = cell_means(recs, table)
     tr = cell_means(recs, table, lambda r: r["final_return"])
+    bad = cell_failures(recs, table)
     names = [ALGO_NAMES[a] for a in table.algos]
     head = [table.label, "BS", "LR"]
     for n in names:
@@ -229,8 +252,14 @@ def table_markdown(recs: list[dict], table: Table, args, env_id: str) -> str:
                 cells = [f"{v:g}", str(bs), f"{lr:.0e}".replace("e-0", "e-")]
                 for a in table.algos:
                     k = (a, float(v), bs, float(lr))
-                    cells += [_fmt(ev.get(k)), _fmt(tr.get(k)), _fmt(paper_value(table, a, v, bs, lr))]
+                    mark = " †" if k in bad else ""
+                    cells += [_fmt(ev.get(k)) + mark, _fmt(tr.get(k)) + mark,
+                              _fmt(paper_value(table, a, v, bs, lr))]
                 lines.append("| " + " | ".join(cells) + " |")
+    if bad:
+        lines += ["", f"† {sum(a for a, _ in bad.values())} of {sum(b for _, b in bad.values())} rows "
+                  "of these cells were stopped by the NaN/Inf guard and are left out of the means "
+                  "(\"failed\": all of them)."]
     return "\n".join(lines)
 
 
@@ -299,10 +328,11 @@ def machine() -> dict[str, Any]:
 
 
 CSV_FIELDS = ["env", "table", "algo", "grid_key", "grid_value", "batch_size", "num_envs", "num_steps", "lr",
-              "row", "seed", "final_eval_return_det", "final_eval_return_stoch", "final_return", "run_dir"]
+              "row", "seed", "final_eval_return_det", "final_eval_return_stoch", "final_return", "run_dir",
+              "failed"]
 CSV_TYPES = {"grid_value": float, "batch_size": int, "num_envs": int, "num_steps": int, "lr": float,
              "row": int, "seed": int, "final_eval_return_det": float, "final_eval_return_stoch": float,
-             "final_return": float}
+             "final_return": float, "failed": lambda v: v == "True"}
 
 
 def read_scores(path: str) -> list[dict[str, Any]]:
@@ -380,7 +410,7 @@ def write_outputs(out: str, env_id: str, recs: list[dict], args, meta: dict) -> 
     os.makedirs(out, exist_ok=True)
     tables = [t for t in TABLES if any(r["table"] == t.name for r in recs)]
     with open(os.path.join(out, "scores.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, lineterminator="\n")
         w.writeheader()
         w.writerows(recs)
     for t in tables:

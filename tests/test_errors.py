@@ -406,3 +406,24 @@ def test_bad_input_one_line_exit_2(argv, fragment, tmp_path):
     for leak in ("Exception", "Could not override", "Config group override", "Traceback"):
         assert leak not in err
     assert not os.listdir(tmp_path)
+
+
+# ---- every consumer: experiments/ablation.py's tables ---------------------------------------
+
+
+def test_ablation_tables_leave_failed_rows_out():
+    from conftest import experiment
+
+    ablation = experiment("ablation")
+    args = ablation.parse(["--clips", "0.2", "--batch-sizes", "8192", "--lrs", "3e-4", "--seeds", "2"])
+    clip = ablation.TABLES[0]
+    _, _, _, cfg = ablation.plan(args, "mountain_car_continuous")[0]
+    recs = []
+    for algo, failed in (("bppo", [{"row": 1}]), ("ppo", [{"row": 0}, {"row": 1}])):
+        summary = {"rows": [{"row": i, "seed": i, "hyper": {"clip_eps": 0.2, "lr": 3e-4}} for i in range(2)],
+                   "final_eval_return_det": [90.0, 50.0], "final_eval_return_stoch": [90.0, 50.0],
+                   "final_return": [80.0, 40.0], "failed": failed}
+        recs += ablation.records(clip, algo, 8192, cfg, summary)
+    md = ablation.table_markdown(recs, clip, args, "MountainCarContinuous-v0").splitlines()
+    assert md[-3] == "| 0.2 | 8192 | 3e-4 | 90.0 † | 80.0 † | 21.1 | failed † | failed † | -15.1 |"
+    assert md[-1].startswith("† 3 of 4 rows of these cells were stopped by the NaN/Inf guard")
