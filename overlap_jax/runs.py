@@ -354,6 +354,23 @@ class Boundary:
         self.held.append(f"Exception in thread {name}:\n"
                          + "".join(traceback.format_exception(a.exc_type, a.exc_value, a.exc_traceback)))
 
+    def settle(self, quiet_s: float = 0.5, limit_s: float = 5.0) -> None:
+        """After a failure inside orbax, tensorstore's remaining reads and writes still finish
+        on their own threads and report into the closed event loop: keep holding until nothing
+        new has come for ``quiet_s`` (at most ``limit_s``), collecting garbage so that what
+        their destructors report comes now too, not after the one line."""
+        import gc
+        import time
+
+        t_end, count, quiet_since = time.monotonic() + limit_s, -1, time.monotonic()
+        while time.monotonic() < t_end:
+            gc.collect()
+            if len(self.held) != count:
+                count, quiet_since = len(self.held), time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s:
+                return
+            time.sleep(0.05)
+
     def release(self) -> None:
         """Print what was held back to stderr (the command did not fail)."""
         for text in self.held:
@@ -424,6 +441,8 @@ def cli_exit(body: Callable[[Boundary], Any]) -> int:
             exc: Exception | None = None
         except Exception as e:  # noqa: BLE001 - the one place where errors become exit codes
             exc = e
+            if b.held or _third_party(e):  # a library failed: let its threads finish first
+                b.settle()
     known = next((c for t, c in EXIT_CODES if isinstance(exc, t)), None)
     if exc is None or (known is None and b.run_dir is None):
         b.release()

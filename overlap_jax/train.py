@@ -562,7 +562,7 @@ class _Program:
         if n not in self._compiled:
             log(f"compiling the init, the {self.k}-update chunk"
                 + (" and the evaluation" if self.evaluate is not None else "")
-                + f" for {n} rows (tens of seconds on MJX envs) ...")
+                + f" for {n} rows (often 10-60 s) ...")
             self._compiled[n] = compile_concurrently(self.init, self.step, keys, hyper, self.evaluate)
             log_compiled_memory(self._compiled[n][1], log)
         return self._compiled[n]

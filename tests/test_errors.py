@@ -355,7 +355,7 @@ def test_resume_of_a_finished_run_changes_nothing(trio, tmp_path):
     (["sweep.lr=[1e-3]", "sweep.lr=[1e-4]"], "sweep.lr is given twice"),
 ])
 def test_repeated_keys_refused(argv, fragment, tmp_path):
-    rc, out, err = _main(argv + [f"runs_root={tmp_path}"])
+    rc, out, err = _main(argv + ["total_steps=256", "eval_every=0", f"runs_root={tmp_path}"])
     assert rc == 2 and err == f"overlap_jax: error: {err.partition('error: ')[2]}"
     assert len(err.splitlines()) == 1 and fragment in err
     assert not os.listdir(tmp_path)
@@ -399,7 +399,8 @@ BAD = [
 
 @pytest.mark.parametrize("argv,fragment", BAD)
 def test_bad_input_one_line_exit_2(argv, fragment, tmp_path):
-    rc, _, err = _main(argv + [f"runs_root={tmp_path}"])
+    # one update, should a value slip through (as inf did): the test then fails within seconds
+    rc, _, err = _main(argv + ["total_steps=256", "eval_every=0", f"runs_root={tmp_path}"])
     assert rc == 2
     assert len(err.splitlines()) == 1, err
     assert err.startswith("overlap_jax: error:") and fragment in err, err
