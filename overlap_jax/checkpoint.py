@@ -22,6 +22,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import threading
 from typing import Any
@@ -188,7 +189,10 @@ def _reason(e: BaseException) -> str:
     if isinstance(e, OSError) and e.strerror:
         return e.strerror
     msg = str(e).strip().splitlines()
-    return msg[0][:200] if msg else type(e).__name__
+    # tensorstore names the OS error at the end of a long message: lead with it
+    code = re.search(r"os_error_code='?(\d+)", msg[0]) if msg else None
+    head = f"{os.strerror(int(code.group(1)))} (" if code else ""
+    return f"{head}{msg[0][:200]}{')' if code else ''}" if msg else type(e).__name__
 
 
 def _path(run_dir: str, update: int | None) -> str:

@@ -13,7 +13,11 @@ seeds) by env x method, and writes ``DIR/report.md`` with
   method over ``--baseline``, and performance profiles;
 * figures (PNG and SVG under ``DIR/figures/``): learning curves, evaluation curves, the ratio
   diagnostics (mean, p99, max, min of r), clip fraction / KL / BC / H^2, aggregate CIs and
-  performance profiles.
+  performance profiles; curves are the IQM across seeds with the interquartile range shaded.
+
+Rows the NaN/Inf guard stopped (``summary.json``'s ``failed``) are marked † and interrupted runs
+‡ in every table and figure caption, with footnotes; failed rows enter no statistic or curve,
+and a method whose every row failed is shown as failed, not scored.
 
 Every aggregate statistic and bootstrap comes from the ``rliable`` library. The score of a row
 is its last evaluation (``summary.json``'s ``final_eval_return_det``/``_stoch``, else the last

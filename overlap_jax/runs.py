@@ -14,6 +14,8 @@
       checkpoints/     orbax checkpoints of the full train state (every row), one directory per
                        update (see ``overlap_jax.checkpoint``)
       tb/              (logger=tensorboard) TensorBoard event files, one directory per row
+      error.log        only after a command failed inside a third-party library: the full
+                       traceback and what those libraries printed (see ``Boundary``)
 
 ``metrics.csv`` is appended after every compiled chunk, so an interrupted run keeps what it
 measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).

@@ -281,7 +281,8 @@ def test_full_disk_at_the_first_checkpoint_is_one_line(trio, tmp_path):
         rc, out, err = _main(TINY + [f"run_dir={d}"])
     assert rc == 1
     assert len(err.strip().splitlines()) == 1, err
-    assert err.startswith(f"overlap_jax: error: could not write checkpoint {os.path.abspath(d)}/checkpoints/8")
+    assert err.startswith(f"overlap_jax: error: could not write checkpoint {os.path.abspath(d)}/checkpoints/8: "
+                          "File too large (")  # the OS error first, not cut off after 200 characters
     assert err.strip().endswith(f"; full traceback in {d}/error.log")
     log = open(os.path.join(d, "error.log")).read()
     assert "Traceback (most recent call last)" in log and "File too large" in log
