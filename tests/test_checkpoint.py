@@ -65,6 +65,14 @@ def _copy(full, tmp_path) -> str:
     return d
 
 
+def _unfinished(full, tmp_path) -> str:
+    """A copy without summary.json, as if the run crashed before its end: a resume reads its
+    checkpoint (a finished run's is left alone)."""
+    d = _copy(full, tmp_path)
+    os.remove(os.path.join(d, "summary.json"))
+    return d
+
+
 # ---- schedule, contents, retention ---------------------------------------------------------
 
 
@@ -231,7 +239,7 @@ def test_resume_missing_run_dir_config_or_checkpoint(tmp_path, capsys):
 
 
 def test_corrupt_checkpoint_data_and_metadata(full, tmp_path, capsys):
-    d = _copy(full, tmp_path)
+    d = _unfinished(full, tmp_path)
     before = _read(f"{d}/metrics.csv")
     state_dir = os.path.join(checkpoint.directory(d), "32", "state")
     files = [os.path.join(r, f) for r, _, fs in os.walk(state_dir) for f in fs]
@@ -256,7 +264,7 @@ def test_corrupt_checkpoint_data_and_metadata(full, tmp_path, capsys):
     ("policy_hidden", "policy_hidden:\n  - 64\n  - 64", "policy_hidden:\n  - 32\n  - 32"),
 ])
 def test_checkpoint_from_another_program(full, tmp_path, capsys, key, old, new):
-    d = _copy(full, tmp_path)
+    d = _unfinished(full, tmp_path)
     text = _read(f"{d}/config.yaml")
     assert old in text
     with open(f"{d}/config.yaml", "w") as f:
@@ -560,7 +568,7 @@ def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
 
 
 def test_resume_refuses_another_row_count(full, tmp_path, capsys):
-    d = _copy(full, tmp_path)
+    d = _unfinished(full, tmp_path)
     text = _read(f"{d}/config.yaml")
     with open(f"{d}/config.yaml", "w") as f:
         f.write(text.replace("seeds: 2", "seeds: 3"))
