@@ -322,9 +322,13 @@ def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
 # ---- training -------------------------------------------------------------------------------
 
 
-def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = False) -> dict[str, Any]:
-    """Train (or continue, or read back) one env's program; returns its summary."""
+def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = False,
+              edge: runs.Boundary | None = None) -> dict[str, Any]:
+    """Train (or continue, or read back) one env's program; returns its summary. ``edge`` (the
+    command line's boundary) learns the run directory, where a failure's error.log goes."""
     from overlap_jax import train
+
+    edge = edge or runs.Boundary()
 
     if job.status in ("finished", "resume"):
         _check_same_program(job)
@@ -333,6 +337,7 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
         return runs.read_summary(job.run_dir)
     if job.status == "resume":
         log(f"{job.env}: continuing {job.run_dir} from its checkpoint")
+        edge.run_dir = job.run_dir
         return train.run(train.resume_config(job.run_dir), job.run_dir, log=log, resume=True)
     if job.status == "incomplete" and not restart:
         raise ConfigError(f"{job.run_dir} holds an unfinished run without a checkpoint (e.g. brought "
@@ -340,7 +345,8 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
     cfg = config_lib.load(list(job.overrides) + [f"run_dir={job.run_dir}"]
                           + (["overwrite=true"] if job.status == "incomplete" else []))
     log(f"{job.env}: training {job.rows} rows x {job.steps:,} steps")
-    return train.run(cfg, runs.prepare(cfg), log=log)
+    edge.run_dir = runs.prepare(cfg)
+    return train.run(cfg, edge.run_dir, log=log)
 
 
 def _check_same_program(job: EnvJob) -> None:
@@ -685,7 +691,7 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
 def main(argv: Sequence[str] | None = None) -> int:
     a = _parser().parse_intermixed_args(argv)
 
-    def body() -> None:
+    def body(edge: runs.Boundary) -> None:
         if a.suite not in SUITES:
             raise ConfigError(f"unknown suite {a.suite!r}; allowed: {', '.join(SUITES)}")
         suite = SUITES[a.suite]
@@ -701,7 +707,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         command = "python -m overlap_jax.paper " + shlex.join(argv if argv is not None else sys.argv[1:])
         if not a.summarize:
             for j in jobs:
-                train_env(j, restart=a.restart)
+                train_env(j, restart=a.restart, edge=edge)
             if a.train_only:
                 return
         jobs = discover(suite, out, a.seeds, a.budget_scale, a.overrides)
