@@ -383,14 +383,7 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
         (env, method), _ = next((k, v) for k, v in runs_of.items() if v > 1)
         raise ConfigError(f"{env}: {method} was trained in more than one run directory under --out; "
                           f"keep one of them")
-    status = {}
-    for j in done:
-        s = runs.read_summary(j.run_dir)
-        failed = {int(f["row"]) for f in s.get("failed", [])}
-        for r in s.get("rows", []):
-            status[(j.run_dir, int(r["row"]))] = ("failed" if int(r["row"]) in failed
-                                                  else "interrupted" if s.get("interrupted") else "ok")
-    scores["status"] = [status.get((a, int(b)), "ok") for a, b in zip(scores["run"], scores["row"])]
+    scores["status"] = np.where(scores["failed"], "failed", np.where(scores["interrupted"], "interrupted", "ok"))
     return scores
 
 
@@ -707,7 +700,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         command = "python -m overlap_jax.paper " + shlex.join(argv if argv is not None else sys.argv[1:])
         if not a.summarize:
             for j in jobs:
-                train_env(j, restart=a.restart, edge=edge)
+                if train_env(j, restart=a.restart, edge=edge).get("interrupted"):
+                    print(f"{j.env}: interrupted; the suite stops here (the same command continues it)")
+                    return
             if a.train_only:
                 return
         jobs = discover(suite, out, a.seeds, a.budget_scale, a.overrides)
