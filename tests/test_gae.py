@@ -15,6 +15,8 @@ import pytest
 
 from overlap_jax.gae import bootstrap_values, gae
 
+from helpers import assert_close
+
 GAMMA, LAM = 0.99, 0.95
 
 
@@ -84,11 +86,12 @@ def test_gae_matches_loop_reference(random_batch):
 
 
 def test_gae_jit_matches_eager(random_batch):
-    """The same numbers under jax.jit (gamma/lam as Python floats closed over)."""
+    """The same numbers under jax.jit (gamma/lam as Python floats closed over), to float32
+    rounding: eager ops and one fused program are two programs (helpers.py)."""
     a0, r0 = run_lib(*random_batch, GAMMA, LAM)
     a1, r1 = run_lib(*random_batch, GAMMA, LAM, jit=True)
-    np.testing.assert_allclose(a1, a0, rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(r1, r0, rtol=1e-6, atol=1e-6)
+    assert_close(a1, a0)
+    assert_close(r1, r0)
 
 
 def test_terminated_ignores_next_values_and_truncated_uses_them(random_batch):

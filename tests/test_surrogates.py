@@ -194,6 +194,7 @@ def test_unpenalised_algos_ignore_beta():
         l0, i0 = _loss(algo, LOGP, beta=0.0)
         l1, _ = _loss(algo, LOGP, beta=7.0)
         assert float(i0["penalty"]) == 0.0
+        # the same eager ops on the same inputs but beta: exact unless beta is used
         np.testing.assert_allclose(float(l0), float(l1), rtol=0, atol=0)
 
 
