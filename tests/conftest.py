@@ -1,14 +1,56 @@
-"""Shared fixtures. Compiled programs are cached per configuration across tests."""
+"""Shared fixtures and the settings that keep the suite's compile time down.
+
+XLA compilation is most of the suite's time (a tiny CartPole program set takes tens of seconds
+of CPU on the 2-core machine), so each distinct program should be compiled once per pytest run:
+
+- a persistent compilation cache in a temporary directory per pytest run, set before JAX
+  compiles anything and exported to the CLI subprocesses (and the notebook's kernel) through
+  JAX_COMPILATION_CACHE_DIR: a program compiled by another test or another process is loaded,
+  not compiled again. A loaded executable is the very one compiled before, so "the same program
+  run twice is bit-exact" stays true with the cache;
+- in-process, ``train._program`` keeps compiled executables per configuration, so tests share a
+  program by sharing its static configuration (``CARTPOLE_TINY`` below);
+- session-scoped runs that several test files read (``cartpole_run``).
+"""
 
 from __future__ import annotations
 
+import atexit
 import functools
+import os
+import shutil
+import tempfile
 
-import jax
-import pytest
+# Before jax is imported: jax reads its JAX_* settings from the environment at import, and
+# subprocesses started by tests inherit them. Both thresholds off: the suite's programs are
+# small, and every one of them is compiled again somewhere.
+_CACHE_DIR = tempfile.mkdtemp(prefix="overlap_jax_test_xla_cache_")
+atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE_DIR
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 
-import overlap_jax  # noqa: F401  (sets the XLA:CPU flag before JAX initialises)
-from overlap_jax import config
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+import overlap_jax  # noqa: E402,F401  (sets the XLA:CPU flag before JAX initialises)
+from overlap_jax import config  # noqa: E402
+
+# in case jax was imported before this file (a plugin): the same settings, set directly
+jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+# One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
+# of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.
+TINY_NET = ["network.policy_hidden=[8]", "network.value_hidden=[8]"]
+
+# The tiny CartPole configuration most run-level tests share (one compiled program set per
+# row count): 32 updates of 4 envs x 16 steps, 4 updates per compiled call, a checkpoint every
+# 8 updates and an evaluation (2 episodes) every 8.
+CARTPOLE_TINY = ["env=cartpole", "algo=bppo", "total_steps=2048", "num_envs=4", "num_steps=16",
+                 *TINY_NET, "seeds=2", "updates_per_chunk=4", "checkpoint_every=8",
+                 "eval_every=8", "eval_episodes=2", "progress=false"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -31,3 +73,15 @@ def load(*overrides: str) -> config.Config:
 @pytest.fixture(scope="session")
 def cpu() -> None:
     assert jax.devices()[0].platform == "cpu"
+
+
+@pytest.fixture(scope="session")
+def cartpole_run(tmp_path_factory) -> tuple[str, dict]:
+    """``(run_dir, summary)`` of one uninterrupted ``CARTPOLE_TINY`` run (bppo, seeds 0 and 1),
+    read by the checkpoint, resume, evaluate, render, sweep and report tests. Read-only: a test
+    that changes a run directory works on a copy."""
+    from overlap_jax import runs, train
+
+    d = str(tmp_path_factory.mktemp("cartpole_run") / "run")
+    cfg = config.load(CARTPOLE_TINY + [f"run_dir={d}"])
+    return d, train.run(cfg, runs.prepare(cfg), log=lambda *_: None)

@@ -1,8 +1,9 @@
 """Checkpoints, exact resume, SIGTERM, the NaN/Inf guard, determinism and bad input.
 
-One tiny CartPole configuration (32 updates, 4 per chunk) is compiled once per process and
-shared by every run here (``train._program`` caches it); the SIGTERM test compiles it once more in a
-subprocess, which doubles as a cross-process determinism check.
+One tiny CartPole configuration (conftest.CARTPOLE_TINY: 32 updates, 4 per chunk) is compiled
+once per process and shared by every run here (``train._program`` caches it); the reference run
+is the session's ``cartpole_run``. The SIGTERM test runs it in a subprocess, which doubles as a
+cross-process determinism check (it loads the program from the session's compilation cache).
 """
 
 from __future__ import annotations
@@ -24,9 +25,8 @@ import pytest
 from overlap_jax import checkpoint, config, runs, train
 from overlap_jax.trainer import METRIC_NAMES, Trainer, seed_keys
 
-TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
-        "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
-        "progress=false"]
+from conftest import CARTPOLE_TINY as TINY, TINY_NET
+from helpers import assert_frames_match
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -46,17 +46,17 @@ def _rows_upto(csv_text: str, update: int) -> str:
 
 
 def _assert_same_tree(a, b) -> None:
+    """Bit-identical pytrees: for states of the same compiled program on the same inputs (and
+    checkpoint round trips); two different programs are compared with helpers.py instead."""
     assert jax.tree.structure(a) == jax.tree.structure(b)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 @pytest.fixture(scope="module")
-def full(tmp_path_factory):
-    """The uninterrupted reference run."""
-    d = str(tmp_path_factory.mktemp("full") / "run")
-    summary = _run(d)
-    return d, summary
+def full(cartpole_run):
+    """The uninterrupted reference run (the session's, shared with other test files: read-only)."""
+    return cartpole_run
 
 
 def _copy(full, tmp_path) -> str:
@@ -83,7 +83,7 @@ def test_checkpoints_hold_the_full_state(full):
     state, meta = checkpoint.restore(d, cfg, abstract)
     _assert_same_tree(state, summary["_state"])  # params, opt state, normaliser, env, keys, ...
     assert (meta["update"], meta["env"], meta["algo"], meta["rows"]) == (32, "cartpole", "bppo", 2)
-    assert meta["static"]["policy_hidden"] == [64, 64]
+    assert meta["static"]["policy_hidden"] == [8]
     assert len(meta["host"]["returns"][0]) == 32
     s = runs.read_summary(d)
     assert s["checkpoint"] == 32 and not s["interrupted"] and s["failed"] == []
@@ -95,7 +95,9 @@ def test_checkpoints_hold_the_full_state(full):
 def test_resume_after_crash_is_exact(full, tmp_path):
     """Stop at update 12, lose checkpoint 12 (as if the process died after writing the metrics of
     updates 9-12), resume from 8: the metrics rows after 8 are dropped and recomputed, and the run
-    ends bit-identical to the uninterrupted one (params, metrics.csv, eval.csv, summary)."""
+    ends bit-identical to the uninterrupted one (params, metrics.csv, eval.csv, summary). Exact by
+    construction: the resumed run calls the same compiled executables (train._program caches
+    them) on the checkpointed state, which round-trips bit for bit."""
     d_full, s_full = full
     d = str(tmp_path / "run")
     s_part = _run(d, stop_after=12)
@@ -116,6 +118,7 @@ def test_resume_after_crash_is_exact(full, tmp_path):
 
 
 def test_same_seed_twice_identical_metrics(full, tmp_path):
+    """The same compiled program run twice on the same inputs: bit-exact by construction."""
     d = str(tmp_path / "again")
     _run(d)
     assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
@@ -125,7 +128,9 @@ def test_same_seed_twice_identical_metrics(full, tmp_path):
 def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
     """A real process gets SIGTERM while it compiles: it finishes the chunk, checkpoints, writes
     an interrupted summary, prints the resume command and exits 0. Its rows equal the in-process
-    run's (same seed, another process); resuming it reproduces the uninterrupted run."""
+    run's (same seed, another process); resuming it reproduces the uninterrupted run. Exact: the
+    other process runs the same program on the same inputs, compiled to the same executable (XLA
+    compiles deterministically; with the test session's compilation cache it loads it)."""
     d = str(tmp_path / "run")
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.Popen([sys.executable, "-u", "-m", "overlap_jax.train", *TINY, f"run_dir={d}"],
@@ -155,7 +160,7 @@ def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
 def guarded():
     """Three seeds, 2 good updates, then 2 updates where seed 1 alone has lr=1e30 (per-seed
     Hyper, in_axes=0), against the same 2 updates with every lr good."""
-    cfg = config.load(TINY + ["seeds=3"])
+    cfg = config.load(TINY + ["seeds=3", "eval_every=0"])
     tr = Trainer(cfg.static)
     good = jax.tree.map(lambda x: jnp.full((3,), x), cfg.hyper.as_arrays())
     bad = good.replace(lr=good.lr.at[1].set(1e30))
@@ -168,6 +173,8 @@ def guarded():
 
 
 def test_nonfinite_seed_frozen_others_bit_identical(guarded):
+    """Exact by construction: ``ok`` and ``bad`` are the same compiled chunk program, and seeds 0
+    and 2 get the same inputs in both calls (no operation mixes rows)."""
     state2, ok_state, ok_m, bad_state, bad_m = guarded
     nf = np.asarray(bad_m["nonfinite"])
     assert nf[1, 0] != 0 and nf[1, 1] != 0 and nf[1, 0] & 4  # flagged at update 3: params blew up
@@ -253,7 +260,7 @@ def test_corrupt_checkpoint_data_and_metadata(full, tmp_path, capsys):
 @pytest.mark.parametrize("key,old,new", [
     ("algo", "algo: bppo", "algo: ppo"),
     ("env", "name: cartpole", "name: frozen_lake"),
-    ("policy_hidden", "policy_hidden:\n  - 64\n  - 64", "policy_hidden:\n  - 32\n  - 32"),
+    ("policy_hidden", "policy_hidden:\n  - 8\n", "policy_hidden:\n  - 16\n"),
 ])
 def test_checkpoint_from_another_program(full, tmp_path, capsys, key, old, new):
     d = _copy(full, tmp_path)
@@ -346,7 +353,7 @@ def test_disk_full_while_writing_metrics(full, tmp_path, capsys, monkeypatch):
     assert f"resume with: python -m overlap_jax.train resume={d}" in err
     assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), 8)  # no partial row
     assert checkpoint.latest(d) == 8
-    assert train.main([f"resume={d}"]) == 0
+    assert train.main([f"resume={d}"]) == 0  # the same compiled program: exact by construction
     assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
 
 
@@ -369,7 +376,7 @@ def test_disk_full_while_writing_a_checkpoint(full, tmp_path, capsys, monkeypatc
     assert rc == 1 and "could not write checkpoint" in err and "checkpoint 8 is intact" in err
     assert sorted(os.listdir(checkpoint.directory(d))) == ["8"]  # no half-written directory
     assert _read(f"{d}/metrics.csv") == _rows_upto(_read(f"{full[0]}/metrics.csv"), 16)
-    assert train.main([f"resume={d}"]) == 0
+    assert train.main([f"resume={d}"]) == 0  # the same compiled program: exact by construction
     assert _read(f"{d}/metrics.csv") == _read(f"{full[0]}/metrics.csv")
 
 
@@ -435,6 +442,7 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
     assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err
 
 
+@pytest.mark.slow  # MJX training and evaluation in two subprocesses
 def test_brax_train_checkpoint_evaluate_render(tmp_path):
     """A Brax (MJX) bppo run through both command lines: every metric is finite, its checkpoints
     (zero-size pipeline arrays included) load, and ``render=true`` draws one episode with
@@ -448,8 +456,8 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     common = dict(cwd=ROOT, env=env, capture_output=True, text=True, timeout=480)
     r = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=inverted_pendulum", "algo=bppo",
-                        "seeds=2", "total_steps=1024", "num_envs=8", "num_steps=16", "eval_every=0",
-                        "progress=false", f"run_dir={d}"], **common)
+                        "seeds=2", "total_steps=1024", "num_envs=8", "num_steps=16", *TINY_NET,
+                        "eval_every=0", "progress=false", f"run_dir={d}"], **common)
     assert r.returncode == 0, r.stderr[-2000:]
     assert checkpoint.latest(d) == 8
     m = runs.read_metrics(d)
@@ -483,35 +491,38 @@ def _frame(run_dir, f="metrics.csv"):
 
 
 def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
-    """sweep.lr=[1e-3,1e30]: rows 2 and 3 (lr=1e30) fail at update 1 and are reported with their
-    hyperparameters; rows 0 and 1 (lr=1e-3, the default) equal the plain run exactly, and the
-    summary's mean leaves the failed rows out. evaluate lists every row with its lr."""
+    """sweep.lr=[1e-3,1e30] x sweep.clip_eps=[0.2,0.3]: rows 4-7 (lr=1e30) fail at update 1 and
+    are reported with their hyperparameters; rows 0 and 1 (lr=1e-3, clip_eps=0.2: the defaults)
+    equal the plain run -- the same episodes and counters exactly, every other metric to float32
+    rounding (an 8-row and a 2-row program: helpers.py) -- and the summary's mean leaves the
+    failed rows out. evaluate lists every row with its lr. (8 rows: test_sweep's grid program.)"""
     from overlap_jax import evaluate
 
     d = str(tmp_path / "nan_sweep")
-    assert train.main(TINY + [f"run_dir={d}", "sweep.lr=[1e-3,1e30]"]) == 0
+    assert train.main(TINY + [f"run_dir={d}", "sweep.lr=[1e-3,1e30]", "sweep.clip_eps=[0.2,0.3]"]) == 0
     out = capsys.readouterr().out
-    assert "row 2 (seed 0, lr=1e+30): non-finite" in out and "row 3 (seed 1, lr=1e+30)" in out
+    assert "row 4 (seed 0, lr=1e+30, clip_eps=0.2): non-finite" in out
+    assert "row 7 (seed 1, lr=1e+30, clip_eps=0.3)" in out
     s = runs.read_summary(d)
     assert [(f["row"], f["seed"], f["update"], f["hyper"]) for f in s["failed"]] == [
-        (2, 0, 1, {"lr": 1e30}), (3, 1, 1, {"lr": 1e30})]
+        (4 + i, i % 2, 1, {"lr": 1e30, "clip_eps": ce}) for i, ce in enumerate((0.2, 0.2, 0.3, 0.3))]
     s_full = full[1]
-    assert s["final_return"][:2] == s_full["final_return"]
-    assert s["final_return_mean"] == pytest.approx(s_full["final_return_mean"])
+    assert s["final_return"][:2] == s_full["final_return"]  # CartPole: integer-valued
+    assert s["final_return_mean"] == pytest.approx(np.mean(s["final_return"][:4]))  # healthy rows only
     assert set(METRIC_NAMES) <= set(_frame(full[0]).columns)
     for f in CSVS:  # every column of the plain run's CSVs: row, seed, update, env_steps, metrics
         mine, ref = _frame(d, f), _frame(full[0], f)
-        assert list(mine.columns[:3]) == ["row", "seed", "hp_lr"]
-        good = mine[mine.hp_lr == 1e-3].reset_index(drop=True)
-        pd.testing.assert_frame_equal(good[list(ref.columns)], ref, check_dtype=False)
+        assert list(mine.columns[:4]) == ["row", "seed", "hp_lr", "hp_clip_eps"]
+        good = mine[(mine.hp_lr == 1e-3) & (mine.hp_clip_eps == 0.2)].reset_index(drop=True)
+        assert_frames_match(good[list(ref.columns)], ref)
     df = _frame(d)
-    assert (df[df.row >= 2].nonfinite > 0).all() and (df[df.row < 2].nonfinite == 0).all()
+    assert (df[df.row >= 4].nonfinite > 0).all() and (df[df.row < 4].nonfinite == 0).all()
     lines = []
     assert evaluate.main([d, "episodes=2"], log=lines.append) == 0
     ev = json.loads(_read(f"{d}/eval_32.json"))
-    assert ev["seeds"] == [0, 1, 0, 1] and [r["hyper"]["lr"] for r in ev["rows"]] == [1e-3, 1e-3, 1e30, 1e30]
-    assert np.array(ev["return_det"]).shape == (4, 2) and len(ev["grid"]) == 2
-    assert any([c.strip() for c in ln.split("|")[:3]] == ["3", "1", "1e+30"] for ln in lines), lines
+    assert ev["seeds"] == [0, 1] * 4 and [r["hyper"]["lr"] for r in ev["rows"]] == [1e-3] * 4 + [1e30] * 4
+    assert np.array(ev["return_det"]).shape == (8, 2) and len(ev["grid"]) == 4
+    assert any([c.strip() for c in ln.split("|")[:3]] == ["7", "1", "1e+30"] for ln in lines), lines
 
 
 @pytest.fixture(scope="module")
@@ -531,7 +542,8 @@ def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
     """Two spans of two rows: the checkpoints number span 0 as 1..32 and span 1 as 33..64 and
     hold all four rows. Stopped at 40 (span 1, update 8) with checkpoint 40 lost, the run resumes
     from 32 (span 0 finished): span 1's CSV lines are dropped and retrained, and everything ends
-    identical to the uninterrupted two-span run, whose span 0 is the plain 2-seed run."""
+    identical to the uninterrupted two-span run, whose span 0 is the plain 2-seed run. All exact
+    by construction: every span is trained by the plain run's own 2-row compiled program."""
     d_ref = str(tmp_path / "spans_ref")
     s_ref = _run(d_ref, *spans)
     assert s_ref["memory"]["row_chunks"] == 2 and s_ref["memory"]["rows_per_chunk"] == 2
@@ -571,7 +583,8 @@ def test_resume_refuses_another_row_count(full, tmp_path, capsys):
 def test_static_sweep_stop_and_resume(tmp_path):
     """sweep.num_steps=[16,8]: stopped after 8 updates of the first program, the sweep resumes
     from RUN_DIR: program 0 from its checkpoint, program 1 from the start; both end identical
-    to the uninterrupted sweep. evaluate on RUN_DIR evaluates each program."""
+    to the uninterrupted sweep (the same compiled programs: exact by construction). evaluate on
+    RUN_DIR evaluates each program."""
     from overlap_jax import evaluate
 
     argv = TINY + ["sweep.num_steps=[16,8]"]

@@ -15,6 +15,9 @@ import pytest
 from overlap_jax import train
 from overlap_jax.trainer import METRIC_NAMES
 
+from conftest import TINY_NET
+from helpers import assert_metrics_match
+
 BAD = [
     (["foo=1"], "foo"),
     (["env=mujoco_ant"], "allowed: ant"),
@@ -92,7 +95,7 @@ def test_tiny_run_writes_run_directory(tmp_path):
     d = tmp_path / "run"
     rc = train.main([f"run_dir={d}", "total_steps=2048", "seeds=2", "seed=3", "progress=false",
                      "algo=ppo_js", "beta=0.5", "num_envs=4", "num_steps=128", "eval_every=3",
-                     "eval_episodes=2", "updates_per_chunk=2"])
+                     "eval_episodes=2", "updates_per_chunk=2", *TINY_NET])
     assert rc == 0
     assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "config.yaml", "eval.csv",
                                      "metrics.csv", "summary.json"]
@@ -132,12 +135,14 @@ def test_tiny_run_writes_run_directory(tmp_path):
     from overlap_jax.trainer import make_train, seed_keys
 
     c = config.load(["total_steps=2048", "seeds=2", "seed=3", "algo=ppo_js", "beta=0.5", "num_envs=4",
-                     "num_steps=128", "eval_every=3", "eval_episodes=2"])
+                     "num_steps=128", "eval_every=3", "eval_episodes=2", *TINY_NET])
     _, m = jax.jit(jax.vmap(make_train(c)))(seed_keys(3, 2))
-    for col, name in (("return_det", "eval_return_det"), ("return_stoch", "eval_return_stoch"),
-                      ("length_det", "eval_length_det")):
-        ref = np.asarray(m[name])[:, [2, 3]].T.reshape(-1)  # updates 3, 4; seeds 3, 4
-        np.testing.assert_allclose(ev[col].to_numpy(), ref, rtol=1e-6)
+    # two programs (helpers.py); CartPole's evaluation returns and lengths are step counts, so
+    # they are compared exactly
+    cols = {"return_det": "eval_return_det", "return_stoch": "eval_return_stoch",
+            "length_det": "eval_length_det", "length_stoch": "eval_length_stoch"}
+    ref = {col: np.asarray(m[name])[:, [2, 3]].T.reshape(-1) for col, name in cols.items()}  # updates 3, 4; seeds 3, 4
+    assert_metrics_match({col: ev[col].to_numpy(np.float32) for col in cols}, ref, cols)
     assert np.isnan(np.asarray(m["eval_return_det"])[:, [0, 1]]).all()
 
 

@@ -19,10 +19,10 @@ from overlap_jax import config, report, runs, tblog, train
 from overlap_jax.config import ConfigError
 from overlap_jax.trainer import METRIC_NAMES
 
+from conftest import CARTPOLE_TINY
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=64", "seeds=3",
-        "eval_every=4", "eval_episodes=4",
-        "progress=false"]
+SEEDS = 2  # of conftest.CARTPOLE_TINY
 
 
 # ---- statistics on fixed arrays ----------------------------------------------------------
@@ -155,15 +155,13 @@ def test_reference_file_errors(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    """ppo (with TensorBoard logging) and bppo on CartPole, 3 seeds, 8 updates each."""
-    root = tmp_path_factory.mktemp("runs")
-    dirs = {}
-    for algo, extra in (("ppo", ["logger=tensorboard"]), ("bppo", [])):
-        cfg = config.load(TINY + [f"algo={algo}", f"run_dir={root / algo}"] + extra)
-        train.run(cfg, runs.prepare(cfg), log=lambda *a: None)
-        dirs[algo] = str(root / algo)
-    return dirs
+def tiny_runs(tmp_path_factory, cartpole_run):
+    """ppo (with TensorBoard logging) and bppo on CartPole, 2 seeds, 32 updates each: bppo is the
+    session's cartpole_run (read-only), ppo the same configuration with algo=ppo."""
+    d = str(tmp_path_factory.mktemp("runs") / "ppo")
+    cfg = config.load(CARTPOLE_TINY + ["algo=ppo", f"run_dir={d}", "logger=tensorboard"])
+    train.run(cfg, runs.prepare(cfg), log=lambda *a: None)
+    return {"ppo": d, "bppo": cartpole_run[0]}
 
 
 @pytest.fixture(scope="module")
@@ -182,7 +180,7 @@ def test_report_over_two_real_runs(tiny_runs, built_report):
     assert "P(X > ppo)" in text and "evaluation return, deterministic policy" in text
     res = report.load([tiny_runs["ppo"], tiny_runs["bppo"]])
     assert sorted(res.scores["method"].unique()) == ["bppo", "ppo"]
-    assert len(res.scores) == 6 and (res.scores["score_source"] == "eval_det").all()
+    assert len(res.scores) == 2 * SEEDS and (res.scores["score_source"] == "eval_det").all()
     table = report.env_table(res.scores, reps=50)
     for algo in ("ppo", "bppo"):
         # the score is the summary's last deterministic evaluation, per seed ...
@@ -195,7 +193,7 @@ def test_report_over_two_real_runs(tiny_runs, built_report):
         assert report._num(v) in text
     assert len(res.evals) and set(res.evals["method"]) == {"ppo", "bppo"}
     scores_csv = pd.read_csv(os.path.join(out, "scores.csv"))
-    assert len(scores_csv) == 6
+    assert len(scores_csv) == 2 * SEEDS
 
 
 FIGURES = ["learning_curves", "eval_curves", "aggregates", "probability_of_improvement", "performance_profiles",
@@ -222,7 +220,7 @@ def test_curve_figures_draw_every_method(tiny_runs):
     assert [a.get_title().split(": ")[1] for a in axes] == list(report.RATIO_METRICS)
     for ax in axes:
         assert {ln.get_label() for ln in ax.get_lines()} == {"ppo", "bppo"}
-    # the plotted mean is the mean across the 3 seeds at each env-step count
+    # the plotted mean is the mean across the seeds at each env-step count
     line = [ln for ln in axes[1].get_lines() if ln.get_label() == "bppo"][0]
     c = res.curves[res.curves["method"] == "bppo"]
     np.testing.assert_allclose(line.get_ydata(), c.groupby("env_steps")["ratio_p99"].mean().to_numpy())
@@ -258,32 +256,33 @@ def test_eval_and_sweep_columns(tiny_runs, tmp_path):
     d = _copy_run(tiny_runs["bppo"], str(tmp_path / "sweep"), eval=False)
     m = runs.read_metrics(d)
     s = runs.read_summary(d)
-    # pretend rows 0-2 are the 3 seeds of lr=0.001 and a copy of them is lr=0.01 (rows 3-5)
+    n = SEEDS
+    # pretend rows 0..n-1 are the n seeds of lr=0.001 and a copy of them is lr=0.01 (rows n..2n-1)
     rows_a = m.assign(row=m["seed"], hp_lr=0.001)
-    rows_b = m.assign(row=m["seed"] + 3, hp_lr=0.01)
+    rows_b = m.assign(row=m["seed"] + n, hp_lr=0.01)
     sweep = pd.concat([rows_a, rows_b])[["row", "seed", "hp_lr"] + list(m.columns[1:])]
     sweep.to_csv(os.path.join(d, "metrics.csv"), index=False)
     ev = []
-    for r in range(6):
+    for r in range(2 * n):
         for u in (4, 8):
-            ev.append({"row": r, "seed": r % 3, "hp_lr": 0.001 if r < 3 else 0.01, "update": u,
+            ev.append({"row": r, "seed": r % n, "hp_lr": 0.001 if r < n else 0.01, "update": u,
                        "env_steps": u * 256, "return_det": 100.0 * r + u, "return_stoch": 10.0 * r + u,
                        "length_det": 1.0, "length_stoch": 1.0})
     pd.DataFrame(ev).to_csv(os.path.join(d, "eval.csv"), index=False)
-    s["rows"] = [{"row": r, "seed": r % 3, "hyper": {"lr": 0.001 if r < 3 else 0.01}} for r in range(6)]
-    s["final_return"] = s["final_return"] * 2  # the 3 seeds' values again for rows 3-5
+    s["rows"] = [{"row": r, "seed": r % n, "hyper": {"lr": 0.001 if r < n else 0.01}} for r in range(2 * n)]
+    s["final_return"] = s["final_return"] * 2  # the n seeds' values again for rows n..2n-1
     json.dump(s, open(os.path.join(d, "summary.json"), "w"))
 
     res = report.load([d])
     sc = res.scores.sort_values("row")
-    assert list(sc["method"]) == ["bppo (lr=0.001)"] * 3 + ["bppo (lr=0.01)"] * 3
+    assert list(sc["method"]) == ["bppo (lr=0.001)"] * n + ["bppo (lr=0.01)"] * n
     # no final_eval_return_* in summary.json: the last eval.csv row per row (update 8)
-    assert list(sc["score"]) == [100.0 * r + 8 for r in range(6)]
+    assert list(sc["score"]) == [100.0 * r + 8 for r in range(2 * n)]
     assert (sc["score_source"] == "eval_det").all()
     assert list(report.load([d], eval="stoch").scores.sort_values("row")["score"]) == \
-        [10.0 * r + 8 for r in range(6)]
+        [10.0 * r + 8 for r in range(2 * n)]
     # summary.json's final_eval_return_det wins over eval.csv
-    s["final_eval_return_det"] = [7.0] * 6
+    s["final_eval_return_det"] = [7.0] * (2 * n)
     json.dump(s, open(os.path.join(d, "summary.json"), "w"))
     assert (report.load([d]).scores["score"] == 7.0).all()
     assert set(res.curves["method"]) == {"bppo (lr=0.001)", "bppo (lr=0.01)"}
@@ -358,7 +357,7 @@ def test_cli_writes_report(tiny_runs, tmp_path):
 def test_tensorboard_event_files(tiny_runs):
     m = runs.read_metrics(tiny_runs["ppo"])
     ev = pd.read_csv(os.path.join(tiny_runs["ppo"], "eval.csv"))
-    for seed in (0, 1, 2):
+    for seed in range(SEEDS):
         scalars = tblog.read_scalars(os.path.join(tiny_runs["ppo"], "tb", f"seed_{seed}"))
         assert {f"train/{n}" for n in METRIC_NAMES} <= set(scalars)
         ms = m[m["seed"] == seed]
@@ -381,6 +380,7 @@ def test_logger_key_validated():
 # ---- the notebook -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # a kernel process that compiles its own training program
 def test_notebook_executes(tiny_runs, tmp_path):
     import nbformat
     from nbclient import NotebookClient

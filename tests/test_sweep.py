@@ -17,10 +17,14 @@ import pytest
 from overlap_jax import config, runs, sweep, train
 from overlap_jax.trainer import METRIC_NAMES
 
-# 16 updates of 4 envs x 16 steps; 8 updates per compiled call. Every program below is one of
-# two shapes (8 rows, 2 rows), compiled once per process (train.run caches them).
-TINY = ["env=cartpole", "algo=bppo", "total_steps=1024", "num_envs=4", "num_steps=16",
-        "updates_per_chunk=8", "seeds=2", "seed=5", "progress=false"]
+from conftest import CARTPOLE_TINY
+from helpers import assert_close, assert_frames_match, assert_trees_close
+
+# conftest's tiny CartPole (32 updates of 4 envs x 16 steps, 4 per compiled call), seeds 5 and 6.
+# Every program below is one of two shapes (8 rows, 2 rows), compiled once per process
+# (train.run caches them): the 2-row one is the session's cartpole_run program, the 8-row one
+# also trains test_checkpoint's NaN sweep.
+TINY = CARTPOLE_TINY + ["seed=5"]
 GRID = ["sweep.lr=[1e-4,1e-3]", "sweep.clip_eps=[0.1,0.3]"]
 POINTS = [(1e-4, 0.1), (1e-4, 0.3), (1e-3, 0.1), (1e-3, 0.3)]  # row order: first key slowest
 quiet = lambda *a, **k: None  # noqa: E731
@@ -49,24 +53,25 @@ def _by_row(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def test_grid_equals_separate_runs(grid_run, separate_runs):
-    """Row 2g+k of the 2x2 x 2-seed sweep is seed 5+k of grid point g run alone: bit-identical
-    metrics and parameters (each row is vmapped independently; XLA:CPU compiles the 8-row and
-    the 2-row program to the same per-row arithmetic here)."""
+    """Row 2g+k of the 2x2 x 2-seed sweep is seed 5+k of grid point g run alone (each row is
+    vmapped independently): the same episodes, counters and evaluation returns exactly, every
+    other metric and the parameters to float32 rounding (helpers.py: an 8-row and a 2-row program
+    are two programs; on an AMD EPYC, after 32 updates, up to 2e-6 apart on value_loss and
+    grad_norm, 4e-7 on explained_var; bit-exactness between two programs depends on the CPU)."""
     d, summary = grid_run
     df = _by_row(runs.read_metrics(d))
-    assert len(df) == 8 * 16
+    assert len(df) == 8 * 32
     cols = ["seed", "update", "env_steps", *METRIC_NAMES]
     for g, one in enumerate(separate_runs):
         np.testing.assert_array_equal(summary["final_return"][2 * g:2 * g + 2], one["final_return"])
-        for a, b in zip(jax.tree.leaves(summary["_state"]), jax.tree.leaves(one["_state"])):
-            np.testing.assert_array_equal(np.asarray(a)[2 * g:2 * g + 2], np.asarray(b))
+        assert_trees_close(jax.tree.map(lambda x: np.asarray(x)[2 * g:2 * g + 2], summary["_state"]),
+                           one["_state"])
         alone = _by_row(runs.read_metrics(one["run_dir"]))
         mine = df[df.row.isin([2 * g, 2 * g + 1])].reset_index(drop=True)
-        pd.testing.assert_frame_equal(mine[cols], alone[cols], check_dtype=False)
+        assert_frames_match(mine[cols], alone[cols])
         ev, ev1 = (_by_row(runs.read_metrics(x, "eval.csv")) for x in (d, one["run_dir"]))
         ecols = ["seed", "update", "return_det", "return_stoch", "length_det", "length_stoch"]
-        pd.testing.assert_frame_equal(ev[ev.row.isin([2 * g, 2 * g + 1])].reset_index(drop=True)[ecols],
-                                      ev1[ecols], check_dtype=False)
+        assert_frames_match(ev[ev.row.isin([2 * g, 2 * g + 1])].reset_index(drop=True)[ecols], ev1[ecols])
         assert summary["final_eval_return_det"][2 * g:2 * g + 2] == one["final_eval_return_det"]
     # the grid points really differ (the hyperparameters reached the program)
     assert not np.array_equal(summary["final_return"][0:2], summary["final_return"][4:6])
@@ -82,10 +87,10 @@ def test_rows_carry_hyperparameters(grid_run):
     assert first.seed.tolist() == [5, 6] * 4
     assert first.hp_lr.tolist() == pytest.approx([p[0] for p in POINTS for _ in (0, 1)])
     assert first.hp_clip_eps.tolist() == pytest.approx([p[1] for p in POINTS for _ in (0, 1)])
-    # the lr each row actually trained with (annealed: update u uses lr * (1 - (u-1)/16))
+    # the lr each row actually trained with (annealed: update u uses lr * (1 - (u-1)/32))
     for u in (1, 9):
         at = df[df["update"] == u]
-        np.testing.assert_allclose(at.lr, at.hp_lr * (1 - (u - 1) / 16), rtol=1e-6)
+        np.testing.assert_allclose(at.lr, at.hp_lr * (1 - (u - 1) / 32), rtol=1e-6)
     assert summary["rows"] == [{"row": i, "seed": 5 + i % 2,
                                 "hyper": {"lr": POINTS[i // 2][0], "clip_eps": POINTS[i // 2][1]}}
                                for i in range(8)]
@@ -97,7 +102,7 @@ def test_rows_carry_hyperparameters(grid_run):
     assert grid[3]["final_eval_return_det_mean"] == pytest.approx(np.mean(summary["final_eval_return_det"][6:8]))
     ev = runs.read_metrics(d, "eval.csv")
     assert list(ev.columns[:6]) == ["row", "seed", "hp_lr", "hp_clip_eps", "update", "env_steps"]
-    last = ev[ev["update"] == 16].sort_values("row")
+    last = ev[ev["update"] == 32].sort_values("row")
     assert last.hp_lr.tolist() == first.hp_lr.tolist() and last.seed.tolist() == first.seed.tolist()
     np.testing.assert_allclose(last.return_det, summary["final_eval_return_det"], rtol=1e-6)
     disk = runs.read_summary(d)
@@ -108,7 +113,8 @@ def test_rows_carry_hyperparameters(grid_run):
 
 def test_memory_split_gives_same_results(grid_run, separate_runs):
     """A memory limit that fits two rows per device trains the 8 rows as 4 sequential chunks
-    (the 2-row program) and writes the same numbers as the one-program sweep."""
+    (the 2-row program) and writes the same numbers as the one-program sweep: the same returns
+    exactly, the states to float32 rounding (two programs: helpers.py)."""
     d, summary = grid_run
     cfg = config.load(TINY + GRID)
     k = train.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
@@ -118,9 +124,8 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
     split = train.run(config.load(TINY + GRID + [f"memory_limit_mb={limit}"]), log=quiet)
     assert split["memory"]["row_chunks"] == 4 and split["memory"]["rows_per_chunk"] == 2
     assert split["rows"] == summary["rows"]
-    np.testing.assert_array_equal(split["final_return"], summary["final_return"])
-    for a, b in zip(jax.tree.leaves(split["_state"]), jax.tree.leaves(summary["_state"])):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(split["final_return"], summary["final_return"])  # CartPole: integer-valued
+    assert_trees_close(split["_state"], summary["_state"])
 
 
 # In a 4-device process: the CLI run of the 2x2 grid, then (same compiled program: 2 rows per
@@ -153,34 +158,31 @@ def sharded_runs(tmp_path_factory):
     return str(tmp / "run"), np.load(tmp / "padded.npz")
 
 
+@pytest.mark.slow  # a 4-device subprocess compiles its own programs
 def test_sharded_equals_unsharded(grid_run, sharded_runs):
     """Four XLA:CPU devices, 2 rows each, against the one-device sweep. The rows follow the same
     trajectories (every episode identical), and every metric agrees to float32 rounding, not
     bit for bit: XLA:CPU compiles the partitioned (shard_map) body with different fusions than
-    the same 2-row program unpartitioned (measured after 16 updates: <= 6e-6 absolute on metrics
-    of scale 1-10, <= 1e-6 on parameters). A one-device mesh is bit-exact (tests above)."""
+    the same 2-row program unpartitioned (measured: <= 6e-6 absolute on metrics of scale 1-10 after
+    16 updates of 64x64 networks on an Intel Xeon, <= 1e-6 after these 32 on an AMD EPYC)."""
     d, summary = grid_run
     out, _ = sharded_runs
     sharded = runs.read_summary(out)
     assert sharded["devices"] == 4 and sharded["rows"] == summary["rows"]
-    np.testing.assert_array_equal(sharded["final_return"], summary["final_return"])
-    a, b = _by_row(runs.read_metrics(out)), _by_row(runs.read_metrics(d))
-    exact = ["row", "seed", "hp_lr", "hp_clip_eps", "update", "env_steps", "episode_return",
-             "episode_length", "episodes", "lr"]
-    pd.testing.assert_frame_equal(a[exact], b[exact], check_dtype=False)
-    for name in METRIC_NAMES:
-        np.testing.assert_allclose(a[name], b[name], rtol=1e-5, atol=2e-5, err_msg=name)
+    np.testing.assert_array_equal(sharded["final_return"], summary["final_return"])  # CartPole: integer-valued
+    assert_frames_match(_by_row(runs.read_metrics(out)), _by_row(runs.read_metrics(d)))
 
 
+@pytest.mark.slow
 def test_sharded_padding_is_dropped(grid_run, sharded_runs):
     """6 rows on 4 devices run padded to 8 with copies of the last row; the outputs have 6 rows,
     equal to the matching rows of the 8-row sweep (episodes exactly, parameters to rounding)."""
     _, summary = grid_run
     _, r = sharded_runs
     assert int(r["n"]) == 6 and r["final"].shape == (6,) and r["w"].shape[0] == 6
-    np.testing.assert_array_equal(r["final"][:4], summary["final_return"][4:8])
+    np.testing.assert_array_equal(r["final"][:4], summary["final_return"][4:8])  # CartPole: integer-valued
     w8 = np.asarray(jax.tree.leaves(summary["_state"].params)[0])
-    np.testing.assert_allclose(r["w"][:4], w8[4:8], rtol=1e-5, atol=1e-5)
+    assert_close(r["w"][:4], w8[4:8])
 
 
 # ---- pure pieces (no compilation) ---------------------------------------------------------
@@ -293,9 +295,11 @@ def test_static_sweep_runs_programs(tmp_path, separate_runs):
     assert dirs == ["p00-num_steps=16", "p01-num_steps=8"]
     assert [p["program"] for p in meta["programs"]] == [{"num_steps": 16}, {"num_steps": 8}]
     s0, s1 = (runs.read_summary(str(d / x)) for x in dirs)
+    # p00 is the static configuration of the separate runs with the same 2 rows: the very same
+    # compiled program (train._program caches it), so equal bit for bit by construction
     np.testing.assert_array_equal(s0["final_return"], separate_runs[0]["final_return"])
     assert s1["rows"][1] == {"row": 1, "seed": 6, "hyper": {"num_steps": 8, "lr": 1e-4}}
     df = runs.read_metrics(str(d / dirs[1]))
     assert list(df.columns[:6]) == ["row", "seed", "hp_num_steps", "hp_lr", "update", "env_steps"]
-    assert (df.hp_num_steps == 8).all() and df["update"].max() == 1024 // (4 * 8)
-    assert df.env_steps.max() == 1024
+    assert (df.hp_num_steps == 8).all() and df["update"].max() == 2048 // (4 * 8)
+    assert df.env_steps.max() == 2048

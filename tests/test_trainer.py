@@ -10,9 +10,10 @@ import pytest
 from overlap_jax import config
 from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
-from conftest import load
+from conftest import TINY_NET, load
+from helpers import assert_close, assert_metrics_match, assert_trees_close
 
-TINY = ("env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=128")
+TINY = ("env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=128", *TINY_NET)
 
 
 @pytest.fixture(scope="module")
@@ -44,26 +45,24 @@ def test_metrics_shapes_and_finite(vmapped_run):
 def test_seed_k_of_vmapped_equals_single_run(vmapped_run):
     """Seed k trained inside a vmapped batch follows the same trajectory as the seed trained alone:
     identical episodes (every sampled action agreed) and parameters/metrics equal to float32
-    rounding. Bit-exactness does not hold on XLA:CPU: reductions are code-generated differently
-    for a [3, B] than for a [B] operand and differ in the last bit (measured: <= 1e-7 absolute
-    after 4 updates). optim.py removes the larger sources (Adam's pow, divisions by broadcast
-    scalars) that made whole trajectories diverge."""
+    rounding (helpers.py). Bit-exactness does not hold on XLA:CPU: reductions are code-generated
+    differently for a [3, B] than for a [B] operand and differ in the last bit (measured: <= 1e-7
+    absolute after 4 updates). optim.py removes the larger sources (Adam's pow, divisions by
+    broadcast scalars) that made whole trajectories diverge."""
     _, train, (state, metrics) = vmapped_run
     k = 1
     s1, m1 = jax.jit(train)(seed_keys(1, 1)[0])
-    for name in ("episode_return", "episode_length", "episodes"):
-        np.testing.assert_array_equal(np.asarray(metrics[name][k]), np.asarray(m1[name]), err_msg=name)
-    for name in METRIC_NAMES:
-        np.testing.assert_allclose(np.asarray(metrics[name][k]), np.asarray(m1[name]),
-                                   rtol=2e-5, atol=1e-6, err_msg=name)
-    for a, b in zip(jax.tree.leaves(state.params), jax.tree.leaves(s1.params)):
-        np.testing.assert_allclose(np.asarray(a[k]), np.asarray(b), rtol=1e-5, atol=1e-6)
+    assert_metrics_match(jax.tree.map(lambda x: x[k], metrics), m1, METRIC_NAMES + EVAL_NAMES)
+    assert_trees_close(jax.tree.map(lambda x: x[k], state.params), s1.params)
 
 
-def test_single_update_params_bit_exact_under_vmap():
+def test_single_update_under_vmap_equals_alone():
     """From the same initial states, one update (rollout, GAE, all epochs, Adam, clipping) gives
-    bit-identical parameters for a seed inside a vmapped batch and alone. (The initialisation
-    itself is only equal to rounding: its Gram-Schmidt mat-vecs compile differently batched.)"""
+    the same parameters for a seed inside a vmapped batch and alone, to float32 rounding
+    (helpers.py; bit for bit on the CPUs measured, Intel and AMD EPYC, but a [3]-row and an
+    unbatched program are two programs). Before optim.py, Adam's pow alone made them differ by
+    ~1e-4. (The initialisation itself is only equal to rounding: its Gram-Schmidt mat-vecs
+    compile differently batched.)"""
     cfg = load(*TINY, "algo=bppo")
     tr = Trainer(cfg.static)
     h = cfg.hyper.as_arrays()
@@ -72,8 +71,7 @@ def test_single_update_params_bit_exact_under_vmap():
     batched = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)
     p3 = jax.jit(jax.vmap(lambda st: tr.update(st, h)[0].params))(batched)
     p1 = jax.jit(lambda st: tr.update(st, h)[0].params)(states[1])
-    for a, b in zip(jax.tree.leaves(p3), jax.tree.leaves(p1)):
-        np.testing.assert_array_equal(np.asarray(a[1]), np.asarray(b))
+    assert_trees_close(jax.tree.map(lambda x: x[1], p3), p1)
 
 
 def test_seeds_differ(vmapped_run):
@@ -97,23 +95,24 @@ def test_hyper_is_traced_not_static():
 
 def test_vpg_and_penalised_algos_run():
     for algo in ("vpg", "trpo_kl", "bppo_kl"):
-        cfg = load("env=cartpole", "total_steps=512", "num_envs=4", "num_steps=128", f"algo={algo}")
+        cfg = load("env=cartpole", "total_steps=512", "num_envs=4", "num_steps=128", *TINY_NET,
+                   "eval_every=0", f"algo={algo}")
         _, m = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
         assert all(np.all(np.isfinite(v)) for v in m.values()), algo
 
 
 def test_evaluation_schedule_and_training_untouched():
     """Evaluations run after every eval_every-th update and after the last; they use their own
-    envs and RNG stream, so the training metrics equal those of a run without evaluation."""
-    tiny = ("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo")
+    envs and RNG stream, so the training metrics equal those of a run without evaluation: the
+    same episodes exactly, the rest to float32 rounding (two programs: helpers.py)."""
+    tiny = ("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo", *TINY_NET)
     keys = seed_keys(0, 2)
     _, m = jax.jit(jax.vmap(make_train(load(*tiny, "eval_every=3", "eval_episodes=3"))))(keys)
     _, m0 = jax.jit(jax.vmap(make_train(load(*tiny, "eval_every=0"))))(keys)
     assert set(m0) == set(METRIC_NAMES)
     evaluated = np.flatnonzero(np.isfinite(np.asarray(m["eval_return_det"][0])))
     np.testing.assert_array_equal(evaluated + 1, [3, 6, 8])
-    for name in METRIC_NAMES:
-        np.testing.assert_array_equal(np.asarray(m[name]), np.asarray(m0[name]), err_msg=name)
+    assert_metrics_match(m, m0, METRIC_NAMES)
     # CartPole pays 1 per step: return == length, within the 500-step limit
     for mode in ("det", "stoch"):
         r, n = np.asarray(m[f"eval_return_{mode}"]), np.asarray(m[f"eval_length_{mode}"])
@@ -123,8 +122,10 @@ def test_evaluation_schedule_and_training_untouched():
 
 def test_evaluate_matches_python_loop():
     """Trainer.evaluate's deterministic episodes equal a plain Python loop over the single-env
-    adapter from the same reset keys, with argmax actions, stopping at the first termination."""
-    cfg = load("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo")
+    adapter from the same reset keys, with argmax actions, stopping at the first termination.
+    Exact across the two programs: CartPole's return and length are step counts, equal whenever
+    every argmax agrees (logits within rounding of a tie would be needed to differ)."""
+    cfg = load("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo", *TINY_NET)
     tr = Trainer(cfg.static)
     state = jax.jit(tr.init)(jax.random.PRNGKey(3), cfg.hyper.as_arrays())
     n, key = 3, jax.random.PRNGKey(7)
@@ -148,12 +149,13 @@ def test_evaluate_matches_python_loop():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo,extra", [("ppo", ()), ("bppo", ()),
-                                        ("ppo", ("conventions=brax", "unroll_length=8"))],
-                         ids=["ppo", "bppo", "ppo-brax-conventions"])
+@pytest.mark.parametrize("algo,extra", [("bppo", ()), ("ppo", ("conventions=brax", "unroll_length=8"))],
+                         ids=["bppo", "ppo-brax-conventions"])
 def test_learns_cartpole(algo, extra):
-    """ppo and bppo (and ppo with brax's conventions, 8-step GAE segments for CartPole's 32-step
-    rollouts) reach mean return >= 475 on CartPole-v1 with the default budget."""
+    """Each algorithm family once, with the default budget: bppo with the default conventions and
+    ppo with brax's (8-step GAE segments for CartPole's 32-step rollouts) reach mean return
+    >= 475 on CartPole-v1. (Plain ppo, which learns as well, was a third run: its algorithm is
+    checked here with brax's conventions, the default conventions with bppo.)"""
     cfg = load("env=cartpole", f"algo={algo}", *extra)
     _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
@@ -193,7 +195,7 @@ def test_tanh_sample_entropy_in_the_update_uses_the_rollout_noise():
     u is the stored action and the reported entropy is computable from the batch alone."""
     cfg = load("env=mountain_car_continuous", "algo=ppo", "num_envs=4", "num_steps=16",
                "total_steps=64", "epochs=1", "minibatches=1", "network.squash=tanh",
-               "entropy=tanh_sample")
+               "entropy=tanh_sample", *TINY_NET)
     tr, hyper = Trainer(cfg.static), cfg.hyper.as_arrays()
     state = tr.init(jax.random.PRNGKey(0), hyper)
     _, k_roll, _ = jax.random.split(state.key, 3)
@@ -206,7 +208,7 @@ def test_tanh_sample_entropy_in_the_update_uses_the_rollout_noise():
     assert want < gauss - 1e-3  # the squashing term is really there
 
 
-SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64")
+SMALL = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=64", *TINY_NET)
 
 
 def _init(*overrides):
@@ -231,7 +233,7 @@ def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll=4):
     base = ("epochs=1", "minibatches=1", f"unroll_length={unroll}")
     _, _, _, (fixed, _) = _one_update(*base)
     _, _, _, (recomputed, _) = _one_update(*base, "recompute_adv=true")
-    assert _max_param_diff(fixed, recomputed) < 1e-6
+    assert_trees_close(fixed.params, recomputed.params)  # two programs, the same arithmetic
     more = ("epochs=2", "minibatches=2", f"unroll_length={unroll}")
     _, _, _, (fixed, _) = _one_update(*more)
     _, _, _, (recomputed, _) = _one_update(*more, "recompute_adv=true")
@@ -271,12 +273,13 @@ def test_unroll_length_cuts_gae_into_independent_segments():
 def test_obs_norm_update_before_trains_on_the_updated_normalisation():
     """With a negligible lr the policy does not move, so the ratios are exactly 1 when the update
     sees the rollout's normalisation ("after") and not 1 when the statistics absorbed the batch
-    first ("before", brax's order); the statistics after the update are the same."""
+    first ("before", brax's order); the statistics after the update are the same (to float32
+    rounding: two programs, helpers.py)."""
     _, _, _, (after, m_after) = _one_update("lr=1e-12", "anneal_lr=false")
     _, _, _, (before, m_before) = _one_update("lr=1e-12", "anneal_lr=false", "obs_norm_update=before")
     assert abs(float(m_after["ratio_max"]) - 1) < 1e-5 and abs(float(m_after["ratio_min"]) - 1) < 1e-5
     assert float(m_before["ratio_max"]) - float(m_before["ratio_min"]) > 1e-2
-    np.testing.assert_array_equal(after.obs_stats.mean, before.obs_stats.mean)
+    assert_trees_close(after.obs_stats, before.obs_stats)
 
 
 def test_lecun_uniform_init_every_layer():
