@@ -23,6 +23,9 @@ import yaml
 from overlap_jax import config, report, runs, surrogates, sweep, train
 from overlap_jax.config import ConfigError
 
+from conftest import CARTPOLE_TINY
+from helpers import assert_close
+
 IDS = tuple(surrogates.ALGOS)
 RNG = np.random.default_rng(0)
 N = 64
@@ -89,9 +92,9 @@ def test_multi_algo_loss_needs_an_index():
 
 # ---- configuration ----------------------------------------------------------------------------
 
-TINY = ["total_steps=512", "num_envs=4", "num_steps=16", "epochs=2", "minibatches=2",
-        "updates_per_chunk=4", "seeds=2", "seed=3", "progress=false", "eval_every=4",
-        "eval_episodes=2", "network.policy_hidden=[16]", "network.value_hidden=[16]"]
+# The shared tiny CartPole layout (conftest.CARTPOLE_TINY) without its algo: bppo trained alone
+# is then the session's cartpole_run itself.
+TINY = [o for o in CARTPOLE_TINY if not o.startswith(("env=", "algo="))]
 
 
 def test_rows_take_their_algos_yaml_values_and_swept_values_win():
@@ -142,21 +145,21 @@ quiet = lambda *a, **k: None  # noqa: E731
 
 
 def _compare_rows(multi: dict, alone: dict, k: int, seeds: int, discrete: bool = True) -> None:
-    """Rows k*seeds ... of ``multi`` against ``alone``: parameters to float32 rounding (the two
-    programs fuse the loss differently). Discrete actions: the same episodes (identical sampled
-    actions give identical integer-valued returns); continuous actions: the rewards depend on
-    the action values, so the returns too agree to float32 rounding."""
+    """Rows k*seeds ... of ``multi`` against ``alone`` (two programs: see tests/helpers.py).
+    Discrete actions: the same episodes (identical sampled actions give identical integer
+    returns); continuous actions: the rewards depend on the action values, so the returns, like
+    the parameters, agree to float32 rounding (the two programs fuse the loss differently)."""
     sl = slice(k * seeds, (k + 1) * seeds)
     for key in ("final_return", "final_eval_return_det"):
         if discrete:
             assert multi[key][sl] == alone[key], key
         else:
-            np.testing.assert_allclose(multi[key][sl], alone[key], rtol=1e-4, atol=1e-5, err_msg=key)
+            assert_close(multi[key][sl], alone[key], err_msg=key)
     for a, b in zip(jax.tree.leaves(multi["_state"]), jax.tree.leaves(alone["_state"])):
         a, b = np.asarray(a)[sl], np.asarray(b)
         if np.issubdtype(b.dtype, np.floating):
-            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
-        else:
+            assert_close(a, b)
+        else:  # counters and PRNG keys: exact by construction
             np.testing.assert_array_equal(a, b)
 
 
@@ -168,9 +171,12 @@ def cartpole_algo_rows(tmp_path_factory):
 
 
 @pytest.mark.parametrize("k, algo", list(enumerate(["ppo", "bppo", "btrpo", "trpo_kl", "vpg"])))
-def test_cartpole_algo_rows_equal_runs_alone(cartpole_algo_rows, k, algo):
+def test_cartpole_algo_rows_equal_runs_alone(cartpole_algo_rows, cartpole_run, k, algo):
     _, multi = cartpole_algo_rows
-    alone = train.run(config.load(["env=cartpole", *TINY, f"algo={algo}"]), None, log=quiet)
+    if algo == "bppo":  # the session's CARTPOLE_TINY run is bppo alone
+        alone = cartpole_run[1]
+    else:
+        alone = train.run(config.load(["env=cartpole", *TINY, f"algo={algo}"]), None, log=quiet)
     _compare_rows(multi, alone, k, 2)
 
 
