@@ -23,12 +23,15 @@ import tempfile
 
 # Before jax is imported: jax reads its JAX_* settings from the environment at import, and
 # subprocesses started by tests inherit them. Both thresholds off: the suite's programs are
-# small, and every one of them is compiled again somewhere.
-_CACHE_DIR = tempfile.mkdtemp(prefix="overlap_jax_test_xla_cache_")
-atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE_DIR
-os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
-os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
+# small, and every one of them is compiled again somewhere. OVERLAP_JAX_TEST_CACHE=0 turns the
+# cache off (to measure what it saves, or to rule it out).
+_CACHE_DIR = None
+if os.environ.get("OVERLAP_JAX_TEST_CACHE") != "0":
+    _CACHE_DIR = tempfile.mkdtemp(prefix="overlap_jax_test_xla_cache_")
+    atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE_DIR
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -36,14 +39,19 @@ import pytest  # noqa: E402
 import overlap_jax  # noqa: E402,F401  (sets the XLA:CPU flag before JAX initialises)
 from overlap_jax import config  # noqa: E402
 
-# in case jax was imported before this file (a plugin): the same settings, set directly
-jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+if _CACHE_DIR is not None:  # in case jax was imported before this file: the same, set directly
+    jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.
 TINY_NET = ["network.policy_hidden=[8]", "network.value_hidden=[8]"]
+
+# test_trainer's vmapped 3-seed run (cartpole, bppo, 2048 steps and these overrides) is also the
+# notebook's in-notebook task in test_report: one program, compiled by whichever runs first and
+# loaded from the compilation cache by the other (the notebook's kernel is another process).
+NOTEBOOK_OVERRIDES = ["num_envs=4", "num_steps=128", *TINY_NET]
 
 # The tiny CartPole configuration most run-level tests share (one compiled program set per
 # row count): 32 updates of 4 envs x 16 steps, 4 updates per compiled call, a checkpoint every

@@ -4,7 +4,10 @@ positive finite numbers, ratios come from the measured numbers and the table ren
 The ceiling and our trainer run on gymnax CartPole (compiles in seconds); brax PPO needs a Brax
 env, so the peer runs on inverted_pendulum with 4 envs and 8-unit networks, on Brax's spring
 backend: the harness does not depend on the backend, and spring compiles in about half MJX's time
-on CPU (MJX itself is covered by test_envs and test_checkpoint)."""
+on CPU (MJX itself is covered by test_envs and test_checkpoint).
+
+The tests that compile training programs or run brax are marked ``slow`` (the quick tier,
+``-m "not slow"``, leaves them out); the pure pieces run in both tiers."""
 
 from __future__ import annotations
 
@@ -18,9 +21,10 @@ import pytest
 
 from overlap_jax import bench, networks
 
+import conftest
 from conftest import experiment, load
 
-TINY_NET = ("network.policy_hidden=[8]", "network.value_hidden=[8]")
+TINY_NET = tuple(conftest.TINY_NET)
 CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=16", "minibatches=2", "epochs=1",
             "total_steps=4096", *TINY_NET)
 PENDULUM = ("env.backend=spring", "num_envs=4", "num_steps=8", "minibatches=1", "epochs=1", *TINY_NET)
@@ -51,6 +55,7 @@ def test_bench_times_training_without_evaluation():
     assert bench.load_config("cartpole", ["eval_every=5"]).static.eval_interval == 5
 
 
+@pytest.mark.slow
 def test_ceiling_times_real_steps(measured):
     cfg, ceil, _, _ = measured
     s = cfg.static
@@ -64,6 +69,7 @@ def test_ceiling_times_real_steps(measured):
     assert ceil["program_bytes"] is None or ceil["program_bytes"] > 0
 
 
+@pytest.mark.slow
 def test_ours_one_and_two_seeds(measured):
     cfg, _, one, two = measured
     for r, n in ((one, 1), (two, 2)):
@@ -78,6 +84,7 @@ def test_ours_one_and_two_seeds(measured):
         assert one["peak_bytes"] is None
 
 
+@pytest.mark.slow
 def test_peer_brax_ppo(peer_result):
     cfg, p = peer_result
     kw = p["kwargs"]
@@ -95,6 +102,7 @@ def test_peer_brax_ppo(peer_result):
     assert p["brax_training_sps"] >= 0.5 * p["env_steps_per_sec"]
 
 
+@pytest.mark.slow
 def test_ratios_and_table(measured, peer_result, tmp_path):
     _, ceil, one, two = measured
     _, p = peer_result
@@ -234,6 +242,7 @@ def test_parity_refuses_non_brax_env_before_compiling(capsys):
     assert len(err.splitlines()) == 1 and "needs a brax or playground env" in err
 
 
+@pytest.mark.slow
 def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
     """Brax PPO and ours on inverted_pendulum (spring), 2 evaluations, 1 seed each: both evaluate at
     the same env steps, with finite returns on the env's scale (1 per step alive)."""
@@ -289,18 +298,21 @@ def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "different evals" in err
 
 
+@pytest.mark.slow
 def test_compile_programs_script_times_four_programs(tmp_path):
     """experiments/compile_programs.py (the compile table in BENCHMARKS.md) on CartPole."""
     compile_programs = experiment("compile_programs")
 
     out = tmp_path / "c.json"
-    assert compile_programs.main(["--env", "cartpole", "--out", str(out)]) == 0
+    sets = [a for o in TINY_NET for a in ("--set", o)]
+    assert compile_programs.main(["--env", "cartpole", *sets, "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert set(res["compile_s"]) == {"init", "chunk_with_eval", "chunk_snapshots", "eval_program"}
     assert all(positive_finite(v) for v in res["compile_s"].values())
     assert res["versions"]["jax"]
 
 
+@pytest.mark.slow
 def test_profile_phases_times_segment_sgd(tmp_path):
     """experiments/profile_phases.py feeds its SGD program what Trainer.update does: Segments
     under recompute_adv (a transition batch there fails to run), and times every phase."""
@@ -309,7 +321,7 @@ def test_profile_phases_times_segment_sgd(tmp_path):
     out = tmp_path / "p.json"
     args = ["--env", "cartpole", "--seeds", "1", "--repeats", "1", "--phases", "collect,sgd,diag,update",
             "--out", str(out)]
-    for o in ("num_envs=4", "num_steps=16", "minibatches=2", "unroll_length=8", "recompute_adv=true"):
+    for o in ("num_envs=4", "num_steps=16", "minibatches=2", "unroll_length=8", "recompute_adv=true", *TINY_NET):
         args += ["--override", o]
     assert profile_phases.main(args) == 0
     rows = json.loads(out.read_text())["phases"]

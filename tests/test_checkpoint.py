@@ -23,7 +23,7 @@ import pandas as pd
 import pytest
 
 from overlap_jax import checkpoint, config, runs, train
-from overlap_jax.trainer import METRIC_NAMES, Trainer, seed_keys
+from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY as TINY, TINY_NET
 from helpers import assert_frames_match
@@ -166,31 +166,37 @@ def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
 
 @pytest.fixture(scope="module")
 def guarded():
-    """Three seeds, 2 good updates, then 2 updates where seed 1 alone has lr=1e30 (per-seed
-    Hyper, in_axes=0), against the same 2 updates with every lr good."""
-    cfg = config.load(TINY + ["seeds=3", "eval_every=0"])
-    tr = Trainer(cfg.static)
-    good = jax.tree.map(lambda x: jnp.full((3,), x), cfg.hyper.as_arrays())
+    """Eight seeds through the CLI's own 8-row programs (train._program: the ones test_sweep's
+    grid and the NaN sweep below run, so compiled once): 4 good updates, then 4 updates where seed
+    1 alone has lr=1e30 (per-row Hyper), against the same 4 updates with every lr good."""
+    from overlap_jax import sweep
+
+    cfg = config.load(TINY + ["seeds=8"])
+    mesh = sweep.row_mesh()
+    prog = train._program(cfg.static, 4, mesh)
+    keys, good = sweep.row_inputs(cfg, sweep.local_rows(cfg))
     bad = good.replace(lr=good.lr.at[1].set(1e30))
-    state0 = jax.jit(jax.vmap(tr.init))(seed_keys(0, 3), good)
-    chunk = jax.jit(jax.vmap(lambda st, h, u: tr.update_chunk(st, h, 2, u), in_axes=(0, 0, None)))
-    state2, _ = chunk(state0, good, 0)
-    ok_state, ok_m = chunk(state2, good, 2)
-    bad_state, bad_m = chunk(state2, bad, 2)
-    return state2, ok_state, ok_m, bad_state, bad_m
+    keys, good, bad = (sweep.place(x, mesh) for x in (keys, good, bad))
+    compiled = prog.compiled(keys, good, log=lambda *_: None)
+    copy = lambda t: jax.tree.map(jnp.copy, t)  # noqa: E731  (the chunk program donates its state)
+    state4, _ = prog.chunk(compiled, compiled[0](keys, good), good, 0)
+    ok_state, ok_m = prog.chunk(compiled, copy(state4), good, 1)
+    bad_state, bad_m = prog.chunk(compiled, copy(state4), bad, 1)
+    return state4, ok_state, ok_m, bad_state, bad_m
 
 
 def test_nonfinite_seed_frozen_others_bit_identical(guarded):
     """Exact by construction: ``ok`` and ``bad`` are the same compiled chunk program, and seeds 0
-    and 2 get the same inputs in both calls (no operation mixes rows)."""
-    state2, ok_state, ok_m, bad_state, bad_m = guarded
+    and 2-7 get the same inputs in both calls (no operation mixes rows)."""
+    state4, ok_state, ok_m, bad_state, bad_m = guarded
     nf = np.asarray(bad_m["nonfinite"])
-    assert nf[1, 0] != 0 and nf[1, 1] != 0 and nf[1, 0] & 4  # flagged at update 3: params blew up
-    assert not nf[[0, 2]].any() and not np.asarray(ok_m["nonfinite"]).any()
+    assert nf[1, 0] != 0 and nf[1, 1] != 0 and nf[1, 0] & 4  # flagged at update 5: params blew up
+    others = [0, 2, 3, 4, 5, 6, 7]
+    assert not nf[others].any() and not np.asarray(ok_m["nonfinite"]).any()
     pick = lambda t, i: jax.tree.map(lambda x: x[i], t)  # noqa: E731
-    _assert_same_tree(pick(bad_state, 1), pick(state2, 1))  # frozen at its last good state
-    assert int(bad_state.update[1]) == 2
-    for i in (0, 2):
+    _assert_same_tree(pick(bad_state, 1), pick(state4, 1))  # frozen at its last good state
+    assert int(bad_state.update[1]) == 4
+    for i in others:
         _assert_same_tree(pick(bad_state, i), pick(ok_state, i))
         for k in bad_m:
             np.testing.assert_array_equal(np.asarray(bad_m[k][i]), np.asarray(ok_m[k][i]), err_msg=k)

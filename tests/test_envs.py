@@ -89,6 +89,7 @@ def test_smoke_frozen_lake():
     assert spec.obs_dim == 16 and spec.action_dim == 4 and spec.discrete
 
 
+@pytest.mark.slow  # compiles an MJX reset
 def test_brax_adapter_spec_matches_a_real_reset():
     """The Brax adapter reads its sizes from the reset's abstract output (no MJX reset runs);
     they equal a real reset's. Training on MJX: test_checkpoint's Brax CLI test (bppo)."""
@@ -98,6 +99,7 @@ def test_brax_adapter_spec_matches_a_real_reset():
     assert obs.shape == (env.spec.obs_dim,)
 
 
+@pytest.mark.slow  # compiles a Playground (MJX) training program
 def test_smoke_playground_cartpole_swingup():
     spec, _ = _smoke("cartpole_swingup", "btrpo", "beta=0.05")
     assert spec.obs_dim == 5 and spec.action_dim == 1 and spec.max_episode_steps == 1000
@@ -112,6 +114,7 @@ def test_orthogonal_init_is_orthogonal():
         np.testing.assert_allclose(gram, np.eye(min(shape)), atol=2e-5)
 
 
+@pytest.mark.slow  # compiles two deep networks' initialisation
 def test_seed_vmapped_init_of_deep_networks_completes():
     """The Brax network layout (4x32 actor, 5x256 critic) initialised for 2 seeds in one vmapped
     program: with LAPACK QR (flax's orthogonal) this hung forever on XLA:CPU."""

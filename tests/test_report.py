@@ -19,7 +19,7 @@ from overlap_jax import config, report, runs, tblog, train
 from overlap_jax.config import ConfigError
 from overlap_jax.trainer import METRIC_NAMES
 
-from conftest import CARTPOLE_TINY
+from conftest import CARTPOLE_TINY, NOTEBOOK_OVERRIDES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SEEDS = 2  # of conftest.CARTPOLE_TINY
@@ -386,7 +386,9 @@ def test_notebook_executes(tiny_runs, tmp_path):
     from nbclient import NotebookClient
 
     nb = nbformat.read(os.path.join(ROOT, "notebooks", "explore_losses.ipynb"), as_version=4)
-    env = {"OVERLAP_NB_TOTAL_STEPS": "2048", "OVERLAP_NB_SEEDS": "2",
+    # test_trainer's vmapped_run program: loaded from the session's compilation cache if compiled
+    env = {"OVERLAP_NB_TOTAL_STEPS": "2048", "OVERLAP_NB_SEEDS": "3",
+           "OVERLAP_NB_OVERRIDES": " ".join(NOTEBOOK_OVERRIDES),
            "OVERLAP_RUN_DIRS": os.pathsep.join([tiny_runs["ppo"], tiny_runs["bppo"]])}
     old = {k: os.environ.get(k) for k in list(env) + ["PYTHONPATH"]}
     os.environ.update(env, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))

@@ -242,21 +242,25 @@ def test_pad_unpad_and_process_share():
 
 
 def test_static_sweep_programs_compose_like_the_command_line():
+    """A static key splits programs; the swept algos are rows of each (issue 21), each row with
+    the traced values its YAML gives, as ``algo=<id>`` would."""
     cfg = config.load(["env=cartpole", "sweep.algo=[ppo,btrpo]", "sweep.network.policy_hidden=[[32],[16,16]]",
                        "sweep.lr=[1e-3,3e-3]"])
     progs = sweep.programs(cfg)
     assert [(p.static.algo, p.static.policy_hidden) for p in progs] == [
-        ("ppo", (32,)), ("ppo", (16, 16)), ("btrpo", (32,)), ("btrpo", (16, 16))]
-    assert progs[2].hyper.beta == 1.0  # algo/btrpo.yaml's default came with algo=btrpo
-    assert all(p.sweep == (("lr", (1e-3, 3e-3)),) and not p.static_sweep for p in progs)
-    assert progs[1].program == (("algo", "ppo"), ("network.policy_hidden", (16, 16)))
-    assert sweep.hp_keys(progs[1]) == ["algo", "network.policy_hidden", "lr"]
-    assert sweep.rows(progs[1])[0].hyper == {"algo": "ppo", "network.policy_hidden": (16, 16), "lr": 1e-3}
-    assert sweep.program_dirname(1, progs[1].program) == "p01-algo=ppo,policy_hidden=16x16"
+        ("ppo+btrpo", (32,)), ("ppo+btrpo", (16, 16))]
+    per_algo = dict(progs[1].algo_hyper)
+    assert per_algo["btrpo"].beta == 1.0  # algo/btrpo.yaml's default, as algo=btrpo brings it
+    assert per_algo["ppo"].beta == config.load(["algo=ppo"]).hyper.beta
+    assert all(dict(p.sweep)["lr"] == (1e-3, 3e-3) and not p.static_sweep for p in progs)
+    assert progs[1].program == (("network.policy_hidden", (16, 16)),)
+    assert sweep.program_dirname(1, progs[1].program) == "p01-policy_hidden=16x16"
+    algos = [r.hyper["algo"] for r in sweep.rows(progs[1])]  # algo x lr x seeds
+    assert len(algos) == 2 * 2 * cfg.seeds and algos.count("btrpo") == len(algos) // 2
 
 
 BAD = [
-    (["sweep.foo=[1,2]"], "sweep.foo cannot be swept; sweepable: lr"),
+    (["sweep.foo=[1,2]"], "sweep.foo cannot be swept; sweepable: algo, lr"),
     (["sweep.seeds=[1,2]"], "sweep.seeds cannot be swept"),
     (["sweep.lr=[]"], "sweep.lr is an empty list"),
     (["sweep.lr=3e-4"], "sweep.lr must be a list"),

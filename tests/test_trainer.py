@@ -10,14 +10,15 @@ import pytest
 from overlap_jax import config
 from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
-from conftest import TINY_NET, load
+from conftest import NOTEBOOK_OVERRIDES, TINY_NET, load
 from helpers import assert_close, assert_metrics_match, assert_trees_close
 
-TINY = ("env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=128", *TINY_NET)
+TINY = ("env=cartpole", "total_steps=2048", *NOTEBOOK_OVERRIDES)  # 4 updates of 4 envs x 128 steps
 
 
 @pytest.fixture(scope="module")
 def vmapped_run():
+    """3 seeds in one program: the notebook's in-notebook task too (conftest.NOTEBOOK_OVERRIDES)."""
     cfg = load(*TINY, "algo=bppo")
     train = make_train(cfg)
     return cfg, train, jax.jit(jax.vmap(train))(seed_keys(0, 3))
@@ -81,16 +82,20 @@ def test_seeds_differ(vmapped_run):
 
 
 def test_hyper_is_traced_not_static():
-    """Changing lr / clip_eps / beta reuses one compiled program (they are inputs)."""
+    """Changing lr / clip_eps / beta / adam_eps reuses one compiled program (they are inputs), and
+    the changes reach the update: beta is reported, adam_eps moves the parameters. (This test
+    also holds what test_adam_eps_is_a_traced_hyperparameter checked, on its own program.)"""
     cfg = load(*TINY, "algo=btrpo")
     tr = Trainer(cfg.static)
     h = cfg.hyper.as_arrays()
     f = jax.jit(lambda key, h: tr.update(tr.init(key, h), h))
-    f(jax.random.PRNGKey(0), h)
+    s1, _ = f(jax.random.PRNGKey(0), h)
     h2 = h.replace(lr=h.lr * 3, clip_eps=h.clip_eps * 0.5, beta=h.beta + 1.0)
     _, m2 = f(jax.random.PRNGKey(0), h2)
+    s3, _ = f(jax.random.PRNGKey(0), h.replace(adam_eps=h.adam_eps * 1e5))  # 1e-5 -> 1
     assert f._cache_size() == 1
     assert float(m2["beta"]) == pytest.approx(float(h.beta) + 1.0)
+    assert _max_param_diff(s1, s3) > 1e-5
 
 
 def test_vpg_and_penalised_algos_run():
@@ -229,12 +234,13 @@ def _max_param_diff(a, b) -> float:
 
 def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll=4):
     """With one epoch of one minibatch the critic is still the rollout's when the loss recomputes
-    GAE, so recomputing must change nothing; with more minibatches it must."""
+    GAE, so recomputing must change nothing; with more minibatches it must (the recomputing
+    program with 2 minibatches is the next test's)."""
     base = ("epochs=1", "minibatches=1", f"unroll_length={unroll}")
     _, _, _, (fixed, _) = _one_update(*base)
     _, _, _, (recomputed, _) = _one_update(*base, "recompute_adv=true")
     assert_trees_close(fixed.params, recomputed.params)  # two programs, the same arithmetic
-    more = ("epochs=2", "minibatches=2", f"unroll_length={unroll}")
+    more = ("minibatches=2", f"unroll_length={unroll}")
     _, _, _, (fixed, _) = _one_update(*more)
     _, _, _, (recomputed, _) = _one_update(*more, "recompute_adv=true")
     assert _max_param_diff(fixed, recomputed) > 1e-4
@@ -307,17 +313,3 @@ def test_conventions_brax_sets_every_option_and_command_line_wins():
     ant = load("env=ant").static
     assert (ant.unroll_length, ant.recompute_adv, ant.obs_norm_update, ant.init) == (0, False, "after", "orthogonal")
     assert load("env=humanoid", "conventions=brax", "unroll_length=20").static.unroll_length == 20
-
-
-def test_adam_eps_is_a_traced_hyperparameter():
-    """adam_eps enters the program as an argument: changing it changes the update, not the
-    compiled program."""
-    cfg = load(*SMALL)
-    tr = Trainer(cfg.static)
-    step = jax.jit(tr.update)
-    outs = []
-    for eps in (1e-5, 1.0):
-        hyper = cfg.hyper.replace(adam_eps=eps).as_arrays()
-        outs.append(step(tr.init(jax.random.PRNGKey(0), hyper), hyper)[0])
-    assert step._cache_size() == 1
-    assert _max_param_diff(*outs) > 1e-5
