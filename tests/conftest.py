@@ -25,10 +25,16 @@ import tempfile
 # subprocesses started by tests inherit them. Both thresholds off: the suite's programs are
 # small, and every one of them is compiled again somewhere. OVERLAP_JAX_TEST_CACHE=0 turns the
 # cache off (to measure what it saves, or to rule it out).
+# Under pytest-xdist (``-n 2``) the workers inherit the directory from the controller, which made
+# it (a worker imports this file after the controller did), so they share one cache; only the
+# process that made the directory removes it.
 _CACHE_DIR = None
 if os.environ.get("OVERLAP_JAX_TEST_CACHE") != "0":
-    _CACHE_DIR = tempfile.mkdtemp(prefix="overlap_jax_test_xla_cache_")
-    atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
+    _CACHE_DIR = os.environ.get("OVERLAP_JAX_TEST_CACHE_DIR")
+    if not _CACHE_DIR:
+        _CACHE_DIR = tempfile.mkdtemp(prefix="overlap_jax_test_xla_cache_")
+        os.environ["OVERLAP_JAX_TEST_CACHE_DIR"] = _CACHE_DIR
+        atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE_DIR
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
