@@ -7,7 +7,7 @@ the local devices, split into sequential chunks when they would not fit in memor
   ``seed=seed+k``, so every row is the run you would get by setting those values by hand.
   The traced hyperparameters (``config.Hyper``) get a leading axis R and are vmapped together
   with the keys: one compiled program trains every row.
-* **Programs.** Shape-changing keys (``config.SWEEP_STATIC``: num_envs, algo, network sizes, ...)
+* **Programs.** Shape-changing keys (``config.SWEEP_STATIC``: env, num_envs, network sizes, ...)
   cannot share a program: each combination is composed as if given on the command line and
   trained as its own program, in its own sub-directory ``RUN_DIR/p<i>-<key=value...>/`` (a
   complete run directory), listed in ``RUN_DIR/sweep.json``.
