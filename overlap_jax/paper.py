@@ -572,11 +572,11 @@ def claims_section(suite: Suite, est, means) -> list[str]:
 
 
 def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, command: str,
-                  not_run: str) -> str:
+                  not_run: str, reps: int = 2000) -> str:
     """``out/RESULTS.md``; returns its path."""
-    est = estimates(scores) if len(scores) else {}
+    est = estimates(scores, reps) if len(scores) else {}
     done = [j.env for j in jobs if j.status == "finished"]
-    means = mean_iqm(scores, done) if done else {}
+    means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: the paper's comparison, re-run", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable; the GPU calls that ran it: "
              "`experiments/gpu_paper.sh`). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
@@ -587,7 +587,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              "method runs at one setting: the env's YAML layout and shared values, and "
              + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
              "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "
-             "bootstrap CIs (rliable, 2000 resamples). Failed (NaN-guarded) rows are left out and counted.",
+             f"bootstrap CIs (rliable, {reps} resamples). Failed (NaN-guarded) rows are left out and counted.",
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
     lines += claims_section(suite, est, means)
@@ -653,6 +653,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--restart", action="store_true", help="retrain envs left without a checkpoint")
     p.add_argument("--not-run-reason", default="no finished run under --out yet",
                    help="what RESULTS.md says for an env that has not been run")
+    p.add_argument("--reps", type=int, default=2000,
+                   help="bootstrap replications of every CI (default 2000; fewer for a quick look)")
     p.add_argument("overrides", nargs="*", help="key=value overrides for every env (e.g. num_envs=64)")
     return p
 
@@ -662,7 +664,7 @@ def _split(x: str | None) -> list[str] | None:
 
 
 def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_run: str,
-              log: Callable[[str], None] = print) -> str:
+              log: Callable[[str], None] = print, reps: int = 2000) -> str:
     """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
     from overlap_jax import report
 
@@ -671,12 +673,12 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
     write_scores(scores, os.path.join(out, "scores.csv"))
     done = [j.run_dir for j in jobs if j.status == "finished"]
     if done:
-        report.write_report(done, os.path.join(out, "report"), baseline="ppo")
+        report.write_report(done, os.path.join(out, "report"), baseline="ppo", reps=reps)
     if suite.name == "mujoco":
         fig = next((f for f in (ratio_figure(j, os.path.join(out, "humanoid_ratios.png"))
                                 for j in jobs if j.env == "humanoid") if f), None)
         log(f"figure: {fig}" if fig else "figure: humanoid (ppo, bppo) has not finished")
-    path = write_results(suite, jobs, out, scores, command, not_run)
+    path = write_results(suite, jobs, out, scores, command, not_run, reps)
     log(f"wrote {path}")
     return path
 
@@ -690,6 +692,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         suite = SUITES[a.suite]
         if a.seeds is not None and a.seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {a.seeds}")
+        if a.reps < 10:
+            raise ConfigError(f"--reps must be >= 10, got {a.reps}")
         out = a.out or os.path.join("results", "paper", suite.name)
         jobs = plan(suite, out, _split(a.envs), _split(a.algos), a.seeds, a.budget_scale, a.overrides)
         for j in jobs:  # every program composes and validates before anything trains
@@ -709,7 +713,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for j in jobs:  # results of other settings are never mixed into the tables
             if j.status == "finished":
                 _check_same_program(j)
-        summarize(suite, jobs, out, command, a.not_run_reason)
+        summarize(suite, jobs, out, command, a.not_run_reason, reps=a.reps)
 
     return runs.cli_exit(body)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import atexit
 import functools
+import importlib.metadata
 import os
 import shutil
 import tempfile
@@ -39,6 +40,25 @@ if os.environ.get("OVERLAP_JAX_TEST_CACHE") != "0":
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 
+# Faster XLA:CPU compiles for the suite (set before jax starts; CLI subprocesses and the
+# notebook's kernel inherit them): LLVM's optimisation passes off, and the older elemental
+# emitters instead of the MLIR fusion emitters. Together they cut a tiny program's compile from
+# about 20 s to 4 s on the 2-core machine; these programs run for seconds, so faster machine code
+# would not pay for itself. Only how fast the compiled code runs changes, not what it computes
+# (measured: the tiny CartPole run's returns are identical), and every program of the suite is
+# compiled the same way, so comparisons between programs mean what they meant. The flags exist
+# in the jaxlib versions pyproject allows (an unknown flag would abort XLA, so other versions get
+# none); OVERLAP_JAX_TEST_XLA_OPT=1 keeps XLA's defaults, to run the suite as users compile.
+_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+if os.environ.get("OVERLAP_JAX_TEST_XLA_OPT") != "1" and \
+        "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    try:
+        _jaxlib = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        _jaxlib = ""
+    if _jaxlib.startswith(("0.10.", "0.11.")):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
@@ -49,6 +69,11 @@ if _CACHE_DIR is not None:  # in case jax was imported before this file: the sam
     jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+# What XLA:CPU compiles with by default (the suite's _FAST_COMPILE, above, is not): for the few
+# tests that run long enough for machine-code speed to matter, e.g. ``jax.jit(f,
+# compiler_options=USER_OPTIMISATION)`` in the learning tests (about 3x faster to run there).
+USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
 
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.

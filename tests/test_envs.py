@@ -99,10 +99,11 @@ def test_brax_adapter_spec_matches_a_real_reset():
     assert obs.shape == (env.spec.obs_dim,)
 
 
-@pytest.mark.slow  # compiles a Playground (MJX) training program
-def test_smoke_playground_cartpole_swingup():
-    spec, _ = _smoke("cartpole_swingup", "btrpo", "beta=0.05")
-    assert spec.obs_dim == 5 and spec.action_dim == 1 and spec.max_episode_steps == 1000
+def test_playground_cartpole_swingup_spec():
+    """The Playground adapter's sizes (read from an abstract reset: nothing compiles). Training on
+    Playground, end to end: test_paper's dmc tiny run (cartpole_swingup, ppo and bppo rows)."""
+    spec = make_env("cartpole_swingup").spec
+    assert spec.obs_dim == 5 and spec.action_dim == 1 and spec.max_episode_steps == 1000 and not spec.discrete
 
 
 def test_orthogonal_init_is_orthogonal():

@@ -40,6 +40,7 @@ def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     (["dmc", "--algos", "ppo,wpo"], "the dmc suite has no algo 'wpo'"),
     (["classic", "--budget-scale", "0"], "--budget-scale must be a positive number"),
     (["classic", "--seeds", "0"], "--seeds must be >= 1"),
+    (["classic", "--reps", "5"], "--reps must be >= 10"),
     (["classic", "--envs", "cartpole", "lr=-1"], "lr must be > 0"),
 ])
 def test_bad_arguments_end_in_one_line(capsys, args, message):
@@ -99,8 +100,9 @@ def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
 
 
 def _tiny(suite: str, env: str, scale: float, out: str, *more: str) -> int:
+    # 50 bootstrap resamples: rliable's bootstrap is most of a report's time at the default 2000
     return paper.main([suite, "--envs", env, "--algos", "ppo,bppo", "--seeds", "2", "--out", out,
-                       "--budget-scale", str(scale), *TINY, *more])
+                       "--budget-scale", str(scale), "--reps", "50", *TINY, *more])
 
 
 def _check_outputs(out: str, suite: paper.Suite, env: str) -> str:
@@ -112,6 +114,7 @@ def _check_outputs(out: str, suite: paper.Suite, env: str) -> str:
     for other in suite.envs:
         assert f"### {other}" in text
     assert text.count("not run: no finished run under --out yet") >= len(suite.envs) - 1
+    assert "(rliable, 50 resamples)" in text
     assert "## The paper's claims" in text and "| claim (the paper) | verdict | our numbers |" in text
     return text
 
@@ -137,7 +140,9 @@ def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
 @pytest.mark.slow
 def test_mujoco_tiny_run(tmp_path):
     out = str(tmp_path / "mujoco")
-    assert _tiny("mujoco", "inverted_pendulum", 6.4e-6, out) == 0  # 64 steps: 2 updates
+    # 64 steps: 2 updates; Brax's spring backend compiles in about half MJX's time, and nothing
+    # the suite does depends on the backend (MJX training: test_checkpoint's Brax CLI test)
+    assert _tiny("mujoco", "inverted_pendulum", 6.4e-6, out, "env.backend=spring") == 0
     _check_outputs(out, paper.MUJOCO, "inverted_pendulum")
 
 

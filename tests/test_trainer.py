@@ -10,7 +10,7 @@ import pytest
 from overlap_jax import config
 from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
-from conftest import NOTEBOOK_OVERRIDES, TINY_NET, load
+from conftest import NOTEBOOK_OVERRIDES, TINY_NET, USER_OPTIMISATION, load
 from helpers import assert_close, assert_metrics_match, assert_trees_close
 
 TINY = ("env=cartpole", "total_steps=2048", *NOTEBOOK_OVERRIDES)  # 4 updates of 4 envs x 128 steps
@@ -162,7 +162,8 @@ def test_learns_cartpole(algo, extra):
     >= 475 on CartPole-v1. (Plain ppo, which learns as well, was a third run: its algorithm is
     checked here with brax's conventions, the default conventions with bppo.)"""
     cfg = load("env=cartpole", f"algo={algo}", *extra)
-    _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(0, cfg.seeds))
+    train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
+    _, m = train(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
     evaluated = np.asarray(m["eval_return_det"])[:, -1]  # the last update is always evaluated
     print(algo, final, evaluated)
