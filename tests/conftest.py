@@ -124,3 +124,21 @@ def cartpole_run(tmp_path_factory) -> tuple[str, dict]:
     d = str(tmp_path_factory.mktemp("cartpole_run") / "run")
     cfg = config.load(CARTPOLE_TINY + [f"run_dir={d}"])
     return d, train.run(cfg, runs.prepare(cfg), log=lambda *_: None)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The longest tests first: the ``slow`` tests that use no module-scoped fixture (moving
+    those would split a module's tests around a fixture set up twice; session-scoped ones live
+    for the whole run anyway). Under
+    pytest-xdist (``-n 2``) both workers then start on them, and the run does not end waiting for
+    one long test that happened to come last."""
+    def alone(item) -> bool:
+        defs = getattr(item, "_fixtureinfo", None)
+        scopes = {d.scope for fd in (defs.name2fixturedefs.values() if defs else ()) for d in fd}
+        return item.get_closest_marker("slow") is not None and scopes <= {"function", "session"}
+    first = [i for i in items if alone(i)]
+    # longest first (measured: the learning tests, then the MJX / brax runs); xdist hands the
+    # first tests out in turn, so the two learning tests go to different workers
+    order = ("learns_cartpole", "brax_train_checkpoint", "dmc_tiny", "parity_tiny", "mujoco_tiny")
+    first.sort(key=lambda i: next((k for k, n in enumerate(order) if n in i.name), len(order)))
+    items[:] = first + [i for i in items if not alone(i)]
