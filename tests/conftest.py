@@ -41,15 +41,16 @@ if os.environ.get("OVERLAP_JAX_TEST_CACHE") != "0":
     os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 
 # Faster XLA:CPU compiles for the suite (set before jax starts; CLI subprocesses and the
-# notebook's kernel inherit them): LLVM's optimisation passes off, and the older elemental
-# emitters instead of the MLIR fusion emitters. Together they cut a tiny program's compile from
-# about 20 s to 4 s on the 2-core machine; these programs run for seconds, so faster machine code
-# would not pay for itself. Only how fast the compiled code runs changes, not what it computes
-# (measured: the tiny CartPole run's returns are identical), and every program of the suite is
-# compiled the same way, so comparisons between programs mean what they meant. The flags exist
-# in the jaxlib versions pyproject allows (an unknown flag would abort XLA, so other versions get
-# none); OVERLAP_JAX_TEST_XLA_OPT=1 keeps XLA's defaults, to run the suite as users compile.
-_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+# notebook's kernel inherit it): LLVM's optimisation passes off, about half of a tiny training
+# program's compile time on the 2-core machine; these programs run for seconds, so faster machine
+# code would not pay for itself. Only how fast the compiled code runs changes, not what it
+# computes (measured: the tiny CartPole run's returns are identical, and every cross-program
+# comparison holds at helpers.py's tolerances). XLA's older elemental emitters
+# (--xla_cpu_use_fusion_emitters=false) would halve the compile again, but they made the 4-device
+# run drift past those tolerances, so they stay off. The flag exists in the jaxlib versions
+# pyproject allows (an unknown flag would abort XLA, so other versions get none);
+# OVERLAP_JAX_TEST_XLA_OPT=1 keeps XLA's defaults, to run the suite as users compile.
+_FAST_COMPILE = "--xla_backend_optimization_level=0"
 if os.environ.get("OVERLAP_JAX_TEST_XLA_OPT") != "1" and \
         "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     try:
@@ -73,7 +74,7 @@ if _CACHE_DIR is not None:  # in case jax was imported before this file: the sam
 # What XLA:CPU compiles with by default (the suite's _FAST_COMPILE, above, is not): for the few
 # tests that run long enough for machine-code speed to matter, e.g. ``jax.jit(f,
 # compiler_options=USER_OPTIMISATION)`` in the learning tests (about 3x faster to run there).
-USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
+USER_OPTIMISATION = {"xla_backend_optimization_level": 3}
 
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.

@@ -23,15 +23,12 @@ import pandas as pd
 # training for tens of updates carries it to ~1e-6. Measured: a grid row of an 8-row program
 # against the same run in a 2-row one, 32 updates (AMD EPYC): <= 2e-6 absolute on value_loss and
 # grad_norm (scale 1-10); sharded over 4 devices against 1: <= 1e-6, and <= 6e-6 on metrics of
-# scale 1-10 after 16 updates of 64x64 networks (Intel Xeon); with the suite's fast-compile
-# flags (conftest._FAST_COMPILE: other machine code, the same arithmetic) the sharded run's
-# ratio_p99 drifts to 2.3e-5 relative after 128 updates (AMD EPYC). RTOL bounds that, with margin
-# for other CPUs, on quantities of scale >= ~0.1; a wrong row, key or hyperparameter differs by
-# orders of magnitude more. ATOL is for quantities that can be near zero
+# scale 1-10 after 16 updates of 64x64 networks (Intel Xeon). RTOL bounds that, with margin for
+# other CPUs, on quantities of scale >= ~0.1. ATOL is for quantities that can be near zero
 # (explained_var, policy_loss, kl, h2, log-ratio means, small weights), where no relative bound
 # holds: 1 - x for x near 1 keeps the absolute rounding of x (~1e-7) and loses the relative one
 # (measured there: <= 4e-7 absolute, up to 1e-2 relative).
-RTOL = 5e-5
+RTOL = 2e-5
 ATOL = 2e-6
 
 # Exact in every program by construction: counts and integers (a sum of integers < 2**24 is exact
