@@ -26,7 +26,7 @@ import tempfile
 # subprocesses started by tests inherit them. Both thresholds off: the suite's programs are
 # small, and every one of them is compiled again somewhere. OVERLAP_JAX_TEST_CACHE=0 turns the
 # cache off (to measure what it saves, or to rule it out).
-# Under pytest-xdist (``-n 2``) the workers inherit the directory from the controller, which made
+# Under pytest-xdist (``-n auto``) the workers inherit the directory from the controller, which made
 # it (a worker imports this file after the controller did), so they share one cache; only the
 # process that made the directory removes it.
 _CACHE_DIR = None
@@ -127,19 +127,19 @@ def cartpole_run(tmp_path_factory) -> tuple[str, dict]:
     return d, train.run(cfg, runs.prepare(cfg), log=lambda *_: None)
 
 
-def pytest_collection_modifyitems(config, items):
+def pytest_collection_modifyitems(items):
     """The longest tests first: the ``slow`` tests that use no module-scoped fixture (moving
     those would split a module's tests around a fixture set up twice; session-scoped ones live
-    for the whole run anyway). Under
-    pytest-xdist (``-n 2``) both workers then start on them, and the run does not end waiting for
-    one long test that happened to come last."""
+    for the whole run anyway). Under pytest-xdist (``-n auto``) both workers then start on them,
+    and the run does not end waiting for one long test that happened to come last."""
     def alone(item) -> bool:
         defs = getattr(item, "_fixtureinfo", None)
         scopes = {d.scope for fd in (defs.name2fixturedefs.values() if defs else ()) for d in fd}
         return item.get_closest_marker("slow") is not None and scopes <= {"function", "session"}
-    first = [i for i in items if alone(i)]
+    moved = {id(i) for i in items if alone(i)}
+    first = [i for i in items if id(i) in moved]
     # longest first (measured: the learning tests, then the MJX / brax runs); xdist hands the
     # first tests out in turn, so the two learning tests go to different workers
     order = ("learns_cartpole", "brax_train_checkpoint", "dmc_tiny", "parity_tiny", "mujoco_tiny")
     first.sort(key=lambda i: next((k for k, n in enumerate(order) if n in i.name), len(order)))
-    items[:] = first + [i for i in items if not alone(i)]
+    items[:] = first + [i for i in items if id(i) not in moved]
