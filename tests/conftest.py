@@ -41,16 +41,16 @@ if os.environ.get("OVERLAP_JAX_TEST_CACHE") != "0":
     os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "-1"
 
 # Faster XLA:CPU compiles for the suite (set before jax starts; CLI subprocesses and the
-# notebook's kernel inherit it): LLVM's optimisation passes off, about half of a tiny training
-# program's compile time on the 2-core machine; these programs run for seconds, so faster machine
-# code would not pay for itself. Only how fast the compiled code runs changes, not what it
-# computes (measured: the tiny CartPole run's returns are identical, and every cross-program
-# comparison holds at helpers.py's tolerances). XLA's older elemental emitters
-# (--xla_cpu_use_fusion_emitters=false) would halve the compile again, but they made the 4-device
-# run drift past those tolerances, so they stay off. The flag exists in the jaxlib versions
+# notebook's kernel inherit it): LLVM's optimisation passes off and XLA's elemental emitters
+# instead of the fusion emitters, together about a quarter of a tiny training program's default
+# compile time on the 2-core machine (measured 11.3 s -> 6.6 s -> 3.1 s); these programs run for
+# seconds, so faster machine code would not pay for itself. Only the rounding of a few operations
+# and the speed change, not what is computed: every cross-program comparison holds at helpers.py's
+# tolerances, except that a partitioned (shard_map) program drifts further from the unpartitioned
+# one with the elemental emitters (helpers.SHARDED_TOL). The flags exist in the jaxlib versions
 # pyproject allows (an unknown flag would abort XLA, so other versions get none);
 # OVERLAP_JAX_TEST_XLA_OPT=1 keeps XLA's defaults, to run the suite as users compile.
-_FAST_COMPILE = "--xla_backend_optimization_level=0"
+_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 if os.environ.get("OVERLAP_JAX_TEST_XLA_OPT") != "1" and \
         "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     try:
@@ -74,7 +74,8 @@ if _CACHE_DIR is not None:  # in case jax was imported before this file: the sam
 # What XLA:CPU compiles with by default (the suite's _FAST_COMPILE, above, is not): for the few
 # tests that run long enough for machine-code speed to matter, e.g. ``jax.jit(f,
 # compiler_options=USER_OPTIMISATION)`` in the learning tests (about 3x faster to run there).
-USER_OPTIMISATION = {"xla_backend_optimization_level": 3}
+USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
+
 
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.

@@ -30,6 +30,11 @@ import pandas as pd
 # (measured there: <= 4e-7 absolute, up to 1e-2 relative).
 RTOL = 2e-5
 ATOL = 2e-6
+# A row-partitioned (shard_map, 4 devices) program against the unpartitioned one, when the suite
+# compiles with XLA's elemental emitters (conftest): the same episodes, and float metrics within
+# <= 2e-4 absolute (grad_norm, of scale ~2) and <= 7e-5 (logr_min, explained_var, near zero) after
+# 32 updates (AMD EPYC; with the fusion emitters <= 1e-6). (rtol, atol), about 3x that.
+SHARDED_TOL = (2e-4, 2e-4)
 
 # Exact in every program by construction: counts and integers (a sum of integers < 2**24 is exact
 # in any order), the update / env-step counters, the lr schedule (one elementwise IEEE operation of
@@ -50,14 +55,14 @@ def _is_exact(name: str, exact: Iterable[str]) -> bool:
     return name in exact or name.startswith("hp_")
 
 
-def assert_close(a: Any, b: Any, err_msg: str = "") -> None:
-    """Float arrays from two programs: equal to float32 rounding (``RTOL``, ``ATOL``; NaN = NaN)."""
-    np.testing.assert_allclose(np.asarray(a, np.float64), np.asarray(b, np.float64), rtol=RTOL,
-                               atol=ATOL, equal_nan=True, err_msg=err_msg)
+def assert_close(a: Any, b: Any, err_msg: str = "", tol: tuple[float, float] = (RTOL, ATOL)) -> None:
+    """Float arrays from two programs: equal to float32 rounding (``tol`` = (rtol, atol); NaN = NaN)."""
+    np.testing.assert_allclose(np.asarray(a, np.float64), np.asarray(b, np.float64), rtol=tol[0],
+                               atol=tol[1], equal_nan=True, err_msg=err_msg)
 
 
-def assert_frames_match(a: pd.DataFrame, b: pd.DataFrame, exact: Iterable[str] = CARTPOLE_EXACT
-                        ) -> None:
+def assert_frames_match(a: pd.DataFrame, b: pd.DataFrame, exact: Iterable[str] = CARTPOLE_EXACT,
+                        tol: tuple[float, float] = (RTOL, ATOL)) -> None:
     """metrics.csv / eval.csv frames (same rows in the same order) of two programs: the same
     columns, ``exact`` columns (and every ``hp_*``) equal, every other column ``assert_close``."""
     exact = frozenset(exact)
@@ -68,7 +73,7 @@ def assert_frames_match(a: pd.DataFrame, b: pd.DataFrame, exact: Iterable[str] =
     pd.testing.assert_frame_equal(a[same], b[same], check_dtype=False)
     for c in a.columns:
         if c not in same:
-            assert_close(a[c].to_numpy(float), b[c].to_numpy(float), err_msg=c)
+            assert_close(a[c].to_numpy(float), b[c].to_numpy(float), err_msg=c, tol=tol)
 
 
 def assert_metrics_match(a: dict[str, Any], b: dict[str, Any], names: Iterable[str],

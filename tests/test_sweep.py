@@ -18,7 +18,7 @@ from overlap_jax import config, runs, sweep, train
 from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY
-from helpers import assert_close, assert_frames_match, assert_trees_close
+from helpers import SHARDED_TOL, assert_close, assert_frames_match, assert_trees_close
 
 # conftest's tiny CartPole (32 updates of 4 envs x 16 steps, 4 per compiled call), seeds 5 and 6.
 # Every program below is one of two shapes (8 rows, 2 rows), compiled once per process
@@ -163,14 +163,15 @@ def test_sharded_equals_unsharded(grid_run, sharded_runs):
     """Four XLA:CPU devices, 2 rows each, against the one-device sweep. The rows follow the same
     trajectories (every episode identical), and every metric agrees to float32 rounding, not
     bit for bit: XLA:CPU compiles the partitioned (shard_map) body with different fusions than
-    the same 2-row program unpartitioned (measured: <= 6e-6 absolute on metrics of scale 1-10 after
-    16 updates of 64x64 networks on an Intel Xeon, <= 1e-6 after these 32 on an AMD EPYC)."""
+    the same 2-row program unpartitioned (measured with XLA's default emitters: <= 6e-6 absolute on
+    metrics of scale 1-10 after 16 updates of 64x64 networks on an Intel Xeon, <= 1e-6 after these
+    32 on an AMD EPYC; with the suite's elemental emitters up to 2e-4: ``SHARDED_TOL``)."""
     d, summary = grid_run
     out, _ = sharded_runs
     sharded = runs.read_summary(out)
     assert sharded["devices"] == 4 and sharded["rows"] == summary["rows"]
     np.testing.assert_array_equal(sharded["final_return"], summary["final_return"])  # CartPole: integer-valued
-    assert_frames_match(_by_row(runs.read_metrics(out)), _by_row(runs.read_metrics(d)))
+    assert_frames_match(_by_row(runs.read_metrics(out)), _by_row(runs.read_metrics(d)), tol=SHARDED_TOL)
 
 
 @pytest.mark.slow
@@ -182,7 +183,7 @@ def test_sharded_padding_is_dropped(grid_run, sharded_runs):
     assert int(r["n"]) == 6 and r["final"].shape == (6,) and r["w"].shape[0] == 6
     np.testing.assert_array_equal(r["final"][:4], summary["final_return"][4:8])  # CartPole: integer-valued
     w8 = np.asarray(jax.tree.leaves(summary["_state"].params)[0])
-    assert_close(r["w"][:4], w8[4:8])
+    assert_close(r["w"][:4], w8[4:8], tol=SHARDED_TOL)
 
 
 # ---- pure pieces (no compilation) ---------------------------------------------------------
