@@ -128,14 +128,29 @@ def cartpole_run(tmp_path_factory) -> tuple[str, dict]:
     return d, train.run(cfg, runs.prepare(cfg), log=lambda *_: None)
 
 
+# Module fixtures that train several runs (a report's or an error test's trio, algo rows): the
+# tests that read them are ``slow`` as well, so the quick tier (``-m "not slow"``) builds none.
+SLOW_FIXTURES = frozenset({"tiny_runs", "trio", "cartpole_algo_rows"})
+
+
+def _fixtures(item) -> dict:
+    defs = getattr(item, "_fixtureinfo", None)
+    return defs.name2fixturedefs if defs else {}
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by marker
 def pytest_collection_modifyitems(items):
-    """The longest tests first: the ``slow`` tests that use no module-scoped fixture (moving
+    """Marks the readers of ``SLOW_FIXTURES`` ``slow``; then puts the longest tests first: the
+    ``slow`` tests that use no module-scoped fixture (moving
     those would split a module's tests around a fixture set up twice; session-scoped ones live
     for the whole run anyway). Under pytest-xdist (``-n auto``) both workers then start on them,
     and the run does not end waiting for one long test that happened to come last."""
+    for item in items:
+        if SLOW_FIXTURES & set(_fixtures(item)):
+            item.add_marker(pytest.mark.slow)
+
     def alone(item) -> bool:
-        defs = getattr(item, "_fixtureinfo", None)
-        scopes = {d.scope for fd in (defs.name2fixturedefs.values() if defs else ()) for d in fd}
+        scopes = {d.scope for fd in _fixtures(item).values() for d in fd}
         return item.get_closest_marker("slow") is not None and scopes <= {"function", "session"}
     moved = {id(i) for i in items if alone(i)}
     first = [i for i in items if id(i) in moved]

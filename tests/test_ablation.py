@@ -85,6 +85,7 @@ def _settings(args):
     return ablation.settings(args, ablation.plan(args, "mountain_car_continuous")[0][3])
 
 
+@pytest.mark.slow
 def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
     """--tables beta --merge: the clip table already in --out is kept (records round-trip through
     scores.csv with their types), beside the new beta table, each with its own command; another

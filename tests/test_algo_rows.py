@@ -180,6 +180,7 @@ def test_cartpole_algo_rows_equal_runs_alone(cartpole_algo_rows, cartpole_run, k
     _compare_rows(multi, alone, k, 2)
 
 
+@pytest.mark.slow
 def test_continuous_algo_rows_with_wpo_equal_runs_alone():
     """wpo's W2 penalty reads the Gaussians' parameters: wpo's row (beside a ppo row, whose
     equality with ppo alone the CartPole test checks) equals wpo trained alone."""

@@ -133,6 +133,7 @@ def test_same_seed_twice_identical_metrics(full, tmp_path):
     assert _read(f"{d}/eval.csv") == _read(f"{full[0]}/eval.csv")
 
 
+@pytest.mark.slow
 def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
     """A real process gets SIGTERM while it compiles: it finishes the chunk, checkpoints, writes
     an interrupted summary, prints the resume command and exits 0. Its rows equal the in-process
@@ -456,12 +457,13 @@ def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
     assert rc == 2 and len(err.splitlines()) == 1 and fragment in err, err
 
 
-@pytest.mark.slow  # MJX training and evaluation in two subprocesses
+@pytest.mark.slow  # MJX training, and evaluation in a subprocess
 def test_brax_train_checkpoint_evaluate_render(tmp_path):
     """A Brax (MJX) bppo run through both command lines: every metric is finite, its checkpoints
     (zero-size pipeline arrays included) load, and ``render=true`` draws one episode with
     MuJoCo's renderer where OSMesa is installed (MUJOCO_GL chosen by ``evaluate``), else writes
-    Brax's HTML viewer. Subprocesses: MUJOCO_GL is read when MuJoCo is first imported."""
+    Brax's HTML viewer. The evaluation runs in a subprocess: MUJOCO_GL is read when MuJoCo is
+    first imported (training does not render, so it runs here)."""
     from PIL import Image
 
     from overlap_jax.evaluate import osmesa_available
@@ -469,10 +471,8 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     d = str(tmp_path / "ip")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     common = dict(cwd=ROOT, env=env, capture_output=True, text=True, timeout=480)
-    r = subprocess.run([sys.executable, "-m", "overlap_jax.train", "env=inverted_pendulum", "algo=bppo",
-                        "seeds=2", "total_steps=1024", "num_envs=8", "num_steps=16", *TINY_NET,
-                        "eval_every=0", "progress=false", f"run_dir={d}"], **common)
-    assert r.returncode == 0, r.stderr[-2000:]
+    assert train.main(["env=inverted_pendulum", "algo=bppo", "seeds=2", "total_steps=1024", "num_envs=8",
+                       "num_steps=16", *TINY_NET, "eval_every=0", "progress=false", f"run_dir={d}"]) == 0
     assert checkpoint.latest(d) == 8
     m = runs.read_metrics(d)
     assert len(m) == 2 * 8 and set(METRIC_NAMES) <= set(m.columns)
@@ -552,6 +552,7 @@ def spans():
     return ["seeds=4", f"memory_limit_mb={2.5 * per_row / 2**20}"]
 
 
+@pytest.mark.slow
 def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
     """Two spans of two rows: the checkpoints number span 0 as 1..32 and span 1 as 33..64 and
     hold all four rows. Stopped at 40 (span 1, update 8) with checkpoint 40 lost, the run resumes
@@ -594,6 +595,7 @@ def test_resume_refuses_another_row_count(full, tmp_path, capsys):
     assert rc == 2 and "holds 2 seeds/rows but this run has 3" in err
 
 
+@pytest.mark.slow
 def test_static_sweep_stop_and_resume(tmp_path):
     """sweep.num_steps=[16,8]: stopped after 8 updates of the first program, the sweep resumes
     from RUN_DIR: program 0 from its checkpoint, program 1 from the start; both end identical

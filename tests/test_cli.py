@@ -91,6 +91,7 @@ def test_unwritable_run_dir(tmp_path, capsys):
     assert "cannot write to run_dir" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_run_directory(tmp_path):
     d = tmp_path / "run"
     rc = train.main([f"run_dir={d}", "total_steps=2048", "seeds=2", "seed=3", "progress=false",

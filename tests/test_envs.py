@@ -78,12 +78,14 @@ def _smoke(env_name: str, algo: str, *extra: str):
     return spec, m
 
 
+@pytest.mark.slow
 def test_smoke_mountain_car_continuous_wpo():
     spec, m = _smoke("mountain_car_continuous", "wpo", "beta=0.1")
     assert spec.obs_dim == 2 and spec.action_dim == 1 and not spec.discrete
     assert np.all(np.asarray(m["penalty"]) >= 0)
 
 
+@pytest.mark.slow
 def test_smoke_frozen_lake():
     spec, _ = _smoke("frozen_lake", "bppo_bc")
     assert spec.obs_dim == 16 and spec.action_dim == 4 and spec.discrete
@@ -99,6 +101,7 @@ def test_brax_adapter_spec_matches_a_real_reset():
     assert obs.shape == (env.spec.obs_dim,)
 
 
+@pytest.mark.slow
 def test_playground_cartpole_swingup_spec():
     """The Playground adapter's sizes (read from an abstract reset: nothing compiles). Training on
     Playground, end to end: test_paper's dmc tiny run (cartpole_swingup, ppo and bppo rows)."""

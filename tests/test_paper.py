@@ -17,6 +17,7 @@ TINY = ["num_envs=4", "num_steps=8", "epochs=2", "minibatches=2", "network.polic
         "network.value_hidden=[16]", "eval_episodes=2", "progress=false"]
 
 
+@pytest.mark.slow
 def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     """mujoco: six envs of 4 algos x 9 seeds at 10M steps; classic: wpo only where actions are
     continuous, each algo with the beta of the paper's table, two entropies x 4 seeds."""
@@ -119,6 +120,7 @@ def _check_outputs(out: str, suite: paper.Suite, env: str) -> str:
     return text
 
 
+@pytest.mark.slow
 def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
     out = str(tmp_path / "classic")
     assert _tiny("classic", "cartpole", 0.005, out) == 0

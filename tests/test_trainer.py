@@ -98,6 +98,7 @@ def test_hyper_is_traced_not_static():
     assert _max_param_diff(s1, s3) > 1e-5
 
 
+@pytest.mark.slow
 def test_vpg_and_penalised_algos_run():
     for algo in ("vpg", "trpo_kl", "bppo_kl"):
         cfg = load("env=cartpole", "total_steps=512", "num_envs=4", "num_steps=128", *TINY_NET,
@@ -106,6 +107,7 @@ def test_vpg_and_penalised_algos_run():
         assert all(np.all(np.isfinite(v)) for v in m.values()), algo
 
 
+@pytest.mark.slow
 def test_evaluation_schedule_and_training_untouched():
     """Evaluations run after every eval_every-th update and after the last; they use their own
     envs and RNG stream, so the training metrics equal those of a run without evaluation: the
@@ -157,11 +159,13 @@ def test_evaluate_matches_python_loop():
 @pytest.mark.parametrize("algo,extra", [("bppo", ()), ("ppo", ("conventions=brax", "unroll_length=8"))],
                          ids=["bppo", "ppo-brax-conventions"])
 def test_learns_cartpole(algo, extra):
-    """Each algorithm family once, with the default budget: bppo with the default conventions and
-    ppo with brax's (8-step GAE segments for CartPole's 32-step rollouts) reach mean return
-    >= 475 on CartPole-v1. (Plain ppo, which learns as well, was a third run: its algorithm is
-    checked here with brax's conventions, the default conventions with bppo.)"""
-    cfg = load("env=cartpole", f"algo={algo}", *extra)
+    """Each algorithm family once, with 3/4 of the default budget (150k steps): bppo with the
+    default conventions and ppo with brax's (8-step GAE segments for CartPole's 32-step rollouts)
+    reach mean return >= 475 on CartPole-v1. (Measured on the 2-core AMD EPYC: every seed of both
+    at 500 with 100k steps, and 1 of 4 ppo and 3 of 4 bppo seeds below 475 with 60k. Plain ppo,
+    which learns as well, was a third run: its algorithm is checked here with brax's conventions,
+    the default conventions with bppo.)"""
+    cfg = load("env=cartpole", f"algo={algo}", "total_steps=150000", *extra)
     train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
     _, m = train(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
@@ -195,6 +199,7 @@ def test_tanh_sample_entropy_against_hand_computed():
     assert float(g[0]) < 0 < float(g[1])  # u = 0.8 and -1.4: the bonus pushes both towards 0
 
 
+@pytest.mark.slow
 def test_tanh_sample_entropy_in_the_update_uses_the_rollout_noise():
     """In the loss, entropy=tanh_sample evaluates log(1 - tanh(u)^2) at mean + std * noise with
     the rollout's noise; with one epoch of one minibatch the loss sees the rollout's policy, so
@@ -233,6 +238,7 @@ def _max_param_diff(a, b) -> float:
                for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)))
 
 
+@pytest.mark.slow
 def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll=4):
     """With one epoch of one minibatch the critic is still the rollout's when the loss recomputes
     GAE, so recomputing must change nothing; with more minibatches it must (the recomputing
