@@ -138,6 +138,32 @@ def _fixtures(item) -> dict:
     return defs.name2fixturedefs if defs else {}
 
 
+def _group_by_module_fixtures(items) -> None:
+    """Under pytest-xdist's ``--dist loadgroup`` (pyproject's addopts), the tests that share a
+    module-scoped fixture, directly or through another, run on one worker (``xdist_group``), so the
+    fixture is built once, not once per worker (measured: a 30 s fixture built twice); the
+    other tests go to whichever worker is free."""
+    parent: dict = {}
+
+    def find(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    shared = {}
+    for item in items:
+        names = [(item.module.__name__, n) for n, fd in _fixtures(item).items()
+                 if any(d.scope in ("module", "class", "package") for d in fd)]
+        for a in names[1:]:
+            parent[find(a)] = find(names[0])
+        if names:
+            shared[id(item)] = names[0]
+    for item in items:
+        if id(item) in shared:
+            module, name = find(shared[id(item)])
+            item.add_marker(pytest.mark.xdist_group(f"{module}:{name}"))
+
+
 @pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by marker
 def pytest_collection_modifyitems(items):
     """Marks the readers of ``SLOW_FIXTURES`` ``slow``; then puts the longest tests first: the
@@ -148,6 +174,7 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if SLOW_FIXTURES & set(_fixtures(item)):
             item.add_marker(pytest.mark.slow)
+    _group_by_module_fixtures(items)
 
     def alone(item) -> bool:
         scopes = {d.scope for fd in _fixtures(item).values() for d in fd}

@@ -129,6 +129,7 @@ def test_merge_keeps_other_tables_with_their_provenance(tmp_path, capsys):
         assert what in err and len(err.splitlines()) == 1, err
 
 
+@pytest.mark.slow
 def test_main_merge_end_to_end(tmp_path, monkeypatch):
     """main() with --merge, training replaced by fake summaries: the second invocation keeps the
     first one's table and provenance and records its own, read-back programs included."""

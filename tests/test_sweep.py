@@ -289,6 +289,7 @@ def test_bad_sweep_one_line_exit_2(argv, fragment, capsys, tmp_path):
     assert not os.listdir(tmp_path)
 
 
+@pytest.mark.slow  # two programs, one per static value
 def test_static_sweep_runs_programs(tmp_path, separate_runs):
     """sweep.num_steps=[16,8]: two programs, two run directories; the first is the plain
     configuration (equal to the separate run), every line carries hp_num_steps and hp_lr."""
