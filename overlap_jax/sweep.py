@@ -40,6 +40,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from overlap_jax import config as config_lib
 from overlap_jax.config import HYPER_FIELDS, Config, Hyper
+from overlap_jax.rollout import Transition
 
 AXIS = "rows"
 
@@ -168,19 +169,25 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
     internals that never leave a step (MJX contact buffers) are not in it: the compiled
     program's own figure is checked after compiling (``train.run``).
     """
-    from overlap_jax.rollout import rollout
-
     s = trainer.static
     state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), hyper)
-
-    def one_rollout(st):
-        return rollout(trainer.apply, trainer.head, trainer.env, st.params, st.obs_stats,
-                       s.normalize_obs, st.env_state, st.key, s.num_steps)[1]
-
-    traj = jax.eval_shape(one_rollout, state)
+    traj = s.num_steps * tree_bytes(jax.eval_shape(lambda st: transition_shapes(trainer, st), state))
     activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden)) * 4
-    return int(3 * tree_bytes(state) + 4 * tree_bytes(traj) + 1.25 * activations
+    return int(3 * tree_bytes(state) + 4 * traj + 1.25 * activations
                + 4 * updates_per_call * n_metrics)
+
+
+def transition_shapes(trainer: Any, state: Any) -> Transition:
+    """One rollout step's ``Transition`` (for its shapes) from the policy alone: the env's step
+    is not traced, which on MJX costs seconds; what it returns has the observation's shape and
+    the dtypes that ``VecEnv.step`` gives (float32 rewards and returns, bool flags, int32 steps)."""
+    vs = state.env_state
+    dist_params, value = trainer.apply(state.params, vs.obs)
+    raw = trainer.head.dist(dist_params).sample(seed=state.key)
+    logp = trainer.head.dist(dist_params).log_prob(raw)
+    reward = jnp.zeros(vs.t.shape, jnp.float32)
+    flag = jnp.zeros(vs.t.shape, bool)
+    return Transition(vs.obs, raw, logp, value, reward, flag, flag, vs.obs, dist_params, reward, vs.t)
 
 
 def compiled_bytes(compiled: Any) -> int | None:

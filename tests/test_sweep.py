@@ -189,6 +189,24 @@ def test_sharded_padding_is_dropped(grid_run, sharded_runs):
 # ---- pure pieces (no compilation) ---------------------------------------------------------
 
 
+@pytest.mark.parametrize("overrides", [["env=cartpole"], ["env=mountain_car_continuous", "algo=wpo"]])
+def test_memory_estimate_traces_no_env_step_and_counts_the_rollout(overrides):
+    """The memory planner's transition (policy only, no env step traced) has the shapes and
+    dtypes of one step of the real rollout."""
+    from overlap_jax.rollout import rollout
+    from overlap_jax.trainer import Trainer
+
+    cfg = config.load(overrides)
+    tr, s = Trainer(cfg.static), cfg.static
+    st = jax.eval_shape(tr.init, jax.random.PRNGKey(0), cfg.hyper.as_arrays())
+    real = jax.eval_shape(lambda st: rollout(tr.apply, tr.head, tr.env, st.params, st.obs_stats,
+                                             s.normalize_obs, st.env_state, st.key, s.num_steps)[1], st)
+    one = jax.eval_shape(lambda st: sweep.transition_shapes(tr, st), st)
+    assert jax.tree.structure(real) == jax.tree.structure(one)
+    assert [(x.shape[1:], x.dtype) for x in jax.tree.leaves(real)] == [(x.shape, x.dtype) for x in jax.tree.leaves(one)]
+    assert s.num_steps * sweep.tree_bytes(one) == sweep.tree_bytes(real)
+
+
 def test_rows_order_and_keys():
     cfg = config.load(["seeds=3", "seed=2", "sweep.lr=[1e-4,1e-3]", "sweep.gamma=[0.9,0.99]"])
     r = sweep.rows(cfg)
