@@ -53,6 +53,7 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from overlap_jax.config import CONF_DIR, ConfigError
+from overlap_jax.runs import iqm  # noqa: F401  (part of this module's API: rliable's IQM)
 
 REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
 RATIO_METRICS = ("ratio_mean", "ratio_p99", "ratio_max", "ratio_min")
@@ -426,14 +427,6 @@ def performance_profiles(score_dict: Mapping[str, np.ndarray], taus: np.ndarray 
     with _numpy_seed(seed):
         prof, cis = library.create_performance_profile(dict(score_dict), taus, reps=reps)
     return taus, prof, cis
-
-
-def iqm(x: np.ndarray) -> float:
-    """IQM of a score array (``rliable.metrics.aggregate_iqm``: 25%-trimmed mean over all
-    entries)."""
-    from rliable import metrics
-
-    return float(metrics.aggregate_iqm(np.asarray(x, np.float64)))
 
 
 def scored_mask(scores) -> np.ndarray:

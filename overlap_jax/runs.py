@@ -268,11 +268,12 @@ def versions() -> dict[str, str]:
     return out
 
 
-def iqm(x: Sequence[float]) -> float:
-    """Interquartile mean (mean of the middle 50%, scipy's trim_mean at 25%)."""
+def iqm(x: Sequence[float] | np.ndarray) -> float:
+    """Interquartile mean over every entry (the mean of the middle 50%: scipy's trim_mean at 25%,
+    which is what ``rliable.metrics.aggregate_iqm`` computes; the one IQM of the package)."""
     from scipy.stats import trim_mean
 
-    return float(trim_mean(np.asarray(x, dtype=np.float64), 0.25))
+    return float(trim_mean(np.asarray(x, dtype=np.float64), 0.25, axis=None))
 
 
 def write_summary(run_dir: str, summary: dict[str, Any]) -> None:

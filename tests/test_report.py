@@ -39,6 +39,12 @@ def test_iqm_by_hand():
     # sorted: 0 1 2 3 10 20 30 100 -> the middle half 2 3 10 20
     assert report.iqm(x) == pytest.approx((2 + 3 + 10 + 20) / 4, abs=1e-12)
     assert report.iqm(np.arange(8.0)) == pytest.approx(3.5, abs=1e-12)
+    # the package's one IQM (runs.iqm: summaries, evaluate, reports) is rliable's
+    from rliable import metrics
+
+    y = np.random.default_rng(0).normal(size=(9, 4))
+    assert report.iqm is runs.iqm
+    assert runs.iqm(y) == pytest.approx(float(metrics.aggregate_iqm(y)), abs=1e-12)
 
 
 def test_aggregate_equals_rliable_and_hand():
