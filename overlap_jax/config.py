@@ -173,7 +173,6 @@ HYPER_RANGES: dict[str, Range] = {
 }
 HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper) if f.name != "algo_index")
 """The traced hyperparameters (float32), in declaration order."""
-STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Static))
 
 
 @dataclass(frozen=True)
