@@ -52,6 +52,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from overlap_jax import runs
 from overlap_jax.config import CONF_DIR, ConfigError
 from overlap_jax.runs import iqm  # noqa: F401  (part of this module's API: rliable's IQM)
 
@@ -129,7 +130,7 @@ def _read_csv(path: str, required: Sequence[str]):
     import pandas as pd
 
     try:
-        df = pd.read_csv(path)
+        df = pd.read_csv(runs.csv_path(path))
     except FileNotFoundError:
         raise ConfigError(f"{path}: missing") from None
     except (OSError, ValueError) as e:  # pandas' EmptyDataError / ParserError are ValueErrors

@@ -289,11 +289,17 @@ def read_summary(run_dir: str) -> dict[str, Any]:
         return json.load(f)
 
 
+def csv_path(path: str) -> str:
+    """``path``, or ``path + ".gz"`` where only that exists (a finished run's metrics.csv
+    compressed for a repository, e.g. under results/; pandas reads either)."""
+    return path + ".gz" if not os.path.exists(path) and os.path.exists(path + ".gz") else path
+
+
 def read_metrics(run_dir: str, filename: str = "metrics.csv"):
-    """``metrics.csv`` (or ``eval.csv``) as a pandas DataFrame."""
+    """``metrics.csv`` (or ``eval.csv``; either may be gzipped: ``csv_path``) as a pandas DataFrame."""
     import pandas as pd
 
-    return pd.read_csv(os.path.join(run_dir, filename))
+    return pd.read_csv(csv_path(os.path.join(run_dir, filename)))
 
 
 def command_line() -> str:

@@ -378,6 +378,22 @@ def test_tensorboard_event_files(tiny_runs):
     assert not os.path.exists(os.path.join(tiny_runs["bppo"], "tb"))  # logger=csv: no tb/
 
 
+def test_gzipped_metrics_read_like_the_csv(cartpole_run, tmp_path):
+    """A finished run committed with metrics.csv.gz (results/) reads as the plain CSV would."""
+    import gzip
+    import shutil
+
+    src, _ = cartpole_run
+    d = str(tmp_path / "run")
+    shutil.copytree(src, d, ignore=shutil.ignore_patterns("checkpoints"))
+    want = runs.read_metrics(d)
+    with open(os.path.join(d, "metrics.csv"), "rb") as f, gzip.open(os.path.join(d, "metrics.csv.gz"), "wb") as g:
+        shutil.copyfileobj(f, g)
+    os.remove(os.path.join(d, "metrics.csv"))
+    pd.testing.assert_frame_equal(runs.read_metrics(d), want)
+    pd.testing.assert_frame_equal(report._read_csv(os.path.join(d, "metrics.csv"), ("seed", "update")), want)
+
+
 def test_logger_key_validated():
     with pytest.raises(ConfigError, match="logger must be csv or tensorboard"):
         config.load(["logger=wandb"])
