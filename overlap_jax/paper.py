@@ -578,8 +578,9 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     done = [j.env for j in jobs if j.status == "finished"]
     means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: the paper's comparison, re-run", "",
-             f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable; the GPU calls that ran it: "
-             "`experiments/gpu_paper.sh`). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
+             f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
+             + ("; the GPU calls that ran it: `experiments/gpu_paper.sh`" if suite.platform == "gpu" else "; on CPU")
+             + "). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
              "the versions and device of each run are in its `summary.json`.", "",
              f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
              f"- Rows: {', '.join(suite.algos)}" + (f" x entropy {suite.ent_coefs}" if suite.ent_coefs else "")
