@@ -183,8 +183,9 @@ def transition_shapes(trainer: Any, state: Any) -> Transition:
     the dtypes that ``VecEnv.step`` gives (float32 rewards and returns, bool flags, int32 steps)."""
     vs = state.env_state
     dist_params, value = trainer.apply(state.params, vs.obs)
-    raw = trainer.head.dist(dist_params).sample(seed=state.key)
-    logp = trainer.head.dist(dist_params).log_prob(raw)
+    dist = trainer.head.dist(dist_params)
+    raw = dist.sample(seed=state.key)
+    logp = dist.log_prob(raw)
     reward = jnp.zeros(vs.t.shape, jnp.float32)
     flag = jnp.zeros(vs.t.shape, bool)
     return Transition(vs.obs, raw, logp, value, reward, flag, flag, vs.obs, dist_params, reward, vs.t)

@@ -76,7 +76,6 @@ if _CACHE_DIR is not None:  # in case jax was imported before this file: the sam
 # compiler_options=USER_OPTIMISATION)`` in the learning tests (about 3x faster to run there).
 USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
 
-
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.
 TINY_NET = ["network.policy_hidden=[8]", "network.value_hidden=[8]"]
