@@ -6,7 +6,7 @@
 # already committed there are read back, not retrained; then results/paper/SUITE comes back
 # WITHOUT checkpoints as $OUT/paper_<suite>.tgz, with the training log and a GPU memory log.
 # Merge here:  tar xzf paper_<suite>.tgz   (in the repo root; it holds results/paper/<suite>/...)
-#              gzip -9 results/paper/<suite>/*/run/metrics.csv   (committed gzipped: docs/paper.md)
+#              (metrics.csv stays local, not committed: docs/paper.md)
 #              python -m overlap_jax.paper <suite> --summarize
 #
 # The plan, one call each (well inside 10 minutes; the humanoid estimate is from 9-row throughput):
