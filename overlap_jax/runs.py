@@ -24,6 +24,7 @@ measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).
 from __future__ import annotations
 
 import csv
+import io
 import datetime as _dt
 import json
 import os
@@ -37,6 +38,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from overlap_jax.config import Config, ConfigError, to_dict
+from overlap_jax.rows import as_rows, hp_text
+from overlap_jax.stats import iqm  # noqa: F401  (runs.iqm: the package's one IQM)
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
@@ -206,10 +209,6 @@ class MetricsWriter:
         """``metrics[name]`` has shape [len(rows), K] for updates first_update .. +K-1;
         ``updates`` selects some of the K (default: all). ``rows`` are ``sweep.Row``s, or plain
         seeds (then the row is the seed's index). All or nothing (see ``append_text``)."""
-        import io
-
-        from overlap_jax.sweep import as_rows, hp_text
-
         rows = as_rows(rows)
         k = next(iter(metrics.values())).shape[1]
         updates = range(k) if updates is None else updates
@@ -266,14 +265,6 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             pass
     return out
-
-
-def iqm(x: Sequence[float] | np.ndarray) -> float:
-    """Interquartile mean over every entry (the mean of the middle 50%: scipy's trim_mean at 25%,
-    which is what ``rliable.metrics.aggregate_iqm`` computes; the one IQM of the package)."""
-    from scipy.stats import trim_mean
-
-    return float(trim_mean(np.asarray(x, dtype=np.float64), 0.25, axis=None))
 
 
 def write_summary(run_dir: str, summary: dict[str, Any]) -> None:

@@ -8,7 +8,7 @@ of CPU on the 2-core machine), so each distinct program should be compiled once 
   JAX_COMPILATION_CACHE_DIR: a program compiled by another test or another process is loaded,
   not compiled again. A loaded executable is the very one compiled before, so "the same program
   run twice is bit-exact" stays true with the cache;
-- in-process, ``train._program`` keeps compiled executables per configuration, so tests share a
+- in-process, ``program.build`` keeps compiled executables per configuration, so tests share a
   program by sharing its static configuration (``CARTPOLE_TINY`` below);
 - session-scoped runs that several test files read (``cartpole_run``).
 """

@@ -1,7 +1,7 @@
 """Checkpoints, exact resume, SIGTERM, the NaN/Inf guard, determinism and bad input.
 
 One tiny CartPole configuration (conftest.CARTPOLE_TINY: 32 updates, 4 per chunk) is compiled
-once per process and shared by every run here (``train._program`` caches it); the reference run
+once per process and shared by every run here (``program.build`` caches it); the reference run
 is the session's ``cartpole_run``. The SIGTERM test runs it in a subprocess, which doubles as a
 cross-process determinism check (it loads the program from the session's compilation cache).
 """
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import checkpoint, config, runs, train
+from overlap_jax import checkpoint, config, program, runs, train
 from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY as TINY, TINY_NET
@@ -104,7 +104,7 @@ def test_resume_after_crash_is_exact(full, tmp_path):
     """Stop at update 12, lose checkpoint 12 (as if the process died after writing the metrics of
     updates 9-12), resume from 8: the metrics rows after 8 are dropped and recomputed, and the run
     ends bit-identical to the uninterrupted one (params, metrics.csv, eval.csv, summary). Exact by
-    construction: the resumed run calls the same compiled executables (train._program caches
+    construction: the resumed run calls the same compiled executables (program.build caches
     them) on the checkpointed state, which round-trips bit for bit."""
     d_full, s_full = full
     d = str(tmp_path / "run")
@@ -167,14 +167,14 @@ def test_sigterm_checkpoints_and_exits_0(full, tmp_path):
 
 @pytest.fixture(scope="module")
 def guarded():
-    """Eight seeds through the CLI's own 8-row programs (train._program: the ones test_sweep's
+    """Eight seeds through the CLI's own 8-row programs (program.build: the ones test_sweep's
     grid and the NaN sweep below run, so compiled once): 4 good updates, then 4 updates where seed
     1 alone has lr=1e30 (per-row Hyper), against the same 4 updates with every lr good."""
     from overlap_jax import sweep
 
     cfg = config.load(TINY + ["seeds=8"])
     mesh = sweep.row_mesh()
-    prog = train._program(cfg.static, 4, mesh)
+    prog = program.build(cfg.static, 4, mesh)
     keys, good = sweep.row_inputs(cfg, sweep.local_rows(cfg))
     bad = good.replace(lr=good.lr.at[1].set(1e30))
     keys, good, bad = (sweep.place(x, mesh) for x in (keys, good, bad))
@@ -547,7 +547,7 @@ def spans():
     from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
 
     cfg = config.load(TINY)
-    per_row = sweep.estimate_row_bytes(train._program(cfg.static, 4, sweep.row_mesh()).trainer,
+    per_row = sweep.estimate_row_bytes(program.build(cfg.static, 4, sweep.row_mesh()).trainer,
                                        cfg.hyper.as_arrays(), 4, len(METRIC_NAMES) + len(EVAL_NAMES))
     return ["seeds=4", f"memory_limit_mb={2.5 * per_row / 2**20}"]
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import config, runs, sweep, train
+from overlap_jax import config, program, runs, sweep, train
 from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY
@@ -118,7 +118,7 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
     d, summary = grid_run
     cfg = config.load(TINY + GRID)
     k = train.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
-    per_row = sweep.estimate_row_bytes(train._program(cfg.static, k, sweep.row_mesh()).trainer,
+    per_row = sweep.estimate_row_bytes(program.build(cfg.static, k, sweep.row_mesh()).trainer,
                                        cfg.hyper.as_arrays(), k, len(METRIC_NAMES))
     limit = 2.5 * per_row / 2**20
     split = train.run(config.load(TINY + GRID + [f"memory_limit_mb={limit}"]), log=quiet)
@@ -320,7 +320,7 @@ def test_static_sweep_runs_programs(tmp_path, separate_runs):
     assert [p["program"] for p in meta["programs"]] == [{"num_steps": 16}, {"num_steps": 8}]
     s0, s1 = (runs.read_summary(str(d / x)) for x in dirs)
     # p00 is the static configuration of the separate runs with the same 2 rows: the very same
-    # compiled program (train._program caches it), so equal bit for bit by construction
+    # compiled program (program.build caches it), so equal bit for bit by construction
     np.testing.assert_array_equal(s0["final_return"], separate_runs[0]["final_return"])
     assert s1["rows"][1] == {"row": 1, "seed": 6, "hyper": {"num_steps": 8, "lr": 1e-4}}
     df = runs.read_metrics(str(d / dirs[1]))

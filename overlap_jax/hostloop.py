@@ -1,0 +1,434 @@
+"""The host loop of one training program: a few named steps around the compiled chunks.
+
+``train.run`` composes them::
+
+    job = Job.start(cfg, log)               rows, program, row inputs, the header line
+    book = job.restore(run_dir) / job.fresh()  what a checkpoint holds besides the state
+    out = job.outputs(run_dir, resume)        the run directory's writers and loggers
+    job.compile(book, resume)                 compile, check the memory plan (replan)
+    job.train(book, out, ...)                 the spans of rows, the chunks of each span
+    job.summary(book, ...)                    summary.json
+
+The compiled work is ``program.Program``'s; everything here is host-side bookkeeping:
+returns for the progress bar and the summary, the NaN/Inf guard's reports, evaluation results,
+checkpoints and stop requests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import sys
+import threading
+import time
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from overlap_jax import checkpoint, devices, memory, program, rows as rows_lib, runs, tblog
+from overlap_jax.config import Config, ConfigError
+from overlap_jax.stats import iqm
+from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, NONFINITE_BITS
+
+
+# ---- stop requests, the NaN/Inf guard, checkpoint schedule, progress ----------------------
+
+
+class StopRequest:
+    """While active, SIGINT / SIGTERM only set ``signal``; the host loop stops at the next chunk
+    boundary (checkpoint, flush, exit 0). A second Ctrl-C interrupts at once. Nested uses (the
+    programs of a static sweep) share the outermost one."""
+
+    active: "StopRequest | None" = None
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+        self._old: dict = {}
+        self._outer: StopRequest | None = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum).name
+
+    def __enter__(self) -> "StopRequest":
+        if StopRequest.active is not None:
+            self._outer = StopRequest.active
+            return self._outer
+        StopRequest.active = self
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._outer is not None:
+            return
+        StopRequest.active = None
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def report_nonfinite(nonfinite: np.ndarray, first_update: int, rows: Sequence[Any],
+                     failures: dict[str, dict], log, offset: int = 0) -> None:
+    """Record (once per row) the first update whose ``nonfinite`` bitmask is set; ``nonfinite``
+    has shape [len(rows), K] for updates first_update+1 .. first_update+K. ``rows`` are
+    ``rows.Row``s or plain seeds (then row ``offset + i`` is seed ``rows[i]``)."""
+    rows = rows_lib.as_rows(rows, offset)
+    for i in np.flatnonzero((nonfinite != 0).any(axis=1)):
+        r = rows[i]
+        if str(r.row) in failures:
+            continue
+        j = int(np.argmax(nonfinite[i] != 0))
+        mask, u = int(nonfinite[i, j]), first_update + j + 1
+        what = [name for bit, name in NONFINITE_BITS.items() if mask & bit]
+        failures[str(r.row)] = {"row": r.row, "seed": r.seed, "update": u, "quantity": what}
+        hp = "".join(f", {h}={rows_lib.hp_text(v)}" for h, v in r.hyper.items())
+        failures[str(r.row)].update({"hyper": dict(r.hyper)} if r.hyper else {})
+        name = f"row {r.row} (seed {r.seed}{hp})" if r.hyper else f"seed {r.seed}"
+        log(f"overlap_jax: {name}: non-finite {' and '.join(what)} at update {u}; this row "
+            f"stays frozen at its last good state (after update {u - 1}), the other rows go on")
+
+
+def checkpoint_updates(num_updates: int, k: int, every: int | None) -> list[int]:
+    """Update counts after which a checkpoint is written: the first chunk end at or past each
+    multiple of ``every`` (None: a tenth of the run), and always the last update."""
+    every = every or max(1, -(-num_updates // 10))
+    out, due = [], every
+    for end in range(k, num_updates + 1, k):
+        if end >= due or end == num_updates:
+            out.append(end)
+            due = (end // every + 1) * every
+    return out
+
+
+class Progress:
+    """A tqdm bar on a terminal; one plain line per chunk otherwise (logs, CI, notebooks)."""
+
+    def __init__(self, total: int, enabled: bool, log, start: int = 0):
+        self.total, self.enabled, self.log, self.done = total, enabled, log, start
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            self.bar = tqdm(total=total, initial=start, unit="upd", dynamic_ncols=True, file=sys.stderr)
+
+    def update(self, n: int, text: str) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+            self.bar.set_postfix_str(text)
+        elif self.enabled:
+            self.log(f"  update {self.done:>6}/{self.total} | {text}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# ---- the host-side record of a run ---------------------------------------------------------
+
+
+@dataclasses.dataclass
+class Book:
+    """What a checkpoint's host metadata holds besides the train state: every row's returns and
+    progress, the NaN/Inf guard's failures, the last evaluation and the memory plan; plus where
+    this session starts (span, update within it) and the finished spans' final states."""
+
+    returns: np.ndarray  # [rows, num_updates]: each update's mean training episode return
+    row_done: np.ndarray  # updates each row has trained
+    plan: memory.Plan
+    failures: dict[str, dict] = dataclasses.field(default_factory=dict)
+    last_eval: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    span0: int = 0
+    start: int = 0
+    restored: Any = None  # the checkpoint's state (every row), or None
+    updates_before: int = 0  # row-updates trained before this session (a resume)
+    progress: int = 0  # updates done over all spans (span * num_updates + update within it)
+    states: list = dataclasses.field(default_factory=list)  # finished spans' states (unpadded)
+
+    def host_record(self, span: int, done: int) -> dict[str, Any]:
+        return {"returns": self.returns.tolist(), "row_updates": self.row_done.tolist(),
+                "failures": self.failures,
+                "last_eval": {name: np.asarray(v).tolist() for name, v in self.last_eval.items()},
+                "plan": memory.plan_record(self.plan), "span": span, "span_update": done}
+
+
+class Outputs:
+    """Where each chunk's metrics go: metrics.csv and eval.csv (with a run directory) and
+    TensorBoard (``logger=tensorboard``)."""
+
+    def __init__(self, cfg: Config, run_dir: str | None, rows: Sequence[rows_lib.Row]):
+        self.writers = []
+        if run_dir:
+            hp = rows_lib.hp_keys(cfg)
+            self.writers = [runs.MetricsWriter(run_dir, METRIC_NAMES, hp_keys=hp),
+                            runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=hp)]
+        names = tblog.row_names([r.seed for r in rows],
+                                [{"row": r.row, "seed": r.seed} for r in rows] if cfg.sweep else None)
+        self.tb = tblog.open_logger(cfg.logger, run_dir, names, METRIC_NAMES, EVAL_NAMES)
+
+    def append(self, rows: Sequence[rows_lib.Row], offset: int, first_update: int, batch_size: int,
+               metrics: dict[str, np.ndarray], evals: np.ndarray) -> None:
+        for w in self.writers:
+            w.append(rows, first_update, batch_size, metrics)
+        if self.tb:
+            self.tb.append(first_update, batch_size, metrics, evals, offset=offset)
+
+    def close(self) -> None:
+        if self.tb:
+            self.tb.close()
+
+
+def _concat_rows(parts: list) -> Any:
+    parts = [jax.device_get(x) for x in parts]
+    return parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+
+
+# ---- the job: one program's rows, and the steps that train them -----------------------------
+
+
+@dataclasses.dataclass
+class Job:
+    cfg: Config
+    log: Any
+    rows: list[rows_lib.Row]
+    prog: program.Program
+    keys: jax.Array
+    hyper: Any
+    compile_time: float = 0.0
+    train_time: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return len(self.rows)
+
+    @property
+    def N(self) -> int:
+        return self.cfg.static.num_updates
+
+    @classmethod
+    def start(cls, cfg: Config, log) -> "Job":
+        """This process's rows of ``cfg``, the program that trains them (every local device) and
+        their inputs; logs the run's header line."""
+        s = cfg.static
+        rows = rows_lib.local_rows(cfg)
+        k = program.chunk_size(s.num_updates, cfg.updates_per_chunk)
+        prog = program.build(s, k)
+        n = len(rows)
+        grid = f"{n // cfg.seeds} grid points x {cfg.seeds} seeds = {n} rows" if cfg.sweep else f"seeds={n}"
+        log(f"overlap_jax: env={s.env} algo={s.algo} {grid} updates={s.num_updates} "
+            f"(batch {s.num_envs}x{s.num_steps}={s.batch_size}, {k} per chunk) "
+            f"device={jax.devices()[0].platform} x{prog.devices}")
+        return cls(cfg, log, rows, prog, *rows_lib.row_inputs(cfg, rows))
+
+    def fresh(self) -> Book:
+        """A new run's record, with the memory plan estimated from shapes."""
+        budget, source = memory.device_budget(self.cfg, self.prog.mesh)
+        per_row = memory.estimate_row_bytes(self.prog.trainer, self.cfg.hyper.as_arrays(), self.prog.k,
+                                            len(METRIC_NAMES) + len(EVAL_NAMES))
+        plan = memory.plan(self.n, per_row, budget, self.prog.devices, source)
+        return Book(np.zeros((self.n, self.N), np.float32), np.zeros(self.n, np.int64), plan)
+
+    def restore(self, run_dir: str | None) -> Book:
+        """The record and state of ``run_dir``'s latest checkpoint; CSV lines after it dropped."""
+        if not run_dir:
+            raise ConfigError("resume needs a run directory")
+        k = self.prog.k
+        abstract = jax.eval_shape(jax.vmap(self.prog.trainer.init), self.keys, self.hyper)
+        restored, meta = checkpoint.restore(run_dir, self.cfg, abstract)
+        host = meta["host"]
+        book = Book(np.asarray(host["returns"], np.float32).reshape(self.n, self.N),
+                    np.asarray(host["row_updates"], np.int64), memory.plan_from_record(host["plan"]),
+                    dict(host.get("failures", {})),
+                    {name: np.asarray(v, np.float32) for name, v in host.get("last_eval", {}).items()},
+                    int(host["span"]), int(host["span_update"]), restored)
+        if book.start % k:
+            raise ConfigError(f"checkpoint {meta['path']} is at update {book.start}, not at a chunk "
+                              f"end of {k} updates (was updates_per_chunk changed?)")
+        book.updates_before = int(book.row_done.sum())
+        book.progress = book.span0 * self.N + book.start
+        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), book.start, *book.plan.spans[book.span0])
+                      for f in runs.CSV_FILES)
+        self.log(f"resuming {run_dir} from checkpoint {meta['update']} ({dropped} later csv lines dropped)")
+        book.states = [devices.unpad(jax.tree.map(lambda x: x[a:b], restored), b - a)
+                       for a, b in book.plan.spans[:book.span0]]
+        return book
+
+    def outputs(self, run_dir: str | None, resume: bool) -> Outputs:
+        if run_dir:
+            if not resume:
+                runs.write_config(run_dir, self.cfg)
+            self.log(f"run directory: {run_dir}")
+        return Outputs(self.cfg, run_dir, self.rows)
+
+    def inputs(self, book: Book, a: int, b: int):
+        """Rows [a, b), padded to one chunk of rows and placed on the mesh."""
+        return self.prog.place(self.keys[a:b], jax.tree.map(lambda x: x[a:b], self.hyper),
+                               book.plan.rows_per_chunk)
+
+    def compile(self, book: Book, resume: bool) -> None:
+        """Compile for the first span's rows, then check the plan against the compiled program's
+        own memory figure (the estimate can miss env internals); a resumed run keeps the plan of
+        its checkpoint: the rows' spans must not move."""
+        t0 = time.perf_counter()
+        used = memory.compiled_bytes(self.prog.compiled(*self.inputs(book, *book.plan.spans[0]), self.log).step)
+        new = None if resume else memory.replan(book.plan, self.n, self.prog.devices, used)
+        if new is not None:
+            book.plan = new
+            self.log(memory.describe(new, self.n, self.prog.devices))
+        self.compile_time += time.perf_counter() - t0
+
+    def save(self, run_dir: str, book: Book, state: Any, span: int, done: int) -> str:
+        """Checkpoint ``state`` (rows of span ``span`` after ``done`` updates) with the finished
+        spans' rows; rows of later spans hold placeholder copies (their ``row_updates`` is 0)."""
+        a, b = book.plan.spans[span]
+        full = devices.pad_rows(_concat_rows(book.states + [devices.unpad(state, b - a)]), self.n)
+        return checkpoint.save(run_dir, full, self.cfg, span * self.N + done, book.host_record(span, done))
+
+    def span_state(self, book: Book, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int]:
+        """The state span ``i`` starts from (the checkpoint's, or init) and its first chunk."""
+        a, b = book.plan.spans[i]
+        t0 = time.perf_counter()
+        compiled = self.prog.compiled(keys, hyper, self.log)
+        if i == book.span0 and book.restored is not None:
+            state = devices.place(devices.pad_rows(jax.tree.map(lambda x: x[a:b], book.restored),
+                                                   book.plan.rows_per_chunk), self.prog.mesh)
+            first = book.start // self.prog.k
+        else:
+            state, first = compiled.init(keys, hyper), 0
+        jax.block_until_ready(state)
+        self.compile_time += time.perf_counter() - t0
+        return state, first
+
+    def record(self, book: Book, out: Outputs, i: int, c: int, metrics: dict) -> str:
+        """Book one chunk's metrics (returns, failures, evaluations, the writers); returns the
+        progress text."""
+        a, b = book.plan.spans[i]
+        k = self.prog.k
+        metrics = devices.unpad(metrics, b - a)
+        book.returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
+        book.row_done[a:b] = (c + 1) * k
+        report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, self.rows[a:b], book.failures, self.log)
+        evals = runs.eval_rows(metrics, EVAL_NAMES)
+        out.append(self.rows[a:b], a, c * k, self.cfg.static.batch_size, metrics, evals)
+        r = metrics["episode_return"][:, -1]
+        text = f"return {r.mean():.1f} ± {r.std():.1f}"
+        if len(evals):
+            for name in EVAL_NAMES:
+                book.last_eval.setdefault(name, np.full(self.n, np.nan, np.float32))[a:b] = \
+                    metrics[name][:, evals[-1]]
+            e = metrics["eval_return_det"][:, evals[-1]]
+            text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
+        return text
+
+    def train_span(self, book: Book, out: Outputs, i: int, bar: Progress, stop: StopRequest,
+                   stop_after: int | None, run_dir: str | None, ckpt_at: set[int]) -> str | None:
+        """Every remaining chunk of span ``i``; returns the stop signal if one stopped it."""
+        a, b = book.plan.spans[i]
+        keys, hyper = self.inputs(book, a, b)
+        state, first = self.span_state(book, i, keys, hyper)
+        compiled, k, bs = self.prog.compiled(keys, hyper, self.log), self.prog.k, self.cfg.static.batch_size
+        total, stopped = self.N * book.plan.chunks, None
+        t1 = time.perf_counter()
+        for c in range(first, self.N // k):
+            state, metrics = self.prog.chunk(compiled, state, hyper, c)
+            text = self.record(book, out, i, c, metrics)
+            done = (c + 1) * k
+            book.progress = progress = i * self.N + done
+            sps = (done - first * k) * bs * (b - a) / (time.perf_counter() - t1)
+            bar.update(k, f"{text} | {sps:,.0f} steps/s")
+            if stop.signal is None and stop_after is not None and progress >= stop_after:
+                stop.signal = "stop_after"
+            last = progress == total
+            if run_dir and (done in ckpt_at or (stop.signal and not last)):
+                self.save(run_dir, book, state, i, done)
+            if stop.signal and not last:
+                stopped = stop.signal
+                break
+        self.train_time += time.perf_counter() - t1
+        book.states.append(devices.unpad(state, b - a))
+        return stopped
+
+    def train(self, book: Book, out: Outputs, stop: StopRequest, stop_after: int | None,
+              run_dir: str | None) -> str | None:
+        """Every span of rows from where the book starts; the stop signal if one stopped it. A
+        storage error says how to resume."""
+        ckpt_at = set(checkpoint_updates(self.N, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
+        bar = Progress(self.N * book.plan.chunks, self.cfg.progress, self.log, book.span0 * self.N + book.start)
+        stopped = None
+        try:
+            for i in range(book.span0, book.plan.chunks):  # one span unless memory is short
+                stopped = self.train_span(book, out, i, bar, stop, stop_after, run_dir, ckpt_at)
+                if stopped:
+                    break
+        except runs.StorageError as e:
+            have = checkpoint.latest(run_dir) if run_dir else None
+            hint = f"; resume with: python -m overlap_jax.train resume={run_dir}" if have is not None else ""
+            raise runs.StorageError(f"{e}{hint}") from None
+        finally:
+            bar.close()
+            out.close()
+        return stopped
+
+    def summary(self, book: Book, stopped: str | None, resume: bool, run_dir: str | None) -> dict[str, Any]:
+        """summary.json: final returns per row, means and IQMs over the healthy rows (failed rows
+        never enter a mean; with none left the means are None), throughput and provenance."""
+        cfg, s, n, N, plan = self.cfg, self.cfg.static, self.n, self.N, book.plan
+        window = max(1, min(10, N // 10))
+        final = np.array([book.returns[i, max(0, d - window):d].mean() if d else np.nan
+                          for i, d in enumerate(book.row_done)], np.float32)
+        healthy = np.array([str(r.row) not in book.failures for r in self.rows]) & (book.row_done > 0)
+        good, scored = final[healthy], bool(healthy.any())
+        env_steps = N * s.batch_size
+        steps_now = int(book.row_done.sum() - book.updates_before) * s.batch_size
+        dev = jax.devices()[0]
+        out = {
+            "env": s.env, "algo": s.algo, "seeds": list(range(cfg.seed, cfg.seed + cfg.seeds)),
+            "rows": rows_lib.row_records(self.rows),
+            "final_return": [float(x) for x in final],
+            "final_return_mean": float(good.mean()) if scored else None,
+            "final_return_std": float(good.std()) if scored else None,
+            "final_return_iqm": iqm(good) if scored else None,
+            "scored_rows": int(healthy.sum()),  # rows in the means: trained and not failed
+            "all_failed": len(book.failures) == n,
+            "final_window_updates": window,
+            **eval_summary(book.last_eval, healthy),
+            "num_updates": N, "updates_done": book.progress, "interrupted": stopped is not None,
+            "failed": sorted(book.failures.values(), key=lambda f: f["row"]),
+            "resumed_from": (book.span0 * N + book.start) if resume else None,
+            "checkpoint": (checkpoint.latest(run_dir) if run_dir else None),
+            "env_steps_per_seed": env_steps, "env_steps_total": env_steps * n,
+            "env_steps_per_sec": steps_now / max(self.train_time, 1e-9),
+            "env_steps_per_sec_per_seed": steps_now / n / max(self.train_time, 1e-9),
+            "compile_time_s": self.compile_time, "train_time_s": self.train_time,
+            "device": str(dev), "platform": dev.platform, "devices": self.prog.devices,
+            "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
+                       "budget_source": plan.budget_source, "row_chunks": plan.chunks,
+                       "rows_per_chunk": plan.rows_per_chunk},
+            "versions": runs.versions(), "command": runs.command_line(), "run_dir": run_dir,
+        }
+        if cfg.sweep or cfg.program:
+            out["grid"] = rows_lib.grid_summary(self.rows, final, book.last_eval.get("eval_return_det"),
+                                                {f["row"] for f in book.failures.values()})
+        return out
+
+    def final_state(self, book: Book) -> Any:
+        """Every row's final state (for in-process callers; not written to disk)."""
+        st = book.states
+        return st[0] if len(st) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *st)
+
+
+def eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:
+    """summary.json fields of the last evaluation (empty when evaluation is off); mean and IQM
+    over the rows ``use`` (default all; None when it selects none)."""
+    out: dict[str, Any] = {}
+    for mode in ("det", "stoch") if last_eval else ():
+        x = np.asarray(last_eval[f"eval_return_{mode}"], np.float32)
+        y = x if use is None else x[use]
+        out[f"final_eval_return_{mode}"] = [float(v) for v in x]
+        out[f"final_eval_return_{mode}_mean"] = float(y.mean()) if len(y) else None
+        out[f"final_eval_return_{mode}_iqm"] = iqm(y) if len(y) else None
+    return out

@@ -1,0 +1,163 @@
+"""Memory planning: how many rows fit on a device, and the sequential chunks of rows when they
+do not all fit.
+
+The footprint of one row is estimated from shapes (``jax.eval_shape`` of the train state and of
+one rollout step, nothing compiles) and printed; after compiling, the program's own figure
+(``compiled_bytes``) is checked and the plan redone if the estimate was short (``replan``). Rows
+that would not fit in the device memory (or ``memory_limit_mb``) train as sequential chunks of
+rows, all of one padded shape, so they share one compiled program.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh
+
+from overlap_jax.config import Config, Hyper
+from overlap_jax.rollout import Transition
+
+
+def tree_bytes(tree: Any) -> int:
+    return int(sum(math.prod(x.shape) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(tree)))
+
+
+def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metrics: int) -> int:
+    """Device bytes one row needs while training, estimated from shapes (nothing compiles).
+
+    The state is counted three times (the input, the output and the scan's working copy), the
+    rollout's transitions four times (the trajectory, the flattened batch, the permuted
+    minibatch copy and GAE's temporaries), the networks' activations over the whole batch 1.25
+    times (the diagnostics' full-batch passes and the minibatch backward passes), plus the
+    metrics of one call. On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the
+    compiled program (MountainCar, CartPole; 8k-33k batches; 64- and 256-wide networks). Env
+    internals that never leave a step (MJX contact buffers) are not in it: the compiled
+    program's own figure is checked after compiling (``compiled_bytes``).
+    """
+    s = trainer.static
+    state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), hyper)
+    traj = s.num_steps * tree_bytes(jax.eval_shape(lambda st: transition_shapes(trainer, st), state))
+    activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden)) * 4
+    return int(3 * tree_bytes(state) + 4 * traj + 1.25 * activations
+               + 4 * updates_per_call * n_metrics)
+
+
+def transition_shapes(trainer: Any, state: Any) -> Transition:
+    """One rollout step's ``Transition`` (for its shapes) from the policy alone: the env's step
+    is not traced, which on MJX costs seconds; what it returns has the observation's shape and
+    the dtypes that ``VecEnv.step`` gives (float32 rewards and returns, bool flags, int32 steps)."""
+    vs = state.env_state
+    dist_params, value = trainer.apply(state.params, vs.obs)
+    dist = trainer.head.dist(dist_params)
+    raw = dist.sample(seed=state.key)
+    logp = dist.log_prob(raw)
+    reward = jnp.zeros(vs.t.shape, jnp.float32)
+    flag = jnp.zeros(vs.t.shape, bool)
+    return Transition(vs.obs, raw, logp, value, reward, flag, flag, vs.obs, dist_params, reward, vs.t)
+
+
+def compiled_bytes(compiled: Any) -> int | None:
+    """Per-device bytes of a compiled program (arguments + outputs + temporaries - aliased),
+    or None where the backend does not report them."""
+    try:
+        m = compiled.memory_analysis()
+        return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+                   - m.alias_size_in_bytes)
+    except Exception:  # not every backend / version reports it
+        return None
+
+
+def replan(p: Plan, n_rows: int, n_devices: int, used: int | None) -> Plan | None:
+    """A new plan from the compiled program's measured ``used`` bytes per device, if the
+    current one does not fit and can be split further; else None."""
+    per_dev = p.rows_per_chunk // n_devices
+    if used is None or used <= p.budget_bytes or per_dev <= 1:
+        return None
+    new = plan(n_rows, math.ceil(1.1 * used / per_dev), p.budget_bytes, n_devices, p.budget_source)
+    return new._replace(basis="measured on the compiled program, +10%")
+
+
+def _available_ram() -> int:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def device_budget(cfg: Config, mesh: Mesh) -> tuple[int, str]:
+    """Bytes one device of ``mesh`` may use for rows, and where the number comes from.
+    ``memory_limit_mb`` is taken as given (per device); otherwise 80% of what the device
+    reports free (GPU: ``memory_stats()``; CPU: available RAM shared by the CPU devices),
+    leaving room for XLA's workspace."""
+    if cfg.memory_limit_mb is not None:
+        return int(cfg.memory_limit_mb * 2**20), "memory_limit_mb"
+    dev = mesh.devices.flat[0]
+    stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
+    if stats and "bytes_limit" in stats:
+        free = stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+        return int(0.8 * free), f"{dev.platform} memory_stats"
+    return int(0.8 * _available_ram() / mesh.devices.size), "available RAM"
+
+
+class Plan(NamedTuple):
+    """How R rows are trained: ``chunks`` sequential programs of ``rows_per_chunk`` rows (padded,
+    a multiple of the device count), covering rows [a, b) each."""
+
+    per_row_bytes: int
+    budget_bytes: int
+    budget_source: str
+    rows_per_chunk: int
+    spans: list[tuple[int, int]]
+    basis: str = "estimated from shapes"
+
+    @property
+    def chunks(self) -> int:
+        return len(self.spans)
+
+
+def plan(n_rows: int, per_row_bytes: int, budget_bytes: int, n_devices: int,
+         budget_source: str = "") -> Plan:
+    """Split ``n_rows`` into the fewest equal chunks whose rows fit ``budget_bytes`` per device.
+    All chunks have one padded shape, so they share one compiled program. When even one row
+    per device does not fit, that is what runs (and the caller warns)."""
+    fit = max(1, budget_bytes // max(per_row_bytes, 1))  # rows per device
+    per_dev = math.ceil(n_rows / n_devices)
+    chunks = math.ceil(per_dev / fit)
+    size = math.ceil(per_dev / chunks) * n_devices  # rows per chunk, padded
+    spans = [(a, min(a + size, n_rows)) for a in range(0, n_rows, size)]
+    return Plan(per_row_bytes, budget_bytes, budget_source, size, spans)
+
+
+def describe(p: Plan, n_rows: int, n_devices: int) -> str:
+    mib = 2**20
+    per_dev = math.ceil(n_rows / n_devices)
+    text = (f"memory: ~{p.per_row_bytes / mib:.1f} MiB per row ({p.basis}), "
+            f"{n_rows} rows on {n_devices} device(s) = ~{per_dev * p.per_row_bytes / mib:.1f} MiB "
+            f"per device; budget {p.budget_bytes / mib:.0f} MiB per device ({p.budget_source})")
+    if p.chunks > 1:
+        text += f" -> {p.chunks} sequential chunks of {p.rows_per_chunk} rows"
+    if p.per_row_bytes > p.budget_bytes:
+        text += " (warning: one row per device already exceeds the budget; trying anyway)"
+    return text
+
+
+def plan_record(p: Plan) -> dict[str, Any]:
+    """``p`` as checkpoint metadata (JSON): a resumed run keeps its rows' spans."""
+    return {"per_row_bytes": p.per_row_bytes, "budget_bytes": p.budget_bytes,
+            "budget_source": p.budget_source, "rows_per_chunk": p.rows_per_chunk,
+            "spans": [list(x) for x in p.spans], "basis": p.basis}
+
+
+def plan_from_record(d: dict[str, Any]) -> Plan:
+    return Plan(int(d["per_row_bytes"]), int(d["budget_bytes"]), str(d["budget_source"]),
+                int(d["rows_per_chunk"]), [tuple(x) for x in d["spans"]],
+                str(d.get("basis", "from the checkpoint")))
