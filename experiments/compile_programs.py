@@ -29,18 +29,18 @@ def compile_times(env: str, overrides: list[str] = ()) -> dict[str, float]:
     import jax
     import jax.numpy as jnp
 
-    from overlap_jax import config, sweep
-    from overlap_jax.train import _Program
+    from overlap_jax import config, devices, program
     from overlap_jax.trainer import seed_keys
 
     cfg = config.load([f"env={env}", *DEFAULTS, *overrides])
-    mesh = sweep.row_mesh()
-    cli = _Program(cfg.static, 1, mesh)  # the CLI's own init, chunk (snapshots) and evaluation
+    cli = program.Program(cfg.static, 1, devices.row_mesh())  # the CLI's init, chunk (snapshots), evaluation
+    mesh = cli.mesh
     if cli.evaluate is None:
         raise ValueError("no update of this run is evaluated: pass --set eval_every=N")
     tr, keys = cli.trainer, seed_keys(0, 1)
     hyper = jax.tree.map(lambda x: jnp.asarray(x)[None], cfg.hyper.as_arrays())
-    with_eval = sweep.sharded(lambda st, h, u: tr.update_chunk(st, h, 1, u), mesh, (0, 0, None), donate=(0,))
+    # the alternative layout being compared (not a program the CLI runs): evaluation inside the chunk
+    with_eval = devices.sharded(lambda st, h, u: tr.update_chunk(st, h, 1, u), mesh, (0, 0, None), donate=(0,))
     state, first = jax.eval_shape(cli.init, keys, hyper), jnp.zeros((), jnp.int32)
     snaps = jax.eval_shape(cli.step, state, hyper, first)[2]
     out = {}

@@ -2,8 +2,9 @@
 
     python experiments/profile_trace.py --env humanoid --seeds 1 --updates 3 --out trace.json
 
-Compiles our update program as the CLI and ``bench`` run it (``bench.prepare_ours``: a jitted,
-vmapped ``update_chunk`` of one update, state donated, no evaluation), runs two updates to warm
+Compiles our update program as the CLI and ``bench`` run it (``bench.prepare_ours``, i.e.
+``program.build``: the row-sharded ``update_chunk`` of one update, state donated, no
+evaluation), runs two updates to warm
 up, then traces ``--updates`` more. The trace is read back with ``jax.profiler.ProfileData``:
 every device op carries its name stack, and ``Trainer.update`` names its phases (``collect``,
 ``prepare``, ``sgd``, ``diagnose``, ``bookkeeping``), so the summary gives device time per phase
@@ -154,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     prep = bench.prepare_ours(cfg, a.seeds, a.algo)
     bench.compile_prepared([prep])
-    init, step = bench._compiled(prep)
+    compiled = bench._compiled(prep)
+    init, step = compiled.init, compiled.step
     compile_s = time.perf_counter() - t0
     _progress(f"compiled in {compile_s:.1f} s")
     state = init(prep["keys"], prep["hyper"])

@@ -42,9 +42,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
-from overlap_jax import runs
+from overlap_jax import devices, program, rows as rows_lib, runs
 from overlap_jax.config import Config, ConfigError, Static
 from overlap_jax.envs import ENVS, make_env
+from overlap_jax.trainer import METRIC_NAMES, Trainer
 
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
 DEFAULT_ALGOS = ("ppo", "bppo")
@@ -160,8 +161,6 @@ def prepare_ceiling(cfg: Config, seed: int | None = None) -> dict[str, Any]:
     """The ceiling's program (see ``ceiling``) lowered but not compiled, with its inputs: the
     trainer's initial state is built here (a small program of its own, timed into
     ``setup_time_s``); ``compile_prepared`` compiles it beside other programs."""
-    from overlap_jax.trainer import Trainer
-
     s = cfg.static
     trainer = Trainer(s)
     hyper = cfg.hyper.as_arrays()
@@ -443,51 +442,42 @@ def peer(cfg: Config, steps: int = DEFAULT_PEER_STEPS, seed: int | None = None,
 
 
 def prepare_ours(cfg: Config, seeds: int, algo: str | None = None, chunk: int = 1) -> dict[str, Any]:
-    """Our training program as the CLI builds it without evaluation (a jitted, vmapped
-    ``update_chunk`` of ``chunk`` updates, state donated, plus the vmapped init), lowered on
-    abstract inputs but not compiled: ``compile_prepared`` compiles several of these at once.
-    With ``--override eval_every=N`` the evaluation is compiled into this program, as in
-    ``make_train`` (the CLI compiles it as a program of its own)."""
-    from overlap_jax.trainer import Trainer, seed_keys
-
-    cfg = _with_algo(cfg, algo)
-    trainer = Trainer(cfg.static)
-    hyper = cfg.hyper.as_arrays()
-    keys = seed_keys(cfg.seed, seeds)
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
-    step = jax.jit(jax.vmap(lambda st, h, u: trainer.update_chunk(st, h, chunk, u),
-                            in_axes=(0, None, None)), donate_argnums=0)
-    abstract = jax.eval_shape(init, keys, hyper)
+    """Our training program exactly as the CLI runs it (``program.build``: the same object, so
+    the same compiled executables, for the same config, chunk and row count), with its row
+    inputs (``seeds`` seeds as rows, padded to the device count and placed as the CLI places
+    them), lowered but not compiled: ``compile_prepared`` compiles several of these at once.
+    Evaluation (``--override eval_every=N``) is the CLI's too: its own program, called at the
+    evaluated chunks."""
+    cfg = dataclasses.replace(_with_algo(cfg, algo), seeds=seeds, sweep=(), program=())
+    prog = program.build(cfg.static, chunk)
+    keys, hyper = prog.place(*rows_lib.row_inputs(cfg, rows_lib.rows(cfg)))
+    lowered = () if prog.is_compiled(keys.shape[0]) else prog.lower(keys, hyper)
     return {"cfg": cfg, "seeds": seeds, "chunk": chunk, "keys": keys, "hyper": hyper,
-            "lowered": (init.lower(keys, hyper), step.lower(abstract, hyper, jnp.zeros((), jnp.int32)))}
+            "program": prog, "lowered": lowered}
 
 
 def compile_prepared(preps: Sequence[dict[str, Any]], threads: int = 8) -> None:
-    """Compile every prepared program (``prepare_ours``: init and step; ``prepare_ceiling``:
-    the scan) concurrently (XLA compiles release the GIL). Each gets ``compiled`` and
-    ``compile_time_s`` (the longest of its compiles, timed inside its thread, so it includes
-    contention with the others; ``compile_concurrency`` says how many preps compiled at once).
-    A failed compile is kept as ``compile_error`` (raised when that program is measured), so
-    one broken program does not stop the others."""
-    import concurrent.futures as cf
-
-    def one(low):
-        t = time.perf_counter()
-        try:
-            return low.compile(), time.perf_counter() - t
-        except Exception as e:  # recorded on its prep: the others still compile and run
-            return e, time.perf_counter() - t
-
+    """Compile every prepared program (``prepare_ours``: the CLI's init, chunk and evaluation;
+    ``prepare_ceiling``: the scan) concurrently with ``program.compile_lowered``. Each gets
+    ``compiled`` and ``compile_time_s`` (the longest of its compiles, timed inside its thread,
+    so it includes contention with the others; ``compile_concurrency`` says how many preps
+    compiled at once; 0 s where the program was already compiled in this process). A failed
+    compile is kept as ``compile_error`` (raised when that program is measured), so one broken
+    program does not stop the others. A ``prepare_ours`` program's executables are kept by its
+    ``Program``, where the CLI finds them."""
     jobs = [(i, j) for i, p in enumerate(preps) for j in range(len(p["lowered"]))]
-    with cf.ThreadPoolExecutor(max(1, min(threads, len(jobs)))) as ex:
-        futs = {job: ex.submit(one, preps[job[0]]["lowered"][job[1]]) for job in jobs}
-        done = {job: f.result() for job, f in futs.items()}
+    timed = program.compile_lowered([preps[i]["lowered"][j] for i, j in jobs], threads)
+    done = dict(zip(jobs, timed))
     for i, p in enumerate(preps):
         mine = [done[(i, j)] for j in range(len(p["lowered"]))]
-        p["compiled"] = tuple(c for c, _ in mine)
-        p["compile_error"] = next((c for c, _ in mine if isinstance(c, Exception)), None)
-        p["compile_time_s"] = max(t for _, t in mine)
+        p["compile_error"] = next((t.result for t in mine if isinstance(t.result, Exception)), None)
+        p["compile_time_s"] = max((t.seconds for t in mine), default=0.0)
         p["compile_concurrency"] = len(preps)
+        prog = p.get("program")
+        if prog is None:
+            p["compiled"] = tuple(t.result for t in mine)
+        elif p["compile_error"] is None:
+            p["compiled"] = prog.adopt(p["keys"].shape[0], mine) if mine else prog.compiled(p["keys"], p["hyper"])
 
 
 def _compiled(prep: dict[str, Any]) -> tuple:
@@ -499,27 +489,27 @@ def _compiled(prep: dict[str, Any]) -> tuple:
 
 def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chunk: int = 1,
          warmup: int = 1, prepared: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Env steps/s of our training program with ``seeds`` vmapped seeds, as the CLI runs it: a
-    jitted, vmapped ``update_chunk`` of ``chunk`` updates (state donated), called repeatedly with
-    the metrics fetched to the host after each call. Compiled first (timed separately; or
+    """Env steps/s of our training program with ``seeds`` seeds as rows, as the CLI runs it:
+    ``Program.chunk`` of ``chunk`` updates (state donated, metrics fetched to the host after
+    each call, the evaluation program where one is due). Compiled first (timed separately; or
     taken from ``prepared``, see ``compile_prepared``), then ``warmup`` untimed chunks, then
     ``ceil(updates / chunk)`` timed chunks."""
     p = prepared
     if p is None:
         p = prepare_ours(cfg, seeds, algo, chunk)
         compile_prepared([p])
-    cfg, chunk, hyper = p["cfg"], p["chunk"], p["hyper"]
+    cfg, chunk, hyper, prog = p["cfg"], p["chunk"], p["hyper"], p["program"]
     s = cfg.static
-    init_c, step_c = _compiled(p)
+    compiled = _compiled(p)
     n_chunks = max(1, -(-updates // chunk))
-    state = init_c(p["keys"], hyper)
+    state = compiled.init(p["keys"], hyper)
     done = 0
 
     def call(state):
         nonlocal done
-        state, metrics = step_c(state, hyper, jnp.asarray(done, jnp.int32))
+        state, metrics = prog.chunk(compiled, state, hyper, done // chunk)
         done += chunk
-        return state, jax.device_get(metrics)
+        return state, devices.unpad(metrics, seeds)
 
     for _ in range(warmup):
         state, metrics = call(state)
@@ -530,8 +520,6 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
         state, metrics = call(state)
     jax.block_until_ready(state)
     elapsed = time.perf_counter() - t1
-
-    from overlap_jax.trainer import METRIC_NAMES
 
     ret = np.asarray(metrics["episode_return"])
     steps = n_chunks * chunk * s.batch_size * seeds
@@ -550,7 +538,7 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
         "compile_concurrency": p.get("compile_concurrency", 1),
         "metrics_finite": bool(all(np.all(np.isfinite(np.asarray(metrics[k]))) for k in METRIC_NAMES)),
         "episode_return_last": [float(x) for x in ret[:, -1]],
-        "program_bytes": program_bytes(step_c),
+        "program_bytes": program_bytes(compiled.step),
         "peak_bytes": peak_memory_bytes(),
     }
 

@@ -156,11 +156,32 @@ class Book:
                 "plan": memory.plan_record(self.plan), "span": span, "span_update": done}
 
 
-class Outputs:
-    """Where each chunk's metrics go: metrics.csv and eval.csv (with a run directory) and
-    TensorBoard (``logger=tensorboard``)."""
+class InMemory:
+    """A logger that keeps every chunk's metrics: ``arrays()`` gives name -> [rows, updates]
+    (EVAL_NAMES NaN between evaluations), for in-process callers (``parity``, notebooks)."""
 
-    def __init__(self, cfg: Config, run_dir: str | None, rows: Sequence[rows_lib.Row]):
+    def __init__(self) -> None:
+        self.chunks: dict[int, list[tuple[int, dict]]] = {}  # row offset -> (first update, metrics)
+
+    def append(self, rows, offset, first_update, batch_size, metrics, evals) -> None:
+        self.chunks.setdefault(offset, []).append((first_update, {k: np.asarray(v) for k, v in metrics.items()}))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        spans = [sorted(c, key=lambda x: x[0]) for _, c in sorted(self.chunks.items())]
+        names = spans[0][0][1].keys()
+        return {k: np.concatenate([np.concatenate([m[k] for _, m in c], axis=1) for c in spans])
+                for k in names}
+
+    def close(self) -> None:
+        pass
+
+
+class Outputs:
+    """Where each chunk's metrics go: metrics.csv and eval.csv (with a run directory),
+    TensorBoard (``logger=tensorboard``) and the caller's ``extra`` loggers."""
+
+    def __init__(self, cfg: Config, run_dir: str | None, rows: Sequence[rows_lib.Row], extra: Sequence = ()):
+        self.extra = list(extra)
         self.writers = []
         if run_dir:
             hp = rows_lib.hp_keys(cfg)
@@ -176,10 +197,14 @@ class Outputs:
             w.append(rows, first_update, batch_size, metrics)
         if self.tb:
             self.tb.append(first_update, batch_size, metrics, evals, offset=offset)
+        for x in self.extra:
+            x.append(rows, offset, first_update, batch_size, metrics, evals)
 
     def close(self) -> None:
         if self.tb:
             self.tb.close()
+        for x in self.extra:
+            x.close()
 
 
 def _concat_rows(parts: list) -> Any:
@@ -257,12 +282,12 @@ class Job:
                        for a, b in book.plan.spans[:book.span0]]
         return book
 
-    def outputs(self, run_dir: str | None, resume: bool) -> Outputs:
+    def outputs(self, run_dir: str | None, resume: bool, extra: Sequence = ()) -> Outputs:
         if run_dir:
             if not resume:
                 runs.write_config(run_dir, self.cfg)
             self.log(f"run directory: {run_dir}")
-        return Outputs(self.cfg, run_dir, self.rows)
+        return Outputs(self.cfg, run_dir, self.rows, extra)
 
     def inputs(self, book: Book, a: int, b: int):
         """Rows [a, b), padded to one chunk of rows and placed on the mesh."""

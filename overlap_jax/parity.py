@@ -6,8 +6,8 @@ steps, the deterministic evaluation return of
 * **brax** -- ``brax.training.agents.ppo.train`` with the hyperparameters matched to ours
   (``bench.peer_kwargs``), one call per seed (seeds 0 .. S-1), ``run_evals=True``,
   ``deterministic_eval=True``;
-* **ours** -- ``algo=ppo`` (``--algo``) with the env's YAML, the S seeds vmapped in one compiled
-  ``make_train`` program;
+* **ours** -- ``algo=ppo`` (``--algo``) with the env's YAML, the S seeds as rows of the CLI's
+  own program (``train.run``);
 
 on the same protocol: after each of ``--evals`` equal blocks of training, ``--eval-episodes``
 fresh episodes of at most the env's time limit with the deterministic policy, their mean return
@@ -26,6 +26,7 @@ Example (tiny, CPU)::
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
@@ -33,7 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from overlap_jax import bench
+from overlap_jax import bench, hostloop, train
 from overlap_jax.config import Config, ConfigError
 
 
@@ -75,31 +76,24 @@ def _block_means(x: np.ndarray, per_block: int) -> list[list[float]]:
 
 
 def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
-    """Train ``cfg.seeds`` vmapped seeds; the deterministic evaluation after each block."""
-    import jax
-
-    from overlap_jax.trainer import make_train, seed_keys
-
+    """Train ``cfg.seeds`` seeds as the CLI does (``train.run``: the same program, chunks and
+    evaluation program), keeping every update's metrics in memory; the deterministic
+    evaluation after each block."""
     s = cfg.static
-    keys = seed_keys(cfg.seed, cfg.seeds)
-    train = jax.jit(jax.vmap(make_train(cfg)))
-    t0 = time.perf_counter()
-    compiled = train.lower(keys).compile()
-    t1 = time.perf_counter()
-    _, metrics = compiled(keys)
-    ret = np.asarray(jax.device_get(metrics["eval_return_det"]))  # [seeds, updates], NaN between evals
-    t2 = time.perf_counter()
+    mem = hostloop.InMemory()
+    summary = train.run(cfg, log=lambda *_: None, loggers=[mem])
+    metrics = mem.arrays()
+    ret = metrics["eval_return_det"]  # [seeds, updates], NaN between evals
     at = np.arange(per_block - 1, s.num_updates, per_block)
     if not np.isfinite(ret[:, at]).all():
         raise RuntimeError("an evaluation returned a non-finite value (or ran off schedule)")
-    diag = {k: _block_means(np.asarray(jax.device_get(metrics[k]), np.float64), per_block)
-            for k in DIAGNOSTICS}
-    diag["eval_length"] = np.asarray(jax.device_get(metrics["eval_length_det"]))[:, at].T.tolist()
+    diag = {k: _block_means(np.asarray(metrics[k], np.float64), per_block) for k in DIAGNOSTICS}
+    diag["eval_length"] = metrics["eval_length_det"][:, at].T.tolist()
     return {"steps": [int((u + 1) * s.batch_size) for u in at],
             "returns": ret[:, at].T.tolist(),  # [evals][seeds]
             "diagnostics": diag,
-            "compile_time_s": t1 - t0, "train_time_s": t2 - t1,
-            "env_steps_per_sec": s.num_updates * s.batch_size * cfg.seeds / (t2 - t1)}
+            "compile_time_s": summary["compile_time_s"], "train_time_s": summary["train_time_s"],
+            "env_steps_per_sec": summary["env_steps_per_sec"]}
 
 
 def run_brax(cfg: Config, per_block: int, evals: int, eval_episodes: int,
@@ -234,8 +228,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main_merge(paths: Sequence[str], out: str) -> int:
-    import json
-
     try:
         parts = []
         for path in paths:

@@ -35,7 +35,7 @@ from overlap_jax.resume import RESUME_KEYS, finished_note, read_run_config, resu
 
 
 def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False,
-        stop_after: int | None = None) -> dict[str, Any]:
+        stop_after: int | None = None, loggers: Sequence = ()) -> dict[str, Any]:
     """Train every row of ``cfg`` (seeds, or a hyperparameter grid x seeds, see ``sweep``) in
     one compiled program, sharded over the local devices; returns the summary. A static sweep
     (``sweep.num_envs=[...]``, ...) trains one program after another (``sweep.run_programs``).
@@ -44,21 +44,21 @@ def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False
     checkpoints (every row) and summary are written there. ``resume=True`` continues ``run_dir``
     from its latest checkpoint (CSV lines after it are dropped). SIGINT/SIGTERM, or
     ``stop_after`` updates (for tests), stop the run at the next chunk boundary with a
-    checkpoint.
+    checkpoint. ``loggers`` get every chunk's metrics too (e.g. ``hostloop.InMemory()``).
     """
     with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
         if cfg.static_sweep:
             return _run_static_sweep(cfg, run_dir, log, resume, stop, stop_after)
-        return _run(cfg, run_dir, log, resume, stop_after, stop)
+        return _run(cfg, run_dir, log, resume, stop_after, stop, loggers)
 
 
 def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | None,
-         stop: StopRequest) -> dict[str, Any]:
+         stop: StopRequest, loggers: Sequence = ()) -> dict[str, Any]:
     """One program's rows, trained by the host loop's named steps (``overlap_jax.hostloop``)."""
     job = Job.start(cfg, log)
     book = job.restore(run_dir) if resume else job.fresh()
     log(memory.describe(book.plan, job.n, job.prog.devices))
-    out = job.outputs(run_dir, resume)
+    out = job.outputs(run_dir, resume, loggers)
     job.compile(book, resume)
     stopped = job.train(book, out, stop, stop_after, run_dir)
     summary = job.summary(book, stopped, resume, run_dir)

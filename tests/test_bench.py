@@ -452,3 +452,25 @@ def test_profile_trace_finds_phases_through_the_compiled_hlo():
     plane = NS(name="/device:GPU:0", lines=[NS(name="Stream #14", events=[ev])])
     assert profile_trace.summarise([plane], 1, op_names=names)["phase_ms_per_update"] == {"sgd": 2.0}
     assert profile_trace.summarise([plane], 1)["phase_ms_per_update"] == {"other": 2.0}
+
+
+def test_bench_times_the_clis_compiled_program(tmp_path):
+    """One builder: ``bench.ours`` times the very executables the CLI runs for the same config
+    (``program.build`` returns one Program per configuration, which keeps its compiled programs
+    per row count), so a training run after the benchmark compiles nothing, and its first chunk
+    gives the benchmark's numbers (same executable, same inputs)."""
+    from overlap_jax import program, runs, train
+
+    cfg = load(*CARTPOLE, "algo=ppo", "seeds=2", "updates_per_chunk=4", "eval_every=0")
+    prep = bench.prepare_ours(cfg, 2, chunk=4)
+    assert prep["program"] is program.build(cfg.static, train.chunk_size(cfg.static.num_updates, 4))
+    bench.compile_prepared([prep])
+    result = bench.ours(cfg, 2, updates=4, warmup=0, prepared=prep)
+    timed = bench._compiled(prep)
+    lines: list[str] = []
+    train.run(cfg, str(tmp_path), log=lines.append, stop_after=4)
+    assert not any("compiling" in x for x in lines), lines  # the CLI found bench's executables
+    assert prep["program"].compiled(prep["keys"], prep["hyper"]) is timed
+    m = runs.read_metrics(str(tmp_path))
+    at4 = m[m["update"] == 4].sort_values("row")["episode_return"].to_numpy()
+    np.testing.assert_allclose(at4, result["episode_return_last"], rtol=1e-6)
