@@ -23,31 +23,34 @@ Playground envs use MuJoCo's renderer (``MUJOCO_GL=egl`` on a GPU machine,
 
 from __future__ import annotations
 
+import ctypes.util
 import json
 import os
 import sys
 from typing import Any, Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+import yaml
+from PIL import Image, ImageDraw
 
-from overlap_jax import runs
-from overlap_jax.config import Config, ConfigError
+from overlap_jax import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
+from overlap_jax.config import Config, ConfigError, check_unique, close_keys
+from overlap_jax.envs import ENVS
+from overlap_jax.trainer import Trainer
 
 KEYS = ("checkpoint", "episodes", "key", "render", "render_seed")
 
 
 def parse_args(argv: Sequence[str]) -> tuple[str, dict[str, Any]]:
     """``RUN_DIR key=value ...`` -> (run_dir, options); ``ConfigError`` for anything else."""
-    import yaml
-
     pos = [a for a in argv if "=" not in a]
     if len(pos) != 1:
         raise ConfigError("usage: python -m overlap_jax.evaluate RUN_DIR [checkpoint=UPDATE] "
                           "[episodes=N] [key=SEED] [render=true] [render_seed=ROW]")
     opts: dict[str, Any] = {"checkpoint": None, "episodes": 10, "key": 0, "render": False,
                             "render_seed": 0}
-    from overlap_jax.config import check_unique, close_keys
-
     check_unique([a for a in argv if "=" in a])
     for a in argv:
         if "=" not in a:
@@ -72,28 +75,24 @@ def parse_args(argv: Sequence[str]) -> tuple[str, dict[str, Any]]:
 def load(run_dir: str, update: int | None = None):
     """(config, trainer, restored state, checkpoint metadata, rows) of a run directory; the
     state has one leading entry per row (a seed, or grid point x seed of a sweep)."""
-    import jax
-
-    from overlap_jax import checkpoint, sweep, train
-    from overlap_jax.trainer import Trainer
-
-    cfg = train.read_run_config(run_dir, allowed=())
-    rows = sweep.rows(cfg)
+    cfg = resume.read_run_config(run_dir, allowed=())
+    rows = rows_lib.rows(cfg)
     trainer = Trainer(cfg.static)
-    keys, hyper = sweep.row_inputs(cfg, rows)
+    keys, hyper = rows_lib.row_inputs(cfg, rows)
     abstract = jax.eval_shape(jax.vmap(trainer.init), keys, hyper)
     state, meta = checkpoint.restore(run_dir, cfg, abstract, update)
     return cfg, trainer, state, meta, rows
 
 
 def evaluate(trainer, state, episodes: int, key: int = 0) -> dict[str, np.ndarray]:
-    """``Trainer.evaluate`` for every seed row of ``state``: arrays of shape [rows, episodes]."""
-    import jax
-
+    """``Trainer.evaluate`` for every row of ``state`` (``program.evaluator``: sharded over the
+    devices like training): arrays of shape [rows, episodes]."""
     rows = int(jax.tree.leaves(state)[0].shape[0])
     keys = jax.random.split(jax.random.PRNGKey(key), rows)
-    fn = jax.jit(jax.vmap(lambda p, s, k: trainer.evaluate(p, s, k, episodes)))
-    res = jax.device_get(fn(state.params, state.obs_stats, keys))
+    fn = program.evaluator(trainer.static, episodes)
+    size = -(-rows // jax.local_device_count()) * jax.local_device_count()
+    args = devices.pad_rows((state.params, state.obs_stats, keys), size)
+    res = devices.unpad(jax.device_get(fn(*args)), rows)
     return {name: np.asarray(v) for name, v in res._asdict().items()}
 
 
@@ -103,9 +102,6 @@ def evaluate(trainer, state, episodes: int, key: int = 0) -> dict[str, np.ndarra
 def episode(trainer, params, obs_stats, key, limit: int | None = None):
     """One deterministic episode of a single env: (stacked env states [T+1], rewards [T], the
     number of steps n until it terminated or hit the time limit). States after n are padding."""
-    import jax
-    import jax.numpy as jnp
-
     env = trainer.env.env
     limit = int(limit or trainer.env.max_episode_steps)
     k_reset, k_step = jax.random.split(key)
@@ -124,8 +120,6 @@ def episode(trainer, params, obs_stats, key, limit: int | None = None):
 
 
 def _draw_classic(env_name: str, states, n: int, rewards) -> list:
-    from PIL import Image, ImageDraw
-
     w, h = 400, 260
     frames = []
     for t in range(n + 1):
@@ -165,8 +159,6 @@ def _draw_classic(env_name: str, states, n: int, rewards) -> list:
 
 
 def _save_gif(frames: list, path: str, fps: int = 30) -> None:
-    from PIL import Image
-
     frames = [f if isinstance(f, Image.Image) else Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
     tmp = path + ".tmp.gif"
     try:
@@ -178,10 +170,6 @@ def _save_gif(frames: list, path: str, fps: int = 30) -> None:
 
 def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key: int = 0) -> dict:
     """Write one deterministic episode of seed row ``row``; returns {path, frames, return}."""
-    import jax
-
-    from overlap_jax.envs import ENVS
-
     rows = int(jax.tree.leaves(state)[0].shape[0])
     if not 0 <= row < rows:
         raise ConfigError(f"render_seed={row} is not a seed row of this run (rows 0..{rows - 1})")
@@ -224,8 +212,6 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
 def osmesa_available() -> bool:
     """libOSMesa is installed and PyOpenGL is not pinned to another platform (MuJoCo's OSMesa
     backend refuses to import then)."""
-    import ctypes.util
-
     return bool(ctypes.util.find_library("OSMesa")) and os.environ.get("PYOPENGL_PLATFORM", "osmesa") == "osmesa"
 
 
@@ -235,8 +221,6 @@ def _default_gl() -> None:
     missing backend breaks ``import mujoco`` itself, so it is only chosen when found). A value
     the user set is kept; without GL the Brax HTML fallback applies."""
     if "MUJOCO_GL" not in os.environ:
-        import jax
-
         if jax.devices()[0].platform == "gpu":
             os.environ["MUJOCO_GL"] = "egl"
         elif osmesa_available():
@@ -246,8 +230,6 @@ def _default_gl() -> None:
 def _log_table(res: dict[str, np.ndarray], rows, hp: Sequence[str], trained, failed: dict, log) -> None:
     """One line per row: seed, swept values, mean ± std per mode, and (where it applies) the
     updates it trained and whether the NaN/Inf guard stopped it."""
-    from overlap_jax import sweep
-
     log(f"{'row':>6} | {'seed':>5} | " + "".join(f"{h:>10} | " for h in hp)
         + f"{'deterministic':>20} | {'stochastic':>20} | {'length det':>10}"
         + (f" | {'updates':>7}" if trained else "") + (" | status" if failed else ""))
@@ -256,7 +238,7 @@ def _log_table(res: dict[str, np.ndarray], rows, hp: Sequence[str], trained, fai
         f = failed.get(r.row)
         status = (f" | failed at update {f['update']} (frozen after {f['update'] - 1}; left out of the IQM)"
                   if f else " | ok") if failed else ""
-        log(f"{r.row:>6} | {r.seed:>5} | " + "".join(f"{sweep.hp_text(r.hyper[h]):>10} | " for h in hp)
+        log(f"{r.row:>6} | {r.seed:>5} | " + "".join(f"{rows_lib.hp_text(r.hyper[h]):>10} | " for h in hp)
             + f"{rd.mean():>10.1f} ± {rd.std():<7.1f} | {rs.mean():>10.1f} ± {rs.std():<7.1f} | "
             f"{res['length_det'][i].mean():>10.1f}" + (f" | {trained[i]:>7}" if trained else "") + status)
 
@@ -264,8 +246,6 @@ def _log_table(res: dict[str, np.ndarray], rows, hp: Sequence[str], trained, fai
 def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any]:
     """Evaluate (and render) one run directory's checkpoint: the per-row table on ``log`` and
     ``RUN_DIR/eval_<update>.json``; returns what was written."""
-    from overlap_jax import sweep
-
     cfg, trainer, state, meta, rows = load(run_dir, opts["checkpoint"])
     update = meta["update"]
     res = evaluate(trainer, state, opts["episodes"], opts["key"])
@@ -273,12 +253,12 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
     # rows the NaN/Inf guard stopped: evaluated at their frozen state, marked, left out of IQMs
     failed = {int(k): f for k, f in meta["host"].get("failures", {}).items()}
     log(f"{run_dir}: checkpoint {update}, {opts['episodes']} episodes per row and mode")
-    _log_table(res, rows, sweep.hp_keys(cfg), trained, failed, log)
+    _log_table(res, rows, rows_lib.hp_keys(cfg), trained, failed, log)
     ok = np.array([r.row not in failed for r in rows], bool)
     out = {
         "run_dir": run_dir, "checkpoint": update, "episodes": opts["episodes"], "key": opts["key"],
         "seeds": [r.seed for r in rows],
-        "rows": sweep.row_records(rows),
+        "rows": rows_lib.row_records(rows),
         "row_updates": trained,
         "failed_rows": sorted(failed),
         **{k: v.tolist() for k, v in res.items()},
@@ -288,7 +268,7 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
            for k in ("return_det", "return_stoch")},
     }
     if cfg.sweep or cfg.program:
-        out["grid"] = sweep.grid_summary(rows, res["return_det"].mean(axis=1), failed=set(failed))
+        out["grid"] = rows_lib.grid_summary(rows, res["return_det"].mean(axis=1), failed=set(failed))
     if opts["render"]:
         out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
         log(f"rendered row {opts['render_seed']}: {out['render']['path']} "
@@ -304,8 +284,6 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
 def program_dirs(run_dir: str) -> list[str]:
     """The program directories of a static sweep's RUN_DIR (from its sweep.json, else its
     config.yaml's sweep), or ``[run_dir]`` for a plain run or traced sweep."""
-    from overlap_jax import sweep, train
-
     path = os.path.join(run_dir, "sweep.json")
     if os.path.isfile(path):
         try:
@@ -313,7 +291,7 @@ def program_dirs(run_dir: str) -> list[str]:
                 return [os.path.join(run_dir, p["dir"]) for p in json.load(f)["programs"]]
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise ConfigError(f"{path} is not a readable sweep record: {e}") from None
-    cfg = train.read_run_config(run_dir, allowed=())
+    cfg = resume.read_run_config(run_dir, allowed=())
     if not cfg.static_sweep:
         return [run_dir]
     subs = [os.path.join(run_dir, sweep.program_dirname(i, p.program))

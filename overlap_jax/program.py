@@ -183,11 +183,10 @@ def build(static: Static, k: int, mesh: Mesh | None = None) -> Program:
 
 
 @functools.lru_cache(maxsize=16)
-def evaluator(static: Static, episodes: int, device_ids: tuple[int, ...] | None = None):
+def evaluator(static: Static, episodes: int):
     """``Trainer.evaluate`` of ``episodes`` episodes for every row of a restored state,
-    ``f(params, obs_stats, keys) -> EvalResult`` of arrays [rows, episodes], sharded like the
-    training programs (rows padded to the device count by the caller: ``Program.place``)."""
-    by_id = {d.id: d for d in jax.local_devices()}
-    mesh = devices.row_mesh([by_id[i] for i in device_ids] if device_ids else None)
-    trainer = build(static, 1, mesh).trainer
-    return devices.sharded(lambda p, s, k: trainer.evaluate(p, s, k, episodes), mesh, (0, 0, 0))
+    ``f(params, obs_stats, keys) -> EvalResult`` of arrays [rows, episodes], sharded over every
+    local device like the training programs (the caller pads the rows to a multiple of the
+    device count: ``devices.pad_rows``)."""
+    trainer = Trainer(static)
+    return devices.sharded(lambda p, s, k: trainer.evaluate(p, s, k, episodes), devices.row_mesh(), (0, 0, 0))
