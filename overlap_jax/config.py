@@ -5,6 +5,15 @@
 * ``Hyper`` (a pytree of float scalars) holds everything that does not change shapes: lr,
   clip_eps, beta, entropy/value coefficients, gamma, lambda, ... It is an argument of the
   compiled program, so seeds and hyperparameter grids can be vmapped over it.
+* ``Config`` adds the seeds and the host-side options (run directory, checkpoints, loggers).
+
+Every option is declared once, as a field of one of these classes made by ``opt``: its type
+(the annotation), default, allowed values (a choice set, a ``Range`` or a check function),
+YAML key, whether it is sweepable, the value an older config.yaml without the key gets, and a
+one-line help. Validation, ``from_dict``, ``to_dict``, ``SWEEP_STATIC`` / ``SWEEP_TRACED`` and
+``option_help`` (the CLI's key listing) are derived from those declarations; adding an option
+is its declaration plus its line in ``conf/config.yaml``. Checks that relate several options
+(minibatches divides the batch, ...) are the short list ``CROSS_CHECKS``.
 
 ``load(["env=humanoid", "algo=bppo", "seeds=9"])`` composes ``conf/`` with Hydra (the same
 overrides the CLI takes) and returns a validated ``Config``; every user error raises
@@ -14,25 +23,40 @@ overrides the CLI takes) and returns a validated ``Config``; every user error ra
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
+import glob
 import math
 import os
 import re
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import jax.numpy as jnp
+import yaml
 from flax import struct
 
 from overlap_jax import surrogates
 from overlap_jax.envs import ALIASES, ENVS, resolve
+from overlap_jax.envs.brax import BACKENDS
+from overlap_jax.envs.playground import IMPLS
 from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS
 
+# Hydra is imported inside the functions that compose or parse overrides: it takes about a
+# second to import, which every importer of this module (report, checkpoint, the CLI's --help
+# and its one-line errors) would pay without composing anything.
+
 CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
+LOGGERS = ("csv", "tensorboard", "wandb")  # csv is always written; the others add to it
 
 
 class ConfigError(ValueError):
     """A user-caused configuration error; its message is one line."""
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
 
 
 @dataclass(frozen=True)
@@ -55,54 +79,265 @@ class Range:
             return f"{'<' if self.hi_open else '<='} {self.hi:g}"
         return "of any sign"
 
+    def contains(self, x: float) -> bool:
+        return ((self.lo is None or (x > self.lo if self.lo_open else x >= self.lo))
+                and (self.hi is None or (x < self.hi if self.hi_open else x <= self.hi)))
+
     def check(self, name: str, v: Any, alternative: str = "") -> None:
         """``ConfigError`` (one line, with the allowed range, then ``alternative`` such as
         " or null") unless ``v`` is allowed."""
         x = float(v)
         if not math.isfinite(x):
             raise ConfigError(f"{name} must be a finite number {self.text()}{alternative}, got {v}")
-        ok = ((self.lo is None or (x > self.lo if self.lo_open else x >= self.lo))
-              and (self.hi is None or (x < self.hi if self.hi_open else x <= self.hi)))
-        if not ok:
+        if not self.contains(x):
             raise ConfigError(f"{name} must be {self.text()}{alternative}, got {v}")
 
 
-POSITIVE, NON_NEGATIVE = Range(0, lo_open=True), Range(0)
+POSITIVE, NON_NEGATIVE, AT_LEAST_1 = Range(0, lo_open=True), Range(0), Range(1)
+
+# ---- option declarations ------------------------------------------------------------------
+
+
+class _Marker:
+    def __init__(self, name: str):
+        self.name = name
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+REQUIRED = _Marker("REQUIRED")  # compat: a config.yaml without the key is incomplete
+DEFAULT = _Marker("DEFAULT")  # compat: a config.yaml without the key gets the default
+# the annotation of an option's field -> its kind (Hyper's fields are Any: arrays when vmapped)
+_KINDS = {"int": "int", "float": "float", "Any": "float", "bool": "bool", "str": "str",
+          "tuple[int, ...]": "ints", "tuple[str, ...]": "names"}
+_KIND_TEXT = {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string",
+              "ints": "a list of positive integers", "names": "a name or a list of names"}
+_TYPE_NAMES = {"int": "int", "float": "float", "bool": "bool", "str": "str", "ints": "list[int]",
+               "names": "list[str]"}
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option, declared by ``opt`` as a field's metadata; ``options(cls)`` fills in the
+    field's name, kind (from its annotation; ``| None``: null allowed), default and owner."""
+
+    help: str
+    allowed: Any = None  # a tuple of choices, a Range or check(key, value) raising ConfigError
+    key: str | None = None  # the YAML key (``network.init``); None: the field's name
+    sweep: bool | str = False  # sweepable (static: a program each; traced: vmapped); a str: its sweep key
+    compat: Any = DEFAULT  # the value of a config.yaml written before the key existed, or REQUIRED
+    hint: str = ""  # said in parentheses after the allowed values ("0: no evaluation")
+    error: str | None = None  # message for a value not allowed: {key}, {v!r}, {allowed}
+    parse: Callable[[Any], Any] | None = None  # from_dict: applied to the converted value
+    name: str = ""
+    kind: str = ""
+    nullable: bool = False
+    default: Any = None
+    owner: str = ""  # "static" (Static), "traced" (Hyper) or "host" (Config)
+
+    @property
+    def yaml_key(self) -> str:
+        return self.key or self.name
+
+    @property
+    def sweep_key(self) -> str | None:
+        return (self.sweep if isinstance(self.sweep, str) else self.yaml_key) if self.sweep else None
+
+    def allowed_text(self) -> str:
+        """What the option allows, as errors and ``option_help`` say it."""
+        a, null = self.allowed, " or null" if self.nullable else ""
+        hint = f" ({self.hint})" if self.hint else ""
+        if isinstance(a, Range):
+            if self.kind == "int":
+                text = "a positive integer" if a == AT_LEAST_1 else f"an integer {a.text()}"
+            else:
+                text = f"a number {a.text()}"
+        elif isinstance(a, tuple) and self.kind == "names":
+            text = f"one of {', '.join(a)} or a list of them (e.g. [{a[0]},{a[-1]}])"
+        elif isinstance(a, tuple):
+            text = f"one of {', '.join(a)}"
+        elif callable(a):
+            text = (a.__doc__ or a.__name__).strip().splitlines()[0].rstrip(".")
+        else:
+            text = _KIND_TEXT[self.kind]
+        return text + hint + null
+
+
+def opt(default: Any, help: str, **declared: Any) -> Any:
+    """A dataclass field declaring an option: ``default``, one-line ``help`` and the keywords
+    of ``Option`` (``allowed``, ``key``, ``sweep``, ``compat``, ``hint``, ``error``, ``parse``)."""
+    return field(default=default, metadata={"option": Option(help=help, **declared)})
+
+
+def options(cls: type, owner: str) -> tuple[Option, ...]:
+    """The options ``cls`` declares (fields made by ``opt``), in declaration order."""
+    out = []
+    for f in dataclasses.fields(cls):
+        o = f.metadata.get("option")
+        if o is None:
+            continue
+        t = str(f.type)
+        base = t[:-len(" | None")] if t.endswith(" | None") else t
+        if base not in _KINDS:
+            raise TypeError(f"{cls.__name__}.{f.name}: an option's type is one of {', '.join(_KINDS)}")
+        out.append(dataclasses.replace(o, name=f.name, kind=_KINDS[base], nullable=base != t,
+                                       default=f.default, owner=owner))
+    return tuple(out)
+
+
+def _not_allowed(o: Option, v: Any) -> ConfigError:
+    a = o.allowed
+    if o.error:
+        return ConfigError(o.error.format(key=o.yaml_key, v=v, allowed=", ".join(a)))
+    return ConfigError(f"{o.yaml_key} must be {o.allowed_text()}, got {v!r}")
+
+
+def check_option(o: Option, v: Any) -> None:
+    """``ConfigError`` (one line: the key, what it allows, the value) unless ``v`` is of the
+    option's kind and allowed."""
+    if v is None and o.nullable:
+        return
+    k, a = o.kind, o.allowed
+    if k == "float":
+        try:
+            float(v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{o.yaml_key} must be a number, got {v!r}") from None
+    ok = {"int": lambda: isinstance(v, int) and not isinstance(v, bool),
+          "float": lambda: not isinstance(v, (bool, str)),
+          "bool": lambda: isinstance(v, bool), "str": lambda: isinstance(v, str),
+          "ints": lambda: isinstance(v, tuple) and all(
+              isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v),
+          "names": lambda: isinstance(v, tuple) and all(isinstance(x, str) for x in v)}[k]()
+    if not ok:
+        raise ConfigError(f"{o.yaml_key} must be {o.allowed_text()}, got {v!r}")
+    if isinstance(a, Range) and k == "float":
+        a.check(o.yaml_key, v, " or null" if o.nullable else "")
+    elif isinstance(a, Range) and not a.contains(v):
+        raise _not_allowed(o, v)
+    elif isinstance(a, tuple):
+        bad = [x for x in (v if k == "names" else (v,)) if x not in a]
+        if bad:
+            raise _not_allowed(o, bad[0])
+    elif callable(a) and not isinstance(a, Range):
+        a(o.yaml_key, v)
+
+
+def convert_option(o: Option, v: Any) -> Any:
+    """A value read from YAML as the option's kind (``check_option`` then says if it is
+    allowed); ``ConfigError`` (one line) when it is not of that kind at all."""
+    key, k = o.yaml_key, o.kind
+    if v is None and o.nullable:
+        return None
+    if k == "int" and not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                           and math.isfinite(v) and int(v) == v):
+        raise ConfigError(f"{key} must be an integer, got {v!r}")
+    if k == "float" and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        raise ConfigError(f"{key} must be a number, got {v!r}")
+    if k == "bool" and not isinstance(v, bool):
+        raise ConfigError(f"{key} must be true or false, got {v!r}")
+    if k == "str" and (isinstance(v, bool) or not isinstance(v, (str, int, float))):
+        raise ConfigError(f"{key} must be a string, got {v!r}")
+    if k == "ints":
+        try:
+            _check(isinstance(v, (list, tuple)), "not a list")
+            v = tuple(int(x) for x in v)
+        except (ConfigError, TypeError, ValueError):
+            raise ConfigError(f"{key} must be a list of positive integers, got {v!r}") from None
+    if k == "names":
+        _check(isinstance(v, (str, list, tuple)) and not isinstance(v, bool),
+               f"{key} must be {o.allowed_text()}, got {v!r}")
+        v = (v,) if isinstance(v, str) else tuple(str(x) for x in v)
+    v = {"int": int, "float": float, "str": str}.get(k, lambda x: x)(v)
+    return o.parse(v) if o.parse else v
+
+
+def _check_algo(key: str, value: str) -> None:
+    """an algo id of conf/algo/ (ids joined by + in a multi-algo program)."""
+    try:
+        surrogates.get(value)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _resolve_env(name: str) -> str:
+    try:
+        return resolve(name)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _loggers(names: tuple[str, ...]) -> tuple[str, ...]:
+    """csv and the names given, in ``LOGGERS`` order (unknown names last, for the check)."""
+    return tuple(n for n in LOGGERS if n == "csv" or n in names) + tuple(n for n in names if n not in LOGGERS)
+
+
+# ---- the options --------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Static:
     """Trace-time configuration: decides the compiled program."""
 
-    env: str = "cartpole"
-    algo: str = "bppo"  # an ALGOS id; ids joined by "+" for a multi-algo program (sweep.algo),
-    # whose rows each select theirs by Hyper.algo_index
-    env_backend: str | None = None  # Brax backend / Playground impl; None = source default
-    episode_length: int | None = None  # time limit; None = the env's default
-    reset_mode: str | None = None  # "fresh" | "cached"; None = the env's default
-    num_envs: int = 4
-    num_steps: int = 128  # rollout length T
-    epochs: int = 4
-    minibatches: int = 4
-    total_steps: int = 500_000
-    policy_hidden: tuple[int, ...] = (64, 64)
-    value_hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    std_type: str = "param"  # "param" (state-independent) | "state" (softplus head)
-    init_std: float = 1.0
-    squash: str = "clip"  # continuous actions: "tanh" | "clip"
-    init: str = "orthogonal"  # network weights: "orthogonal" | "lecun_uniform" (networks.INITS)
-    normalize_obs: bool = True
-    obs_norm_update: str = "after"  # "after": the update trains on the rollout's normalisation;
-    # "before": the statistics absorb the batch first and the update re-normalises it (brax)
-    unroll_length: int = 0  # GAE segments: 0 = one per env over num_steps; L = cut every L steps
-    recompute_adv: bool = False  # GAE again in every minibatch with the current critic (brax)
-    entropy: str = "gaussian"  # the entropy bonus's estimate (networks.ENTROPY_ESTIMATES):
+    env: str = opt("cartpole", "environment (conf/env/<name>.yaml; source ids such as CartPole-v1 too)",
+                   key="env.name", sweep="env", allowed=tuple(ENVS), parse=_resolve_env,
+                   error="unknown env {v!r}; allowed: {allowed}")
+    # an ALGOS id; ids joined by "+" for a multi-algo program (sweep.algo), whose rows each
+    # select theirs by Hyper.algo_index
+    algo: str = opt("bppo", "surrogate objective (conf/algo/<name>.yaml); swept by sweep.algo",
+                    allowed=_check_algo, compat=REQUIRED)
+    env_backend: str | None = opt(None, "brax backend mjx|generalized|positional|spring or playground "
+                                  "impl jax|warp; null: the source's default", key="env.backend", sweep=True)
+    episode_length: int | None = opt(None, "time limit (truncation); null: the env's own",
+                                     key="env.episode_length", sweep=True, allowed=AT_LEAST_1,
+                                     hint="steps per episode")
+    reset_mode: str | None = opt(None, "fresh|cached episode resets; null: the source's default",
+                                 key="env.reset_mode", sweep=True, allowed=("fresh", "cached"))
+    num_envs: int = opt(4, "parallel envs per seed", sweep=True, allowed=AT_LEAST_1, compat=REQUIRED)
+    num_steps: int = opt(128, "rollout length T per env per update", sweep=True, allowed=AT_LEAST_1,
+                         compat=REQUIRED)
+    epochs: int = opt(4, "SGD passes over each batch", sweep=True, allowed=AT_LEAST_1, compat=REQUIRED)
+    minibatches: int = opt(4, "minibatches per epoch (divides num_envs*num_steps)", sweep=True,
+                           allowed=AT_LEAST_1, compat=REQUIRED)
+    total_steps: int = opt(500_000, "env steps per seed (at least one batch)", sweep=True,
+                           allowed=AT_LEAST_1, compat=REQUIRED)
+    policy_hidden: tuple[int, ...] = opt((64, 64), "policy MLP hidden sizes", key="network.policy_hidden",
+                                         sweep=True, compat=REQUIRED)
+    value_hidden: tuple[int, ...] = opt((64, 64), "value MLP hidden sizes", key="network.value_hidden",
+                                        sweep=True, compat=REQUIRED)
+    activation: str = opt("tanh", "hidden-layer activation", key="network.activation", sweep=True,
+                          allowed=tuple(ACTIVATIONS), compat=REQUIRED,
+                          error="unknown activation {v!r}; allowed: {allowed}")
+    std_type: str = opt("param", "param: state-independent log-std; state: softplus head",
+                        key="network.std_type", sweep=True, allowed=("param", "state"), compat=REQUIRED)
+    init_std: float = opt(1.0, "initial action std (continuous actions)", key="network.init_std",
+                          sweep=True, allowed=POSITIVE, compat=REQUIRED)
+    squash: str = opt("clip", "continuous actions: tanh (pre-squash sample stored) | clip",
+                      key="network.squash", sweep=True, allowed=("tanh", "clip"), compat=REQUIRED)
+    init: str = opt("orthogonal", "network weights: orthogonal | lecun_uniform (every layer, as brax)",
+                    key="network.init", sweep=True, allowed=INITS)
+    normalize_obs: bool = opt(True, "running mean/std observation normalisation", sweep=True,
+                              compat=REQUIRED)
+    # "after": the update trains on the rollout's normalisation; "before": the statistics
+    # absorb the batch first and the update re-normalises it (brax)
+    obs_norm_update: str = opt("after", "after: train on the rollout's normalisation | before: absorb "
+                               "the batch first (brax)", sweep=True, allowed=("after", "before"),
+                               error="{key} must be 'after' or 'before', got {v!r}")
+    unroll_length: int = opt(0, "GAE segment length (0: the whole rollout; brax: 10)", sweep=True,
+                             allowed=Range(0), hint="0: the whole rollout")
+    recompute_adv: bool = opt(False, "GAE again in every minibatch with the current critic over whole "
+                              "segments (brax)", sweep=True)
     # "gaussian": exact, of the pre-squash Gaussian; "tanh_sample": of tanh(u), one sample (brax)
-    anneal_lr: bool = True
-    adaptive_beta: bool = False  # double/halve beta when the penalty leaves [target/1.5, 1.5 target]
-    eval_every: int | None = None  # updates between evaluations; None: ~10 per run; 0: none
-    eval_episodes: int = 10  # per seed and policy mode (deterministic and stochastic)
+    entropy: str = opt("gaussian", "entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of "
+                       "tanh(u), one sample: brax)", sweep=True, allowed=ENTROPY_ESTIMATES)
+    anneal_lr: bool = opt(True, "linear decay of lr to 0 over the run", sweep=True, compat=REQUIRED)
+    adaptive_beta: bool = opt(False, "double / halve beta when the penalty leaves [target/1.5, "
+                              "1.5 target]", sweep=True, compat=REQUIRED)
+    eval_every: int | None = opt(None, "updates between evaluations; null: about 10 per run; 0: none",
+                                 allowed=Range(0), hint="0: no evaluation")
+    eval_episodes: int = opt(10, "evaluation episodes per seed and policy mode (deterministic, "
+                             "stochastic)", allowed=AT_LEAST_1, compat=REQUIRED)
 
     @property
     def algo_ids(self) -> tuple[str, ...]:
@@ -142,19 +377,20 @@ class Static:
 class Hyper:
     """Traced hyperparameters (float32 scalars, or a leading axis when vmapped)."""
 
-    lr: Any = 2.5e-4
-    clip_eps: Any = 0.2
-    beta: Any = 0.0
-    beta_target: Any = 0.01  # target penalty value for adaptive beta
-    ent_coef: Any = 0.0
-    vf_coef: Any = 0.5
-    gamma: Any = 0.99
-    gae_lambda: Any = 0.95
-    max_grad_norm: Any = 0.5
-    reward_scale: Any = 1.0
-    adam_eps: Any = 1e-5
+    lr: Any = opt(2.5e-4, "Adam learning rate (annealed to 0 with anneal_lr)", sweep=True, allowed=POSITIVE)
+    clip_eps: Any = opt(0.2, "clip range eps (ratio, or q = sqrt(r) for bppo: then < 1)", sweep=True,
+                        allowed=POSITIVE)
+    beta: Any = opt(0.0, "penalty / trust-region coefficient", sweep=True, allowed=NON_NEGATIVE)
+    beta_target: Any = opt(0.01, "target penalty value for adaptive_beta", sweep=True, allowed=POSITIVE)
+    ent_coef: Any = opt(0.0, "entropy bonus coefficient", sweep=True, allowed=NON_NEGATIVE)
+    vf_coef: Any = opt(0.5, "value loss coefficient", sweep=True, allowed=NON_NEGATIVE)
+    gamma: Any = opt(0.99, "discount", sweep=True, allowed=Range(0, 1, lo_open=True))
+    gae_lambda: Any = opt(0.95, "GAE lambda", sweep=True, allowed=Range(0, 1))
+    max_grad_norm: Any = opt(0.5, "global gradient-norm clip", sweep=True, allowed=POSITIVE)
+    reward_scale: Any = opt(1.0, "rewards are multiplied by this", sweep=True, allowed=POSITIVE)
+    adam_eps: Any = opt(1e-5, "Adam epsilon", sweep=True, allowed=POSITIVE)
     # which of Static.algo_ids the row trains (int32): set per row by sweep.algo, 0 otherwise;
-    # not a hyperparameter of its own (not in HYPER_FIELDS, not sweepable by name)
+    # not an option (not in HYPER_FIELDS, not sweepable by name)
     algo_index: Any = 0
 
     def as_arrays(self) -> "Hyper":
@@ -164,17 +400,6 @@ class Hyper:
                      algo_index=jnp.asarray(self.algo_index, jnp.int32))
 
 
-# The allowed values of every traced hyperparameter (checked by ``validate``, sweeps included).
-HYPER_RANGES: dict[str, Range] = {
-    "lr": POSITIVE, "clip_eps": POSITIVE, "beta": NON_NEGATIVE, "beta_target": POSITIVE,
-    "ent_coef": NON_NEGATIVE, "vf_coef": NON_NEGATIVE, "gamma": Range(0, 1, lo_open=True),
-    "gae_lambda": Range(0, 1), "max_grad_norm": POSITIVE, "reward_scale": POSITIVE,
-    "adam_eps": POSITIVE,
-}
-HYPER_FIELDS = tuple(f.name for f in dataclasses.fields(Hyper) if f.name != "algo_index")
-"""The traced hyperparameters (float32), in declaration order."""
-
-
 @dataclass(frozen=True)
 class Config:
     """Everything a run needs: the program (static), its traced hyperparameters, the seeds and
@@ -182,16 +407,25 @@ class Config:
 
     static: Static = field(default_factory=Static)
     hyper: Hyper = field(default_factory=Hyper)
-    seeds: int = 4
-    seed: int = 0
-    run_dir: str | None = None
-    runs_root: str = "runs"
-    updates_per_chunk: int | None = None  # None: about 20 progress reports per run
-    progress: bool = True
-    checkpoint_every: int | None = None  # updates between checkpoints; None: ~10 per run + the end
-    keep_checkpoints: int = 3  # newest checkpoints kept on disk
-    overwrite: bool = False  # replace an existing run directory (after the config validated)
-    memory_limit_mb: float | None = None  # None: the device's memory (GPU) / available RAM (CPU)
+    seeds: int = opt(4, "independent seeds, vmapped in one compiled program", allowed=AT_LEAST_1,
+                     compat=REQUIRED)
+    seed: int = opt(0, "seeds use PRNGKey(seed), ..., PRNGKey(seed + seeds - 1)", allowed=Range(0),
+                    compat=REQUIRED)
+    run_dir: str | None = opt(None, "the run directory; null: <runs_root>/<env>-<algo>-<timestamp>")
+    runs_root: str = opt("runs", "where run directories are made when run_dir is null")
+    updates_per_chunk: int | None = opt(None, "updates per compiled call between progress reports; "
+                                        "null: about 20 reports", allowed=AT_LEAST_1)
+    progress: bool = opt(True, "print a progress line per chunk", compat=REQUIRED)
+    checkpoint_every: int | None = opt(None, "updates between checkpoints; null: about 10 per run; "
+                                       "always at the end", allowed=AT_LEAST_1)
+    keep_checkpoints: int = opt(3, "newest checkpoints kept on disk", allowed=AT_LEAST_1)
+    overwrite: bool = opt(False, "replace an existing run directory (after the new config validated)")
+    memory_limit_mb: float | None = opt(None, "sweeps: memory to plan rows against; null: the device's "
+                                        "(GPU) / available RAM (CPU)", allowed=POSITIVE)
+    logger: tuple[str, ...] = opt(("csv",), "metric loggers: csv (always) plus tensorboard (RUN_DIR/tb/) "
+                                  "and/or wandb", allowed=LOGGERS, parse=_loggers)
+    wandb_project: str | None = opt(None, "logger=wandb: the W&B project; null: W&B's default")
+    wandb_group: str | None = opt(None, "logger=wandb: the W&B run group; null: none")
     # Sweeps (see overlap_jax/sweep.py): traced keys are vmapped in one program; static keys are
     # an outer loop of programs. Each is ((key, (v1, v2, ...)), ...) in command-line order.
     sweep: tuple = ()
@@ -201,21 +435,84 @@ class Config:
     # `algo=<id>` with the same overrides composes them; a row takes its algo's, then its swept values
     algo_hyper: tuple = ()
     overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
-    logger: str = "csv"  # csv | tensorboard (csv is always written; tensorboard adds RUN_DIR/tb/)
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
+
+
+STATIC_OPTIONS = options(Static, "static")
+HYPER_OPTIONS = options(Hyper, "traced")
+HOST_OPTIONS = options(Config, "host")
+OPTIONS = STATIC_OPTIONS + HYPER_OPTIONS + HOST_OPTIONS
+"""Every option, in declaration order: Static's, Hyper's, Config's."""
+HYPER_FIELDS = tuple(o.name for o in HYPER_OPTIONS)
+"""The traced hyperparameters (float32), in declaration order."""
+# The allowed values of every traced hyperparameter (checked by ``validate``, sweeps included).
+HYPER_RANGES: dict[str, Range] = {o.name: o.allowed for o in HYPER_OPTIONS}
+# Keys that change shapes or code: swept as an outer loop of compiled programs.
+SWEEP_STATIC = tuple(o.sweep_key for o in STATIC_OPTIONS if o.sweep)
+SWEEP_TRACED = tuple(o.sweep_key for o in HYPER_OPTIONS if o.sweep)  # vmapped inside one program
+# The algo: rows of one program too (each row selects its surrogate), its values algo ids.
+SWEEP_ALGO = "algo"
 
 
 # ---- validation ---------------------------------------------------------------------------
 
 
-def _check(cond: bool, msg: str) -> None:
-    if not cond:
-        raise ConfigError(msg)
+def _check_actions(cfg: Config) -> None:
+    s = cfg.static
+    _check(not (surrogates.get(s.algo).continuous_only and ENVS[s.env].discrete),
+           f"algo={s.algo} needs continuous actions (closed-form Gaussian W2), but env={s.env} is "
+           f"discrete; continuous envs: {', '.join(k for k, v in ENVS.items() if not v.discrete)}")
+
+
+def _check_batch(cfg: Config) -> None:
+    s = cfg.static
+    _check(s.batch_size % s.minibatches == 0,
+           f"minibatches={s.minibatches} does not divide the batch num_envs*num_steps="
+           f"{s.num_envs}*{s.num_steps}={s.batch_size}")
+    _check(s.total_steps >= s.batch_size,
+           f"total_steps={s.total_steps} is smaller than one batch ({s.batch_size} steps)")
+
+
+def _check_segments(cfg: Config) -> None:
+    s = cfg.static
+    _check(s.unroll_length == 0 or s.num_steps % s.unroll_length == 0,
+           f"unroll_length must be 0 (whole rollout) or divide num_steps={s.num_steps}, got {s.unroll_length!r}")
+    _check(not s.recompute_adv or s.num_segments % s.minibatches == 0,
+           f"recompute_adv=true shuffles whole GAE segments: minibatches={s.minibatches} must divide the "
+           f"{s.num_segments} segments (num_envs*num_steps/unroll_length)")
+
+
+def _check_entropy(cfg: Config) -> None:
+    s = cfg.static
+    _check(s.entropy != "tanh_sample" or s.squash == "tanh",
+           f"entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs "
+           f"network.squash=tanh, got {s.squash!r}")
+
+
+def _check_backend(cfg: Config) -> None:
+    s, source = cfg.static, ENVS[cfg.static.env].source
+    names = {"brax": ("brax backend", BACKENDS), "playground": ("playground impl", IMPLS)}
+    if source in names:
+        what, allowed = names[source]
+        _check(s.env_backend in (None,) + allowed,
+               f"unknown {what} {s.env_backend!r}; allowed: {', '.join(allowed)}")
+
+
+def _check_clip(cfg: Config) -> None:
+    s, h = cfg.static, cfg.hyper
+    _check(surrogates.get(s.algo).base != "sqrt_clip" or h.clip_eps < 1,
+           f"clip_eps must be < 1 for {s.algo} (it clips q = sqrt(r) to [1-eps, 1+eps]), got {h.clip_eps}")
+
+
+CROSS_CHECKS: tuple[Callable[[Config], None], ...] = (
+    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_clip)
+"""The checks that relate several options, run in this order after every option's own."""
 
 
 def validate(cfg: Config) -> Config:
-    """Raise ``ConfigError`` (one line) for any value a user can get wrong."""
-    s, h = cfg.static, cfg.hyper
+    """Raise ``ConfigError`` (one line) for any value a user can get wrong: each option's own
+    declaration (Static's, Hyper's, Config's in declaration order), then ``CROSS_CHECKS``."""
+    s = cfg.static
     if len(s.algo_ids) > 1:  # a multi-algo program: valid when each algo's run would be
         hypers = dict(cfg.algo_hyper)
         _check(len(set(s.algo_ids)) == len(s.algo_ids), f"algo={s.algo} repeats an algo")
@@ -225,199 +522,79 @@ def validate(cfg: Config) -> Config:
             validate(dataclasses.replace(cfg, static=dataclasses.replace(s, algo=a), hyper=hypers[a],
                                          algo_hyper=()))
         return cfg
-    _check(s.env in ENVS, f"unknown env {s.env!r}; allowed: {', '.join(ENVS)}")
-    try:
-        sur = surrogates.get(s.algo)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    info = ENVS[s.env]
-    _check(not (sur.continuous_only and info.discrete),
-           f"algo={s.algo} needs continuous actions (closed-form Gaussian W2), but env={s.env} is "
-           f"discrete; continuous envs: {', '.join(k for k, v in ENVS.items() if not v.discrete)}")
-    for name in ("num_envs", "num_steps", "epochs", "minibatches", "total_steps"):
-        v = getattr(s, name)
-        _check(isinstance(v, int) and v >= 1, f"{name} must be a positive integer, got {v!r}")
-    _check(s.batch_size % s.minibatches == 0,
-           f"minibatches={s.minibatches} does not divide the batch num_envs*num_steps="
-           f"{s.num_envs}*{s.num_steps}={s.batch_size}")
-    _check(s.total_steps >= s.batch_size,
-           f"total_steps={s.total_steps} is smaller than one batch ({s.batch_size} steps)")
-    _check(s.activation in ACTIVATIONS,
-           f"unknown activation {s.activation!r}; allowed: {', '.join(ACTIVATIONS)}")
-    _check(s.std_type in ("param", "state"), f"std_type must be 'param' or 'state', got {s.std_type!r}")
-    _check(s.squash in ("tanh", "clip"), f"squash must be 'tanh' or 'clip', got {s.squash!r}")
-    _check(s.init in INITS, f"network.init must be one of {', '.join(INITS)}, got {s.init!r}")
-    _check(s.obs_norm_update in ("after", "before"),
-           f"obs_norm_update must be 'after' or 'before', got {s.obs_norm_update!r}")
-    _check(s.entropy in ENTROPY_ESTIMATES,
-           f"entropy must be one of {', '.join(ENTROPY_ESTIMATES)}, got {s.entropy!r}")
-    _check(s.entropy != "tanh_sample" or s.squash == "tanh",
-           f"entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs "
-           f"network.squash=tanh, got {s.squash!r}")
-    _check(isinstance(s.unroll_length, int) and s.unroll_length >= 0 and
-           (s.unroll_length == 0 or s.num_steps % s.unroll_length == 0),
-           f"unroll_length must be 0 (whole rollout) or divide num_steps={s.num_steps}, got {s.unroll_length!r}")
-    _check(not s.recompute_adv or s.num_segments % s.minibatches == 0,
-           f"recompute_adv=true shuffles whole GAE segments: minibatches={s.minibatches} must divide the "
-           f"{s.num_segments} segments (num_envs*num_steps/unroll_length)")
-    _check(s.reset_mode in (None, "fresh", "cached"),
-           f"reset_mode must be fresh, cached or null, got {s.reset_mode!r}")
-    _check(s.eval_every is None or (isinstance(s.eval_every, int) and s.eval_every >= 0),
-           f"eval_every must be an integer >= 0 (0: no evaluation) or null, got {s.eval_every!r}")
-    _check(isinstance(s.eval_episodes, int) and s.eval_episodes >= 1,
-           f"eval_episodes must be a positive integer, got {s.eval_episodes!r}")
-    POSITIVE.check("network.init_std", s.init_std)
-    _check(s.episode_length is None or (isinstance(s.episode_length, int) and not isinstance(s.episode_length, bool)
-                                        and s.episode_length >= 1),
-           f"env.episode_length must be a positive integer (steps per episode) or null (the env's own "
-           f"time limit), got {s.episode_length!r}")
-    _check(all(isinstance(x, int) and x > 0 for x in s.policy_hidden + s.value_hidden),
-           "network.policy_hidden / network.value_hidden must be lists of positive integers")
-    if info.source == "brax":
-        from overlap_jax.envs.brax import BACKENDS
-
-        _check(s.env_backend in (None,) + BACKENDS,
-               f"unknown brax backend {s.env_backend!r}; allowed: {', '.join(BACKENDS)}")
-    elif info.source == "playground":
-        from overlap_jax.envs.playground import IMPLS
-
-        _check(s.env_backend in (None,) + IMPLS,
-               f"unknown playground impl {s.env_backend!r}; allowed: {', '.join(IMPLS)}")
-    for name in HYPER_FIELDS:
-        HYPER_RANGES[name].check(name, getattr(h, name))
-    _check(sur.base != "sqrt_clip" or h.clip_eps < 1,
-           f"clip_eps must be < 1 for {s.algo} (it clips q = sqrt(r) to [1-eps, 1+eps]), got {h.clip_eps}")
-    _check(isinstance(cfg.seeds, int) and cfg.seeds >= 1, f"seeds must be an integer >= 1, got {cfg.seeds!r}")
-    _check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an integer >= 0, got {cfg.seed!r}")
-    _check(cfg.updates_per_chunk is None or (isinstance(cfg.updates_per_chunk, int) and cfg.updates_per_chunk >= 1),
-           f"updates_per_chunk must be a positive integer or null, got {cfg.updates_per_chunk!r}")
-    _check(cfg.checkpoint_every is None or (isinstance(cfg.checkpoint_every, int) and cfg.checkpoint_every >= 1),
-           f"checkpoint_every must be a positive integer or null, got {cfg.checkpoint_every!r}")
-    _check(isinstance(cfg.keep_checkpoints, int) and cfg.keep_checkpoints >= 1,
-           f"keep_checkpoints must be an integer >= 1, got {cfg.keep_checkpoints!r}")
-    if cfg.memory_limit_mb is not None:
-        POSITIVE.check("memory_limit_mb", cfg.memory_limit_mb, " or null")
-    _check(cfg.logger in ("csv", "tensorboard"),
-           f"logger must be csv or tensorboard, got {cfg.logger!r}")
+    for opts, obj in ((STATIC_OPTIONS, s), (HYPER_OPTIONS, cfg.hyper), (HOST_OPTIONS, cfg)):
+        for o in opts:
+            check_option(o, getattr(obj, o.name))
+    for rule in CROSS_CHECKS:
+        rule(cfg)
     return cfg
 
 
 # ---- from a (Hydra) mapping ---------------------------------------------------------------
 
 
+def _lookup(d: dict, key: str) -> tuple[bool, Any]:
+    """(found, value) of a dotted YAML key in ``d``."""
+    *path, last = key.split(".")
+    for part in path:
+        d = d.get(part)
+        if not isinstance(d, dict):
+            return False, None
+    return (last in d), d.get(last)
+
+
+def _put(d: dict, key: str, value: Any) -> None:
+    *path, last = key.split(".")
+    for part in path:
+        d = d.setdefault(part, {})
+    d[last] = value
+
+
+def read_options(opts: Sequence[Option], d: dict) -> dict[str, Any]:
+    """Each option's value in the YAML mapping ``d`` by field name, converted to its kind; a
+    key ``d`` lacks (a config.yaml written before it existed) takes the option's ``compat``
+    value, or raises ``KeyError`` when that is ``REQUIRED``."""
+    out = {}
+    for o in opts:
+        found, v = _lookup(d, o.yaml_key)
+        if found:
+            out[o.name] = convert_option(o, v)
+        elif o.compat is REQUIRED:
+            raise KeyError(o.yaml_key)
+        else:
+            out[o.name] = o.default if o.compat is DEFAULT else o.compat
+    return out
+
+
+def _from_json_form(d: dict) -> dict:
+    """``to_dict``'s form (config.json: ``static`` / ``hyper`` split by field name) as the YAML
+    mapping ``from_dict`` reads."""
+    flat: dict = {}
+    for o in STATIC_OPTIONS:
+        if o.name in d["static"]:
+            _put(flat, o.yaml_key, d["static"][o.name])
+    flat.update(d.get("hyper") or {})
+    flat.update({o.name: d[o.name] for o in HOST_OPTIONS if o.name in d})
+    flat["algo_hyper"] = d.get("algo_hyper") or {}
+    return flat
+
+
 def from_dict(d: dict) -> Config:
-    """Build and validate a Config from the resolved YAML mapping (see ``conf/config.yaml``)."""
-    d = dict(d)
-    env = dict(d.get("env") or {})
-    net = dict(d.get("network") or {})
-    try:
-        env_name = resolve(str(env.get("name", "cartpole")))
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-
-    def num(key, kind=float):
-        v = d[key]
-        if kind is int:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or int(v) != v:
-                raise ConfigError(f"{key} must be an integer, got {v!r}")
-            return int(v)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"{key} must be a number, got {v!r}")
-        return float(v)
-
-    def num_in(node, key, name):
-        v = node[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"{name} must be a number, got {v!r}")
-        return float(v)
-
-    def flag(key):
-        v = d[key]
-        if not isinstance(v, bool):
-            raise ConfigError(f"{key} must be true or false, got {v!r}")
-        return v
-
-    def ints(key):
-        v = net[key]
-        if not isinstance(v, (list, tuple)):
-            raise ConfigError(f"network.{key} must be a list of positive integers, got {v!r}")
-        try:
-            return tuple(int(x) for x in v)
-        except (TypeError, ValueError):
-            raise ConfigError(f"network.{key} must be a list of positive integers, got {v!r}") from None
-
-    static = Static(
-        env=env_name,
-        algo=str(d["algo"]),
-        env_backend=env.get("backend"),
-        episode_length=env.get("episode_length"),
-        reset_mode=env.get("reset_mode"),
-        num_envs=num("num_envs", int),
-        num_steps=num("num_steps", int),
-        epochs=num("epochs", int),
-        minibatches=num("minibatches", int),
-        total_steps=num("total_steps", int),
-        policy_hidden=ints("policy_hidden"),
-        value_hidden=ints("value_hidden"),
-        activation=str(net["activation"]),
-        std_type=str(net["std_type"]),
-        init_std=num_in(net, "init_std", "network.init_std"),
-        squash=str(net["squash"]),
-        # keys added after a run directory was written take Static's defaults (older config.yaml)
-        init=str(net.get("init", Static.init)),
-        normalize_obs=flag("normalize_obs"),
-        obs_norm_update=str(d.get("obs_norm_update", Static.obs_norm_update)),
-        unroll_length=num("unroll_length", int) if "unroll_length" in d else Static.unroll_length,
-        recompute_adv=flag("recompute_adv") if "recompute_adv" in d else Static.recompute_adv,
-        entropy=str(d.get("entropy", Static.entropy)),
-        anneal_lr=flag("anneal_lr"),
-        adaptive_beta=flag("adaptive_beta"),
-        eval_every=None if d.get("eval_every") is None else num("eval_every", int),
-        eval_episodes=num("eval_episodes", int),
-    )
-    # keys added after a run directory was written take their defaults (older config.yaml)
-    hyper = Hyper(**{k: num(k) if k in d else getattr(Hyper(), k) for k in HYPER_FIELDS})
+    """Build and validate a Config from the resolved YAML mapping (see ``conf/config.yaml``),
+    or from ``to_dict``'s form (config.json)."""
+    d = _from_json_form(d) if isinstance(d.get("static"), dict) else dict(d)
+    static = Static(**read_options(STATIC_OPTIONS, d))
+    hyper = Hyper(**read_options(HYPER_OPTIONS, d))
     per_algo = d.get("algo_hyper") or {}
     _check(isinstance(per_algo, dict), f"algo_hyper must be a mapping of algo: {{key: value}}, got {per_algo!r}")
     algo_hyper = tuple((str(a), hyper.replace(**{k: float(v) for k, v in (vals or {}).items()
                                                   if k in HYPER_FIELDS}))
                        for a, vals in per_algo.items())
-    upc = d.get("updates_per_chunk")
-    ckpt_every = d.get("checkpoint_every")
-    mem = d.get("memory_limit_mb")
-    cfg = Config(
-        static=static,
-        hyper=hyper,
-        seeds=num("seeds", int),
-        seed=num("seed", int),
-        run_dir=d.get("run_dir"),
-        runs_root=str(d.get("runs_root", "runs")),
-        updates_per_chunk=None if upc is None else num("updates_per_chunk", int),
-        progress=flag("progress"),
-        checkpoint_every=None if ckpt_every is None else num("checkpoint_every", int),
-        keep_checkpoints=num("keep_checkpoints", int) if "keep_checkpoints" in d else 3,
-        overwrite=flag("overwrite") if "overwrite" in d else False,
-        memory_limit_mb=None if mem is None else num("memory_limit_mb"),
-        logger=str(d.get("logger", "csv")),
-        algo_hyper=algo_hyper,
-        raw=d,
-    )
+    cfg = Config(static=static, hyper=hyper, algo_hyper=algo_hyper, raw=d, **read_options(HOST_OPTIONS, d))
     return validate(cfg)
 
 
 # ---- sweeps -------------------------------------------------------------------------------
-
-# Keys that change shapes or code: swept as an outer loop of compiled programs.
-SWEEP_STATIC = (
-    "env", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
-    "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
-    "network.init_std", "network.squash", "network.init", "env.backend", "env.episode_length",
-    "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "entropy", "anneal_lr",
-    "adaptive_beta",
-)
-SWEEP_TRACED = HYPER_FIELDS  # vmapped inside one program
-# The algo: rows of one program too (each row selects its surrogate), its values algo ids.
-SWEEP_ALGO = "algo"
 
 
 def hydra_value(v: Any) -> str:
@@ -558,10 +735,6 @@ def _leaves(d: dict, prefix: str = "") -> list[str]:
 def known_keys() -> tuple[str, ...]:
     """Every key an override may set: the config groups, config.yaml's leaves (nested ones as
     ``network.policy_hidden``) and whatever a group's YAML sets."""
-    import glob
-
-    import yaml
-
     keys = dict.fromkeys(GROUPS)
     for path in [os.path.join(CONF_DIR, "config.yaml")] + sorted(
             glob.glob(os.path.join(CONF_DIR, "*", "*.yaml"))):
@@ -574,8 +747,6 @@ def close_keys(key: str, keys: Sequence[str]) -> list[str]:
     """Up to three of ``keys`` that ``key`` was probably meant to be: close spellings of the
     whole key or of its last part (``policy_hidden`` -> ``network.policy_hidden``), or the key
     its words abbreviate (``learning_rate`` -> ``lr``)."""
-    import difflib
-
     last: dict[str, str] = {}
     for k in keys:
         last.setdefault(k.rsplit(".", 1)[-1], k)
@@ -706,21 +877,37 @@ def _compose(overrides: Sequence[str]) -> dict:
         GlobalHydra.instance().clear()
 
 
+
+
+def _jsonable(v: Any) -> Any:
+    return [_jsonable(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+
 def to_dict(cfg: Config) -> dict:
-    """A JSON-able view of the resolved configuration (for the run directory)."""
+    """A JSON-able view of the resolved configuration (the run directory's config.json):
+    ``static`` and ``hyper`` by field name, every host option, the sweeps and the YAML."""
     return {
-        "static": dataclasses.asdict(cfg.static),
+        "static": {k: _jsonable(v) for k, v in dataclasses.asdict(cfg.static).items()},
         "hyper": {k: float(getattr(cfg.hyper, k)) for k in HYPER_FIELDS},
-        "seeds": cfg.seeds,
-        "seed": cfg.seed,
-        "run_dir": cfg.run_dir,
-        "updates_per_chunk": cfg.updates_per_chunk,
-        "checkpoint_every": cfg.checkpoint_every,
-        "keep_checkpoints": cfg.keep_checkpoints,
+        **{o.name: _jsonable(getattr(cfg, o.name)) for o in HOST_OPTIONS},
         "sweep": {k: list(v) for k, v in cfg.sweep},
-        "static_sweep": {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in cfg.static_sweep},
-        "program": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.program},
+        "static_sweep": {k: [_jsonable(x) for x in v] for k, v in cfg.static_sweep},
+        "program": {k: _jsonable(v) for k, v in cfg.program},
         "algo_hyper": {a: {k: float(getattr(h, k)) for k in HYPER_FIELDS} for a, h in cfg.algo_hyper},
-        "logger": cfg.logger,
         "yaml": cfg.raw,
     }
+
+
+def _role(o: Option) -> str:
+    return o.owner + (", sweepable" if o.sweep else "")
+
+
+def option_help(opts: Sequence[Option] = OPTIONS) -> str:
+    """One line per option (after a header): key, type, default, static / traced / host (and
+    sweepable), allowed values, help; what ``python -m overlap_jax.train --help`` lists."""
+    rows = [("key", "type", "default", "kind", "allowed", "help")]
+    # a key with its own sweep name is given by it (env=ant: the group, which brings env/ant.yaml)
+    rows += [(o.sweep if isinstance(o.sweep, str) else o.yaml_key, _TYPE_NAMES[o.kind] + (" | null" if o.nullable else ""), hydra_value(o.default),
+              _role(o), o.allowed_text(), o.help) for o in opts]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)] + [min(40, max(len(r[4]) for r in rows))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[5] for r in rows)

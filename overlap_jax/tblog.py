@@ -20,7 +20,6 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-LOGGERS = ("csv", "tensorboard")
 
 
 def row_names(seeds: Sequence[int], rows: Sequence[Mapping] | None = None) -> list[str]:
@@ -71,10 +70,11 @@ class TensorBoardLogger:
             w.close()
 
 
-def open_logger(logger: str, run_dir: str | None, names: Sequence[str],
+def open_logger(logger: str | Sequence[str], run_dir: str | None, names: Sequence[str],
                 metric_names: Sequence[str], eval_names: Sequence[str] = ()) -> TensorBoardLogger | None:
-    """The TensorBoard logger when ``logger == "tensorboard"`` and there is a run directory."""
-    if logger != "tensorboard" or not run_dir:
+    """The TensorBoard logger when ``logger`` (a name, or ``Config.logger``'s tuple of names)
+    holds "tensorboard" and there is a run directory."""
+    if "tensorboard" not in ((logger,) if isinstance(logger, str) else tuple(logger)) or not run_dir:
         return None
     return TensorBoardLogger(run_dir, names, metric_names, eval_names)
 

@@ -43,3 +43,189 @@ def test_old_run_directory_reads_back(case, tmp_path):
     assert config.to_dict(got)["hyper"] == case["config_json"]["hyper"]
     saved = config.from_saved(case["config_yaml"], case["config_json"].get("program"))
     assert saved == dataclasses.replace(want, overrides=saved.overrides)
+
+
+# ---- the derived sets and listings -------------------------------------------------------
+
+# the hand-written tuples of config.py before the options were declared once
+OLD_SWEEP_STATIC = (
+    "env", "num_envs", "num_steps", "epochs", "minibatches", "total_steps",
+    "network.policy_hidden", "network.value_hidden", "network.activation", "network.std_type",
+    "network.init_std", "network.squash", "network.init", "env.backend", "env.episode_length",
+    "env.reset_mode", "normalize_obs", "obs_norm_update", "unroll_length", "recompute_adv", "entropy", "anneal_lr",
+    "adaptive_beta",
+)
+OLD_HYPER_FIELDS = ("lr", "clip_eps", "beta", "beta_target", "ent_coef", "vf_coef", "gamma", "gae_lambda",
+                    "max_grad_norm", "reward_scale", "adam_eps")
+
+
+def test_sweepable_sets_equal_the_old_hand_written_ones():
+    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC)
+    assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
+    assert config.SWEEP_TRACED == OLD_HYPER_FIELDS == config.HYPER_FIELDS
+    assert config.SWEEP_ALGO == "algo"
+    assert set(config.HYPER_RANGES) == set(OLD_HYPER_FIELDS)
+
+
+def _yaml_leaves() -> dict:
+    with open(os.path.join(config.CONF_DIR, "config.yaml")) as f:
+        d = yaml.safe_load(f)
+    return {k: config._lookup(d, k)[1] for k in config._leaves(d)}
+
+
+def test_every_option_has_a_yaml_line_with_its_default_and_a_help():
+    leaves = _yaml_leaves()
+    fields = {f.name for cls in (config.Static, config.Hyper, config.Config) for f in dataclasses.fields(cls)}
+    internal = {"static", "hyper", "sweep", "static_sweep", "program", "algo_hyper", "overrides", "raw",
+                "algo_index"}
+    assert {o.name for o in config.OPTIONS} == fields - internal
+    for o in config.OPTIONS:
+        assert o.yaml_key in leaves, f"{o.yaml_key} has no line in conf/config.yaml"
+        assert config.convert_option(o, leaves[o.yaml_key]) == o.default, o.yaml_key
+        assert o.help.strip() and "\n" not in o.help, o.name
+        assert o.owner == {"Static": "static", "Hyper": "traced", "Config": "host"}[
+            next(c.__name__ for c in (config.Static, config.Hyper, config.Config)
+                 if o.name in {f.name for f in dataclasses.fields(c)})]
+    # the YAML keys that are no option of a Config: train.py's resume=RUN_DIR
+    assert set(leaves) - {o.yaml_key for o in config.OPTIONS} == {"resume"}
+
+
+def test_option_help_one_line_per_option():
+    lines = config.option_help().splitlines()
+    assert len(lines) == 1 + len(config.OPTIONS)
+    assert lines[0].split()[:4] == ["key", "type", "default", "kind"]
+    by_key = {ln.split()[0]: ln for ln in lines[1:]}
+    assert "a positive integer" in by_key["num_envs"] and "static, sweepable" in by_key["num_envs"]
+    assert "traced, sweepable" in by_key["lr"] and "a number > 0" in by_key["lr"]
+    assert "one of gaussian, tanh_sample" in by_key["entropy"]
+    assert "host" in by_key["logger"] and "csv, tensorboard, wandb" in by_key["logger"]
+    assert by_key["env"].split()[1:3] == ["str", "cartpole"]
+    assert "eval_every" in by_key and "sweepable" not in by_key["eval_every"]
+
+
+# ---- an option is one declaration --------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Toy(config.Static):
+    colour: str = config.opt("red", "a toy choice", allowed=("red", "blue"), sweep=True)
+    depth: int | None = config.opt(None, "a toy integer", allowed=config.Range(2, 5), hint="levels")
+    scale: float = config.opt(1.0, "a toy number", allowed=config.POSITIVE, compat=0.5, key="toy.scale")
+
+
+def test_one_declaration_gives_validation_defaults_and_help():
+    opts = config.options(_Toy, "static")
+    new = {o.name: o for o in opts if o.name in ("colour", "depth", "scale")}
+    assert [o.name for o in opts][:len(config.STATIC_OPTIONS)] == [o.name for o in config.STATIC_OPTIONS]
+    colour, depth, scale = new["colour"], new["depth"], new["scale"]
+    assert (colour.kind, depth.kind, depth.nullable, scale.kind) == ("str", "int", True, "float")
+    assert colour.sweep_key == "colour" and scale.yaml_key == "toy.scale" and depth.sweep_key is None
+    # from_dict's defaults: a mapping without the keys (an older config.yaml) gets the declared ones
+    base = config.load([]).raw
+    got = config.read_options(opts, base)
+    assert (got["colour"], got["depth"], got["scale"]) == ("red", None, 0.5)
+    got = config.read_options(opts, {**base, "colour": "blue", "depth": 3.0, "toy": {"scale": 2}})
+    assert (got["colour"], got["depth"], got["scale"]) == ("blue", 3, 2.0)
+    with pytest.raises(config.ConfigError, match=r"^depth must be an integer, got 'deep'$"):
+        config.read_options(opts, {**base, "depth": "deep"})
+    # validation
+    toy = _Toy(**config.read_options(opts, base))
+    for o in opts:
+        config.check_option(o, getattr(toy, o.name))
+    with pytest.raises(config.ConfigError, match=r"^colour must be one of red, blue, got 'green'$"):
+        config.check_option(colour, "green")
+    with pytest.raises(config.ConfigError, match=r"^depth must be an integer in \[2, 5\] \(levels\) or null, got 7$"):
+        config.check_option(depth, 7)
+    with pytest.raises(config.ConfigError, match=r"^toy.scale must be > 0, got -1"):
+        config.check_option(scale, -1.0)
+    # help
+    lines = {ln.split()[0]: ln for ln in config.option_help(opts).splitlines()}
+    assert "a toy choice" in lines["colour"] and "one of red, blue" in lines["colour"]
+    assert "int | null" in lines["depth"] and "static, sweepable" not in lines["depth"]
+    assert "toy.scale" in lines
+
+
+def test_an_option_needs_a_known_type():
+    @dataclasses.dataclass(frozen=True)
+    class Bad:
+        x: dict = config.opt(None, "a mapping")
+
+    with pytest.raises(TypeError, match="Bad.x"):
+        config.options(Bad, "host")
+
+
+# ---- round trips and values not allowed --------------------------------------------------
+
+
+@pytest.mark.parametrize("overrides", [
+    [], ["env=ant", "algo=btrpo", "beta=2.0", "logger=[wandb,tensorboard]", "wandb_project=p", "seeds=3",
+         "memory_limit_mb=512", "updates_per_chunk=2", "env.episode_length=100", "eval_every=0"],
+    ["conventions=brax", "num_steps=40", "network.policy_hidden=[32]", "overwrite=true"],
+    ["sweep.algo=[ppo,bppo]", "algo_hyper.bppo.clip_eps=0.3"],
+])
+def test_from_dict_of_to_dict_round_trips(overrides):
+    cfg = config.load(overrides)
+    d = config.to_dict(cfg)
+    assert json.loads(json.dumps(d)) == d  # JSON-able as it is
+    back = config.from_dict(json.loads(json.dumps(d)))
+    assert back == dataclasses.replace(cfg, sweep=(), static_sweep=(), overrides=())
+    assert config.from_dict(cfg.raw) == dataclasses.replace(cfg, sweep=(), static_sweep=(), overrides=())
+
+
+def test_logger_names_and_old_strings():
+    assert config.load([]).logger == ("csv",)
+    assert config.load(["logger=csv"]).logger == ("csv",)
+    assert config.load(["logger=tensorboard"]).logger == ("csv", "tensorboard")
+    assert config.load(["logger=[wandb,csv]"]).logger == ("csv", "wandb")
+    assert config.load(["logger=[wandb,tensorboard]"]).logger == ("csv", "tensorboard", "wandb")
+    raw = config.load([]).raw
+    for old, want in (("csv", ("csv",)), ("tensorboard", ("csv", "tensorboard"))):  # config.yaml of 0.1
+        assert config.from_dict({**raw, "logger": old}).logger == want
+    assert config.to_dict(config.load(["logger=tensorboard"]))["logger"] == ["csv", "tensorboard"]
+    cfg = config.load(["wandb_project=overlap", "wandb_group=g1"])
+    assert (cfg.wandb_project, cfg.wandb_group) == ("overlap", "g1")
+    assert not hasattr(cfg.static, "wandb_project")  # host side: not part of the program
+    assert config.from_dict({k: v for k, v in raw.items() if not k.startswith("wandb")}).wandb_project is None
+
+
+def _bad_value(o: config.Option):
+    a = o.allowed
+    if isinstance(a, tuple):
+        return "not_a_choice"
+    if isinstance(a, config.Range):
+        if a.lo is not None:
+            return (a.lo - 1) if o.kind == "int" else a.lo - 1.0
+        return a.hi + 1
+    raise AssertionError(o.name)
+
+
+CHECKED = [o for o in config.OPTIONS if isinstance(o.allowed, (tuple, config.Range))]
+
+
+@pytest.mark.parametrize("o", CHECKED, ids=[o.yaml_key for o in CHECKED])
+def test_a_value_not_allowed_is_one_line_naming_the_allowed(o):
+    key = o.sweep if isinstance(o.sweep, str) else o.yaml_key
+    bad = _bad_value(o)
+    if o.kind == "names":
+        bad = "[csv,not_a_choice]"
+    with pytest.raises(config.ConfigError) as e:
+        config.load([f"{key}={bad}"])
+    msg = str(e.value)
+    assert "\n" not in msg
+    if isinstance(o.allowed, config.Range):
+        assert o.yaml_key in msg and (o.allowed_text() in msg if o.kind == "int" else o.allowed.text() in msg), msg
+    else:
+        assert "not_a_choice" in msg and all(c in msg for c in o.allowed), msg
+
+
+def test_validate_checks_a_config_built_in_code():
+    cfg = config.load([])
+    for static, msg in (({"num_envs": 2.0}, "num_envs must be a positive integer, got 2.0"),
+                        ({"policy_hidden": (64, 0)}, "network.policy_hidden must be a list of positive integers"),
+                        ({"squash": "none"}, "network.squash must be one of tanh, clip, got 'none'")):
+        with pytest.raises(config.ConfigError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+            config.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, **static)))
+    with pytest.raises(config.ConfigError, match="logger must be one of csv, tensorboard, wandb"):
+        config.validate(dataclasses.replace(cfg, logger=("csv", "mlflow")))
+    with pytest.raises(config.ConfigError, match="gamma must be in"):
+        config.validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(gamma=2.0)))

@@ -395,8 +395,8 @@ def test_gzipped_metrics_read_like_the_csv(cartpole_run, tmp_path):
 
 
 def test_logger_key_validated():
-    with pytest.raises(ConfigError, match="logger must be csv or tensorboard"):
-        config.load(["logger=wandb"])
+    with pytest.raises(ConfigError, match=r"logger must be one of csv, tensorboard, wandb or a list of them .*got 'mlflow'"):
+        config.load(["logger=mlflow"])
 
 
 # ---- the notebook -----------------------------------------------------------------------------

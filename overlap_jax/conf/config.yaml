@@ -67,7 +67,9 @@ checkpoint_every: null  # updates between checkpoints (rounded up to chunk ends)
 keep_checkpoints: 3     # newest checkpoints kept
 resume: null            # RUN_DIR: continue that run from its latest checkpoint (python -m overlap_jax.train resume=RUN_DIR)
 overwrite: false        # true: replace an existing run directory's results (only after the new config validated)
-logger: csv           # csv | tensorboard (adds tensorboardX event files under RUN_DIR/tb/seed_<k>/)
+logger: csv           # csv|tensorboard|wandb or a list, e.g. [csv,wandb]; csv is always written (tensorboard: RUN_DIR/tb/seed_<k>/)
+wandb_project: null   # logger=wandb: the W&B project; null = W&B's default
+wandb_group: null     # logger=wandb: the W&B run group; null = none
 memory_limit_mb: null # sweeps: memory to plan rows against; null = the device's (GPU) / available RAM (CPU)
 
 # Sweeps are given as sweep.<key>=[v1,v2,...] on the command line (see README, "Sweeps"):
