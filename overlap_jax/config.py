@@ -189,7 +189,8 @@ def options(cls: type, owner: str) -> tuple[Option, ...]:
 def _not_allowed(o: Option, v: Any) -> ConfigError:
     a = o.allowed
     if o.error:
-        return ConfigError(o.error.format(key=o.yaml_key, v=v, allowed=", ".join(a)))
+        allowed = ", ".join(a) if isinstance(a, tuple) else o.allowed_text()
+        return ConfigError(o.error.format(key=o.yaml_key, v=v, allowed=allowed))
     return ConfigError(f"{o.yaml_key} must be {o.allowed_text()}, got {v!r}")
 
 
@@ -220,7 +221,7 @@ def check_option(o: Option, v: Any) -> None:
         bad = [x for x in (v if k == "names" else (v,)) if x not in a]
         if bad:
             raise _not_allowed(o, bad[0])
-    elif callable(a) and not isinstance(a, Range):
+    elif callable(a):
         a(o.yaml_key, v)
 
 
