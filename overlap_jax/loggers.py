@@ -230,8 +230,9 @@ class WandbLogger:
         except Exception as e:  # noqa: BLE001 - wandb's errors (login, network) as one line
             self.close()
             text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise ConfigError(f"logger=wandb could not start a W&B run: {text} (log in with "
-                              "`wandb login`, or set WANDB_MODE=offline)") from None
+            hint = "or set WANDB_MODE=offline" if "wandb login" in text else \
+                "log in with `wandb login`, or set WANDB_MODE=offline"
+            raise ConfigError(f"logger=wandb could not start a W&B run: {text} ({hint})") from None
         runs.write_json(ids_path, ids)
 
     def append(self, rows, first_update, batch_size, metrics, evals) -> None:

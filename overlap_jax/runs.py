@@ -14,6 +14,8 @@
       checkpoints/     orbax checkpoints of the full train state (every row), one directory per
                        update (see ``overlap_jax.checkpoint``)
       tb/              (logger=tensorboard) TensorBoard event files, one directory per row
+      wandb/           (logger=wandb) the W&B runs' local files, one run per row, and
+                       run_ids.json (row -> W&B run id, for a resume); see overlap_jax.loggers
       error.log        only after a command failed inside a third-party library: the full
                        traceback and what those libraries printed (see ``Boundary``)
 
@@ -40,7 +42,7 @@ from overlap_jax.config import Config, ConfigError, to_dict
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
-             "tb", "sweep.json", "error.log")
+             "tb", "wandb", "sweep.json", "error.log")
 CSV_FILES = ("metrics.csv", "eval.csv")  # per-update rows; a resume drops those after its checkpoint
 RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp",
                      "p[0-9][0-9]-*")  # the last: the program directories of a static sweep
