@@ -179,7 +179,10 @@ def row_config(config: Mapping[str, Any], row: Row, hp_keys: Sequence[str] = ())
 
 class WandbLogger:
     """One W&B run per row, ``<run_dir name>/row<i>-seed<k>``, all in one group (``group``, else
-    the run directory's name) of ``project`` (else ``$WANDB_PROJECT``, else "overlap_jax").
+    the run directory's name) of ``project`` (else ``$WANDB_PROJECT``, else "overlap_jax"). In a
+    static sweep's program directory (``config["program"]`` set) the name is
+    ``<sweep dir>/<program dir>/row<i>-seed<k>`` and the default group the sweep directory's
+    name, so that the programs' runs land in one group.
     Each update is one ``log`` call at step = env steps holding ``train/<metric>`` and, at
     evaluated updates, ``eval/<return_det...>`` (the tags of ``tblog``); the config is
     ``row_config``. The runs' files go under ``RUN_DIR/wandb/``; ``WANDB_MODE`` (online,
@@ -201,6 +204,9 @@ class WandbLogger:
         rows = as_rows(rows)
         self.metric_names, self.eval_names = list(metric_names), list(eval_names)
         base = os.path.basename(os.path.normpath(run_dir))
+        if config.get("program"):  # a static sweep's program directory: group by the sweep
+            sweep_dir = os.path.basename(os.path.dirname(os.path.normpath(run_dir)))
+            group, base = group or sweep_dir, f"{sweep_dir}/{base}"
         self.dir = os.path.join(run_dir, "wandb")
         os.makedirs(self.dir, exist_ok=True)
         ids_path = os.path.join(self.dir, self.IDS)

@@ -241,6 +241,19 @@ def test_wandb_project_group_and_resume(tmp_path, fake_wandb):
     assert fake_wandb.runs[0].kw["id"] is None and fake_wandb.runs[0].kw["resume"] is None
 
 
+def test_wandb_static_sweep_programs_share_a_group(tmp_path, fake_wandb):
+    cfg = {**CONFIG, "program": {"algo": "ppo"}}
+    sub = tmp_path / "sweep-1" / "p00-algo=ppo"
+    rows = [Row(k, k, {"algo": "ppo"}) for k in range(2)]  # a program's rows carry its values
+    loggers.open_loggers("wandb", str(sub), rows, METRICS, EVALS, cfg, ["algo"]).close()
+    assert [r.kw["name"] for r in fake_wandb.runs] == [f"sweep-1/p00-algo=ppo/row{k}-seed{k}" for k in range(2)]
+    assert {r.kw["group"] for r in fake_wandb.runs} == {"sweep-1"}
+    c = fake_wandb.runs[0].kw["config"]
+    assert c["hp_algo"] == "ppo" and c["static"]["algo"] == "ppo"
+    loggers.open_loggers("wandb", str(sub), rows, METRICS, EVALS, cfg, ["algo"], group="g").close()
+    assert fake_wandb.runs[-1].kw["group"] == "g"
+
+
 def test_wandb_init_failure_is_one_line(tmp_path, fake_wandb):
     fake_wandb.fail = True
     with pytest.raises(ConfigError) as e:
