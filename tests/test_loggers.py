@@ -348,3 +348,11 @@ def test_wandb_offline_runs(tmp_path, monkeypatch):
         ev = [(x["_step"], x["eval/return_det"]) for x in h if "eval/return_det" in x]
         assert ev == [((c * K + j + 1) * BATCH, r.row * 100 + c * K + j + 1000)
                       for c in range(2) for j in EVAL_AT]
+
+
+def test_overwrite_removes_the_wandb_directory(tmp_path):
+    (tmp_path / "config.yaml").write_text("{}")
+    (tmp_path / "wandb" / "offline-run-x").mkdir(parents=True)
+    (tmp_path / "notes.txt").write_text("mine")
+    runs.prepare(types.SimpleNamespace(run_dir=str(tmp_path), overwrite=True))
+    assert os.listdir(tmp_path) == ["notes.txt"]  # wandb/ is the run's, notes.txt is not
