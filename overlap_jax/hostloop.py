@@ -29,7 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from overlap_jax import checkpoint, devices, memory, program, rows as rows_lib, runs, tblog
+from overlap_jax import checkpoint, devices, loggers, memory, program, rows as rows_lib, runs, tblog
+from overlap_jax import config as config_lib
 from overlap_jax.config import Config, ConfigError
 from overlap_jax.stats import iqm
 from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, NONFINITE_BITS
@@ -156,57 +157,6 @@ class Book:
                 "plan": memory.plan_record(self.plan), "span": span, "span_update": done}
 
 
-class InMemory:
-    """A logger that keeps every chunk's metrics: ``arrays()`` gives name -> [rows, updates]
-    (EVAL_NAMES NaN between evaluations), for in-process callers (``parity``, notebooks)."""
-
-    def __init__(self) -> None:
-        self.chunks: dict[int, list[tuple[int, dict]]] = {}  # row offset -> (first update, metrics)
-
-    def append(self, rows, offset, first_update, batch_size, metrics, evals) -> None:
-        self.chunks.setdefault(offset, []).append((first_update, {k: np.asarray(v) for k, v in metrics.items()}))
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        spans = [sorted(c, key=lambda x: x[0]) for _, c in sorted(self.chunks.items())]
-        names = spans[0][0][1].keys()
-        return {k: np.concatenate([np.concatenate([m[k] for _, m in c], axis=1) for c in spans])
-                for k in names}
-
-    def close(self) -> None:
-        pass
-
-
-class Outputs:
-    """Where each chunk's metrics go: metrics.csv and eval.csv (with a run directory),
-    TensorBoard (``logger=tensorboard``) and the caller's ``extra`` loggers."""
-
-    def __init__(self, cfg: Config, run_dir: str | None, rows: Sequence[rows_lib.Row], extra: Sequence = ()):
-        self.extra = list(extra)
-        self.writers = []
-        if run_dir:
-            hp = rows_lib.hp_keys(cfg)
-            self.writers = [runs.MetricsWriter(run_dir, METRIC_NAMES, hp_keys=hp),
-                            runs.EvalWriter(run_dir, EVAL_NAMES, hp_keys=hp)]
-        names = tblog.row_names([r.seed for r in rows],
-                                [{"row": r.row, "seed": r.seed} for r in rows] if cfg.sweep else None)
-        self.tb = tblog.open_logger(cfg.logger, run_dir, names, METRIC_NAMES, EVAL_NAMES)
-
-    def append(self, rows: Sequence[rows_lib.Row], offset: int, first_update: int, batch_size: int,
-               metrics: dict[str, np.ndarray], evals: np.ndarray) -> None:
-        for w in self.writers:
-            w.append(rows, first_update, batch_size, metrics)
-        if self.tb:
-            self.tb.append(first_update, batch_size, metrics, evals, offset=offset)
-        for x in self.extra:
-            x.append(rows, offset, first_update, batch_size, metrics, evals)
-
-    def close(self) -> None:
-        if self.tb:
-            self.tb.close()
-        for x in self.extra:
-            x.close()
-
-
 def _concat_rows(parts: list) -> Any:
     parts = [jax.device_get(x) for x in parts]
     return parts[0] if len(parts) == 1 else jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
@@ -282,12 +232,22 @@ class Job:
                        for a, b in book.plan.spans[:book.span0]]
         return book
 
-    def outputs(self, run_dir: str | None, resume: bool, extra: Sequence = ()) -> Outputs:
+    def outputs(self, run_dir: str | None, resume: bool, extra: Sequence = ()) -> loggers.Loggers:
+        """The run's loggers (``cfg.logger``: csv with a run directory, tensorboard, wandb) and
+        the caller's ``extra`` ones (e.g. ``loggers.InMemory``), as one fan-out."""
+        cfg = self.cfg
         if run_dir:
             if not resume:
-                runs.write_config(run_dir, self.cfg)
+                runs.write_config(run_dir, cfg)
             self.log(f"run directory: {run_dir}")
-        return Outputs(self.cfg, run_dir, self.rows, extra)
+        tb_names = tblog.row_names([r.seed for r in self.rows],
+                                   [{"row": r.row, "seed": r.seed} for r in self.rows] if cfg.sweep else None)
+        out = loggers.open_loggers(cfg.logger, run_dir, self.rows, METRIC_NAMES, EVAL_NAMES,
+                                   config=config_lib.to_dict(cfg), hp_keys=rows_lib.hp_keys(cfg),
+                                   project=cfg.wandb_project, group=cfg.wandb_group, resume=resume,
+                                   tb_names=tb_names)
+        out.loggers.extend(extra)
+        return out
 
     def inputs(self, book: Book, a: int, b: int):
         """Rows [a, b), padded to one chunk of rows and placed on the mesh."""
@@ -328,7 +288,7 @@ class Job:
         self.compile_time += time.perf_counter() - t0
         return state, first
 
-    def record(self, book: Book, out: Outputs, i: int, c: int, metrics: dict) -> str:
+    def record(self, book: Book, out: loggers.Loggers, i: int, c: int, metrics: dict) -> str:
         """Book one chunk's metrics (returns, failures, evaluations, the writers); returns the
         progress text."""
         a, b = book.plan.spans[i]
@@ -338,7 +298,7 @@ class Job:
         book.row_done[a:b] = (c + 1) * k
         report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, self.rows[a:b], book.failures, self.log)
         evals = runs.eval_rows(metrics, EVAL_NAMES)
-        out.append(self.rows[a:b], a, c * k, self.cfg.static.batch_size, metrics, evals)
+        out.append(self.rows[a:b], c * k, self.cfg.static.batch_size, metrics, evals)
         r = metrics["episode_return"][:, -1]
         text = f"return {r.mean():.1f} ± {r.std():.1f}"
         if len(evals):
@@ -349,7 +309,7 @@ class Job:
             text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
         return text
 
-    def train_span(self, book: Book, out: Outputs, i: int, bar: Progress, stop: StopRequest,
+    def train_span(self, book: Book, out: loggers.Loggers, i: int, bar: Progress, stop: StopRequest,
                    stop_after: int | None, run_dir: str | None, ckpt_at: set[int]) -> str | None:
         """Every remaining chunk of span ``i``; returns the stop signal if one stopped it."""
         a, b = book.plan.spans[i]
@@ -377,7 +337,7 @@ class Job:
         book.states.append(devices.unpad(state, b - a))
         return stopped
 
-    def train(self, book: Book, out: Outputs, stop: StopRequest, stop_after: int | None,
+    def train(self, book: Book, out: loggers.Loggers, stop: StopRequest, stop_after: int | None,
               run_dir: str | None) -> str | None:
         """Every span of rows from where the book starts; the stop signal if one stopped it. A
         storage error says how to resume."""
@@ -395,7 +355,6 @@ class Job:
             raise runs.StorageError(f"{e}{hint}") from None
         finally:
             bar.close()
-            out.close()
         return stopped
 
     def summary(self, book: Book, stopped: str | None, resume: bool, run_dir: str | None) -> dict[str, Any]:

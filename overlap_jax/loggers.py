@@ -34,7 +34,7 @@ import numpy as np
 
 from overlap_jax import runs, tblog
 from overlap_jax.config import ConfigError
-from overlap_jax.sweep import Row, as_rows
+from overlap_jax.rows import Row, as_rows
 
 LOGGERS = ("csv", "tensorboard", "wandb")
 
@@ -264,6 +264,29 @@ class WandbLogger:
         runs_, self.runs = list(self.runs.values()), {}
         for run in runs_:
             run.finish()
+
+
+class InMemory:
+    """Keeps every chunk's metrics in memory: ``arrays()`` gives name -> [rows, updates]
+    (EVAL_NAMES NaN between evaluations), for in-process callers (``parity``, notebooks):
+    ``train.run(cfg, loggers=[mem])``."""
+
+    def __init__(self) -> None:
+        self.chunks: dict[int, list[tuple[int, dict]]] = {}  # first row -> (first update, metrics)
+
+    def append(self, rows, first_update, batch_size, metrics, evals) -> None:
+        self.chunks.setdefault(as_rows(rows)[0].row, []).append(
+            (first_update, {k: np.asarray(v) for k, v in metrics.items()}))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        spans = [sorted(c, key=lambda x: x[0]) for _, c in sorted(self.chunks.items())]
+        if not spans:
+            return {}
+        return {k: np.concatenate([np.concatenate([m[k] for _, m in c], axis=1) for c in spans])
+                for k in spans[0][0][1]}
+
+    def close(self) -> None:
+        pass
 
 
 def open_loggers(names: str | Sequence[str], run_dir: str | None, rows: Sequence[Row],

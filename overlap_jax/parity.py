@@ -34,7 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from overlap_jax import bench, hostloop, train
+from overlap_jax import bench, loggers, train
 from overlap_jax.config import Config, ConfigError
 
 
@@ -80,7 +80,7 @@ def run_ours(cfg: Config, per_block: int) -> dict[str, Any]:
     evaluation program), keeping every update's metrics in memory; the deterministic
     evaluation after each block."""
     s = cfg.static
-    mem = hostloop.InMemory()
+    mem = loggers.InMemory()
     summary = train.run(cfg, log=lambda *_: None, loggers=[mem])
     metrics = mem.arrays()
     ret = metrics["eval_return_det"]  # [seeds, updates], NaN between evals

@@ -44,7 +44,7 @@ def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False
     checkpoints (every row) and summary are written there. ``resume=True`` continues ``run_dir``
     from its latest checkpoint (CSV lines after it are dropped). SIGINT/SIGTERM, or
     ``stop_after`` updates (for tests), stop the run at the next chunk boundary with a
-    checkpoint. ``loggers`` get every chunk's metrics too (e.g. ``hostloop.InMemory()``).
+    checkpoint. ``loggers`` get every chunk's metrics too (e.g. ``loggers.InMemory()``).
     """
     with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
         if cfg.static_sweep:
@@ -58,9 +58,9 @@ def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | 
     job = Job.start(cfg, log)
     book = job.restore(run_dir) if resume else job.fresh()
     log(memory.describe(book.plan, job.n, job.prog.devices))
-    out = job.outputs(run_dir, resume, loggers)
-    job.compile(book, resume)
-    stopped = job.train(book, out, stop, stop_after, run_dir)
+    with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
+        job.compile(book, resume)
+        stopped = job.train(book, out, stop, stop_after, run_dir)
     summary = job.summary(book, stopped, resume, run_dir)
     if run_dir:
         runs.write_summary(run_dir, summary)
@@ -176,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(__doc__)
         print("env:  " + ", ".join(config_lib.available("env")))
         print("algo: " + ", ".join(config_lib.available("algo")))
-        print("keys: " + ", ".join(config_lib.known_keys()))
+        print(config_lib.option_help())
         return 0
 
     def body(edge: runs.Boundary) -> None:
