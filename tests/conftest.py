@@ -80,9 +80,8 @@ USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_em
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.
 TINY_NET = ["network.policy_hidden=[8]", "network.value_hidden=[8]"]
 
-# test_trainer's vmapped 3-seed run (cartpole, bppo, 2048 steps and these overrides) is also the
-# notebook's in-notebook task in test_report: one program, compiled by whichever runs first and
-# loaded from the compilation cache by the other (the notebook's kernel is another process).
+# The notebook's in-notebook task in test_report (cartpole, bppo, 3 seeds, 2048 steps and these
+# overrides, through train.run) and test_trainer's vmapped 3-seed run use the same layout.
 NOTEBOOK_OVERRIDES = ["num_envs=4", "num_steps=128", *TINY_NET]
 
 # The tiny CartPole configuration most run-level tests share (one compiled program set per

@@ -408,7 +408,6 @@ def test_notebook_executes(tiny_runs, tmp_path):
     from nbclient import NotebookClient
 
     nb = nbformat.read(os.path.join(ROOT, "notebooks", "explore_losses.ipynb"), as_version=4)
-    # test_trainer's vmapped_run program: loaded from the session's compilation cache if compiled
     env = {"OVERLAP_NB_TOTAL_STEPS": "2048", "OVERLAP_NB_SEEDS": "3", "OVERLAP_NB_REPS": "50",
            "OVERLAP_NB_OVERRIDES": " ".join(NOTEBOOK_OVERRIDES),
            "OVERLAP_RUN_DIRS": os.pathsep.join([tiny_runs["ppo"], tiny_runs["bppo"]])}
