@@ -156,6 +156,16 @@ class ActionHead:
         mean, std = dist_params
         return base + jnp.sum(tanh_log_det_jacobian(mean + std * noise), axis=-1)
 
+    def noise(self, dist_params, raw_action: Array) -> Array | None:
+        """The standard-normal draw behind a stored (pre-squash) sample of ``dist_params``,
+        (u - mean) / std, as a constant (no gradient): ``mean' + std' * noise`` is then a
+        reparameterised sample of another Gaussian without a new key (what ``entropy``'s
+        ``tanh_sample`` estimate reads in the update). None for discrete actions."""
+        if self.discrete:
+            return None
+        mean, std = dist_params
+        return jax.lax.stop_gradient((raw_action - mean) / std)
+
     def mode(self, dist_params) -> Array:
         """Deterministic action (argmax / mean), as a raw (pre-squash) sample."""
         if self.discrete:

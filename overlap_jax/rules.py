@@ -1,18 +1,41 @@
 """Update rules: how one prepared on-policy batch becomes new parameters.
 
 The trainer is collect -> prepare -> rule -> diagnose. A rule owns its optimiser state (the
-``opt_state`` of ``TrainState``), its loss and the per-update numbers it reports; the trainer
-owns the envs, the networks, the batch and the diagnostics. A rule is built from the trainer
-(networks, action head, static configuration) and exposes
+``opt_state`` of ``TrainState``), its losses and the per-update numbers it reports; the trainer
+owns the envs, the networks, the batch, the diagnostics and the NaN/Inf guard. Which rule an algo
+uses is a column of the surrogate table (``Surrogate.rule``, a key of ``RULES``); the trainer
+builds it with ``make_rule`` and never names a rule class.
 
-    init(params, hyper) -> opt_state
+The contract a rule implements (``Rule`` is the base class; subclass it or implement the same
+attributes). The rule is a class registered in ``RULES``, built once per program as
+``rule = RULES[name](trainer)``; the trainer's static pieces it may read are ``trainer.static``
+(``Static``), ``trainer.algos`` (the surrogate ids: several when ``hyper.algo_index`` selects the
+row's), ``trainer.spec`` (the env's spaces), ``trainer.head`` (``networks.ActionHead``),
+``trainer.actor`` / ``trainer.critic`` (flax modules) and ``trainer.apply`` / ``trainer.value``
+(``params -> (dist_params, value)`` / ``value``; ``params = {"actor": ..., "critic": ...}``).
+Then, all pure, jittable and vmappable (``Hyper``'s fields, ``beta``, ``lr`` and ``key`` are
+traced; anything static was read at construction)::
+
+    metric_names: tuple[str, ...]    the extra per-update metrics the rule reports (may be ())
+    accepts_segments: bool           whether step takes ``Segments`` (``recompute_adv=true``)
+    init(params, hyper) -> opt_state        any pytree, its structure independent of traced values
     step(params, opt_state, data, hyper, beta, lr, key) -> (params, opt_state, RuleMetrics)
-    next_beta(beta, penalty, hyper) -> beta          the penalty weight for the next update
+    next_beta(beta, penalty, hyper) -> beta  the penalty weight for the next update
+
+``data`` is a ``Batch`` (the rollout flattened to [batch_size, ...]), or its ``Segments`` when
+``static.recompute_adv`` (``make_rule`` refuses that for a rule without ``accepts_segments``).
+``lr`` is the update's (annealed) learning rate, reported by the trainer; a rule may ignore it.
+``RuleMetrics`` holds the numbers every rule reports (``policy_loss``, ``value_loss``,
+``entropy``, ``grad_norm``: scalars, means over the rule's steps, which the NaN/Inf guard checks)
+and, in ``extra``, exactly the ``metric_names`` (scalars); the trainer's metrics are
+``trainer.metric_names`` = ``trainer.METRIC_NAMES`` + the rule's ``metric_names``.
+``penalty`` (for ``next_beta``) is the trainer's batch diagnostic after the step.
 
 ``MinibatchSGD`` is the paper's Algorithm 1 update for every surrogate of
 ``overlap_jax.surrogates`` (epochs x shuffled minibatches, actor and critic under one loss and
-one Adam). A rule of another kind (a natural-gradient step, real TRPO) implements the same three
-functions; which rule an algo uses is a column of the surrogate table (``Surrogate.rule``).
+one Adam). A natural-gradient rule (real TRPO: conjugate gradient on Fisher-vector products and
+a line search for the actor, the critic with its own Adam) is another class of this module plus
+one ``RULES`` line and its table rows; ``policy_terms`` and ``value_loss`` are its losses too.
 """
 
 from __future__ import annotations
@@ -59,12 +82,22 @@ class Segments(NamedTuple):
 
 
 class RuleMetrics(NamedTuple):
-    """What every rule reports per update (means over its steps)."""
+    """What every rule reports per update (scalars: means over its steps), and in ``extra`` the
+    scalars named by the rule's ``metric_names``."""
 
     policy_loss: Array
     value_loss: Array
     entropy: Array
     grad_norm: Array
+    extra: dict = {}  # noqa: RUF012  (never mutated: a rule passes its own dict)
+
+    def as_dict(self) -> dict[str, Array]:
+        """Every reported number by name: the four common ones, then ``extra``."""
+        return {**{k: getattr(self, k) for k in CORE_METRICS}, **self.extra}
+
+
+CORE_METRICS = RuleMetrics._fields[:-1]
+"""The names every rule reports (``RuleMetrics`` without ``extra``)."""
 
 
 def normalize_advantages(adv: Array) -> Array:
@@ -72,13 +105,67 @@ def normalize_advantages(adv: Array) -> Array:
     return (adv - adv.mean()) * (1.0 / (adv.std() + 1e-8))
 
 
-class MinibatchSGD:
-    """``epochs`` passes of shuffled minibatches of the surrogate + value loss - entropy bonus,
-    one clipped Adam for actor and critic (SPEC section 4)."""
+# ---- the losses a rule combines ---------------------------------------------------------------
+
+
+def policy_terms(trainer: "Trainer", dist_params, action: Array, logp_old: Array, dist_old,
+                 adv: Array, hyper: Hyper, beta: Array) -> tuple[Array, Array]:
+    """``(policy loss, mean entropy)`` of the trainer's surrogate (the row's, for several) at
+    the current ``dist_params``, with the advantages normalised here (SPEC section 1).
+
+    The surrogate reads the two policies' distribution parameters where its table row says so
+    (``Surrogate.needs_dists``); the entropy estimate reads the rollout's reparameterised noise
+    where it needs it (``ActionHead.noise``)."""
+    head = trainer.head
+    logp = head.dist(dist_params).log_prob(action)
+    pl = surrogates.surrogate_loss(trainer.algos, logp, logp_old, normalize_advantages(adv),
+                                   hyper.clip_eps, beta, dist_old=dist_old, dist_new=dist_params,
+                                   index=hyper.algo_index)
+    ent = jnp.mean(head.entropy(dist_params, trainer.static.entropy, head.noise(dist_old, action)))
+    return pl, ent
+
+
+def value_loss(value: Array, target: Array) -> Array:
+    """0.5 * mean squared error of the critic."""
+    return 0.5 * jnp.mean(jnp.square(value - target))
+
+
+# ---- rules ------------------------------------------------------------------------------------
+
+
+class Rule:
+    """The base of the rules: the module docstring's contract, with its defaults (no extra
+    metrics, no ``Segments``, adaptive beta as SPEC section 4 describes it)."""
+
+    metric_names: tuple[str, ...] = ()
+    accepts_segments: bool = False
 
     def __init__(self, trainer: "Trainer"):
         self.tr = trainer
         self.static = trainer.static
+
+    def init(self, params, hyper: Hyper):
+        raise NotImplementedError
+
+    def step(self, params, opt_state, data: Batch | Segments, hyper: Hyper, beta: Array, lr: Array,
+             key: Array) -> tuple[Any, Any, RuleMetrics]:
+        raise NotImplementedError
+
+    def next_beta(self, beta: Array, penalty: Array, hyper: Hyper) -> Array:
+        """Adaptive beta (``adaptive_beta=true``): doubled when the measured penalty is above
+        1.5 x ``beta_target``, halved below ``beta_target`` / 1.5, for penalised surrogates."""
+        if not self.static.adaptive_beta:
+            return beta
+        adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
+                            jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+        return jnp.where(surrogates.has_penalty(self.tr.algos, hyper.algo_index), adapted, beta)
+
+
+class MinibatchSGD(Rule):
+    """``epochs`` passes of shuffled minibatches of the surrogate + value loss - entropy bonus,
+    one clipped Adam for actor and critic (SPEC section 4)."""
+
+    accepts_segments = True
 
     @staticmethod
     def optimizer(hyper: Hyper) -> optax.GradientTransformation:
@@ -89,15 +176,6 @@ class MinibatchSGD:
 
     def init(self, params, hyper: Hyper):
         return self.optimizer(hyper).init(params)
-
-    def next_beta(self, beta: Array, penalty: Array, hyper: Hyper) -> Array:
-        """Adaptive beta (``adaptive_beta=true``): doubled when the measured penalty is above
-        1.5 x ``beta_target``, halved below ``beta_target`` / 1.5, for penalised surrogates."""
-        if not self.static.adaptive_beta:
-            return beta
-        adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
-                            jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
-        return jnp.where(surrogates.has_penalty(self.tr.algos, hyper.algo_index), adapted, beta)
 
     # ---- the loss ------------------------------------------------------------------------
 
@@ -126,21 +204,8 @@ class MinibatchSGD:
 
     def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target,
                     hyper: Hyper, beta: Array):
-        head = self.tr.head
-        logp = head.dist(dist_params).log_prob(action)
-        adv = normalize_advantages(adv)
-        wpo = self.tr.needs_dists
-        pl, _ = surrogates.policy_loss(
-            self.tr.algos, logp, logp_old, adv, hyper.clip_eps, beta,
-            dist_old=dist_old if wpo else None, dist_new=dist_params if wpo else None,
-            index=hyper.algo_index)
-        vl = 0.5 * jnp.mean(jnp.square(value - target))
-        noise = None
-        if self.static.entropy == "tanh_sample" and not self.tr.spec.discrete:
-            # the rollout's standard-normal draw, (u - mean_old) / std_old: a reparameterised
-            # sample of the current policy without a new key
-            noise = jax.lax.stop_gradient((action - dist_old[0]) / dist_old[1])
-        ent = jnp.mean(head.entropy(dist_params, self.static.entropy, noise))
+        pl, ent = policy_terms(self.tr, dist_params, action, logp_old, dist_old, adv, hyper, beta)
+        vl = value_loss(value, target)
         total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
         return total, (pl, vl, ent)
 
@@ -173,8 +238,8 @@ class MinibatchSGD:
         return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
 
 
-RULES = {"sgd": MinibatchSGD}
-"""Surrogate.rule -> the rule class."""
+RULES: dict[str, type] = {"sgd": MinibatchSGD}
+"""Surrogate.rule -> the rule class (the module docstring's contract)."""
 
 
 def make_rule(trainer: "Trainer") -> Any:
@@ -183,4 +248,12 @@ def make_rule(trainer: "Trainer") -> Any:
     if len(kinds) > 1:
         raise ValueError(f"algo={trainer.static.algo}: its algos use different update rules "
                          f"({', '.join(sorted(kinds))}) and cannot share a program")
-    return RULES[kinds.pop()](trainer)
+    kind = kinds.pop()
+    if kind not in RULES:
+        raise ValueError(f"algo={trainer.static.algo}: unknown update rule {kind!r}; "
+                         f"registered: {', '.join(RULES)}")
+    rule = RULES[kind](trainer)
+    if trainer.static.recompute_adv and not rule.accepts_segments:
+        raise ValueError(f"algo={trainer.static.algo}: update rule {kind!r} does not take "
+                         "recompute_adv=true (GAE segments)")
+    return rule

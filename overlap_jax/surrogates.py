@@ -15,9 +15,11 @@ builds): every function below then computes each listed surrogate and selects th
 ``lax.switch`` (under vmap, a select). The selected value is the one-algo value; the others
 reach the gradient only through zero cotangents.
 
-Public API: ``policy_loss`` (loss + cheap diagnostics, differentiable), ``ratio_diagnostics``
-(the SPEC section 5 statistics of a batch), ``penalty_value``, ``has_penalty``, ``ALGOS``,
-``get`` and ``algo_ids``.
+Public API: ``policy_loss`` (loss + cheap diagnostics, differentiable), ``surrogate_loss`` (the
+loss alone: what an update rule differentiates), ``ratio_diagnostics`` (the SPEC section 5
+statistics of a batch), ``penalty_value``, ``has_penalty``, ``needs_dists``, ``ALGOS``, ``get``
+and ``algo_ids``. Callers pass both policies' distribution parameters wherever they have them;
+a row reads them only where its penalty does (``Surrogate.needs_dists``).
 """
 
 from __future__ import annotations
@@ -85,13 +87,22 @@ BASES: dict[str, Callable[[Ratios, Array, Array], Array]] = {
 }
 
 
+DIST_PENALTIES: dict[str, Callable[..., Array]] = {
+    "w2": divergences.gaussian_w2_sq,
+}
+"""Penalties in closed form between the two policies' diagonal Gaussians, per sample:
+``fn(mean_old, std_old, mean_new, std_new)``. They read the distribution parameters rather than
+the log-ratio samples, so they need continuous actions."""
+
+
 @dataclass(frozen=True)
 class Surrogate:
     """One row of the family: a base term and an optional penalty.
 
-    ``penalty`` is a key of ``divergences.ESTIMATORS`` or ``"w2"`` (squared 2-Wasserstein
-    distance in closed form between diagonal Gaussians; continuous actions only). ``rule`` is
-    the update rule that optimises it (a key of ``overlap_jax.rules.RULES``).
+    ``penalty`` is a key of ``divergences.ESTIMATORS`` (sample estimates from log r) or of
+    ``DIST_PENALTIES`` (``"w2"``: squared 2-Wasserstein distance in closed form between diagonal
+    Gaussians; continuous actions only). ``rule`` is the update rule that optimises it (a key of
+    ``overlap_jax.rules.RULES``).
     """
 
     base: str
@@ -100,8 +111,13 @@ class Surrogate:
     rule: str = "sgd"
 
     @property
+    def needs_dists(self) -> bool:
+        """Whether the row reads the two policies' Gaussian (mean, std), not only log r."""
+        return self.penalty in DIST_PENALTIES
+
+    @property
     def continuous_only(self) -> bool:
-        return self.penalty == "w2"
+        return self.needs_dists
 
     @property
     def clipped_variable(self) -> str:
@@ -150,8 +166,14 @@ def algo_ids(algo: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def needs_dists(algo: str | Sequence[str]) -> bool:
-    """Whether any surrogate of ``algo`` needs the Gaussians' (mean, std) (the W2 penalty)."""
-    return any(get(a).continuous_only for a in algo_ids(algo))
+    """Whether any surrogate of ``algo`` reads the Gaussians' (mean, std) (``Surrogate.needs_dists``)."""
+    return any(get(a).needs_dists for a in algo_ids(algo))
+
+
+def _dists(algo: str | Sequence[str], dist_old, dist_new) -> tuple[Any, Any]:
+    """The distribution parameters as the rows of ``algo`` need them: dropped (None, None) when
+    none reads them, so a program without such a row holds the same operations as without them."""
+    return (dist_old, dist_new) if needs_dists(algo) else (None, None)
 
 
 def _select(algo: str | Sequence[str], index: Array | None, fn: Callable[..., Any], *args) -> Any:
@@ -190,13 +212,13 @@ def penalty_value(
     """The mean penalty D (0 for unpenalised algos) of a ``Surrogate``, or of the row's
     surrogate among the ids ``sur`` (see ``policy_loss``)."""
     if not isinstance(sur, Surrogate):
-        return _select(sur, index, penalty_value, x, dist_old, dist_new)
+        return _select(sur, index, penalty_value, x, *_dists(sur, dist_old, dist_new))
     if sur.penalty is None:
         return jnp.zeros((), x.r.dtype)
-    if sur.penalty == "w2":
+    if sur.needs_dists:
         if dist_old is None or dist_new is None:
-            raise ValueError("wpo needs dist_old=(mean, std) and dist_new=(mean, std)")
-        return jnp.mean(divergences.gaussian_w2_sq(*dist_old, *dist_new))
+            raise ValueError(f"penalty {sur.penalty} needs dist_old=(mean, std) and dist_new=(mean, std)")
+        return jnp.mean(DIST_PENALTIES[sur.penalty](*dist_old, *dist_new))
     return jnp.mean(divergences.ESTIMATORS[sur.penalty](x.log_r))
 
 
@@ -223,7 +245,8 @@ def policy_loss(
       clip_eps: clip range eps (PPO clips r to [1-eps, 1+eps]; BPPO clips q, i.e. r to
         [(1-eps)^2, (1+eps)^2]).
       beta: penalty weight (ignored by unpenalised algos).
-      dist_old, dist_new: ``(mean, std)`` of the diagonal Gaussians, needed by ``wpo`` only.
+      dist_old, dist_new: ``(mean, std)`` of the diagonal Gaussians, read by the rows that
+        ``needs_dists`` (``wpo``) only.
       index: int32 scalar, which of several algos this row trains (ignored for one algo).
 
     Returns:
@@ -231,7 +254,8 @@ def policy_loss(
       beta), ``clip_frac``, ``approx_kl`` and ``ratio_mean``.
     """
     x = ratios(logp, logp_old)
-    base, pen, clipped = _select(algo, index, _terms, x, adv, clip_eps, dist_old, dist_new)
+    base, pen, clipped = _select(algo, index, _terms, x, adv, clip_eps,
+                                 *_dists(algo, dist_old, dist_new))
     loss = -(base - beta * pen)
     info = {
         "objective": base,
@@ -243,10 +267,37 @@ def policy_loss(
     return loss, info
 
 
+def surrogate_loss(
+    algo: str | Sequence[str],
+    logp: Array,
+    logp_old: Array,
+    adv: Array,
+    clip_eps: float | Array = 0.2,
+    beta: float | Array = 0.0,
+    dist_old: tuple[Array, Array] | None = None,
+    dist_new: tuple[Array, Array] | None = None,
+    index: Array | None = None,
+) -> Array:
+    """``policy_loss``'s loss without its ``info``: what an update rule differentiates.
+
+    The info numbers are per-minibatch, before-the-step versions of what the trainer's
+    ``diagnose`` reports once per update on the whole batch after it (``ratio_mean``, ``kl`` for
+    ``approx_kl``, ``clip_frac``, ``penalty``), so a rule does not compute them."""
+    x = ratios(logp, logp_old)
+    base, pen = _select(algo, index, _base_and_penalty, x, adv, clip_eps,
+                        *_dists(algo, dist_old, dist_new))
+    return -(base - beta * pen)
+
+
+def _base_and_penalty(sur: Surrogate, x: Ratios, adv: Array, eps: Array, dist_old, dist_new):
+    """(mean base term, mean penalty) of one surrogate."""
+    return jnp.mean(BASES[sur.base](x, adv, eps)), penalty_value(sur, x, dist_old, dist_new)
+
+
 def _terms(sur: Surrogate, x: Ratios, adv: Array, eps: Array, dist_old, dist_new):
     """(mean base term, mean penalty, clip fraction) of one surrogate."""
-    base = jnp.mean(BASES[sur.base](x, adv, eps))
-    return base, penalty_value(sur, x, dist_old, dist_new), jnp.mean(clip_active(sur, x, adv, eps))
+    base, pen = _base_and_penalty(sur, x, adv, eps, dist_old, dist_new)
+    return base, pen, jnp.mean(clip_active(sur, x, adv, eps))
 
 
 def ratio_diagnostics(algo: str | Sequence[str], logp: Array, logp_old: Array, adv: Array, clip_eps,

@@ -1,12 +1,18 @@
 """The pure training program: rollout -> GAE -> the update rule -> diagnostics.
 
-``Trainer(static)`` builds the env, networks and update rule (``overlap_jax.rules``: for every
-surrogate of the table, epochs x shuffled minibatches of SGD) for one static configuration and
-exposes pure functions:
+``Trainer(static)`` builds the env, networks and update rule for one static configuration (the
+rule is the table row's ``Surrogate.rule``, built by ``rules.make_rule``: the trainer calls only
+the contract of ``overlap_jax.rules``, never a rule class) and exposes pure functions:
 
     init(key, hyper) -> TrainState
     update(state, hyper) -> (state, metrics)            one update (SPEC section 4)
     update_chunk(state, hyper, k) -> (state, metrics[k]) k updates under lax.scan
+
+An update is collect (rollout + GAE) -> prepare (normaliser, segments) -> ``rule.step`` ->
+diagnose (batch statistics of the new policy) -> bookkeeping (episode returns, adaptive beta via
+``rule.next_beta``, the NaN/Inf guard). Its metrics are ``Trainer.metric_names``: METRIC_NAMES
+(diagnose's, the rule's ``RuleMetrics`` and the bookkeeping's) then the rule's own
+``metric_names``.
 
 ``make_train(config)`` returns ``train(key, hyper=None) -> (state, metrics[num_updates])``,
 jit- and vmap-able end to end (``jax.jit(jax.vmap(train))(keys)`` trains many seeds in one
@@ -56,7 +62,11 @@ METRIC_NAMES = (
     "entropy", "policy_loss", "value_loss", "penalty", "explained_var", "grad_norm",
     "lr", "beta", "nonfinite",
 )
-"""Per-update, per-seed scalars (SPEC section 5). ``kl``/``bc``/``h2`` are the sample
+"""Per-update, per-seed scalars (SPEC section 5), in the metrics CSV's column order: the one
+list of them. ``update`` reports them from their producers without naming them again: ``diagnose``
+(ratio statistics, divergences, ``clip_frac``, ``penalty``), the rule's ``RuleMetrics``
+(``rules.CORE_METRICS``) and the trainer's bookkeeping (the rest); a rule's extra
+``metric_names`` follow them (``Trainer.metric_names``). ``kl``/``bc``/``h2`` are the sample
 estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact`` are the closed
 forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states. ``nonfinite`` is
 the NaN/Inf guard's bitmask for the update (see ``nonfinite_mask``); 0 when all was finite."""
@@ -93,17 +103,17 @@ class Trainer:
     def __init__(self, static: Static):
         self.static = static
         self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
-        self.needs_dists = surrogates.needs_dists(self.algos)  # the W2 penalty reads the Gaussians
         base_env = make_env(static.env, static.env_backend, static.episode_length)
         self.env = VecEnv(base_env, static.num_envs, static.reset_mode, static.episode_length)
         self.spec = base_env.spec
-        if self.needs_dists and self.spec.discrete:
+        if self.spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         self.head = ActionHead(self.spec.discrete, static.squash)
         self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
                            static.activation, static.std_type, static.init_std, weight_init=static.init)
         self.critic = Critic(static.value_hidden, static.activation, static.init)
         self.rule = rules.make_rule(self)  # the update: owns the optimiser state and the loss
+        self.metric_names = metric_names(self.rule)
 
     # ---- networks ------------------------------------------------------------------------
 
@@ -204,10 +214,9 @@ class Trainer:
         else:
             kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
             bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
-        w2 = self.needs_dists
-        out["penalty"] = surrogates.penalty_value(
-            self.algos, surrogates.ratios(logp_new, batch.logp),
-            batch.dist_params if w2 else None, new_dist if w2 else None, index=hyper.algo_index)
+        out["penalty"] = surrogates.penalty_value(  # reads the Gaussians where the row needs them
+            self.algos, surrogates.ratios(logp_new, batch.logp), batch.dist_params, new_dist,
+            index=hyper.algo_index)
         out["kl_exact"], out["bc_exact"] = jnp.mean(kl_exact), jnp.mean(bc_exact)
         return out
 
@@ -230,55 +239,67 @@ class Trainer:
                 if s.recompute_adv else batch)
         return data, batch, new_stats
 
-    def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
-        """One update: rollout, GAE, epochs of minibatch SGD, batch diagnostics."""
+    def learning_rate(self, done: Array, hyper: Hyper) -> Array:
+        """The lr of the update after ``done`` updates: annealed linearly to 0 (``anneal_lr``)."""
         s = self.static
-        key, k_roll, k_sgd = jax.random.split(state.key, 3)
+        frac = done.astype(jnp.float32) / s.num_updates
+        return hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
+
+    def update(self, state: TrainState, hyper: Hyper) -> tuple[TrainState, dict[str, Array]]:
+        """One update: rollout, GAE, the rule's step, batch diagnostics, bookkeeping."""
+        key, k_roll, k_rule = jax.random.split(state.key, 3)
         stats = state.obs_stats
         with jax.named_scope("collect"):  # names the phases in profiles
             env_state, traj, batch, next_values = self.collect(state.params, stats, state.env_state,
                                                                k_roll, hyper)
 
-        done = traj.terminated | traj.truncated
-
         with jax.named_scope("prepare"):
             data, batch, new_stats = self.prepare(stats, env_state, traj, batch, next_values, hyper)
 
-        with jax.named_scope("sgd"):
-            frac = state.update.astype(jnp.float32) / s.num_updates
-            lr = hyper.lr * (1.0 - frac) if s.anneal_lr else hyper.lr * jnp.ones(())
-            params, opt_state, (pl, vl, ent, gnorm) = self.rule.step(
-                state.params, state.opt_state, data, hyper, state.beta, lr, k_sgd)
+        with jax.named_scope("sgd"):  # the rule's step (the phase keeps its name in profiles)
+            lr = self.learning_rate(state.update, hyper)
+            params, opt_state, rule_metrics = self.rule.step(
+                state.params, state.opt_state, data, hyper, state.beta, lr, k_rule)
 
         with jax.named_scope("diagnose"):
             diag = self.diagnose(params, batch, hyper)
-            penalty = diag.pop("penalty")
 
         with jax.named_scope("bookkeeping"):
-            beta = self.rule.next_beta(state.beta, penalty, hyper)
-
-            n_done = jnp.sum(done)
-            ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
-                               state.last_return)
-            ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
-                               state.last_length)
-            var_t = jnp.var(batch.target)
-            explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
-
+            beta = self.rule.next_beta(state.beta, diag["penalty"], hyper)
+            episodes = self._episode_stats(traj, state)
             new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
-                                   beta, ep_ret, ep_len)
+                                   beta, episodes["episode_return"], episodes["episode_length"])
             # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed
             # is then frozen: the same inputs fail again); the host reports and checkpoints it.
-            nonfinite = nonfinite_mask((pl, vl, ent), gnorm, params)
+            r = rule_metrics
+            nonfinite = nonfinite_mask((r.policy_loss, r.value_loss, r.entropy), r.grad_norm, params)
             new_state = jax.tree.map(lambda new, old: jnp.where(nonfinite > 0, old, new), new_state, state)
-            metrics = {
-                **diag,
-                "episode_return": ep_ret, "episode_length": ep_len, "episodes": n_done.astype(jnp.float32),
-                "entropy": ent, "policy_loss": pl, "value_loss": vl, "penalty": penalty,
-                "explained_var": explained, "grad_norm": gnorm, "lr": lr, "beta": state.beta,
-                "nonfinite": nonfinite,
-            }
-        return new_state, {k: metrics[k] for k in METRIC_NAMES}
+            var_t = jnp.var(batch.target)
+            explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
+            metrics = {**diag, **rule_metrics.as_dict(), **episodes, "explained_var": explained,
+                       "lr": lr, "beta": state.beta, "nonfinite": nonfinite}
+        return new_state, self._in_order(metrics)
+
+    def _episode_stats(self, traj, state: TrainState) -> dict[str, Array]:
+        """Mean return and length of the episodes the rollout finished (the last ones reported
+        when it finished none) and their number."""
+        done = traj.terminated | traj.truncated
+        n_done = jnp.sum(done)
+        ep_ret = jnp.where(n_done > 0, jnp.sum(traj.ep_return * done) / jnp.maximum(n_done, 1),
+                           state.last_return)
+        ep_len = jnp.where(n_done > 0, jnp.sum(traj.ep_length * done) / jnp.maximum(n_done, 1),
+                           state.last_length)
+        return {"episode_return": ep_ret, "episode_length": ep_len,
+                "episodes": n_done.astype(jnp.float32)}
+
+    def _in_order(self, metrics: dict[str, Array]) -> dict[str, Array]:
+        """``metrics`` in ``metric_names``' order; a name reported but not declared (or declared
+        but not reported) is an error at trace time."""
+        if set(metrics) != set(self.metric_names):
+            raise ValueError(f"update rule {type(self.rule).__name__}: reported metrics differ from the "
+                             f"declared ones: extra {sorted(set(metrics) - set(self.metric_names))}, "
+                             f"missing {sorted(set(self.metric_names) - set(metrics))}")
+        return {k: metrics[k] for k in self.metric_names}
 
     def evaluate(self, params, obs_stats: RunningStats, key: Array, num_episodes: int) -> EvalResult:
         """``num_episodes`` fresh episodes with the deterministic and as many with the stochastic
@@ -341,6 +362,21 @@ class Trainer:
         r = self.evaluate(params, obs_stats, jax.random.fold_in(key, 0x5EED), self.static.eval_episodes)
         return {name: jnp.mean(v) for name, v in zip(EVAL_NAMES, r)}
 
+    def _scan_updates(self, state: TrainState, hyper: Hyper, num_updates: int,
+                      first_update: Array | int, after: Callable, carry: Any):
+        """The chunk loop: ``num_updates`` (static) updates under ``lax.scan``. After each,
+        ``after(state, due, carry) -> (carry, more_metrics)`` with ``due`` whether the evaluation
+        schedule evaluates that update (``eval_due``). Returns ``(state, metrics, carry)``."""
+        def step(c, i):
+            st, extra = c
+            st, metrics = self.update(st, hyper)
+            extra, more = after(st, self.eval_due(i + 1), extra)
+            return (st, extra), {**metrics, **more}
+
+        (state, carry), metrics = jax.lax.scan(
+            step, (state, carry), first_update + jnp.arange(num_updates))
+        return state, metrics, carry
+
     def update_chunk_snapshots(self, state: TrainState, hyper: Hyper, num_updates: int,
                                first_update: Array | int, slots: int):
         """``update_chunk`` without the evaluation episodes in the program: the ``eval_snapshot``
@@ -351,16 +387,14 @@ class Trainer:
         template = self.eval_snapshot(state)
         snaps = jax.tree.map(lambda x: jnp.zeros((slots,) + x.shape, x.dtype), template)
 
-        def step(carry, i):
-            st, snaps, j = carry
-            st, metrics = self.update(st, hyper)
-            due = self.eval_due(i + 1)
+        def record(st, due, carry):
+            snaps, j = carry
             snaps = jax.tree.map(lambda buf, x: jnp.where(due, buf.at[j].set(x), buf),
                                  snaps, self.eval_snapshot(st))
-            return (st, snaps, j + jnp.asarray(due, jnp.int32)), metrics
+            return (snaps, j + jnp.asarray(due, jnp.int32)), {}
 
-        (state, snaps, _), metrics = jax.lax.scan(
-            step, (state, snaps, jnp.zeros((), jnp.int32)), first_update + jnp.arange(num_updates))
+        state, metrics, (snaps, _) = self._scan_updates(
+            state, hyper, num_updates, first_update, record, (snaps, jnp.zeros((), jnp.int32)))
         return state, metrics, snaps
 
     def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int,
@@ -370,13 +404,11 @@ class Trainer:
         ``first_update`` is the number of updates done before this chunk, passed unbatched
         (``in_axes=None`` under vmap) so the evaluation schedule -- after every
         ``eval_interval``-th update and after the last one -- is a real branch."""
-        def step(st, i):
-            st, metrics = self.update(st, hyper)
-            if self.static.eval_interval > 0:
-                metrics.update(self._eval_metrics(st, self.eval_due(i + 1)))
-            return st, metrics
+        def evaluate(st, due, carry):
+            return carry, (self._eval_metrics(st, due) if self.static.eval_interval > 0 else {})
 
-        return jax.lax.scan(step, state, first_update + jnp.arange(num_updates))
+        state, metrics, _ = self._scan_updates(state, hyper, num_updates, first_update, evaluate, ())
+        return state, metrics
 
 
 def make_train(config: Config | Static, hyper: Hyper | None = None
@@ -406,6 +438,17 @@ def make_train(config: Config | Static, hyper: Hyper | None = None
     return train
 
 
+def metric_names(rule: Any) -> tuple[str, ...]:
+    """The per-update metric names of a trainer with ``rule``: METRIC_NAMES, then the rule's
+    ``metric_names`` (which must be new names)."""
+    extra = tuple(rule.metric_names)
+    clash = sorted(set(extra) & set(METRIC_NAMES + EVAL_NAMES)) or sorted(
+        {n for n in extra if extra.count(n) > 1})
+    if clash:
+        raise ValueError(f"update rule {type(rule).__name__}: metric_names repeats {clash}")
+    return METRIC_NAMES + extra
+
+
 def seed_keys(seed: int, seeds: int) -> Array:
     """Keys for seeds ``seed, ..., seed + seeds - 1``: seed k of a vmapped run uses the same key
     as ``seeds=1 seed=seed+k``."""
@@ -413,4 +456,4 @@ def seed_keys(seed: int, seeds: int) -> Array:
 
 
 __all__ = ["EVAL_NAMES", "METRIC_NAMES", "NONFINITE_BITS", "EvalResult", "TrainState", "Trainer",
-           "make_train", "nonfinite_mask", "seed_keys", "ENVS"]
+           "make_train", "metric_names", "nonfinite_mask", "seed_keys", "ENVS"]

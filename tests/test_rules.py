@@ -1,0 +1,162 @@
+"""The UpdateRule seam (overlap_jax/rules.py): a rule registered in ``rules.RULES`` and named by a
+surrogate row trains through the unchanged trainer; the pieces a rule reads are generic."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from overlap_jax import rules, surrogates
+from overlap_jax.networks import ActionHead
+from overlap_jax.surrogates import ALGOS, Surrogate
+from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train
+
+from conftest import TINY_NET, load
+from helpers import assert_trees_close
+
+# 2 updates of 4 envs x 16 steps, no evaluation: one small program
+TOY = ("env=cartpole", "algo=ppo", "num_envs=4", "num_steps=16", "total_steps=128", "eval_every=0",
+       *TINY_NET)
+
+
+class OneStepGD(rules.Rule):
+    """A toy second rule: one plain gradient step of the whole batch's loss, params - lr * grad,
+    no optimiser state but a step counter, and one metric of its own."""
+
+    metric_names = ("toy_steps",)
+
+    def init(self, params, hyper):
+        return jnp.zeros((), jnp.int32)
+
+    def loss(self, params, data: rules.Batch, hyper, beta):
+        dist_params, value = self.tr.apply(params, data.obs)
+        pl, ent = rules.policy_terms(self.tr, dist_params, data.action, data.logp, data.dist_params,
+                                     data.adv, hyper, beta)
+        vl = rules.value_loss(value, data.target)
+        return pl + hyper.vf_coef * vl - hyper.ent_coef * ent, (pl, vl, ent)
+
+    def step(self, params, opt_state, data, hyper, beta, lr, key):
+        (_, (pl, vl, ent)), grads = jax.value_and_grad(self.loss, has_aux=True)(params, data, hyper, beta)
+        params = jax.tree.map(lambda p, g: p - lr * g, params, grads)
+        steps = opt_state + 1
+        return params, steps, rules.RuleMetrics(pl, vl, ent, optax.tree.norm(grads),
+                                                {"toy_steps": steps.astype(jnp.float32)})
+
+
+@pytest.fixture
+def toy_rule(monkeypatch):
+    """``algo=toy``: PPO's clipped ratio optimised by ``OneStepGD`` (registered for the test only)."""
+    monkeypatch.setitem(rules.RULES, "toy_gd", OneStepGD)
+    monkeypatch.setitem(ALGOS, "toy", Surrogate("ratio_clip", rule="toy_gd", paper_name="toy"))
+    cfg = load(*TOY)
+    return dataclasses.replace(cfg.static, algo="toy"), cfg.hyper.as_arrays()
+
+
+def test_a_registered_rule_trains_through_the_trainer(toy_rule):
+    """make_train builds the toy rule from the table row and trains with it: its optimiser state
+    (a counter) is the TrainState's, its metric is reported after METRIC_NAMES, and one update is
+    exactly collect -> prepare -> one gradient step (what the trainer hard-coding MinibatchSGD,
+    with Adam, epochs and minibatches, would not give)."""
+    static, hyper = toy_rule
+    train = make_train(static, hyper)
+    tr = train.trainer
+    assert type(tr.rule) is OneStepGD
+    assert tr.metric_names == METRIC_NAMES + ("toy_steps",)
+    state, m = jax.jit(train)(jax.random.PRNGKey(0))
+    assert set(m) == set(tr.metric_names)  # (a jitted dict comes back in key order)
+    assert int(state.opt_state) == static.num_updates == 2
+    np.testing.assert_array_equal(np.asarray(m["toy_steps"]), [1.0, 2.0])
+    assert all(np.all(np.isfinite(np.asarray(v))) for v in m.values())
+    assert not np.any(np.asarray(m["nonfinite"]))
+
+    def by_hand(st):
+        _, k_roll, _ = jax.random.split(st.key, 3)
+        env_state, traj, batch, nv = tr.collect(st.params, st.obs_stats, st.env_state, k_roll, hyper)
+        data, _, _ = tr.prepare(st.obs_stats, env_state, traj, batch, nv, hyper)
+        grads = jax.grad(lambda p: tr.rule.loss(p, data, hyper, st.beta)[0])(st.params)
+        return jax.tree.map(lambda p, g: p - hyper.lr * g, st.params, grads)
+
+    state0 = jax.jit(tr.init)(jax.random.PRNGKey(1), hyper)
+    got, want = jax.jit(lambda st: (tr.update(st, hyper)[0].params, by_hand(st)))(state0)
+    assert_trees_close(got, want)
+
+
+def test_rule_declarations_are_checked(toy_rule, monkeypatch):
+    """A program's algos share one rule; a rule without Segments refuses recompute_adv; a rule's
+    metric names must be new; an unregistered rule is a clear error."""
+    static, _ = toy_rule
+    with pytest.raises(ValueError, match="different update rules"):
+        Trainer(dataclasses.replace(static, algo="toy+ppo"))
+    with pytest.raises(ValueError, match="recompute_adv"):
+        Trainer(dataclasses.replace(static, recompute_adv=True, unroll_length=4))
+    monkeypatch.setattr(OneStepGD, "metric_names", ("toy_steps", "grad_norm"))
+    with pytest.raises(ValueError, match="grad_norm"):
+        Trainer(static)
+    monkeypatch.setitem(ALGOS, "toy", Surrogate("ratio_clip", rule="nope"))
+    with pytest.raises(ValueError, match="unknown update rule 'nope'"):
+        Trainer(static)
+
+
+def test_surrogate_loss_is_policy_losss_loss():
+    """The rule's loss (no info) is policy_loss's, for every row and for a multi-row selection."""
+    rng = np.random.default_rng(0)
+    logp_old = jnp.asarray(rng.normal(size=64), jnp.float32)
+    logp = logp_old + jnp.asarray(0.3 * rng.normal(size=64), jnp.float32)
+    adv = jnp.asarray(rng.normal(size=64), jnp.float32)
+    dists = ((jnp.zeros((64, 2)), jnp.ones((64, 2))), (jnp.full((64, 2), 0.1), jnp.full((64, 2), 1.2)))
+    for algo in ALGOS:
+        want, _ = surrogates.policy_loss(algo, logp, logp_old, adv, 0.2, 0.5, *dists)
+        got = surrogates.surrogate_loss(algo, logp, logp_old, adv, 0.2, 0.5, *dists)
+        assert float(got) == float(want), algo
+    ids = ("ppo", "wpo", "btrpo")
+    for i, algo in enumerate(ids):
+        k = jnp.asarray(i, jnp.int32)
+        got = surrogates.surrogate_loss(ids, logp, logp_old, adv, 0.2, 0.5, *dists, index=k)
+        want = surrogates.surrogate_loss(algo, logp, logp_old, adv, 0.2, 0.5, *dists)
+        np.testing.assert_allclose(float(got), float(want), rtol=1e-6, err_msg=algo)
+
+
+def test_needs_dists_is_the_rows_declaration(monkeypatch):
+    """A row reads the Gaussians exactly when its penalty is one of DIST_PENALTIES; a new such
+    penalty is one entry there (read by penalty_value with no special case), and a row without
+    one ignores the distribution parameters it is given."""
+    assert {a for a, s in ALGOS.items() if s.needs_dists} == {"wpo"}
+    assert all(s.continuous_only == s.needs_dists for s in ALGOS.values())
+    monkeypatch.setitem(surrogates.DIST_PENALTIES, "mean_sq",
+                        lambda m0, s0, m1, s1: jnp.sum(jnp.square(m1 - m0), axis=-1))
+    row = Surrogate("ratio", "mean_sq")
+    assert row.needs_dists
+    x = surrogates.ratios(jnp.zeros(3), jnp.zeros(3))
+    old, new = (jnp.zeros((3, 2)), jnp.ones((3, 2))), (jnp.ones((3, 2)), jnp.ones((3, 2)))
+    assert float(surrogates.penalty_value(row, x, old, new)) == 2.0
+    with pytest.raises(ValueError, match="dist_old"):
+        surrogates.penalty_value(row, x)
+    assert float(surrogates.penalty_value(ALGOS["btrpo"], x, "ignored", "ignored")) == 0.0
+
+
+def test_head_noise_is_the_rollout_draw():
+    """ActionHead.noise recovers the standard-normal draw of a stored sample (mean + std * noise
+    is the sample again) without a gradient; discrete heads have none."""
+    head = ActionHead(discrete=False, squash="tanh")
+    mean, std, eps = jnp.array([0.5, -1.0]), jnp.array([0.3, 0.8]), jnp.array([1.0, -0.5])
+    u = mean + std * eps
+    np.testing.assert_allclose(np.asarray(head.noise((mean, std), u)), np.asarray(eps), rtol=1e-6)
+    g = jax.grad(lambda m: jnp.sum(head.noise((m, std), u)))(mean)
+    assert float(jnp.max(jnp.abs(g))) == 0.0
+    assert ActionHead(discrete=True).noise(jnp.zeros(3), jnp.zeros((), jnp.int32)) is None
+
+
+def test_eval_names_follow_the_rules_metrics(toy_rule):
+    """With evaluation on, the chunk reports the rule's metric_names and EVAL_NAMES."""
+    static, hyper = toy_rule
+    tr = Trainer(dataclasses.replace(static, eval_every=1, eval_episodes=1))
+    state = jax.eval_shape(tr.init, jax.random.PRNGKey(0), hyper)
+    _, m = jax.eval_shape(lambda st: tr.update_chunk(st, hyper, 1), state)
+    assert set(m) == set(tr.metric_names) | set(EVAL_NAMES)
+    _, m = jax.eval_shape(lambda st: tr.update(st, hyper), state)
+    assert set(m) == set(METRIC_NAMES) | {"toy_steps"}
