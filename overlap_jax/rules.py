@@ -29,7 +29,14 @@ traced; anything static was read at construction)::
 ``entropy``, ``grad_norm``: scalars, means over the rule's steps, which the NaN/Inf guard checks)
 and, in ``extra``, exactly the ``metric_names`` (scalars); the trainer's metrics are
 ``trainer.metric_names`` = ``trainer.METRIC_NAMES`` + the rule's ``metric_names``.
-``penalty`` (for ``next_beta``) is the trainer's batch diagnostic after the step.
+``penalty`` (for ``next_beta``) is the trainer's batch diagnostic after the step. The algos of
+one program (``algo=ppo+bppo`` rows) must share a rule (``make_rule``). A rule reads the
+surrogate through ``policy_terms`` (or ``surrogates.surrogate_loss``), which passes the two
+policies' distribution parameters to the rows that declare ``Surrogate.needs_dists`` and the
+rollout's noise to entropy estimates that need it, so a rule holds no algorithm's special case.
+(The run loop, ``overlap_jax.train``, still writes ``trainer.METRIC_NAMES`` to metrics.csv: a
+rule's extra metrics are in the program's metrics but reach the CSV once it writes
+``Trainer.metric_names``.)
 
 ``MinibatchSGD`` is the paper's Algorithm 1 update for every surrogate of
 ``overlap_jax.surrogates`` (epochs x shuffled minibatches, actor and critic under one loss and
