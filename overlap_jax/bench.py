@@ -45,7 +45,7 @@ from overlap_jax import config as config_lib
 from overlap_jax import devices, program, rows as rows_lib, runs
 from overlap_jax.config import Config, ConfigError, Static
 from overlap_jax.envs import ENVS, make_env
-from overlap_jax.trainer import METRIC_NAMES, Trainer
+from overlap_jax.trainer import Trainer
 
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
 DEFAULT_ALGOS = ("ppo", "bppo")
@@ -536,7 +536,7 @@ def ours(cfg: Config, seeds: int, algo: str | None = None, updates: int = 5, chu
         "env_steps_per_sec_per_seed": steps / seeds / elapsed,
         "compile_time_s": p["compile_time_s"],
         "compile_concurrency": p.get("compile_concurrency", 1),
-        "metrics_finite": bool(all(np.all(np.isfinite(np.asarray(metrics[k]))) for k in METRIC_NAMES)),
+        "metrics_finite": bool(all(np.all(np.isfinite(np.asarray(metrics[k]))) for k in prog.trainer.metric_names)),
         "episode_return_last": [float(x) for x in ret[:, -1]],
         "program_bytes": program_bytes(compiled.step),
         "peak_bytes": peak_memory_bytes(),

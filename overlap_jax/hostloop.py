@@ -33,7 +33,7 @@ from overlap_jax import checkpoint, devices, loggers, memory, program, rows as r
 from overlap_jax import config as config_lib
 from overlap_jax.config import Config, ConfigError
 from overlap_jax.stats import iqm
-from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, NONFINITE_BITS
+from overlap_jax.trainer import EVAL_NAMES, NONFINITE_BITS
 
 
 # ---- stop requests, the NaN/Inf guard, checkpoint schedule, progress ----------------------
@@ -203,7 +203,7 @@ class Job:
         """A new run's record, with the memory plan estimated from shapes."""
         budget, source = memory.device_budget(self.cfg, self.prog.mesh)
         per_row = memory.estimate_row_bytes(self.prog.trainer, self.cfg.hyper.as_arrays(), self.prog.k,
-                                            len(METRIC_NAMES) + len(EVAL_NAMES))
+                                            len(self.prog.trainer.metric_names) + len(EVAL_NAMES))
         plan = memory.plan(self.n, per_row, budget, self.prog.devices, source)
         return Book(np.zeros((self.n, self.N), np.float32), np.zeros(self.n, np.int64), plan)
 
@@ -242,7 +242,7 @@ class Job:
             self.log(f"run directory: {run_dir}")
         tb_names = tblog.row_names([r.seed for r in self.rows],
                                    [{"row": r.row, "seed": r.seed} for r in self.rows] if cfg.sweep else None)
-        out = loggers.open_loggers(cfg.logger, run_dir, self.rows, METRIC_NAMES, EVAL_NAMES,
+        out = loggers.open_loggers(cfg.logger, run_dir, self.rows, self.prog.trainer.metric_names, EVAL_NAMES,
                                    config=config_lib.to_dict(cfg), hp_keys=rows_lib.hp_keys(cfg),
                                    project=cfg.wandb_project, group=cfg.wandb_group, resume=resume,
                                    tb_names=tb_names)

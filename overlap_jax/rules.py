@@ -34,9 +34,8 @@ one program (``algo=ppo+bppo`` rows) must share a rule (``make_rule``). A rule r
 surrogate through ``policy_terms`` (or ``surrogates.surrogate_loss``), which passes the two
 policies' distribution parameters to the rows that declare ``Surrogate.needs_dists`` and the
 rollout's noise to entropy estimates that need it, so a rule holds no algorithm's special case.
-(The run loop, ``overlap_jax.train``, still writes ``trainer.METRIC_NAMES`` to metrics.csv: a
-rule's extra metrics are in the program's metrics but reach the CSV once it writes
-``Trainer.metric_names``.)
+The run loop writes ``Trainer.metric_names`` (metrics.csv columns, TensorBoard, W&B), so a
+rule's extra metrics appear there with no other change.
 
 ``MinibatchSGD`` is the paper's Algorithm 1 update for every surrogate of
 ``overlap_jax.surrogates`` (epochs x shuffled minibatches, actor and critic under one loss and
