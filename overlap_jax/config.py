@@ -335,6 +335,10 @@ class Static:
     anneal_lr: bool = opt(True, "linear decay of lr to 0 over the run", sweep=True, compat=REQUIRED)
     adaptive_beta: bool = opt(False, "double / halve beta when the penalty leaves [target/1.5, "
                               "1.5 target]", sweep=True, compat=REQUIRED)
+    cg_iters: int = opt(10, "trpo / btrpo_natural: conjugate-gradient iterations of the natural step",
+                        sweep=True, allowed=AT_LEAST_1)
+    line_search_steps: int = opt(10, "trpo / btrpo_natural: halvings the line search tries before it "
+                                 "keeps the old policy", sweep=True, allowed=AT_LEAST_1)
     eval_every: int | None = opt(None, "updates between evaluations; null: about 10 per run; 0: none",
                                  allowed=Range(0), hint="0: no evaluation")
     eval_episodes: int = opt(10, "evaluation episodes per seed and policy mode (deterministic, "
@@ -383,6 +387,14 @@ class Hyper:
                         allowed=POSITIVE)
     beta: Any = opt(0.0, "penalty / trust-region coefficient", sweep=True, allowed=NON_NEGATIVE)
     beta_target: Any = opt(0.01, "target penalty value for adaptive_beta", sweep=True, allowed=POSITIVE)
+    beta_min: Any = opt(1e-6, "adaptive_beta: the smallest beta", sweep=True, allowed=POSITIVE)
+    beta_max: Any = opt(1e6, "adaptive_beta: the largest beta", sweep=True, allowed=POSITIVE)
+    max_kl: Any = opt(0.01, "trpo: trust region, mean KL(old || new) after the step", sweep=True,
+                      allowed=POSITIVE)
+    max_h2: Any = opt(0.0025, "btrpo_natural: trust region, squared Hellinger distance H^2 = 1 - BC "
+                      "after the step (H^2 ~ KL / 4 locally)", sweep=True, allowed=POSITIVE)
+    cg_damping: Any = opt(0.1, "trpo / btrpo_natural: damping added to the Fisher in conjugate gradient",
+                          sweep=True, allowed=NON_NEGATIVE)
     ent_coef: Any = opt(0.0, "entropy bonus coefficient", sweep=True, allowed=NON_NEGATIVE)
     vf_coef: Any = opt(0.5, "value loss coefficient", sweep=True, allowed=NON_NEGATIVE)
     gamma: Any = opt(0.99, "discount", sweep=True, allowed=Range(0, 1, lo_open=True))
@@ -505,8 +517,18 @@ def _check_clip(cfg: Config) -> None:
            f"clip_eps must be < 1 for {s.algo} (it clips q = sqrt(r) to [1-eps, 1+eps]), got {h.clip_eps}")
 
 
+def _check_rule(cfg: Config) -> None:
+    s = cfg.static
+    _check(not (s.recompute_adv and surrogates.get(s.algo).rule == "natural"),
+           f"algo={s.algo} takes a natural step on the whole batch: recompute_adv=true (GAE per "
+           f"minibatch) does not apply; use recompute_adv=false")
+    _check(cfg.hyper.beta_min <= cfg.hyper.beta_max,
+           f"beta_min={cfg.hyper.beta_min} is larger than beta_max={cfg.hyper.beta_max}")
+
+
 CROSS_CHECKS: tuple[Callable[[Config], None], ...] = (
-    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_clip)
+    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_clip,
+    _check_rule)
 """The checks that relate several options, run in this order after every option's own."""
 
 
@@ -517,6 +539,10 @@ def validate(cfg: Config) -> Config:
     if len(s.algo_ids) > 1:  # a multi-algo program: valid when each algo's run would be
         hypers = dict(cfg.algo_hyper)
         _check(len(set(s.algo_ids)) == len(s.algo_ids), f"algo={s.algo} repeats an algo")
+        rules = sorted({surrogates.get(a).rule for a in s.algo_ids})
+        _check(len(rules) == 1, f"algo={s.algo}: its algos use different update rules ({', '.join(rules)}: "
+               f"minibatch SGD and the natural step) and cannot be rows of one program; sweep them as "
+               f"separate runs")
         _check(set(hypers) == set(s.algo_ids),
                f"algo={s.algo} holds several algos, but algo_hyper gives values for {sorted(hypers)}")
         for a in s.algo_ids:

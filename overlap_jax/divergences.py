@@ -125,3 +125,14 @@ def categorical_bc(logits_old: Array, logits_new: Array) -> Array:
     lp_old = jax.nn.log_softmax(logits_old)
     lp_new = jax.nn.log_softmax(logits_new)
     return jnp.sum(jnp.exp(0.5 * (lp_old + lp_new)), axis=-1)
+
+
+def policy_kl(discrete: bool, old, new) -> Array:
+    """KL(old || new) per state between two policies' distribution parameters: categorical
+    logits, or diagonal Gaussians (mean, std) (a tanh squash is a bijection: the same KL)."""
+    return categorical_kl(old, new) if discrete else gaussian_kl(*old, *new)
+
+
+def policy_bc(discrete: bool, old, new) -> Array:
+    """Bhattacharyya coefficient per state between two policies (see ``policy_kl``)."""
+    return categorical_bc(old, new) if discrete else gaussian_bc(*old, *new)

@@ -51,8 +51,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import optax
+from jax.flatten_util import ravel_pytree
 
-from overlap_jax import gae, optim, surrogates
+from overlap_jax import divergences, gae, natural, optim, surrogates
 from overlap_jax.config import Hyper
 
 if TYPE_CHECKING:  # the trainer builds the rule (and imports this module); annotations only
@@ -158,12 +159,15 @@ class Rule:
         raise NotImplementedError
 
     def next_beta(self, beta: Array, penalty: Array, hyper: Hyper) -> Array:
-        """Adaptive beta (``adaptive_beta=true``): doubled when the measured penalty is above
-        1.5 x ``beta_target``, halved below ``beta_target`` / 1.5, for penalised surrogates."""
+        """Adaptive beta (``adaptive_beta=true``): doubled when the measured penalty (the row's
+        own divergence: E[(1-q)^2] = 2 H^2 for btrpo, the KL estimate for ppo_kl) is above 1.5 x
+        ``beta_target``, halved below ``beta_target`` / 1.5, kept in [``beta_min``,
+        ``beta_max``]; for penalised surrogates only."""
         if not self.static.adaptive_beta:
             return beta
         adapted = jnp.where(penalty > 1.5 * hyper.beta_target, beta * 2.0,
                             jnp.where(penalty < hyper.beta_target / 1.5, beta * 0.5, beta))
+        adapted = jnp.clip(adapted, hyper.beta_min, hyper.beta_max)
         return jnp.where(surrogates.has_penalty(self.tr.algos, hyper.algo_index), adapted, beta)
 
 
@@ -244,7 +248,97 @@ class MinibatchSGD(Rule):
         return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
 
 
-RULES: dict[str, type] = {"sgd": MinibatchSGD}
+class NaturalStep(Rule):
+    """A trust-region natural-gradient step for the actor and ``epochs`` x ``minibatches`` of
+    its own clipped Adam for the critic: TRPO (Schulman et al. 2015) for a table row with
+    ``constraint="kl"``, the overlap variant for ``constraint="hellinger"``.
+
+    On the whole batch: the surrogate's gradient g (the row's base term, plus the entropy bonus),
+    the natural direction d ~ F^-1 g by ``cg_iters`` of conjugate gradient on Fisher-vector
+    products (F: the Hessian of the mean closed-form KL at the policy before the step, plus
+    ``cg_damping``), the step scaled so the constraint's quadratic model sits on its bound
+    (KL: s^T F s / 2 = ``max_kl``; H^2: s^T F s / 8 = ``max_h2``, SPEC section 2), then a line
+    search that halves it up to ``line_search_steps`` times and accepts the first step that
+    improves the surrogate and keeps the measured constraint within the bound, else keeps the
+    old policy. Both constraints are measured in closed form per state and averaged over the
+    batch's states (KL; H^2 = 1 - BC): the sample estimate 1 - mean q has noise of first order in
+    log r (~0.003 over CartPole's 512 samples, above the 0.0025 bound), so a line search on it
+    accepts and rejects at random."""
+
+    metric_names = ("cg_residual", "step_size", "step_accepted", "backtracks", "constraint_after",
+                    "surrogate_gain")
+
+    def init(self, params, hyper: Hyper):
+        return MinibatchSGD.optimizer(hyper).init(params["critic"])
+
+    def step(self, params, opt_state, batch: Batch, hyper: Hyper, beta: Array, lr: Array,
+             key: Array) -> tuple[Any, Any, RuleMetrics]:
+        actor, (pl, ent, gnorm, extra) = self.policy_step(params["actor"], batch, hyper, beta)
+        critic, opt_state, vl = self.critic_steps(params["critic"], opt_state, batch, hyper, lr, key)
+        return {"actor": actor, "critic": critic}, opt_state, RuleMetrics(pl, vl, ent, gnorm, extra)
+
+    def constraint(self) -> str:
+        kinds = {surrogates.get(a).constraint for a in self.tr.algos}
+        if len(kinds) > 1:
+            raise ValueError(f"algo={self.static.algo}: its rows constrain different divergences")
+        return kinds.pop()
+
+    def policy_step(self, actor_params, batch: Batch, hyper: Hyper, beta: Array):
+        """The actor's natural step: new parameters and (policy loss, entropy, |g|, extra metrics)."""
+        tr, kind = self.tr, self.constraint()
+        x0, unravel = ravel_pytree(actor_params)
+        dist_of = lambda x: tr.actor.apply(unravel(x), batch.obs)  # noqa: E731
+        old = jax.lax.stop_gradient(dist_of(x0))  # the policy before the step, on this batch
+
+        def objective(x):  # maximised; the entropy is reported with it
+            pl, ent = policy_terms(tr, dist_of(x), batch.action, batch.logp, batch.dist_params,
+                                   batch.adv, hyper, beta)
+            return -pl + hyper.ent_coef * ent, (pl, ent)
+
+        def measured(x):  # the constraint the line search checks: closed form per state, mean
+            if kind == "kl":
+                return jnp.mean(divergences.policy_kl(tr.spec.discrete, old, dist_of(x)))
+            return 1.0 - jnp.mean(divergences.policy_bc(tr.spec.discrete, old, dist_of(x)))
+
+        kl_of = lambda x: jnp.mean(divergences.policy_kl(tr.spec.discrete, old, dist_of(x)))  # noqa: E731
+        fvp = lambda v: natural.fisher_vector_product(kl_of, x0, v, hyper.cg_damping)  # noqa: E731
+        g, (pl, ent) = jax.grad(objective, has_aux=True)(x0)
+        cg = natural.conjugate_gradient(fvp, g, self.static.cg_iters)
+        bound = hyper.max_kl if kind == "kl" else hyper.max_h2
+        full = natural.step_scale(cg.x, fvp(cg.x), bound, kind) * cg.x
+        search = natural.line_search(lambda x: objective(x)[0], measured, x0, full, bound,
+                                     self.static.line_search_steps)
+        frac = jnp.where(search.accepted, 0.5 ** search.backtracks.astype(jnp.float32), 0.0)
+        extra = {"cg_residual": cg.residual, "step_size": frac * jnp.sqrt(jnp.vdot(full, full)),
+                 "step_accepted": search.accepted.astype(jnp.float32),
+                 "backtracks": search.backtracks.astype(jnp.float32),
+                 "constraint_after": search.constraint, "surrogate_gain": search.improvement}
+        return unravel(search.x), (pl, ent, jnp.sqrt(jnp.vdot(g, g)), extra)
+
+    def critic_steps(self, critic_params, opt_state, batch: Batch, hyper: Hyper, lr: Array, key: Array):
+        """``epochs`` passes of shuffled minibatches of the value loss, the critic's own Adam."""
+        s, items = self.static, batch.logp.shape[0]
+        opt = MinibatchSGD.optimizer(hyper)
+        grad_fn = jax.value_and_grad(lambda p, mb: value_loss(self.tr.critic.apply(p, mb.obs), mb.target))
+
+        def minibatch(carry, mb):
+            p, st = carry
+            vl, grads = grad_fn(p, mb)
+            updates, st = opt.update(grads, st, p)
+            return (optax.apply_updates(p, jax.tree.map(lambda u: -lr * u, updates)), st), vl
+
+        def epoch(carry, k):
+            perm = jax.random.permutation(k, items)
+            mbs = jax.tree.map(lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]),
+                               batch)
+            return jax.lax.scan(minibatch, carry, mbs)
+
+        (critic_params, opt_state), vl = jax.lax.scan(epoch, (critic_params, opt_state),
+                                                      jax.random.split(key, s.epochs))
+        return critic_params, opt_state, jnp.mean(vl)
+
+
+RULES: dict[str, type] = {"sgd": MinibatchSGD, "natural": NaturalStep}
 """Surrogate.rule -> the rule class (the module docstring's contract)."""
 
 

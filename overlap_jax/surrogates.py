@@ -109,6 +109,7 @@ class Surrogate:
     penalty: str | None = None
     paper_name: str = ""
     rule: str = "sgd"
+    constraint: str | None = None  # the natural rule's trust region: "kl" or "hellinger"
 
     @property
     def needs_dists(self) -> bool:
@@ -138,13 +139,17 @@ ALGOS: dict[str, Surrogate] = {
     "bppo_kl": Surrogate("sqrt_clip", "kl", paper_name="BPPO-KL"),
     "bppo_bc": Surrogate("sqrt_clip", "bc", paper_name="BPPO-BC"),
     "wpo": Surrogate("ratio_clip", "w2", paper_name="WPO"),
+    # beyond the paper: the natural-gradient rule (rules.NaturalStep) and adaptive beta
+    "trpo": Surrogate("ratio", paper_name="TRPO (Schulman et al. 2015)", rule="natural", constraint="kl"),
+    "btrpo_natural": Surrogate("sqrt", paper_name="BTRPO, natural step with an H^2 trust region",
+                               rule="natural", constraint="hellinger"),
+    "btrpo_adaptive": Surrogate("sqrt", "bc", paper_name="BTRPO with adaptive beta"),
+    "ppo_kl_adaptive": Surrogate("ratio_clip", "kl", paper_name="PPO-KL with adaptive beta"),
 }
-"""algo id -> Surrogate. Every id the trainer accepts is a key here."""
+"""algo id -> Surrogate. Every id the trainer accepts is a key here (the ``_adaptive`` rows are
+their base rows' surrogates; their YAML turns ``adaptive_beta`` on)."""
 
-NOT_IMPLEMENTED: dict[str, str] = {
-    "trpo": "real TRPO (conjugate-gradient natural step + line search) is not implemented yet; "
-    "use algo=trpo_kl for the paper's first-order KL-penalised 'TRPO' baseline",
-}
+NOT_IMPLEMENTED: dict[str, str] = {}
 
 
 def get(algo: str) -> Surrogate:

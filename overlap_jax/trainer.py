@@ -208,12 +208,8 @@ class Trainer:
         out = surrogates.ratio_diagnostics(self.algos, logp_new, batch.logp,
                                            normalize_advantages(batch.adv), hyper.clip_eps,
                                            index=hyper.algo_index)
-        if self.spec.discrete:
-            kl_exact = divergences.categorical_kl(batch.dist_params, new_dist)
-            bc_exact = divergences.categorical_bc(batch.dist_params, new_dist)
-        else:
-            kl_exact = divergences.gaussian_kl(*batch.dist_params, *new_dist)
-            bc_exact = divergences.gaussian_bc(*batch.dist_params, *new_dist)
+        kl_exact = divergences.policy_kl(self.spec.discrete, batch.dist_params, new_dist)
+        bc_exact = divergences.policy_bc(self.spec.discrete, batch.dist_params, new_dist)
         out["penalty"] = surrogates.penalty_value(  # reads the Gaussians where the row needs them
             self.algos, surrogates.ratios(logp_new, batch.logp), batch.dist_params, new_dist,
             index=hyper.algo_index)
