@@ -62,11 +62,11 @@ def conjugate_gradient(matvec: Callable[[Array], Array], b: Array, iters: int,
     return CGResult(x, jnp.sqrt(rr))
 
 
-def step_scale(direction: Array, fisher_dir: Array, bound: Array, constraint: str) -> Array:
-    """The factor s such that ``constraint``'s quadratic model at s * direction equals ``bound``:
-    c s^2 d^T F d = bound (``QUADRATIC``)."""
+def step_scale(direction: Array, fisher_dir: Array, bound: Array, coef: Array | float) -> Array:
+    """The factor s such that the constraint's quadratic model c s^2 d^T F d at s * direction
+    equals ``bound`` (``coef`` = c: ``QUADRATIC[name]``)."""
     curvature = jnp.maximum(jnp.vdot(direction, fisher_dir), 1e-30)
-    return jnp.sqrt(bound / (QUADRATIC[constraint] * curvature))
+    return jnp.sqrt(bound / (coef * curvature))
 
 
 class SearchResult(NamedTuple):

@@ -277,15 +277,18 @@ class NaturalStep(Rule):
         critic, opt_state, vl = self.critic_steps(params["critic"], opt_state, batch, hyper, lr, key)
         return {"actor": actor, "critic": critic}, opt_state, RuleMetrics(pl, vl, ent, gnorm, extra)
 
-    def constraint(self) -> str:
-        kinds = {surrogates.get(a).constraint for a in self.tr.algos}
-        if len(kinds) > 1:
-            raise ValueError(f"algo={self.static.algo}: its rows constrain different divergences")
-        return kinds.pop()
+    def per_row(self, values: dict[str, Array], hyper: Hyper) -> Array:
+        """The row's entry of a table keyed by constraint name (rows of one program may hold
+        different constraints: ``sweep.algo=[trpo,btrpo_natural]``; selected by algo_index)."""
+        kinds = [surrogates.get(a).constraint for a in self.tr.algos]
+        if len(set(kinds)) == 1:
+            return values[kinds[0]]
+        return jnp.stack([jnp.asarray(values[k], jnp.float32) for k in kinds])[hyper.algo_index]
 
     def policy_step(self, actor_params, batch: Batch, hyper: Hyper, beta: Array):
         """The actor's natural step: new parameters and (policy loss, entropy, |g|, extra metrics)."""
-        tr, kind = self.tr, self.constraint()
+        tr = self.tr
+        kinds = {surrogates.get(a).constraint for a in tr.algos}
         x0, unravel = ravel_pytree(actor_params)
         dist_of = lambda x: tr.actor.apply(unravel(x), batch.obs)  # noqa: E731
         old = jax.lax.stop_gradient(dist_of(x0))  # the policy before the step, on this batch
@@ -296,16 +299,17 @@ class NaturalStep(Rule):
             return -pl + hyper.ent_coef * ent, (pl, ent)
 
         def measured(x):  # the constraint the line search checks: closed form per state, mean
-            if kind == "kl":
-                return jnp.mean(divergences.policy_kl(tr.spec.discrete, old, dist_of(x)))
-            return 1.0 - jnp.mean(divergences.policy_bc(tr.spec.discrete, old, dist_of(x)))
+            new, d = dist_of(x), tr.spec.discrete
+            return self.per_row({k: jnp.mean(divergences.policy_kl(d, old, new)) if k == "kl" else
+                                 1.0 - jnp.mean(divergences.policy_bc(d, old, new)) for k in kinds}, hyper)
 
         kl_of = lambda x: jnp.mean(divergences.policy_kl(tr.spec.discrete, old, dist_of(x)))  # noqa: E731
         fvp = lambda v: natural.fisher_vector_product(kl_of, x0, v, hyper.cg_damping)  # noqa: E731
         g, (pl, ent) = jax.grad(objective, has_aux=True)(x0)
         cg = natural.conjugate_gradient(fvp, g, self.static.cg_iters)
-        bound = hyper.max_kl if kind == "kl" else hyper.max_h2
-        full = natural.step_scale(cg.x, fvp(cg.x), bound, kind) * cg.x
+        bound = self.per_row({"kl": hyper.max_kl, "hellinger": hyper.max_h2}, hyper)
+        coef = self.per_row(natural.QUADRATIC, hyper)
+        full = natural.step_scale(cg.x, fvp(cg.x), bound, coef) * cg.x
         search = natural.line_search(lambda x: objective(x)[0], measured, x0, full, bound,
                                      self.static.line_search_steps)
         frac = jnp.where(search.accepted, 0.5 ** search.backtracks.astype(jnp.float32), 0.0)

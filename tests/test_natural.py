@@ -76,7 +76,7 @@ def test_fisher_vector_product_equals_the_explicit_fisher(discrete):
 def test_step_scale_puts_the_quadratic_model_on_the_bound(constraint):
     a = jnp.asarray(spd(6, 4), jnp.float32)
     d = jnp.arange(1.0, 7.0)
-    s = natural.step_scale(d, a @ d, jnp.float32(0.01), constraint)
+    s = natural.step_scale(d, a @ d, jnp.float32(0.01), natural.QUADRATIC[constraint])
     model = natural.QUADRATIC[constraint] * (s * d) @ a @ (s * d)
     assert float(model) == pytest.approx(0.01, rel=1e-5)
 

@@ -1,0 +1,135 @@
+"""Beyond the paper's baselines: real TRPO and the overlap-constrained natural step
+(``rules.NaturalStep``), and the adaptive-beta algos."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from overlap_jax import config, divergences, rows, rules, surrogates
+from overlap_jax.trainer import Trainer, make_train, seed_keys
+
+from conftest import TINY_NET, USER_OPTIMISATION, load
+
+CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=32", "total_steps=4096", *TINY_NET)
+MOUNTAIN = ("env=mountain_car_continuous", "num_envs=4", "num_steps=32", "minibatches=2",
+            "total_steps=4096", *TINY_NET)
+
+
+def fixed_batch(cfg: config.Config):
+    """The trainer, its initial state and one prepared batch of the initial policy."""
+    tr = Trainer(cfg.static)
+    hyper = cfg.hyper.as_arrays()
+    state = jax.jit(tr.init)(jax.random.PRNGKey(1), hyper)
+
+    @jax.jit
+    def batch_of(state):
+        env_state, traj, batch, next_values = tr.collect(state.params, state.obs_stats, state.env_state,
+                                                         jax.random.PRNGKey(2), hyper)
+        return tr.prepare(state.obs_stats, env_state, traj, batch, next_values, hyper)[0]
+    return tr, hyper, state, batch_of(state)
+
+
+@pytest.mark.parametrize("env", [CARTPOLE, MOUNTAIN], ids=["categorical", "gaussian"])
+@pytest.mark.parametrize("algo", ["trpo", "btrpo_natural"])
+def test_one_natural_step_keeps_its_trust_region_and_improves_the_surrogate(algo, env):
+    """On a fixed batch: the accepted step's closed-form KL (trpo) or H^2 = 1 - BC
+    (btrpo_natural) against the policy before it is within the bound, the objective (surrogate +
+    entropy bonus) increases, and the reported numbers are those of the returned parameters."""
+    cfg = load(*env, f"algo={algo}")
+    tr, hyper, state, batch = fixed_batch(cfg)
+    actor0 = state.params["actor"]
+    new, (pl, ent, gnorm, extra) = jax.jit(lambda a, b: tr.rule.policy_step(a, b, hyper, state.beta))(actor0, batch)
+    old_d, new_d = tr.actor.apply(actor0, batch.obs), tr.actor.apply(new, batch.obs)
+    kl = float(jnp.mean(divergences.policy_kl(tr.spec.discrete, old_d, new_d)))
+    h2 = 1.0 - float(jnp.mean(divergences.policy_bc(tr.spec.discrete, old_d, new_d)))
+    measured, bound = (kl, cfg.hyper.max_kl) if algo == "trpo" else (h2, cfg.hyper.max_h2)
+    assert bool(extra["step_accepted"]) and 0 < measured <= bound * (1 + 1e-4), (measured, bound)
+    assert float(extra["constraint_after"]) == pytest.approx(measured, rel=1e-3, abs=1e-7)
+    def objective(a):  # maximised: the surrogate plus the entropy bonus
+        pl, ent = rules.policy_terms(tr, tr.actor.apply(a, batch.obs), batch.action, batch.logp,
+                                     batch.dist_params, batch.adv, hyper, state.beta)
+        return -pl + hyper.ent_coef * ent
+    gain = float(objective(new) - objective(actor0))
+    assert gain > 0 and gain == pytest.approx(float(extra["surrogate_gain"]), rel=1e-3, abs=1e-6)
+    assert float(extra["cg_residual"]) < float(gnorm)  # CG made progress on F x = g
+    assert 0.5 * measured / bound > 0.05  # the step uses its trust region (not a vanishing step)
+
+
+def test_natural_step_keeps_the_old_policy_when_nothing_improves():
+    """Zero advantages and no entropy bonus: no step improves the surrogate, so the line search
+    accepts none and the actor is returned bit for bit."""
+    cfg = load(*CARTPOLE, "algo=trpo", "ent_coef=0", "line_search_steps=3")
+    tr, hyper, state, batch = fixed_batch(cfg)
+    batch = batch._replace(adv=jnp.zeros_like(batch.adv))
+    new, (_, _, _, extra) = jax.jit(lambda a: tr.rule.policy_step(a, batch, hyper, state.beta))(
+        state.params["actor"])
+    assert not bool(extra["step_accepted"]) and float(extra["backtracks"]) == 3
+    assert float(extra["surrogate_gain"]) == 0.0 and float(extra["step_size"]) == 0.0
+    for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(state.params["actor"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_trpo_seed_of_a_vmapped_run_equals_that_seed_alone():
+    """Seed 1 of a 2-seed vmapped trpo run against the same seed trained alone (float32-aware:
+    the CG reductions are batched differently)."""
+    cfg = load(*CARTPOLE, "algo=trpo", "total_steps=1024", "eval_every=0")
+    train = make_train(cfg)
+    keys = seed_keys(0, 2)
+    _, both = jax.jit(jax.vmap(train))(keys)
+    _, alone = jax.jit(train)(keys[1])
+    for name in ("episode_return", "policy_loss", "kl_exact", "step_size", "constraint_after"):
+        np.testing.assert_allclose(np.asarray(both[name])[1], np.asarray(alone[name]), rtol=2e-4, atol=1e-6,
+                                   err_msg=name)
+
+
+def test_adaptive_beta_moves_the_right_way():
+    """Doubled above 1.5 x target, halved below target / 1.5, unchanged between, kept in
+    [beta_min, beta_max]; never for a surrogate without a penalty."""
+    cfg = load(*CARTPOLE, "algo=btrpo_adaptive", "beta_target=0.01", "beta_min=0.1", "beta_max=4")
+    tr = Trainer(cfg.static)
+    h = cfg.hyper.as_arrays()
+    step = lambda beta, penalty: float(tr.rule.next_beta(jnp.float32(beta), jnp.float32(penalty), h))  # noqa: E731
+    assert step(1.0, 0.02) == 2.0 and step(1.0, 0.005) == 0.5 and step(1.0, 0.01) == 1.0
+    assert step(3.0, 0.5) == 4.0 and step(0.15, 0.0) == pytest.approx(0.1)  # clipped to the range
+    beta = 1.0
+    for p in [0.1] * 5 + [0.0] * 10:  # a synthetic run: too far, then too close
+        beta = step(beta, p)
+    assert beta == pytest.approx(0.1)
+    plain = Trainer(load(*CARTPOLE, "algo=trpo", "adaptive_beta=true").static)
+    assert float(plain.rule.next_beta(jnp.float32(1.0), jnp.float32(1.0), h)) == 1.0
+
+
+@pytest.mark.parametrize("algo,penalty", [("btrpo_adaptive", "bc"), ("ppo_kl_adaptive", "kl")])
+def test_adaptive_algos_adapt_on_their_own_divergence(algo, penalty):
+    """The named adaptive algos turn adaptive_beta on, and the penalty next_beta reads (the
+    trainer's ``penalty`` diagnostic) is their own divergence's estimate of the batch."""
+    cfg = load(*CARTPOLE, f"algo={algo}")
+    assert cfg.static.adaptive_beta and surrogates.get(algo).penalty == penalty
+    log_r = jnp.asarray([0.3, -0.2, 0.05, 0.0])
+    got = surrogates.penalty_value(algo, surrogates.ratios(log_r, jnp.zeros(4)), None, None)
+    np.testing.assert_allclose(float(got), float(jnp.mean(divergences.ESTIMATORS[penalty](log_r))), rtol=1e-6)
+
+
+def test_natural_algos_refuse_what_they_cannot_do():
+    with pytest.raises(config.ConfigError, match="recompute_adv=true .* does not apply"):
+        load(*CARTPOLE, "algo=trpo", "recompute_adv=true", "unroll_length=8")
+    with pytest.raises(config.ConfigError, match="different update rules"):
+        load(*CARTPOLE, "sweep.algo=[ppo,trpo]")
+
+
+@pytest.mark.slow
+def test_trpo_and_btrpo_natural_learn_cartpole():
+    """trpo and btrpo_natural as rows of one program (2 seeds each, 150k steps, the CartPole
+    YAML's layout) reach a mean return >= 475 (measured: every row at 500)."""
+    cfg = load("env=cartpole", "sweep.algo=[trpo,btrpo_natural]", "seeds=2", "total_steps=150000")
+    keys, hyper = rows.row_inputs(cfg, rows.rows(cfg))
+    train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
+    _, m = train(keys, hyper)
+    final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
+    evaluated = np.asarray(m["eval_return_det"])[:, -1]
+    print(final, evaluated)
+    assert final[:2].mean() >= 475 and final[2:].mean() >= 475, final
+    assert evaluated[:2].mean() >= 475 and evaluated[2:].mean() >= 475, evaluated
