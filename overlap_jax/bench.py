@@ -37,6 +37,7 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -326,11 +327,11 @@ def _peer_env(static: Static):
     """The peer's environment and ``wrap_env_fn`` (None: brax's default training wrapper)."""
     info = ENVS[static.env]
     if info.source == "brax":
-        from brax import envs as brax_envs
+        from brax import envs as brax_envs  # ~4.5 s; imports mujoco: Brax envs only (see envs/brax.py)
 
         return brax_envs.get_environment(info.env_id, backend=static.env_backend or "mjx"), None
     if info.source == "playground":
-        from mujoco_playground import registry, wrapper
+        from mujoco_playground import registry, wrapper  # ~4.5 s; imports mujoco: Playground envs only
 
         env = registry.load(info.env_id, config_overrides={"impl": static.env_backend or "jax"})
         return env, wrapper.wrap_for_brax_training
@@ -349,8 +350,6 @@ def scalar_metrics(metrics: dict[str, Any]) -> dict[str, float]:
 
 
 def _activation(name: str) -> Callable:
-    import flax.linen as nn
-
     return {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.swish, "elu": nn.elu}[name]
 
 
@@ -360,6 +359,7 @@ def brax_ppo_train(cfg: Config, steps: int, seed: int, num_evals: int, progress:
     """Run ``brax.training.agents.ppo.train`` on ``cfg``'s env with the matched keyword arguments
     (``peer_kwargs``) and network, single device, ``progress(num_steps, metrics)`` as brax's
     ``progress_fn``; the ``device_put_replicated`` shim is active only inside."""
+    # brax's PPO (heavy, imports mujoco): only the peer run needs it (not with --skip-peer)
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as ppo
 

@@ -18,6 +18,7 @@ line naming the file and what was expected.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -25,11 +26,13 @@ import os
 import re
 import shutil
 import threading
+import time
 from typing import Any
 
 import jax
 import numpy as np
 
+from overlap_jax import __version__
 from overlap_jax.config import Config, ConfigError, to_dict
 from overlap_jax.runs import StorageError
 
@@ -89,15 +92,17 @@ def _static_dict(cfg: Config) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg.static)))
 
 
-def _version() -> str:
-    from overlap_jax import __version__
+@functools.cache
+def _ocp():
+    # orbax: ~0.5 s on top of the training CLI's imports, needed only once a checkpoint is
+    # written or read (not by --help or a configuration error), so imported on first use
+    import orbax.checkpoint as ocp
 
-    return __version__
+    return ocp
 
 
 def _checkpointer():
-    import orbax.checkpoint as ocp
-
+    ocp = _ocp()
     return ocp.Checkpointer(ocp.CompositeCheckpointHandler())
 
 
@@ -117,8 +122,6 @@ def _remove_partial_settled(d: str, quiet_s: float = 0.6, limit_s: float = 20.0)
     recreate parts of the temporary directory, so clean up until none has appeared for
     ``quiet_s`` (at most ``limit_s``). Only plain-number directories count as checkpoints
     anyway; this keeps the directory tidy."""
-    import time
-
     t_end = time.monotonic() + limit_s
     quiet_since = time.monotonic()
     while time.monotonic() < t_end:
@@ -138,15 +141,14 @@ def save(run_dir: str, state: Any, cfg: Config, update: int, host: dict | None =
     good values). A failed write (disk full, ...) raises ``StorageError``; the earlier
     checkpoints are untouched (old ones are deleted only after the new one is complete).
     """
-    import orbax.checkpoint as ocp
-
+    ocp = _ocp()
     d = directory(run_dir)
     path = os.path.join(d, str(update))
     state = jax.device_get(state)
     rows = int(jax.tree.leaves(state)[0].shape[0])
     meta = {
         "format": FORMAT,
-        "overlap_jax": _version(),
+        "overlap_jax": __version__,
         "update": int(update),
         "env": cfg.static.env,
         "algo": cfg.static.algo,
@@ -244,8 +246,7 @@ def restore(run_dir: str, cfg: Config, abstract_state: Any, update: int | None =
     """Load a checkpoint (the latest by default) into the structure of ``abstract_state``
     (``jax.eval_shape`` of the vmapped init). Returns ``(state, meta)``; ``ConfigError`` on a
     missing, corrupt or incompatible checkpoint."""
-    import orbax.checkpoint as ocp
-
+    ocp = _ocp()
     meta = read_meta(run_dir, update)
     check_compatible(meta, cfg, int(jax.tree.leaves(abstract_state)[0].shape[0]))
     path = meta["path"]

@@ -39,10 +39,13 @@ import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import pandas as pd
+from rliable import library as rly
 
+from overlap_jax import checkpoint, report, runs, surrogates, train
 from overlap_jax import config as config_lib
-from overlap_jax import runs
 from overlap_jax.config import ConfigError
+from overlap_jax.envs import ENVS
 
 # ---- the suites (data) ----------------------------------------------------------------------
 
@@ -213,11 +216,8 @@ class EnvJob:
 def env_algos(suite: Suite, env: str, algos: Sequence[str] | None = None) -> tuple[str, ...]:
     """The suite's algos (or those of ``algos``) that ``env`` can train (wpo needs continuous
     actions), in the suite's order."""
-    from overlap_jax.envs import ENVS
-    from overlap_jax.surrogates import get
-
     chosen = suite.algos if algos is None else tuple(algos)
-    return tuple(a for a in suite.algos if a in chosen and not (get(a).continuous_only and ENVS[env].discrete))
+    return tuple(a for a in suite.algos if a in chosen and not (surrogates.get(a).continuous_only and ENVS[env].discrete))
 
 
 def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scale: float,
@@ -232,8 +232,6 @@ def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scal
 
 
 def _status(run_dir: str) -> str:
-    from overlap_jax import checkpoint
-
     if os.path.isfile(os.path.join(run_dir, "summary.json")):
         s = runs.read_summary(run_dir)
         if not s.get("interrupted"):
@@ -280,8 +278,6 @@ def discover(suite: Suite, out: str, seeds: int | None = None, scale: float = 1.
              extra: Sequence[str] = ()) -> list[EnvJob]:
     """Every program found under ``out`` (``<env>/run*``), each with the algos its config
     holds; an env with none found gets the plan's job (status ``new``)."""
-    from overlap_jax import train
-
     seeds = suite.seeds if seeds is None else seeds
     jobs = []
     for env in suite.envs:
@@ -326,8 +322,6 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
               edge: runs.Boundary | None = None) -> dict[str, Any]:
     """Train (or continue, or read back) one env's program; returns its summary. ``edge`` (the
     command line's boundary) learns the run directory, where a failure's error.log goes."""
-    from overlap_jax import train
-
     edge = edge or runs.Boundary()
 
     if job.status in ("finished", "resume"):
@@ -352,8 +346,6 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
 def _check_same_program(job: EnvJob) -> None:
     """A run directory found under --out must be the program the plan asks for (same static
     config, rows and per-algo values); else one line says which settings differ."""
-    from overlap_jax import train
-
     saved = train.read_run_config(job.run_dir)
     want = config_lib.load(list(job.overrides))
     fields = [f for f in ("static", "hyper", "seeds", "seed", "sweep", "algo_hyper")
@@ -369,10 +361,6 @@ def _check_same_program(job: EnvJob) -> None:
 def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
     """``report.load`` over the finished envs' run directories, with each row's ``status``
     (ok / failed: the NaN guard froze it / interrupted) added. Empty without finished envs."""
-    import pandas as pd
-
-    from overlap_jax import report
-
     done = [j for j in jobs if j.status == "finished"]
     if not done:
         return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
@@ -416,8 +404,6 @@ class Estimate:
 
 def estimates(scores, reps: int = 2000, seed: int = 0) -> dict[str, dict[str, Estimate]]:
     """env -> method -> IQM [CI] of the healthy rows (rliable, one task each)."""
-    from overlap_jax import report
-
     out: dict[str, dict[str, Estimate]] = {}
     ok = scores[scores["status"] == "ok"]
     table = report.env_table(ok, reps=reps, seed=seed) if len(ok) else None
@@ -436,10 +422,6 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
     """method -> the mean over ``envs`` of the per-env IQMs (the paper's "Mean IQM" row), with a
     stratified-bootstrap CI from rliable (runs resampled within each env). A method needs the
     same number of healthy rows on every env; else it gets no CI."""
-    from rliable import library as rly
-
-    from overlap_jax import report
-
     ok = scores[(scores["status"] == "ok") & scores["env"].isin(envs)]
     out = {}
     for method, grp in ok.groupby("method", sort=False):
@@ -609,8 +591,6 @@ def ratio_figure(job: EnvJob, out_png: str, algos: Sequence[str] = ("ppo", "bppo
     """The paper's Humanoid figure from our run: the episode return, the mean and the p99 of the
     likelihood ratio r over training, for ``algos`` (median across seeds, interquartile band).
     Returns the PNG's path, or None if the run has not finished or lacks those algos."""
-    from overlap_jax import report
-
     if job.status != "finished":
         return None
     df = runs.read_metrics(job.run_dir)
@@ -667,8 +647,6 @@ def _split(x: str | None) -> list[str] | None:
 def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_run: str,
               log: Callable[[str], None] = print, reps: int = 2000) -> str:
     """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
-    from overlap_jax import report
-
     os.makedirs(out, exist_ok=True)
     scores = collect_scores(jobs)
     write_scores(scores, os.path.join(out, "scores.csv"))

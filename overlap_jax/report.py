@@ -44,16 +44,25 @@ import argparse
 import contextlib
 import dataclasses
 import datetime as _dt
+import functools
 import json
 import math
 import os
 import sys
 from typing import Any, Iterator, Mapping, Sequence
 
+import matplotlib
 import numpy as np
+import pandas as pd
+import yaml
+from matplotlib.ticker import EngFormatter, MaxNLocator
+from rliable import library as rly
+from rliable import metrics as rly_metrics
+from scipy.stats import trim_mean
 
 from overlap_jax import runs
 from overlap_jax.config import CONF_DIR, ConfigError
+from overlap_jax.envs import ENVS
 from overlap_jax.runs import iqm  # noqa: F401  (part of this module's API: rliable's IQM)
 
 REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
@@ -127,8 +136,6 @@ def _read_json(path: str) -> dict:
 
 
 def _read_csv(path: str, required: Sequence[str]):
-    import pandas as pd
-
     try:
         df = pd.read_csv(runs.csv_path(path))
     except FileNotFoundError:
@@ -197,8 +204,6 @@ def _fmt(v: Any) -> str:
 def load(paths: Sequence[str], eval: str = "det") -> Results:
     """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
     or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
-    import pandas as pd
-
     if eval not in ("det", "stoch"):
         raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
     run_dirs = find_run_dirs(paths)
@@ -279,8 +284,6 @@ def frame_from_metrics(metrics: Mapping[str, Any], env: str, method: str, batch_
                        seeds: Sequence[int] | None = None):
     """In-memory metrics of ``jax.vmap(make_train(cfg))`` (``[seeds, num_updates]`` arrays) as
     a long DataFrame shaped like ``Results.curves``, so the plotting functions take it."""
-    import pandas as pd
-
     arrays = {k: np.asarray(v) for k, v in metrics.items()}
     n, k = next(iter(arrays.values())).shape[:2]
     seeds = list(range(n)) if seeds is None else list(seeds)
@@ -317,8 +320,6 @@ def _method_labels(scores) -> list[str]:
 def load_reference(path: str | None = None) -> dict[str, dict]:
     """Per-env ``{"min", "max", "min_source", "max_source"}`` from the reference-score YAML;
     envs whose ``max`` is null are left out."""
-    import yaml
-
     path = path or REFERENCE_FILE
     try:
         with open(path) as f:
@@ -362,10 +363,8 @@ def _numpy_seed(seed: int | None) -> Iterator[None]:
 
 
 def _aggregate_func(x: np.ndarray) -> np.ndarray:
-    from rliable import metrics
-
-    return np.array([metrics.aggregate_median(x), metrics.aggregate_iqm(x),
-                     metrics.aggregate_mean(x), metrics.aggregate_optimality_gap(x)])
+    return np.array([rly_metrics.aggregate_median(x), rly_metrics.aggregate_iqm(x),
+                     rly_metrics.aggregate_mean(x), rly_metrics.aggregate_optimality_gap(x)])
 
 
 def aggregate(score_dict: Mapping[str, np.ndarray], reps: int = 2000, seed: int | None = 0,
@@ -377,17 +376,13 @@ def aggregate(score_dict: Mapping[str, np.ndarray], reps: int = 2000, seed: int 
     ``interval[method]`` its ``[2, 4]`` lower/upper bounds. ``seed`` fixes numpy's global RNG
     (which rliable's bootstrap uses) for the call and restores it afterwards.
     """
-    from rliable import library
-
     with _numpy_seed(seed):
-        return library.get_interval_estimates(dict(score_dict), _aggregate_func, reps=reps,
+        return rly.get_interval_estimates(dict(score_dict), _aggregate_func, reps=reps,
                                               confidence_interval_size=ci)
 
 
 def aggregate_table(point: Mapping[str, np.ndarray], interval: Mapping[str, np.ndarray]):
     """``aggregate``'s output as a DataFrame: one row per method, value/lo/hi per statistic."""
-    import pandas as pd
-
     rows = []
     for m, p in point.items():
         rec = {"method": m}
@@ -403,15 +398,13 @@ def probability_of_improvement(score_dict: Mapping[str, np.ndarray], baseline: s
     """P(X > baseline) for every other method X (``rliable.metrics.probability_of_improvement``,
     averaged over tasks) with stratified independent-bootstrap CIs. Returns ``(point, interval)``
     keyed ``"X,baseline"``."""
-    from rliable import library, metrics
-
     pairs = {f"{m},{baseline}": (s, score_dict[baseline]) for m, s in score_dict.items()
              if m != baseline}
     if not pairs:
         return {}, {}
     with _numpy_seed(seed):
-        return library.get_interval_estimates(
-            pairs, lambda x, y: np.array([metrics.probability_of_improvement(x, y)]), reps=reps,
+        return rly.get_interval_estimates(
+            pairs, lambda x, y: np.array([rly_metrics.probability_of_improvement(x, y)]), reps=reps,
             confidence_interval_size=ci)
 
 
@@ -420,13 +413,11 @@ def performance_profiles(score_dict: Mapping[str, np.ndarray], taus: np.ndarray 
     """Score-distribution performance profiles (fraction of runs with normalised score > tau)
     with bootstrap CIs (``rliable.library.create_performance_profile``). Returns
     ``(taus, profiles, cis)``."""
-    from rliable import library
-
     if taus is None:
         top = max([1.0] + [float(np.max(s)) for s in score_dict.values()])
         taus = np.linspace(0.0, top, 81)
     with _numpy_seed(seed):
-        prof, cis = library.create_performance_profile(dict(score_dict), taus, reps=reps)
+        prof, cis = rly.create_performance_profile(dict(score_dict), taus, reps=reps)
     return taus, prof, cis
 
 
@@ -444,8 +435,6 @@ def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
     ``failed`` of ``rows``), IQM of ``score`` across them and its bootstrap CI (rliable, one
     task), mean and std; NaN statistics where no row is left. A long DataFrame indexed by
     (env, method)."""
-    import pandas as pd
-
     recs = []
     for (env, method), grp in scores.groupby(["env", "method"], sort=False):
         x = grp["score"].to_numpy(np.float64)[scored_mask(grp)][:, None]
@@ -461,11 +450,9 @@ def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
 
 
 def _iqm_ci(score_dict, reps, seed, ci):
-    from rliable import library, metrics
-
     with _numpy_seed(seed):
-        return library.get_interval_estimates(
-            score_dict, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+        return rly.get_interval_estimates(
+            score_dict, lambda x: np.array([rly_metrics.aggregate_iqm(x)]), reps=reps,
             confidence_interval_size=ci)
 
 
@@ -518,28 +505,34 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
 # ---- figures -------------------------------------------------------------------------------
 
 
-def _plt():
-    import matplotlib
-
+@functools.cache
+def _figure_modules():
+    """``(pyplot, seaborn, rliable.plot_utils)``, imported at the first figure: importing pyplot
+    fixes matplotlib's backend (seaborn and plot_utils import it too), so the backend is chosen
+    here first, and only where a figure is drawn."""
     if ("matplotlib.pyplot" not in sys.modules and "ipykernel" not in sys.modules
             and not os.environ.get("MPLBACKEND")):
         matplotlib.use("Agg")  # files only, never a display; notebooks keep their own backend
+    # deferred: pyplot must follow the backend choice above
     import matplotlib.pyplot as plt
+    import seaborn as sns
+    from rliable import plot_utils
 
-    return plt
+    return plt, sns, plot_utils
+
+
+def _plt():
+    return _figure_modules()[0]
 
 
 def method_colors(methods: Sequence[str]) -> dict[str, Any]:
     """One colour per method (seaborn's colourblind palette, as rliable's plots use)."""
-    import seaborn as sns
-
+    sns = _figure_modules()[1]
     methods = list(dict.fromkeys(methods))
     return dict(zip(methods, sns.color_palette("colorblind", n_colors=max(1, len(methods)))))
 
 
 def _env_title(env: str) -> str:
-    from overlap_jax.envs import ENVS
-
     return ENVS[env].paper_name if env in ENVS else env
 
 
@@ -550,8 +543,6 @@ def curve_band(g, x: str, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """Per value of ``x``: (xs, IQM, 25th and 75th percentile) of ``metric`` across rows. All
     three are within the rows' own range, so the band never crosses a physical limit (a
     return above CartPole's 500, a value loss below 0), as mean +- std does."""
-    from scipy.stats import trim_mean
-
     grp = g.groupby(x)[metric]
     q = grp.quantile([0.25, 0.75]).unstack().sort_index()
     mid = grp.agg(lambda v: trim_mean(v.dropna().to_numpy(np.float64), 0.25) if v.notna().any()
@@ -565,8 +556,6 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     x, shaded between the 25th and 75th percentiles (``curve_band``). Several metrics: a row of panels per env; one metric: the envs
     wrapped into ``ncols`` columns."""
     plt = _plt()
-    from matplotlib.ticker import EngFormatter, MaxNLocator
-
     envs = _order_envs(df["env"])
     colors = colors or method_colors(df["method"])
     panels = [(e, m) for e in envs for m in metrics]
@@ -644,9 +633,7 @@ def plot_losses(curves, colors=None):
 
 def plot_aggregates(point, interval, colors=None):
     """rliable's interval-estimate plot of Median / IQM / Mean / Optimality Gap."""
-    from rliable import plot_utils
-
-    _plt()
+    plot_utils = _figure_modules()[2]
     methods = list(point)
     fig, _ = plot_utils.plot_interval_estimates(
         point, interval, metric_names=list(AGGREGATE_NAMES), algorithms=methods,
@@ -658,9 +645,7 @@ def plot_aggregates(point, interval, colors=None):
 
 def plot_profiles(taus, profiles, cis, colors=None):
     """rliable's performance-profile plot (fraction of runs above each normalised score)."""
-    from rliable import plot_utils
-
-    plt = _plt()
+    plt, _, plot_utils = _figure_modules()
     fig, ax = plt.subplots(figsize=(6, 4))
     plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis,
                                          colors=colors or method_colors(list(profiles)), ax=ax,
@@ -673,9 +658,7 @@ def plot_profiles(taus, profiles, cis, colors=None):
 
 def plot_improvement(point, interval):
     """rliable's probability-of-improvement plot, P(X > Y) with CIs."""
-    from rliable import plot_utils
-
-    plt = _plt()
+    plt, _, plot_utils = _figure_modules()
     fig, ax = plt.subplots(figsize=(5, 0.6 * len(point) + 1.5))
     plot_utils.plot_probability_of_improvement(
         {k: np.ravel(v)[0] for k, v in point.items()},
@@ -725,8 +708,6 @@ def _order_methods(methods: Sequence[str], baseline: str) -> list[str]:
 
 
 def _order_envs(envs: Sequence[str]) -> list[str]:
-    from overlap_jax.envs import ENVS
-
     order = {e: i for i, e in enumerate(ENVS)}
     return sorted(dict.fromkeys(envs), key=lambda e: (order.get(e, len(order)), e))
 

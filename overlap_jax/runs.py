@@ -26,18 +26,26 @@ measured. ``read_metrics`` / ``read_summary`` load them back (pandas / dict).
 from __future__ import annotations
 
 import csv
-import io
 import datetime as _dt
+import fnmatch
+import gc
+import io
 import json
-import os
 import logging
+import os
 import platform
+import shutil
 import sys
+import tempfile
 import threading
+import time
 import traceback
+from collections import Counter
+from importlib import metadata
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import yaml
 
 from overlap_jax.config import Config, ConfigError, to_dict
 from overlap_jax.rows import as_rows, hp_text
@@ -79,8 +87,6 @@ def check_writable(path: str) -> None:
 
 
 def _run_entries(path: str) -> list[str]:
-    import fnmatch
-
     return sorted(n for n in os.listdir(path)
                   if n in RUN_FILES or any(fnmatch.fnmatch(n, p) for p in RUN_FILE_PATTERNS))
 
@@ -93,8 +99,6 @@ def prepare(cfg: Config) -> str:
     accepted, and only the files a run writes (``RUN_FILES``) are removed, after the directory
     proved writable. Unwritable locations are refused too.
     """
-    import shutil
-
     path = cfg.run_dir or default_run_dir(cfg)
     if os.path.exists(path) and not os.path.isdir(path):
         raise ConfigError(f"run_dir {path!r} exists and is not a directory")
@@ -137,8 +141,6 @@ def write_text(path: str, text: str) -> None:
 
 
 def write_config(run_dir: str, cfg: Config) -> None:
-    import yaml
-
     _write_atomic(os.path.join(run_dir, "config.yaml"), yaml.safe_dump(cfg.raw, sort_keys=False))
     _write_atomic(os.path.join(run_dir, "config.json"), json.dumps(to_dict(cfg), indent=2))
 
@@ -257,8 +259,6 @@ class EvalWriter(MetricsWriter):
 
 
 def versions() -> dict[str, str]:
-    from importlib import metadata
-
     out = {"python": platform.python_version()}
     for pkg in ("jax", "jaxlib", "flax", "optax", "distrax", "brax", "mujoco", "mujoco-mjx",
                 "playground", "gymnax", "overlap_jax"):
@@ -290,7 +290,7 @@ def csv_path(path: str) -> str:
 
 def read_metrics(run_dir: str, filename: str = "metrics.csv"):
     """``metrics.csv`` (or ``eval.csv``; either may be gzipped: ``csv_path``) as a pandas DataFrame."""
-    import pandas as pd
+    import pandas as pd  # deferred: ~0.4 s, and the training path (which imports runs) never reads a CSV
 
     return pd.read_csv(csv_path(os.path.join(run_dir, filename)))
 
@@ -366,9 +366,6 @@ class Boundary:
         on their own threads and report into the closed event loop: keep holding until nothing
         new has come for ``quiet_s`` (at most ``limit_s``), collecting garbage so that what
         their destructors report comes now too, not after the one line."""
-        import gc
-        import time
-
         t_end, count, quiet_since = time.monotonic() + limit_s, -1, time.monotonic()
         while time.monotonic() < t_end:
             gc.collect()
@@ -388,9 +385,6 @@ class Boundary:
         """Append ``exc``'s whole chain of tracebacks and the held-back output (identical ones
         once, with a count) to RUN_DIR/error.log (a temporary file before a run directory is
         known); returns the clause the error line ends with."""
-        import tempfile
-        from collections import Counter
-
         path = (os.path.join(self.run_dir, "error.log") if self.run_dir else  # before one exists
                 os.path.join(tempfile.gettempdir(), f"overlap_jax-error-{os.getpid()}.log"))
         parts = [f"==== {_dt.datetime.now().isoformat(timespec='seconds')} {command_line()}",

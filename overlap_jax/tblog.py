@@ -34,6 +34,8 @@ class TensorBoardLogger:
 
     def __init__(self, run_dir: str, names: Sequence[str], metric_names: Sequence[str],
                  eval_names: Sequence[str] = ()):
+        # tensorboardX: ~0.4 s, only for logger=tensorboard (the default is csv), while the host
+        # loop imports this module on every run
         from tensorboardX import SummaryWriter
 
         self.root = os.path.join(run_dir, "tb")
@@ -93,7 +95,7 @@ def _records(path: str):
 def read_scalars(logdir: str) -> dict[str, list[tuple[int, float]]]:
     """Every scalar in the event files of ``logdir``: ``{tag: [(step, value), ...]}`` in the
     order written."""
-    from tensorboardX.proto import event_pb2
+    from tensorboardX.proto import event_pb2  # deferred like SummaryWriter above: logger=tensorboard only
 
     out: dict[str, list[tuple[int, float]]] = {}
     for path in sorted(glob.glob(os.path.join(logdir, "events.out.tfevents.*"))):

@@ -8,6 +8,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from overlap_jax.envs.base import Env, EnvSpec, StepOut, VecEnv, VecState
+from overlap_jax.envs.brax import BraxEnv
+from overlap_jax.envs.playground import PlaygroundEnv
 
 
 class EnvInfo(NamedTuple):
@@ -60,16 +62,13 @@ def make_env(name: str, backend: str | None = None, episode_length: int | None =
     short = resolve(name)
     info = ENVS[short]
     if info.source == "gymnax":
+        # gymnax: ~1.8 s, needed only by the classic envs (Brax/Playground runs never import it)
         from overlap_jax.envs.gymnax import GymnaxEnv
 
         return GymnaxEnv(info.env_id, name=short)
     if info.source == "brax":
-        from overlap_jax.envs.brax import BraxEnv
-
         return BraxEnv(info.env_id, backend=backend or "mjx",
                        episode_length=episode_length or 1000, name=short)
-    from overlap_jax.envs.playground import PlaygroundEnv
-
     return PlaygroundEnv(info.env_id, impl=backend or "jax", episode_length=episode_length,
                          name=short)
 

@@ -16,6 +16,8 @@ class BraxEnv(Env):
 
     def __init__(self, env_id: str, backend: str = "mjx", episode_length: int = 1000,
                  name: str | None = None):
+        # brax.envs: ~4.5 s, and it imports mujoco, which reads MUJOCO_GL once (evaluate sets it
+        # first for rendering); only a Brax env needs it
         from brax import envs as brax_envs
 
         if backend not in BACKENDS:

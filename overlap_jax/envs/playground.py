@@ -14,6 +14,8 @@ class PlaygroundEnv(Env):
 
     def __init__(self, env_id: str, impl: str = "jax", episode_length: int | None = None,
                  name: str | None = None):
+        # mujoco_playground: ~4.5 s, and it imports mujoco, which reads MUJOCO_GL once (evaluate
+        # sets it first for rendering); only a Playground env needs it
         from mujoco_playground import registry
 
         if impl not in IMPLS:
