@@ -272,26 +272,12 @@ def policy_loss(
     return loss, info
 
 
-def surrogate_loss(
-    algo: str | Sequence[str],
-    logp: Array,
-    logp_old: Array,
-    adv: Array,
-    clip_eps: float | Array = 0.2,
-    beta: float | Array = 0.0,
-    dist_old: tuple[Array, Array] | None = None,
-    dist_new: tuple[Array, Array] | None = None,
-    index: Array | None = None,
-) -> Array:
-    """``policy_loss``'s loss without its ``info``: what an update rule differentiates.
-
-    The info numbers are per-minibatch, before-the-step versions of what the trainer's
-    ``diagnose`` reports once per update on the whole batch after it (``ratio_mean``, ``kl`` for
-    ``approx_kl``, ``clip_frac``, ``penalty``), so a rule does not compute them."""
-    x = ratios(logp, logp_old)
-    base, pen = _select(algo, index, _base_and_penalty, x, adv, clip_eps,
-                        *_dists(algo, dist_old, dist_new))
-    return -(base - beta * pen)
+def surrogate_loss(*args, **kwargs) -> Array:
+    """``policy_loss``'s loss alone (same arguments): what an update rule differentiates. Its
+    ``info`` is dead code in a compiled program (XLA removes it): those numbers are
+    per-minibatch, before-the-step versions of what the trainer's ``diagnose`` reports once per
+    update on the whole batch after it."""
+    return policy_loss(*args, **kwargs)[0]
 
 
 def _base_and_penalty(sur: Surrogate, x: Ratios, adv: Array, eps: Array, dist_old, dist_new):
