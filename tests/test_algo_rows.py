@@ -120,7 +120,7 @@ def test_rows_take_their_algos_yaml_values_and_swept_values_win():
     (["sweep.algo=[ppo,wpo]"], "algo=wpo needs continuous actions"),
     (["sweep.algo=[ppo,bppo]", "clip_eps=1.5"], "clip_eps must be < 1 for bppo"),
     (["sweep.algo=[ppo,bppo]", "sweep.clip_eps=[0.2,1.5]"], "clip_eps must be < 1 for bppo"),
-    (["sweep.algo=[ppo,trpo]"], "algo=trpo: real TRPO"),
+    (["sweep.algo=[ppo,trpo]"], "different update rules"),
     (["sweep.algo=[ppo,ppo_typo]"], "unknown algo 'ppo_typo'"),
     (["sweep.algo=[ppo,ppo]"], "repeats a value"),
     (["algo=ppo", "sweep.algo=[ppo,bppo]"], "given plainly"),

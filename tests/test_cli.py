@@ -23,7 +23,7 @@ BAD = [
     (["env=mujoco_ant"], "allowed: ant"),
     (["algo=ppo2"], "allowed:"),
     (["algo=CartPole-v1"], "unknown algo 'CartPole-v1'; allowed: bppo"),
-    (["algo=trpo"], "not implemented yet"),
+    (["algo=trpo", "recompute_adv=true", "unroll_length=8"], "does not apply; use recompute_adv=false"),
     (["clip_eps=0"], "clip_eps must be > 0"),
     (["clip_eps=-0.1"], "clip_eps must be > 0"),
     (["algo=bppo", "clip_eps=1.5"], "clip_eps must be < 1"),

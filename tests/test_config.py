@@ -38,11 +38,23 @@ def test_old_run_directory_reads_back(case, tmp_path):
     got = train.read_run_config(d)
     assert got == dataclasses.replace(want, run_dir=d, overrides=got.overrides)
     assert got.overrides == tuple(case["config_yaml"].get("overrides") or ())
-    # the static and traced values those files were written with, field for field
-    assert json.loads(json.dumps(dataclasses.asdict(got.static))) == case["config_json"]["static"]
-    assert config.to_dict(got)["hyper"] == case["config_json"]["hyper"]
+    # the static and traced values those files were written with, field for field; options
+    # added since (ADDED_SINCE) take their declared defaults
+    static = json.loads(json.dumps(dataclasses.asdict(got.static)))
+    assert {k: v for k, v in static.items() if k not in ADDED_SINCE} == case["config_json"]["static"]
+    hyper = config.to_dict(got)["hyper"]
+    assert {k: v for k, v in hyper.items() if k not in ADDED_SINCE} == case["config_json"]["hyper"]
+    for o in config.OPTIONS:
+        if o.name in ADDED_SINCE:
+            obj = got.static if o.owner == "static" else got.hyper
+            assert getattr(obj, o.name) == o.default, o.name
     saved = config.from_saved(case["config_yaml"], case["config_json"].get("program"))
     assert saved == dataclasses.replace(want, overrides=saved.overrides)
+
+
+# options declared after tests/data/config_v0_1.yaml was written (issue 23: trpo, btrpo_natural,
+# adaptive beta's range); an old run directory gets their defaults
+ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping"}
 
 
 # ---- the derived sets and listings -------------------------------------------------------
@@ -60,11 +72,13 @@ OLD_HYPER_FIELDS = ("lr", "clip_eps", "beta", "beta_target", "ent_coef", "vf_coe
 
 
 def test_sweepable_sets_equal_the_old_hand_written_ones():
-    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC)
+    """The derived sets are the old hand-written ones plus the options declared since."""
+    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC + ("cg_iters", "line_search_steps"))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
-    assert config.SWEEP_TRACED == OLD_HYPER_FIELDS == config.HYPER_FIELDS
+    assert config.SWEEP_TRACED == config.HYPER_FIELDS
+    assert [h for h in config.HYPER_FIELDS if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
     assert config.SWEEP_ALGO == "algo"
-    assert set(config.HYPER_RANGES) == set(OLD_HYPER_FIELDS)
+    assert set(config.HYPER_RANGES) == set(config.HYPER_FIELDS)
 
 
 def _yaml_leaves() -> dict:

@@ -124,9 +124,11 @@ def _grad(algo, logp, logp_old=LOGP_OLD, adv=ADV, eps=EPS, beta=BETA, **kw):
 
 
 def test_algo_table_matches_spec():
-    """ALGOS holds exactly the SPEC section 2 ids (minus unimplemented trpo), each with the
+    """ALGOS holds exactly the SPEC section 2 ids (SPEC's trpo is the first-order trpo_kl
+    here), wpo and the rows beyond the paper (the natural rule, adaptive beta), each with the
     base/penalty pairing of the SPEC table."""
-    assert set(ALGOS) == set(REF_ALGOS) | {"wpo"}
+    beyond = {"trpo", "btrpo_natural", "btrpo_adaptive", "ppo_kl_adaptive"}
+    assert set(ALGOS) - beyond == set(REF_ALGOS) | {"wpo"}
     base_names = {"vpg": "logp", "ratio": "ratio", "ppo": "ratio_clip", "sqrt": "sqrt",
                   "bppo": "sqrt_clip"}
     for algo, (base, pen) in REF_ALGOS.items():
@@ -338,7 +340,7 @@ def test_divergence_estimators_zero_flat_at_one_and_positive_elsewhere(name):
     assert np.all(vals > 0), dict(zip(LOG_RS, vals))
 
 
-PENALISED = sorted(a for a, s in ALGOS.items() if s.penalty not in (None, "w2"))
+PENALISED = sorted(a for a, s in ALGOS.items() if s.penalty not in (None, "w2") and not a.endswith("_adaptive"))
 
 
 def test_penalised_list_is_complete():
@@ -451,14 +453,18 @@ def test_unknown_algo_raises_with_allowed_list():
         _loss("not_an_algo", LOGP)
 
 
-def test_trpo_raises_not_implemented_explanation():
-    """'trpo' (real CG + line-search TRPO) is refused with an explanation pointing to trpo_kl,
-    from get, policy_loss and ratio_diagnostics alike."""
-    with pytest.raises(ValueError, match="not implemented") as e:
-        surrogates.get("trpo")
-    assert "trpo_kl" in str(e.value)
-    with pytest.raises(ValueError, match="not implemented"):
-        _loss("trpo", LOGP)
-    with pytest.raises(ValueError, match="not implemented"):
-        ratio_diagnostics("trpo", jnp.asarray(LOGP), jnp.asarray(LOGP_OLD), jnp.asarray(ADV), EPS)
+def test_trpo_rows_are_natural_steps_without_a_penalty():
+    """'trpo' is real TRPO (``rules.NaturalStep`` under a KL trust region) and 'btrpo_natural'
+    its H^2 variant: no penalty in the objective; the adaptive rows are their base rows'
+    surrogates."""
+    from overlap_jax import config, sweep
+
+    t, b = ALGOS["trpo"], ALGOS["btrpo_natural"]
+    assert (t.base, t.penalty, t.rule, t.constraint) == ("ratio", None, "natural", "kl")
+    assert (b.base, b.penalty, b.rule, b.constraint) == ("sqrt", None, "natural", "hellinger")
+    for a, base in (("btrpo_adaptive", "btrpo"), ("ppo_kl_adaptive", "ppo_kl")):
+        assert (ALGOS[a].base, ALGOS[a].penalty, ALGOS[a].rule) == (ALGOS[base].base, ALGOS[base].penalty, "sgd")
     assert surrogates.get("bppo") is ALGOS["bppo"]
+    cfg = config.load(["env=cartpole", "seeds=1", "beta=0.25", "sweep.algo=[ppo,btrpo]"])
+    assert sweep.row_inputs(cfg, sweep.rows(cfg))[1].beta.tolist() == [0.25, 0.25]
+

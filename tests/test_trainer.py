@@ -159,13 +159,13 @@ def test_evaluate_matches_python_loop():
 @pytest.mark.parametrize("algo,extra", [("bppo", ()), ("ppo", ("conventions=brax", "unroll_length=8"))],
                          ids=["bppo", "ppo-brax-conventions"])
 def test_learns_cartpole(algo, extra):
-    """Each algorithm family once, with 3/4 of the default budget (150k steps): bppo with the
+    """Each algorithm family once, with half the default budget (100k steps): bppo with the
     default conventions and ppo with brax's (8-step GAE segments for CartPole's 32-step rollouts)
     reach mean return >= 475 on CartPole-v1. (Measured on the 2-core AMD EPYC: every seed of both
     at 500 with 100k steps, and 1 of 4 ppo and 3 of 4 bppo seeds below 475 with 60k. Plain ppo,
     which learns as well, was a third run: its algorithm is checked here with brax's conventions,
     the default conventions with bppo.)"""
-    cfg = load("env=cartpole", f"algo={algo}", "total_steps=150000", *extra)
+    cfg = load("env=cartpole", f"algo={algo}", "total_steps=100000", *extra)
     train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
     _, m = train(seed_keys(0, cfg.seeds))
     final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
