@@ -273,8 +273,9 @@ class Job:
         full = devices.pad_rows(_concat_rows(book.states + [devices.unpad(state, b - a)]), self.n)
         return checkpoint.save(run_dir, full, self.cfg, span * self.N + done, book.host_record(span, done))
 
-    def span_state(self, book: Book, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int]:
-        """The state span ``i`` starts from (the checkpoint's, or init) and its first chunk."""
+    def span_state(self, book: Book, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int, program.Compiled]:
+        """The state span ``i`` starts from (the checkpoint's, or init), its first chunk and the
+        executables that train it."""
         a, b = book.plan.spans[i]
         t0 = time.perf_counter()
         compiled = self.prog.compiled(keys, hyper, self.log)
@@ -286,7 +287,7 @@ class Job:
             state, first = compiled.init(keys, hyper), 0
         jax.block_until_ready(state)
         self.compile_time += time.perf_counter() - t0
-        return state, first
+        return state, first, compiled
 
     def record(self, book: Book, out: loggers.Loggers, i: int, c: int, metrics: dict) -> str:
         """Book one chunk's metrics (returns, failures, evaluations, the writers); returns the
@@ -314,8 +315,8 @@ class Job:
         """Every remaining chunk of span ``i``; returns the stop signal if one stopped it."""
         a, b = book.plan.spans[i]
         keys, hyper = self.inputs(book, a, b)
-        state, first = self.span_state(book, i, keys, hyper)
-        compiled, k, bs = self.prog.compiled(keys, hyper, self.log), self.prog.k, self.cfg.static.batch_size
+        state, first, compiled = self.span_state(book, i, keys, hyper)
+        k, bs = self.prog.k, self.cfg.static.batch_size
         total, stopped = self.N * book.plan.chunks, None
         t1 = time.perf_counter()
         for c in range(first, self.N // k):

@@ -137,6 +137,21 @@ def value_loss(value: Array, target: Array) -> Array:
     return 0.5 * jnp.mean(jnp.square(value - target))
 
 
+def shuffled_epochs(static, minibatch, carry, data, key: Array):
+    """``static.epochs`` passes over ``data``'s leading axis, each a fresh permutation cut into
+    ``static.minibatches`` minibatches, scanned with ``minibatch(carry, mb) -> (carry, out)``:
+    ``(carry, outs [epochs, minibatches, ...])``."""
+    items = jax.tree.leaves(data)[0].shape[0]
+
+    def epoch(carry, k):
+        perm = jax.random.permutation(k, items)
+        mbs = jax.tree.map(
+            lambda x: x[perm].reshape((static.minibatches, items // static.minibatches) + x.shape[1:]), data)
+        return jax.lax.scan(minibatch, carry, mbs)
+
+    return jax.lax.scan(epoch, carry, jax.random.split(key, static.epochs))
+
+
 # ---- rules ------------------------------------------------------------------------------------
 
 
@@ -225,8 +240,6 @@ class MinibatchSGD(Rule):
              key: Array) -> tuple[Any, Any, RuleMetrics]:
         """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
         or whole segments for ``Segments``)."""
-        s = self.static
-        items = batch.logp.shape[0]
         opt = self.optimizer(hyper)
         grad_fn = jax.value_and_grad(self.loss, has_aux=True)
 
@@ -237,14 +250,7 @@ class MinibatchSGD(Rule):
             params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
             return (params, opt_state), aux + (optax.tree.norm(grads),)
 
-        def epoch(carry, k):
-            perm = jax.random.permutation(k, items)
-            mbs = jax.tree.map(
-                lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]), batch)
-            return jax.lax.scan(minibatch, carry, mbs)
-
-        (params, opt_state), aux = jax.lax.scan(
-            epoch, (params, opt_state), jax.random.split(key, s.epochs))
+        (params, opt_state), aux = shuffled_epochs(self.static, minibatch, (params, opt_state), batch, key)
         return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
 
 
@@ -321,7 +327,6 @@ class NaturalStep(Rule):
 
     def critic_steps(self, critic_params, opt_state, batch: Batch, hyper: Hyper, lr: Array, key: Array):
         """``epochs`` passes of shuffled minibatches of the value loss, the critic's own Adam."""
-        s, items = self.static, batch.logp.shape[0]
         opt = MinibatchSGD.optimizer(hyper)
         grad_fn = jax.value_and_grad(lambda p, mb: value_loss(self.tr.critic.apply(p, mb.obs), mb.target))
 
@@ -331,14 +336,8 @@ class NaturalStep(Rule):
             updates, st = opt.update(grads, st, p)
             return (optax.apply_updates(p, jax.tree.map(lambda u: -lr * u, updates)), st), vl
 
-        def epoch(carry, k):
-            perm = jax.random.permutation(k, items)
-            mbs = jax.tree.map(lambda x: x[perm].reshape((s.minibatches, items // s.minibatches) + x.shape[1:]),
-                               batch)
-            return jax.lax.scan(minibatch, carry, mbs)
-
-        (critic_params, opt_state), vl = jax.lax.scan(epoch, (critic_params, opt_state),
-                                                      jax.random.split(key, s.epochs))
+        (critic_params, opt_state), vl = shuffled_epochs(self.static, minibatch, (critic_params, opt_state),
+                                                         batch, key)
         return critic_params, opt_state, jnp.mean(vl)
 
 
