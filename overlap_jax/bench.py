@@ -45,7 +45,7 @@ import numpy as np
 from overlap_jax import config as config_lib
 from overlap_jax import devices, program, rows as rows_lib, runs
 from overlap_jax.config import Config, ConfigError, Static
-from overlap_jax.envs import ENVS, make_env
+from overlap_jax.envs import env_info, make_env
 from overlap_jax.trainer import Trainer
 
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
@@ -325,7 +325,7 @@ def device_put_replicated_shim():
 
 def _peer_env(static: Static):
     """The peer's environment and ``wrap_env_fn`` (None: brax's default training wrapper)."""
-    info = ENVS[static.env]
+    info = env_info(static.env)
     if info.source == "brax":
         from brax import envs as brax_envs  # ~4.5 s; imports mujoco: Brax envs only (see envs/brax.py)
 

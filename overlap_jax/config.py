@@ -37,7 +37,7 @@ import yaml
 from flax import struct
 
 from overlap_jax import surrogates
-from overlap_jax.envs import ALIASES, ENVS, resolve
+from overlap_jax.envs import ALIASES, ENVS, SOURCES, env_info, resolve
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
 from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS
@@ -269,6 +269,20 @@ def _resolve_env(name: str) -> str:
         raise ConfigError(str(e)) from None
 
 
+def _check_env(key: str, value: str) -> None:
+    """a named env (conf/env/<name>.yaml) or <source>:<id> of an installed source."""
+    _env_info(_resolve_env(value))
+
+
+def _env_info(name: str):
+    """``envs.env_info`` with its errors (a missing optional package, an unsupported space) as
+    one-line ``ConfigError``s."""
+    try:
+        return env_info(name)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def _loggers(names: tuple[str, ...]) -> tuple[str, ...]:
     """csv and the names given, in ``LOGGERS`` order (unknown names last, for the check)."""
     return tuple(n for n in LOGGERS if n == "csv" or n in names) + tuple(n for n in names if n not in LOGGERS)
@@ -281,9 +295,9 @@ def _loggers(names: tuple[str, ...]) -> tuple[str, ...]:
 class Static:
     """Trace-time configuration: decides the compiled program."""
 
-    env: str = opt("cartpole", "environment (conf/env/<name>.yaml; source ids such as CartPole-v1 too)",
-                   key="env.name", sweep="env", allowed=tuple(ENVS), parse=_resolve_env,
-                   error="unknown env {v!r}; allowed: {allowed}")
+    env: str = opt("cartpole", "environment: a named env (conf/env/<name>.yaml; its source id such as "
+                   "CartPole-v1 too) or <source>:<id>, source one of " + ", ".join(SOURCES),
+                   key="env.name", sweep="env", allowed=_check_env, parse=_resolve_env)
     # an ALGOS id; ids joined by "+" for a multi-algo program (sweep.algo), whose rows each
     # select theirs by Hyper.algo_index
     algo: str = opt("bppo", "surrogate objective (conf/algo/<name>.yaml); swept by sweep.algo",
@@ -472,7 +486,7 @@ SWEEP_ALGO = "algo"
 
 def _check_actions(cfg: Config) -> None:
     s = cfg.static
-    _check(not (surrogates.get(s.algo).continuous_only and ENVS[s.env].discrete),
+    _check(not (surrogates.get(s.algo).continuous_only and _env_info(s.env).discrete),
            f"algo={s.algo} needs continuous actions (closed-form Gaussian W2), but env={s.env} is "
            f"discrete; continuous envs: {', '.join(k for k, v in ENVS.items() if not v.discrete)}")
 
@@ -503,8 +517,13 @@ def _check_entropy(cfg: Config) -> None:
 
 
 def _check_backend(cfg: Config) -> None:
-    s, source = cfg.static, ENVS[cfg.static.env].source
+    s, source = cfg.static, _env_info(cfg.static.env).source
     names = {"brax": ("brax backend", BACKENDS), "playground": ("playground impl", IMPLS)}
+    if SOURCES[source].host:
+        _check(s.env_backend is None, f"env.backend does not apply to {source} envs (stepped on the "
+               f"host), got {s.env_backend!r}; leave it null")
+        _check(s.reset_mode in (None, "fresh"), f"env.reset_mode=cached needs envs whose states "
+               f"the device holds; {source} envs are stepped on the host: use fresh or null")
     if source in names:
         what, allowed = names[source]
         _check(s.env_backend in (None,) + allowed,
@@ -842,12 +861,24 @@ def load(overrides: Sequence[str] = ()) -> Config:
             per_algo.append(o)
             continue
         group = key
+        if group == "env" and ":" in value:
+            # <source>:<id>: the source's default layout, with the id as env.name
+            source = value.partition(":")[0]
+            _check(source in SOURCES, f"unknown env source {source!r} in {value!r}; sources: "
+                                      f"{', '.join(SOURCES)}")
+            _check(not any(x.partition("=")[0] == "env.name" for x in overrides),
+                   f"env={value} names the env; env.name cannot be given too")
+            checked += [f"env=source/{source}", f"env.name={value}"]
+            continue
         if group in GROUPS and value not in available(group):
             if group == "env" and value in ALIASES:
                 # a source or paper id (CartPole-v1, CheetahRun, ...) -> its YAML's short name
                 o = f"{key}={ALIASES[value]}"
             elif group == "algo" and value in surrogates.NOT_IMPLEMENTED:
                 raise ConfigError(f"algo={value}: {surrogates.NOT_IMPLEMENTED[value]}")
+            elif group == "env":
+                raise ConfigError(f"unknown env {value!r}; allowed: {', '.join(available(group))}, or "
+                                  f"<source>:<id> with source one of {', '.join(SOURCES)} (e.g. gymnax:Pendulum-v1)")
             else:
                 raise ConfigError(f"unknown {group} {value!r}; allowed: {', '.join(available(group))}")
         checked.append(o)

@@ -37,7 +37,7 @@ from PIL import Image, ImageDraw
 
 from overlap_jax import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
 from overlap_jax.config import Config, ConfigError, check_unique, close_keys
-from overlap_jax.envs import ENVS
+from overlap_jax.envs import env_info
 from overlap_jax.trainer import Trainer
 
 KEYS = ("checkpoint", "episodes", "key", "render", "render_seed")
@@ -178,7 +178,7 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
         pick.params, pick.obs_stats, jax.random.PRNGKey(key))
     n, rewards = int(n), np.asarray(rewards)
     base = os.path.join(run_dir, f"render_{update}_seed{row}")
-    source, env_name = ENVS[cfg.static.env].source, cfg.static.env
+    source, env_name = env_info(cfg.static.env).source, cfg.static.env
     host = jax.device_get(states)  # slice on the host: per-step device slicing runs op by op
     if source == "gymnax":
         frames = _draw_classic(env_name, host, n, rewards)
@@ -247,6 +247,9 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
     """Evaluate (and render) one run directory's checkpoint: the per-row table on ``log`` and
     ``RUN_DIR/eval_<update>.json``; returns what was written."""
     cfg, trainer, state, meta, rows = load(run_dir, opts["checkpoint"])
+    if opts["render"] and trainer.env.host:
+        raise ConfigError(f"render=true: rendering is not implemented for host envs (env={cfg.static.env}); "
+                          "evaluate without render")
     update = meta["update"]
     res = evaluate(trainer, state, opts["episodes"], opts["key"])
     trained = meta["host"].get("row_updates")  # per row; rows of a later memory span may have 0

@@ -283,6 +283,11 @@ class Job:
             state = devices.place(devices.pad_rows(jax.tree.map(lambda x: x[a:b], book.restored),
                                                    book.plan.rows_per_chunk), self.prog.mesh)
             first = book.start // self.prog.k
+            if self.prog.trainer.env.host:  # the checkpoint holds a handle, not the envs
+                state = state.replace(env_state=compiled.init(keys, hyper).env_state)
+                self.log(f"{self.cfg.static.env} is stepped on the host and its envs cannot be "
+                         "checkpointed: they were reset (episodes in progress start over; the rest "
+                         "of the state is the checkpoint's)")
         else:
             state, first = compiled.init(keys, hyper), 0
         jax.block_until_ready(state)

@@ -45,7 +45,7 @@ from rliable import library as rly
 from overlap_jax import checkpoint, report, runs, surrogates, train
 from overlap_jax import config as config_lib
 from overlap_jax.config import ConfigError
-from overlap_jax.envs import ENVS
+from overlap_jax.envs import env_info
 
 # ---- the suites (data) ----------------------------------------------------------------------
 
@@ -217,7 +217,7 @@ def env_algos(suite: Suite, env: str, algos: Sequence[str] | None = None) -> tup
     """The suite's algos (or those of ``algos``) that ``env`` can train (wpo needs continuous
     actions), in the suite's order."""
     chosen = suite.algos if algos is None else tuple(algos)
-    return tuple(a for a in suite.algos if a in chosen and not (surrogates.get(a).continuous_only and ENVS[env].discrete))
+    return tuple(a for a in suite.algos if a in chosen and not (surrogates.get(a).continuous_only and env_info(env).discrete))
 
 
 def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scale: float,

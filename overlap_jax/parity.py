@@ -36,7 +36,7 @@ import numpy as np
 
 from overlap_jax import bench, loggers, train
 from overlap_jax.config import Config, ConfigError
-from overlap_jax.envs import ENVS
+from overlap_jax.envs import env_info
 
 
 def schedule(cfg: Config, steps: int, evals: int) -> tuple[int, int]:
@@ -251,8 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         cfg, per_block = configure(a.env, int(a.steps), a.seeds, a.evals, a.eval_episodes, a.algo,
                                    a.override, a.first_seed)
         if not a.skip_brax:
-            if ENVS[cfg.static.env].source not in ("brax", "playground"):
-                raise ConfigError(f"env={cfg.static.env} is a {ENVS[cfg.static.env].source} env; brax PPO "
+            if env_info(cfg.static.env).source not in ("brax", "playground"):
+                raise ConfigError(f"env={cfg.static.env} is a {env_info(cfg.static.env).source} env; brax PPO "
                                   "needs a brax or playground env (or pass --skip-brax)")
     except ConfigError as e:
         print(f"overlap_jax.parity: error: {e}", file=sys.stderr)

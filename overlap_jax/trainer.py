@@ -30,7 +30,7 @@ from flax import struct
 
 from overlap_jax import divergences, gae, rules, surrogates
 from overlap_jax.config import Config, Hyper, Static
-from overlap_jax.envs import ENVS, VecEnv, VecState, make_env
+from overlap_jax.envs import ENVS, VecState, make_vec_env
 from overlap_jax.networks import Actor, ActionHead, Critic
 from overlap_jax.normalize import RunningStats
 from overlap_jax.rollout import rollout
@@ -103,9 +103,9 @@ class Trainer:
     def __init__(self, static: Static):
         self.static = static
         self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
-        base_env = make_env(static.env, static.env_backend, static.episode_length)
-        self.env = VecEnv(base_env, static.num_envs, static.reset_mode, static.episode_length)
-        self.spec = base_env.spec
+        self.env = make_vec_env(static.env, static.num_envs, static.env_backend, static.episode_length,
+                                static.reset_mode)
+        self.spec = self.env.spec
         if self.spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         self.head = ActionHead(self.spec.discrete, static.squash)
@@ -302,8 +302,7 @@ class Trainer:
         policy, on their own envs (the training envs and RNG stream are untouched). Each env runs
         until its first episode ends or hits the time limit."""
         n, limit = num_episodes, self.env.max_episode_steps
-        # "cached": the auto-reset after an episode ends is never observed, so make it free.
-        env = VecEnv(self.env.env, 2 * n, "cached", limit)
+        env = self.env.for_eval(2 * n, limit)
         k_env, k_act = jax.random.split(key)
         det = jnp.arange(2 * n) < n
 

@@ -58,9 +58,11 @@ def test_env_registry_names():
     assert resolve("CartPole-v1") == "cartpole"
     assert resolve("FrozenLake-v1") == "frozen_lake"
     assert resolve("CheetahRun") == "cheetah_run"
-    with pytest.raises(ValueError, match="allowed: cartpole"):
+    assert resolve("LunarLander-v3") == "lunar_lander"
+    assert resolve("Ant-v5") == "ant_v5"  # the Gymnasium task itself; env=ant is Brax's port
+    with pytest.raises(ValueError, match="allowed: cartpole.*or <source>:<id>"):
         resolve("Pong-v5")
-    assert len(ENVS) == 14
+    assert len(ENVS) == 23
 
 
 def _smoke(env_name: str, algo: str, *extra: str):

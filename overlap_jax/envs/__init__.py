@@ -1,19 +1,29 @@
-"""Environment registry: short names -> (source, id). ``make_env(name)`` builds the adapter.
+"""Environment registry: named envs and every env of each installed source.
 
-Imports of Brax and Playground are deferred until such an env is made, so CartPole starts fast.
+An env is either a *named* env (``ENVS``: a short name with a tuned ``conf/env/<name>.yaml``) or
+``<source>:<id>`` for any id a source offers (``gymnax:Pendulum-v1``, ``brax:reacher``,
+``playground:AcrobotSwingup``, ``gymnasium:LunarLander-v3``), trained with that source's default
+layout (``conf/env/source/<source>.yaml``, which the named envs' YAMLs refine).
+
+``make_vec_env`` builds the batched env the trainer steps: ``VecEnv`` over a JAX adapter, or the
+host-env bridge (``envs/host.py``) for Gymnasium. Source packages are imported only when one of
+their envs is named, so CartPole starts fast.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import functools
+from typing import Callable, NamedTuple
 
+from overlap_jax.envs import gymnasium
 from overlap_jax.envs.base import Env, EnvSpec, StepOut, VecEnv, VecState
 from overlap_jax.envs.brax import BraxEnv
+from overlap_jax.envs.host import HostVecEnv
 from overlap_jax.envs.playground import PlaygroundEnv
 
 
 class EnvInfo(NamedTuple):
-    source: str  # "gymnax" | "brax" | "playground"
+    source: str  # one of SOURCES
     env_id: str  # the id in that source
     discrete: bool
     paper_name: str
@@ -24,6 +34,7 @@ ENVS: dict[str, EnvInfo] = {
     "mountain_car_continuous": EnvInfo("gymnax", "MountainCarContinuous-v0", False,
                                        "MountainCarContinuous-v0"),
     "frozen_lake": EnvInfo("gymnax", "FrozenLake-misc", True, "FrozenLake-v1"),
+    # Brax stand-ins for the paper's Gymnasium MuJoCo tasks (the *_v5 envs below are the real ones)
     "ant": EnvInfo("brax", "ant", False, "Ant-v5"),
     "halfcheetah": EnvInfo("brax", "halfcheetah", False, "HalfCheetah-v5"),
     "hopper": EnvInfo("brax", "hopper", False, "Hopper-v5"),
@@ -35,32 +46,135 @@ ENVS: dict[str, EnvInfo] = {
     "hopper_hop": EnvInfo("playground", "HopperHop", False, "hopper_hop"),
     "walker_walk": EnvInfo("playground", "WalkerWalk", False, "walker_walk"),
     "humanoid_walk": EnvInfo("playground", "HumanoidWalk", False, "humanoid_walk"),
+    # bridged: stepped on the host (envs/host.py)
+    "lunar_lander": EnvInfo("gymnasium", "LunarLander-v3", True, "LunarLander-v3"),
+    "lunar_lander_continuous": EnvInfo("gymnasium", "LunarLanderContinuous-v3", False,
+                                       "LunarLanderContinuous-v3"),
+    "bipedal_walker": EnvInfo("gymnasium", "BipedalWalker-v3", False, "BipedalWalker-v3"),
+    "ant_v5": EnvInfo("gymnasium", "Ant-v5", False, "Ant-v5"),
+    "halfcheetah_v5": EnvInfo("gymnasium", "HalfCheetah-v5", False, "HalfCheetah-v5"),
+    "hopper_v5": EnvInfo("gymnasium", "Hopper-v5", False, "Hopper-v5"),
+    "humanoid_v5": EnvInfo("gymnasium", "Humanoid-v5", False, "Humanoid-v5"),
+    "inverted_pendulum_v5": EnvInfo("gymnasium", "InvertedPendulum-v5", False, "InvertedPendulum-v5"),
+    "walker2d_v5": EnvInfo("gymnasium", "Walker2d-v5", False, "Walker2d-v5"),
 }
 
-# Source ids are accepted too ("CartPole-v1", "FrozenLake-v1", "CheetahRun", ...).
-ALIASES: dict[str, str] = {}
+# Source ids are accepted too ("CartPole-v1", "CheetahRun", "LunarLander-v3", "Ant-v5", ...);
+# a paper name names its env only where no env has it as its own id (Ant-v5 is ant_v5, not ant).
+ALIASES: dict[str, str] = {info.env_id: short for short, info in ENVS.items() if info.env_id != short}
 for _short, _info in ENVS.items():
-    ALIASES[_info.env_id] = _short
-    ALIASES[_info.paper_name] = _short
+    ALIASES.setdefault(_info.paper_name, _short)
+
+
+# ---- sources --------------------------------------------------------------------------
+
+
+def _gymnax_ids() -> list[str]:
+    import gymnax  # ~1.8 s: only when a gymnax env is named
+
+    return list(gymnax.registered_envs)
+
+
+def _brax_ids() -> list[str]:
+    from brax import envs as brax_envs  # ~4.5 s, imports mujoco (see envs/brax.py)
+
+    return sorted(brax_envs._envs)  # brax keeps its registry in this dict; no public listing
+
+
+def _playground_ids() -> list[str]:
+    from mujoco_playground import registry  # ~4.5 s, imports mujoco
+
+    return list(registry.ALL_ENVS)
+
+
+def _gymnasium_ids() -> list[str]:
+    return gymnasium.ids()
+
+
+class Source(NamedTuple):
+    ids: Callable[[], list[str]]
+    what: str  # for --help and errors
+    host: bool  # stepped on the host through the bridge
+
+
+SOURCES: dict[str, Source] = {
+    "gymnax": Source(_gymnax_ids, "classic control, MinAtar, bsuite (JAX)", False),
+    "brax": Source(_brax_ids, "Brax MuJoCo-style tasks on MJX (JAX)", False),
+    "playground": Source(_playground_ids, "MuJoCo Playground: DM Control suite and more on MJX (JAX); "
+                         "flat observations only", False),
+    "gymnasium": Source(_gymnasium_ids, "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)", True),
+}
+
+
+def sources_text() -> str:
+    """One line per source: how to name its envs and what it offers."""
+    return "\n".join(f"  {name}:<id>  {s.what}" for name, s in SOURCES.items())
+
+
+@functools.lru_cache(maxsize=None)
+def source_ids(source: str) -> tuple[str, ...]:
+    """The ids ``source`` offers here (imports it); ValueError if it is not installed."""
+    try:
+        return tuple(SOURCES[source].ids())
+    except ImportError as e:
+        raise ValueError(f"env source {source} is not installed ({e.name or e}): pip install {source}") from None
 
 
 def resolve(name: str) -> str:
-    """The short name for ``name`` (a short name, a source id or the paper's id)."""
+    """The canonical env name for ``name``: a named env's short name (also for its source id or
+    the paper's id), or ``<source>:<id>`` checked against what the source offers."""
     if name in ENVS:
         return name
     if name in ALIASES:
         return ALIASES[name]
-    raise ValueError(f"unknown env {name!r}; allowed: {', '.join(ENVS)}")
+    source, sep, env_id = name.partition(":")
+    if not sep:
+        raise ValueError(f"unknown env {name!r}; allowed: {', '.join(ENVS)}, or <source>:<id> with "
+                         f"source one of {', '.join(SOURCES)} (e.g. gymnax:Pendulum-v1)")
+    if source not in SOURCES:
+        raise ValueError(f"unknown env source {source!r} in {name!r}; sources: {', '.join(SOURCES)}")
+    ids = source_ids(source)
+    if env_id not in ids:
+        raise ValueError(f"unknown {source} env {env_id!r}; {source} offers: {', '.join(ids)}")
+    return name
+
+
+@functools.lru_cache(maxsize=None)
+def env_info(name: str) -> EnvInfo:
+    """Source, id and action kind of a canonical env name (``resolve``'s result)."""
+    if name in ENVS:
+        return ENVS[name]
+    source, _, env_id = resolve(name).partition(":")
+    if source == "gymnax":
+        discrete = _gymnax_discrete(env_id)
+    elif source == "gymnasium":
+        discrete = gymnasium.probe(env_id)[0].discrete
+    else:  # brax and playground tasks are continuous control
+        discrete = False
+    return EnvInfo(source, env_id, discrete, env_id)
+
+
+def _gymnax_discrete(env_id: str) -> bool:
+    import gymnax  # ~1.8 s, as in _gymnax_ids
+    from gymnax.environments import spaces
+
+    env, params = gymnax.make(env_id)
+    return isinstance(env.action_space(params), spaces.Discrete)
+
+
+def is_host(name: str) -> bool:
+    """Whether ``name``'s envs run on the host (the bridge) rather than inside XLA."""
+    return SOURCES[env_info(name).source].host
 
 
 def make_env(name: str, backend: str | None = None, episode_length: int | None = None) -> Env:
-    """Build the single-env adapter for ``name``.
+    """Build the single-env JAX adapter for ``name`` (not for bridged envs: ``make_vec_env``).
 
     ``backend`` is the Brax physics backend (default ``mjx``) or the Playground ``impl``
     (default ``jax``, i.e. MJX); it is ignored for gymnax.
     """
     short = resolve(name)
-    info = ENVS[short]
+    info = env_info(short)
     if info.source == "gymnax":
         # gymnax: ~1.8 s, needed only by the classic envs (Brax/Playground runs never import it)
         from overlap_jax.envs.gymnax import GymnaxEnv
@@ -69,8 +183,22 @@ def make_env(name: str, backend: str | None = None, episode_length: int | None =
     if info.source == "brax":
         return BraxEnv(info.env_id, backend=backend or "mjx",
                        episode_length=episode_length or 1000, name=short)
-    return PlaygroundEnv(info.env_id, impl=backend or "jax", episode_length=episode_length,
-                         name=short)
+    if info.source == "playground":
+        return PlaygroundEnv(info.env_id, impl=backend or "jax", episode_length=episode_length,
+                             name=short)
+    raise ValueError(f"env {short} is a {info.source} env, stepped on the host: use make_vec_env")
 
 
-__all__ = ["ENVS", "Env", "EnvSpec", "StepOut", "VecEnv", "VecState", "make_env", "resolve"]
+def make_vec_env(name: str, num_envs: int, backend: str | None = None,
+                 episode_length: int | None = None, reset_mode: str | None = None) -> VecEnv | HostVecEnv:
+    """The batched env (``num_envs`` per row) the trainer steps: ``VecEnv`` over the JAX adapter,
+    or the host-env bridge for host sources."""
+    short = resolve(name)
+    info = env_info(short)
+    if info.source == "gymnasium":
+        return gymnasium.make(info.env_id, num_envs, episode_length, name=short)
+    return VecEnv(make_env(short, backend, episode_length), num_envs, reset_mode, episode_length)
+
+
+__all__ = ["ENVS", "SOURCES", "Env", "EnvInfo", "EnvSpec", "HostVecEnv", "StepOut", "VecEnv",
+           "VecState", "env_info", "is_host", "make_env", "make_vec_env", "resolve", "source_ids"]

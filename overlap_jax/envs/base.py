@@ -87,6 +87,13 @@ class VecEnv:
             raise ValueError(f"reset_mode must be 'fresh' or 'cached', got {self.reset_mode!r}")
         self.max_episode_steps = int(max_episode_steps or env.spec.max_episode_steps)
 
+    host = False  # the envs' states are device arrays (the bridge's are not: envs/host.py)
+
+    def for_eval(self, num_envs: int, max_episode_steps: int) -> "VecEnv":
+        """Envs of the same adapter for evaluation episodes. "cached": the auto-reset after an
+        episode ends is never observed there, so it is made free."""
+        return VecEnv(self.env, num_envs, "cached", max_episode_steps)
+
     def reset(self, key: Array) -> VecState:
         key, k = jax.random.split(key)
         state, obs = jax.vmap(self.env.reset)(jax.random.split(k, self.num_envs))

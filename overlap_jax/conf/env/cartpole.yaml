@@ -4,6 +4,9 @@
 # both at 500 on 8/8 seeds after 2e5 steps (and already at 1e5). The PureJaxRL layout (4 envs x
 # 128 steps, 4 epochs, lr 2.5e-4, 5e5 steps) left 2-3 of 8 seeds below 300, and 16 envs x 64
 # steps x 10 epochs left one bppo seed at 123.
+defaults:
+  - source/gymnax
+  - _self_
 env: {name: cartpole}
 total_steps: 200000
 num_envs: 8
@@ -11,6 +14,5 @@ num_steps: 32
 epochs: 20
 minibatches: 1
 lr: 1.0e-3
-ent_coef: 0.01
 gamma: 0.98
 gae_lambda: 0.8

@@ -1,24 +1,6 @@
 # @package _global_
 # MuJoCo Playground DM Control CheetahRun on MJX (impl=jax). Playground's tuned brax PPO layout.
+defaults:
+  - source/playground
+  - _self_
 env: {name: cheetah_run, backend: jax}
-total_steps: 60000000
-num_envs: 2048
-num_steps: 480      # playground: unroll 30 x (1024 x 32 / 2048)
-epochs: 16
-minibatches: 32
-lr: 1.0e-3
-ent_coef: 0.01
-gamma: 0.995
-reward_scale: 10.0
-network:
-  policy_hidden: [32, 32, 32, 32]
-  value_hidden: [256, 256, 256, 256, 256]
-  activation: silu
-  std_type: state
-  init_std: 0.7
-  squash: tanh
-normalize_obs: true
-anneal_lr: false
-clip_eps: 0.3
-max_grad_norm: 1.0
-gae_lambda: 0.95

@@ -1,0 +1,8 @@
+# @package _global_
+# Gymnasium Hopper-v5 (MuJoCo, stepped on the host: docs/envs.md): the task of the paper's MuJoCo
+# table itself, where env=hopper is Brax's MJX port. The Gymnasium source's layout (SB3's PPO
+# defaults), 1M steps per seed.
+defaults:
+  - source/gymnasium
+  - _self_
+env: {name: hopper_v5}

@@ -1,0 +1,122 @@
+"""Gymnasium source, bridged (``envs/host.py``): Box2D, classic control and MuJoCo ``-v5`` tasks.
+
+``env=gymnasium:<id>`` trains any registered Gymnasium id with a flat Box observation and a
+Discrete or Box action space; the named envs (``lunar_lander``, ``bipedal_walker``,
+``humanoid_v5``, ...) are such ids with a tuned YAML. Envs are stepped in this process, one after
+another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from overlap_jax.envs.base import EnvSpec
+from overlap_jax.envs.host import HostVecEnv, rescale
+
+# what a missing optional dependency of an id family needs (one line, before anything compiles)
+EXTRAS = {"box2d": "pip install 'overlap_jax[box2d]' (the Box2D wheel)",
+          "mujoco": "pip install mujoco (MuJoCo's Python bindings)"}
+
+
+def _gym():
+    # gymnasium: ~0.3 s; imported only when a Gymnasium env is named
+    import gymnasium
+
+    return gymnasium
+
+
+def ids() -> list[str]:
+    """The registered Gymnasium ids (every installed family; ALE/Atari ids need their plugin)."""
+    return sorted(_gym().envs.registration.registry)
+
+
+class MissingDependency(ValueError):
+    """A named env whose Gymnasium family needs a package that is not installed."""
+
+
+def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
+    gym = _gym()
+    if env_id not in gym.envs.registration.registry:
+        raise ValueError(f"unknown gymnasium env {env_id!r}; gymnasium offers: {', '.join(ids())}")
+    try:
+        return gym.make(env_id, max_episode_steps=max_episode_steps, disable_env_checker=True, **kwargs)
+    except gym.error.DependencyNotInstalled as e:
+        family = "box2d" if "box2d" in str(e).lower() else "mujoco" if "mujoco" in str(e).lower() else None
+        hint = EXTRAS.get(family, str(e).strip().splitlines()[0])
+        raise MissingDependency(f"env gymnasium:{env_id} needs {family or 'a missing package'}: {hint}") from None
+
+
+@functools.lru_cache(maxsize=None)
+def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
+    """(spec, action low, action high) of ``env_id``, read from one env made and closed."""
+    gym = _gym()
+    env = _make(env_id)
+    obs_space, act_space = env.observation_space, env.action_space
+    limit = env.spec.max_episode_steps if env.spec else None
+    env.close()
+    if not isinstance(obs_space, gym.spaces.Box):
+        raise ValueError(f"gymnasium:{env_id}: only Box observations are supported, got {obs_space}")
+    obs_dim = int(np.prod(obs_space.shape))
+    if isinstance(act_space, gym.spaces.Discrete):
+        return EnvSpec(env_id, obs_dim, True, int(act_space.n), int(limit or 1000)), None, None
+    if isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1:
+        spec = EnvSpec(env_id, obs_dim, False, int(act_space.shape[0]), int(limit or 1000))
+        return spec, act_space.low.astype(np.float32), act_space.high.astype(np.float32)
+    raise ValueError(f"gymnasium:{env_id}: only Discrete or 1-d Box actions are supported, got {act_space}")
+
+
+def _fresh_world(env) -> None:
+    """Make ``reset(seed)`` a function of the seed alone for Box2D envs that keep their physics
+    world across resets (BipedalWalker-v3 builds it once in ``__init__``: after earlier resets a
+    seeded reset diverges from a fresh env's within a few steps; LunarLander builds a new one each
+    reset). Measured: with a new world, runs after 0-5 earlier resets all equal a fresh env's."""
+    u = env.unwrapped
+    if hasattr(u, "world") and hasattr(u, "_destroy"):
+        import Box2D  # present: this is a Box2D env
+
+        u._destroy()
+        u.world = Box2D.b2World()
+
+
+class GymnasiumBatch:
+    """``n`` Gymnasium envs stepped in turn, auto-reset in the same step (``HostBatch``)."""
+
+    def __init__(self, env_id: str, n: int, max_episode_steps: int):
+        self.n = n
+        _, self._low, self._high = probe(env_id)
+        self.envs = [_make(env_id, max_episode_steps) for _ in range(n)]
+
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        for env in self.envs:
+            _fresh_world(env)
+        return np.stack([np.asarray(e.reset(seed=int(s))[0], np.float32).reshape(-1)
+                         for e, s in zip(self.envs, seeds)])
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        if self._low is not None:
+            actions = rescale(actions, self._low, self._high)
+        obs, final = [], []
+        reward = np.zeros(self.n, np.float32)
+        term, trunc = np.zeros(self.n, bool), np.zeros(self.n, bool)
+        for i, (env, a) in enumerate(zip(self.envs, actions)):
+            o, reward[i], term[i], trunc[i], _ = env.step(a if self._low is not None else int(a))
+            o = np.asarray(o, np.float32).reshape(-1)
+            final.append(o)
+            obs.append(np.asarray(env.reset()[0], np.float32).reshape(-1) if term[i] or trunc[i] else o)
+        return np.stack(obs), reward, term, trunc, np.stack(final)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def make(env_id: str, num_envs: int, episode_length: int | None = None,
+         name: str | None = None) -> HostVecEnv:
+    """The bridged ``VecEnv`` of ``num_envs`` ``env_id`` envs per row."""
+    spec, _, _ = probe(env_id)
+    spec = spec._replace(name=name or env_id)
+    if episode_length:
+        spec = spec._replace(max_episode_steps=int(episode_length))
+    return HostVecEnv(spec, num_envs, lambda n, limit: GymnasiumBatch(env_id, n, limit), "gymnasium")

@@ -1,0 +1,177 @@
+"""The host-env bridge: a ``VecEnv`` whose envs run in Python, called from the compiled rollout.
+
+Envs with no JAX implementation (Gymnasium's Box2D and MuJoCo ``-v5`` tasks) are stepped on the
+host through ``jax.pure_callback``. ``HostVecEnv`` has ``VecEnv``'s interface and contract
+(``reset(key) -> VecState``, ``step(vs, action) -> (VecState, StepOut)``; terminated and
+truncated kept apart, ``final_obs`` the observation reached before an auto-reset), so the
+trainer, sweeps, seeds-as-rows and reports use it unchanged.
+
+Rows: under ``jax.vmap`` over rows (seeds, grid points) the callbacks use
+``vmap_method="expand_dims"``: one host call steps every row's envs as one batch of
+rows x num_envs envs (a ``HostBatch``), not one call per row. Row r's envs are seeded from row r's
+key alone, so a row steps the same envs whether it runs alone or among others.
+
+State: the device holds only a handle (the pool's id) per row; the envs themselves live in this
+process. They cannot be checkpointed: a resumed run resets them (``hostloop`` says so in one
+line). One live state per pool: a second ``reset`` of the same ``HostVecEnv`` at the same batch
+shape re-seeds the same envs (a new ``init`` starts over).
+
+Why ``pure_callback`` and not ``io_callback``: io_callback's vmap rule loops over rows (one host
+call per row); the env step is a function of (handle, actions) whose outputs always feed the
+next step, so XLA neither drops nor merges the calls of one rollout.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from typing import Callable, Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from overlap_jax.envs.base import EnvSpec, StepOut, VecState
+
+Array = jax.Array
+
+
+class HostBatch(Protocol):
+    """``n`` host envs with same-step auto-reset (what a bridged source implements)."""
+
+    n: int
+
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        """Reset env i with ``seeds[i]``; returns obs [n, obs_dim] float32."""
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(obs, reward, terminated, truncated, final_obs) of one step of every env; an env that
+        finished is reset at once (obs is then its new first observation, final_obs the last)."""
+
+
+_POOLS: dict[int, HostBatch] = {}
+_IDS = itertools.count(1)
+_LOCK = threading.Lock()
+
+
+def env_seeds(keys: np.ndarray, num_envs: int) -> np.ndarray:
+    """[rows..., num_envs] uint32 seeds: env j of a row from (that row's key, j) alone."""
+    flat = keys.reshape(-1, keys.shape[-1]).astype(np.uint64)
+    seeds = [np.random.SeedSequence([int(w) for w in k] + [j]).generate_state(1)[0]
+             for k in flat for j in range(num_envs)]
+    return np.asarray(seeds, np.uint32).reshape(keys.shape[:-1] + (num_envs,))
+
+
+def close_all() -> None:
+    """Close every host env of this process (their states become invalid)."""
+    with _LOCK:
+        for pool in _POOLS.values():
+            close = getattr(pool, "close", None)
+            if close:
+                close()
+        _POOLS.clear()
+
+
+class HostVecEnv:
+    """``num_envs`` host envs per row behind ``VecEnv``'s interface (see the module docstring).
+
+    ``make_batch(n)`` builds a ``HostBatch`` of ``n`` envs with the time limit applied;
+    ``spec.max_episode_steps`` is that limit.
+    """
+
+    host = True  # the envs are not in the device state (checkpoints cannot hold them)
+    reset_mode = "fresh"
+
+    def __init__(self, spec: EnvSpec, num_envs: int, make_batch: Callable[[int, int], HostBatch],
+                 source: str, max_episode_steps: int | None = None):
+        self.spec = spec
+        self.num_envs = num_envs
+        self.source = source
+        self.max_episode_steps = int(max_episode_steps or spec.max_episode_steps)
+        self._make_batch = make_batch
+        self._pools: dict[tuple, int] = {}  # batch shape of rows -> pool id
+        self._siblings: dict[tuple, HostVecEnv] = {}
+
+    @property
+    def env(self) -> "HostVecEnv":  # VecEnv.env's role: what evaluation builds its envs from
+        return self
+
+    def for_eval(self, num_envs: int, max_episode_steps: int) -> "HostVecEnv":
+        """Separate host envs (their own pools) for evaluation episodes."""
+        key = (num_envs, max_episode_steps)
+        if key not in self._siblings:
+            self._siblings[key] = HostVecEnv(self.spec, num_envs, self._make_batch, self.source,
+                                             max_episode_steps)
+        return self._siblings[key]
+
+    # ---- host side ---------------------------------------------------------------------
+
+    def _pool(self, rows: tuple) -> int:
+        with _LOCK:
+            if rows not in self._pools or self._pools[rows] not in _POOLS:
+                pid = next(_IDS)
+                _POOLS[pid] = self._make_batch(int(np.prod(rows, dtype=np.int64)) * self.num_envs,
+                                               self.max_episode_steps)
+                self._pools[rows] = pid
+            return self._pools[rows]
+
+    def _host_reset(self, keys: np.ndarray):
+        keys = np.asarray(keys)
+        rows = keys.shape[:-1]
+        pid = self._pool(rows)
+        obs = _POOLS[pid].reset(env_seeds(keys, self.num_envs).reshape(-1))
+        return (np.full(rows, pid, np.int32),
+                obs.reshape(rows + (self.num_envs, self.spec.obs_dim)).astype(np.float32))
+
+    def _host_step(self, handle: np.ndarray, actions: np.ndarray):
+        actions = np.asarray(actions)
+        per_row = 1 if self.spec.discrete else 2  # action dims of one row: [N] or [N, A]
+        rows = actions.shape[:actions.ndim - per_row]
+        pid = int(np.asarray(handle).reshape(-1)[0])
+        pool = _POOLS.get(pid)
+        if pool is None or pool.n != int(np.prod(rows, dtype=np.int64)) * self.num_envs:
+            raise RuntimeError(f"host env pool {pid} is not in this process (a state from another "
+                               "process or an earlier reset): reset the envs")
+        flat = actions.reshape((pool.n,) + actions.shape[len(rows) + 1:])
+        obs, reward, term, trunc, final = pool.step(flat)
+        shape = rows + (self.num_envs,)
+        return (obs.reshape(shape + (-1,)).astype(np.float32), reward.reshape(shape).astype(np.float32),
+                term.reshape(shape).astype(bool), trunc.reshape(shape).astype(bool),
+                final.reshape(shape + (-1,)).astype(np.float32))
+
+    # ---- device side (VecEnv's interface) ----------------------------------------------
+
+    def reset(self, key: Array) -> VecState:
+        key, k = jax.random.split(key)
+        data = jax.random.key_data(k) if jnp.issubdtype(k.dtype, jax.dtypes.prng_key) else k
+        n, d = self.num_envs, self.spec.obs_dim
+        shapes = (jax.ShapeDtypeStruct((), jnp.int32), jax.ShapeDtypeStruct((n, d), jnp.float32))
+        handle, obs = jax.pure_callback(self._host_reset, shapes, data, vmap_method="expand_dims")
+        return VecState(env_state=handle, obs=obs, t=jnp.zeros(n, jnp.int32),
+                        ep_return=jnp.zeros(n, jnp.float32), key=key)
+
+    def step(self, vs: VecState, action: Array) -> tuple[VecState, StepOut]:
+        n, d = self.num_envs, self.spec.obs_dim
+        f32 = lambda *s: jax.ShapeDtypeStruct(s, jnp.float32)  # noqa: E731
+        shapes = (f32(n, d), f32(n), jax.ShapeDtypeStruct((n,), bool),
+                  jax.ShapeDtypeStruct((n,), bool), f32(n, d))
+        if self.spec.discrete:
+            action = action.astype(jnp.int32)
+        obs, reward, terminated, truncated, final_obs = jax.pure_callback(
+            self._host_step, shapes, vs.env_state, action, vmap_method="expand_dims")
+        truncated = truncated & ~terminated
+        done = terminated | truncated
+        t, ep_return = vs.t + 1, vs.ep_return + reward
+        new_vs = VecState(env_state=vs.env_state, obs=obs, t=jnp.where(done, 0, t),
+                          ep_return=jnp.where(done, 0.0, ep_return), key=vs.key)
+        return new_vs, StepOut(obs, reward, terminated, truncated, final_obs, ep_return, t)
+
+
+def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Policy actions in [-1, 1] -> the env's [low, high] (unbounded dims as they are)."""
+    finite = np.isfinite(low) & np.isfinite(high)
+    scaled = low + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+    return np.where(finite, scaled, action).astype(np.float32)
+
+
+__all__ = ["HostBatch", "HostVecEnv", "close_all", "env_seeds", "rescale"]
