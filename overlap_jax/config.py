@@ -37,7 +37,7 @@ import yaml
 from flax import struct
 
 from overlap_jax import surrogates
-from overlap_jax.envs import ALIASES, ENVS, SOURCES, env_info, resolve
+from overlap_jax.envs import ALIASES, ENVS, SOURCES, check_available, env_info, resolve
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
 from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS
@@ -271,7 +271,12 @@ def _resolve_env(name: str) -> str:
 
 def _check_env(key: str, value: str) -> None:
     """a named env (conf/env/<name>.yaml) or <source>:<id> of an installed source."""
-    _env_info(_resolve_env(value))
+    name = _resolve_env(value)
+    _env_info(name)
+    try:
+        check_available(name)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
 def _env_info(name: str):
@@ -309,6 +314,8 @@ class Static:
                                      hint="steps per episode")
     reset_mode: str | None = opt(None, "fresh|cached episode resets; null: the source's default",
                                  key="env.reset_mode", sweep=True, allowed=("fresh", "cached"))
+    env_workers: int = opt(0, "host (gymnasium) envs: worker processes that step them; 0: this process",
+                           key="env.workers", allowed=Range(0), hint="0 or more")
     num_envs: int = opt(4, "parallel envs per seed", sweep=True, allowed=AT_LEAST_1, compat=REQUIRED)
     num_steps: int = opt(128, "rollout length T per env per update", sweep=True, allowed=AT_LEAST_1,
                          compat=REQUIRED)
@@ -524,6 +531,9 @@ def _check_backend(cfg: Config) -> None:
                f"host), got {s.env_backend!r}; leave it null")
         _check(s.reset_mode in (None, "fresh"), f"env.reset_mode=cached needs envs whose states "
                f"the device holds; {source} envs are stepped on the host: use fresh or null")
+    else:
+        _check(s.env_workers == 0, f"env.workers applies to host (gymnasium) envs; {s.env} is a "
+               f"{source} env stepped inside XLA: leave it 0")
     if source in names:
         what, allowed = names[source]
         _check(s.env_backend in (None,) + allowed,

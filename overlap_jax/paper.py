@@ -3,7 +3,9 @@
     python -m overlap_jax.paper SUITE [--budget-scale F] [--seeds N] [--out DIR] [--envs a,b]
                                       [--algos a,b] [--dry-run] [--summarize] [OVERRIDE ...]
 
-SUITE is ``mujoco`` (Brax), ``dmc`` (MuJoCo Playground) or ``classic`` (gymnax). Each env of the
+SUITE is ``mujoco`` (Brax), ``dmc`` (MuJoCo Playground), ``classic`` (gymnax) or ``box2d``
+(Gymnasium's LunarLander-v3 and BipedalWalker-v3 through the host-env bridge; written under
+``results/appendix/box2d``). Each env of the
 suite is ONE compiled program: its algorithms (x the entropy coefficients, for ``classic``) x
 seeds are rows (``sweep.algo``), with the env's YAML layout and shared hyperparameters and each
 algo's own values (its YAML's beta; for ``classic`` the beta the paper's table states). The paper
@@ -91,6 +93,8 @@ class Suite:
     platform: str = "gpu"
     # measured env steps/s (all rows of the env's program together) for --dry-run estimates
     throughput: dict[str, tuple[float, str]] = dataclasses.field(default_factory=dict)
+    overrides: tuple[str, ...] = ()  # for every env of the suite (before the command line's)
+    out: str = ""  # default output directory; "" = results/paper/<name>
 
 
 def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
@@ -194,7 +198,49 @@ CLASSIC = Suite(
     ent_coefs=(0.0, 0.01), betas=APPENDIX_BETA, platform="cpu",
 )
 
-SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC)}
+BOX2D = Suite(
+    name="box2d", title="Box2D (Gymnasium, stepped on the host)",
+    envs=("lunar_lander", "bipedal_walker"),
+    algos=_CLASSIC_ALGOS, seeds=4,
+    steps={"lunar_lander": 153_600, "bipedal_walker": 40_960},
+    budget_note="The appendix states no budget for these tables. Ours is what this 2-core CPU runs in "
+                "about an hour for both tables (LunarLander-v3 153,600 env steps per seed = 75 updates "
+                "of 8 envs x 256 steps, BipedalWalker-v3 40,960 = 20 updates): far below what these tasks usually get (about 1M for "
+                "LunarLander, several M for BipedalWalker), so the numbers are early-training "
+                "returns, not the paper's asymptotic ones.",
+    source_note="Gymnasium's own LunarLander-v3 and BipedalWalker-v3 (Box2D), stepped in this "
+                "process through the host-env bridge (docs/envs.md): the paper's tasks themselves. "
+                "wpo's closed-form W2 needs Gaussian policies, so it runs on BipedalWalker only "
+                "(the paper also lists it for LunarLander without saying how). Evaluation: 5 "
+                "episodes per seed and policy every 25 updates (51,200 env steps) and at the end; "
+                "the final deterministic return is scored.",
+    paper={
+        "lunar_lander": _appendix(
+            ("bppo", 186.72, 162.82), ("bppo_bc", 116.64, 125.03), ("bppo_kl", 166.01, 149.15),
+            ("btrpo", 126.32, 125.47), ("ppo", 174.80, 185.00), ("ppo_chi2", 80.63, 74.13),
+            ("ppo_bc", 115.07, 120.76), ("ppo_js", 127.31, 132.25), ("ppo_jeffreys", 81.16, 75.95),
+            ("ppo_kl", 108.63, 104.31), ("ppo_reverse_kl", 102.18, 102.92), ("trpo_kl", 37.85, 72.12),
+            ("wpo", 118.14, 119.18)),
+        "bipedal_walker": _appendix(
+            ("bppo", 93.86, 193.63), ("bppo_bc", -34.37, -46.37), ("bppo_kl", 149.56, 148.20),
+            ("btrpo", -56.09, -51.99), ("ppo", 100.91, 99.19), ("ppo_chi2", -46.46, -51.62),
+            ("ppo_bc", -41.26, -51.87), ("ppo_js", -10.44, 26.94), ("ppo_jeffreys", -49.78, -54.82),
+            ("ppo_kl", -45.94, -41.12), ("ppo_reverse_kl", -45.22, -43.17), ("trpo_kl", -5.70, -15.01),
+            ("wpo", -54.56, -78.62)),
+    },
+    claims=(Claim("LunarLander: BPPO without entropy has the best IQM (186.72)", "best",
+                  "bppo (ent_coef=0)", envs=("lunar_lander",)),
+            Claim("LunarLander: BPPO (entropy 0) beats PPO (entropy 0)", "gt", "bppo (ent_coef=0)",
+                  "ppo (ent_coef=0)", ("lunar_lander",)),
+            Claim("BipedalWalker: BPPO with entropy 0.01 has the best IQM (193.63)", "best",
+                  "bppo (ent_coef=0.01)", envs=("bipedal_walker",)),
+            Claim("BipedalWalker: BPPO (entropy 0.01) beats PPO (entropy 0.01)", "gt",
+                  "bppo (ent_coef=0.01)", "ppo (ent_coef=0.01)", ("bipedal_walker",))),
+    ent_coefs=(0.0, 0.01), betas=APPENDIX_BETA, platform="cpu",
+    overrides=("eval_episodes=5", "eval_every=25", "progress=true"), out=os.path.join("results", "appendix", "box2d"),
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC, BOX2D)}
 
 
 # ---- planning -------------------------------------------------------------------------------
@@ -228,7 +274,7 @@ def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scal
     if suite.ent_coefs:
         out.append("sweep.ent_coef=[" + ",".join(f"{e:g}" for e in suite.ent_coefs) + "]")
     out += [f"algo_hyper.{a}.beta={suite.betas[a]:g}" for a in algos if a in suite.betas]
-    return tuple(out) + tuple(extra)
+    return tuple(out) + suite.overrides + tuple(extra)
 
 
 def _status(run_dir: str) -> str:
@@ -673,7 +719,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError(f"--seeds must be >= 1, got {a.seeds}")
         if a.reps < 10:
             raise ConfigError(f"--reps must be >= 10, got {a.reps}")
-        out = a.out or os.path.join("results", "paper", suite.name)
+        out = a.out or suite.out or os.path.join("results", "paper", suite.name)
         jobs = plan(suite, out, _split(a.envs), _split(a.algos), a.seeds, a.budget_scale, a.overrides)
         for j in jobs:  # every program composes and validates before anything trains
             config_lib.load(list(j.overrides))

@@ -104,7 +104,7 @@ class Trainer:
         self.static = static
         self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
         self.env = make_vec_env(static.env, static.num_envs, static.env_backend, static.episode_length,
-                                static.reset_mode)
+                                static.reset_mode, static.env_workers)
         self.spec = self.env.spec
         if self.spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")

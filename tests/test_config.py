@@ -54,7 +54,8 @@ def test_old_run_directory_reads_back(case, tmp_path):
 
 # options declared after tests/data/config_v0_1.yaml was written (issue 23: trpo, btrpo_natural,
 # adaptive beta's range); an old run directory gets their defaults
-ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping"}
+ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping",
+               "env_workers"}  # issue 24: the host-env bridge's worker processes
 
 
 # ---- the derived sets and listings -------------------------------------------------------

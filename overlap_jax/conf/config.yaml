@@ -16,6 +16,7 @@ env:
   backend: null       # brax: mjx|generalized|positional|spring; playground impl: jax|warp
   episode_length: null  # time limit (truncation); null = the env's own
   reset_mode: null    # fresh|cached; null = the source's default
+  workers: 0          # gymnasium (host) envs: worker processes stepping them; 0 = this process
 
 # batch layout and budget (static: they set shapes)
 total_steps: 500000

@@ -162,6 +162,14 @@ def _gymnax_discrete(env_id: str) -> bool:
     return isinstance(env.action_space(params), spaces.Discrete)
 
 
+def check_available(name: str) -> None:
+    """ValueError (one line) unless ``name``'s env can be made here: for a bridged env, one env
+    made and closed (a missing optional package names its extra)."""
+    info = env_info(name)
+    if info.source == "gymnasium":
+        gymnasium.probe(info.env_id)
+
+
 def is_host(name: str) -> bool:
     """Whether ``name``'s envs run on the host (the bridge) rather than inside XLA."""
     return SOURCES[env_info(name).source].host
@@ -190,15 +198,16 @@ def make_env(name: str, backend: str | None = None, episode_length: int | None =
 
 
 def make_vec_env(name: str, num_envs: int, backend: str | None = None,
-                 episode_length: int | None = None, reset_mode: str | None = None) -> VecEnv | HostVecEnv:
+                 episode_length: int | None = None, reset_mode: str | None = None,
+                 workers: int = 0) -> VecEnv | HostVecEnv:
     """The batched env (``num_envs`` per row) the trainer steps: ``VecEnv`` over the JAX adapter,
-    or the host-env bridge for host sources."""
+    or the host-env bridge for host sources (stepped in ``workers`` processes, 0: this one)."""
     short = resolve(name)
     info = env_info(short)
     if info.source == "gymnasium":
-        return gymnasium.make(info.env_id, num_envs, episode_length, name=short)
+        return gymnasium.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
     return VecEnv(make_env(short, backend, episode_length), num_envs, reset_mode, episode_length)
 
 
 __all__ = ["ENVS", "SOURCES", "Env", "EnvInfo", "EnvSpec", "HostVecEnv", "StepOut", "VecEnv",
-           "VecState", "env_info", "is_host", "make_env", "make_vec_env", "resolve", "source_ids"]
+           "VecState", "check_available", "env_info", "is_host", "make_env", "make_vec_env", "resolve", "source_ids"]

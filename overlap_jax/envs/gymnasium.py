@@ -13,7 +13,7 @@ import functools
 import numpy as np
 
 from overlap_jax.envs.base import EnvSpec
-from overlap_jax.envs.host import HostVecEnv, rescale
+from overlap_jax.envs.host import HostVecEnv, ProcessBatch, rescale
 
 # what a missing optional dependency of an id family needs (one line, before anything compiles)
 EXTRAS = {"box2d": "pip install 'overlap_jax[box2d]' (the Box2D wheel)",
@@ -112,11 +112,28 @@ class GymnasiumBatch:
             env.close()
 
 
+class _Maker:
+    """Picklable ``(n) -> GymnasiumBatch`` for worker processes."""
+
+    def __init__(self, env_id: str, limit: int):
+        self.env_id, self.limit = env_id, limit
+
+    def __call__(self, n: int) -> GymnasiumBatch:
+        return GymnasiumBatch(self.env_id, n, self.limit)
+
+
 def make(env_id: str, num_envs: int, episode_length: int | None = None,
-         name: str | None = None) -> HostVecEnv:
-    """The bridged ``VecEnv`` of ``num_envs`` ``env_id`` envs per row."""
+         name: str | None = None, workers: int = 0) -> HostVecEnv:
+    """The bridged ``VecEnv`` of ``num_envs`` ``env_id`` envs per row; ``workers`` > 0 steps
+    them in that many worker processes (``ProcessBatch``), 0 in this process."""
     spec, _, _ = probe(env_id)
     spec = spec._replace(name=name or env_id)
     if episode_length:
         spec = spec._replace(max_episode_steps=int(episode_length))
-    return HostVecEnv(spec, num_envs, lambda n, limit: GymnasiumBatch(env_id, n, limit), "gymnasium")
+
+    def batch(n: int, limit: int):
+        if workers > 0:
+            return ProcessBatch(_Maker(env_id, limit), n, workers)
+        return GymnasiumBatch(env_id, n, limit)
+
+    return HostVecEnv(spec, num_envs, batch, "gymnasium")

@@ -24,6 +24,7 @@ next step, so XLA neither drops nor merges the calls of one rollout.
 from __future__ import annotations
 
 import itertools
+import multiprocessing
 import threading
 from typing import Callable, Protocol
 
@@ -47,6 +48,65 @@ class HostBatch(Protocol):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
         """(obs, reward, terminated, truncated, final_obs) of one step of every env; an env that
         finished is reset at once (obs is then its new first observation, final_obs the last)."""
+
+
+def _serve(conn, make: Callable[[], HostBatch]) -> None:
+    """A worker process: build its slice of envs, then answer (method, argument) requests."""
+    batch = make()
+    while True:
+        method, arg = conn.recv()
+        if method == "close":
+            batch.close()
+            conn.close()
+            return
+        conn.send(getattr(batch, method)(arg))
+
+
+class ProcessBatch:
+    """``n`` envs split over ``workers`` spawned processes, each stepping its contiguous slice
+    (a ``HostBatch`` from ``make(size)``, which must pickle); the same results as one
+    in-process batch, with the envs' work on several cores. Spawned, not forked: this process
+    runs XLA's threads."""
+
+    def __init__(self, make: Callable[[int], HostBatch], n: int, workers: int):
+        self.n = n
+        sizes = [len(s) for s in np.array_split(np.arange(n), min(workers, n))]
+        ctx = multiprocessing.get_context("spawn")
+        self._conns, self._procs = [], []
+        for size in sizes:
+            here, there = ctx.Pipe()
+            p = ctx.Process(target=_serve, args=(there, _Bound(make, size)), daemon=True)
+            p.start()
+            self._conns.append(here)
+            self._procs.append(p)
+        self._bounds = np.cumsum([0] + sizes)
+
+    def _call(self, method: str, arrays: np.ndarray):
+        for c, a, b in zip(self._conns, self._bounds[:-1], self._bounds[1:]):
+            c.send((method, arrays[a:b]))
+        return [c.recv() for c in self._conns]
+
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        return np.concatenate(self._call("reset", seeds))
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        parts = self._call("step", actions)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+
+    def close(self) -> None:
+        for c, p in zip(self._conns, self._procs):
+            c.send(("close", None))
+            p.join(timeout=10)
+
+
+class _Bound:
+    """``make(size)`` as a picklable zero-argument callable."""
+
+    def __init__(self, make: Callable[[int], HostBatch], size: int):
+        self.make, self.size = make, size
+
+    def __call__(self) -> HostBatch:
+        return self.make(self.size)
 
 
 _POOLS: dict[int, HostBatch] = {}
@@ -174,4 +234,4 @@ def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
     return np.where(finite, scaled, action).astype(np.float32)
 
 
-__all__ = ["HostBatch", "HostVecEnv", "close_all", "env_seeds", "rescale"]
+__all__ = ["HostBatch", "HostVecEnv", "ProcessBatch", "close_all", "env_seeds", "rescale"]
