@@ -23,7 +23,7 @@ import os
 import sys
 from typing import Any, Sequence
 
-from overlap_jax import checkpoint, config as config_lib, memory, rows as rows_lib, runs, sweep
+from overlap_jax import checkpoint, config as config_lib, envs, memory, rows as rows_lib, runs, sweep
 from overlap_jax import resume as resume_lib
 from overlap_jax.config import Config
 from overlap_jax.hostloop import Job, StopRequest, checkpoint_updates, report_nonfinite  # noqa: F401
@@ -175,6 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
         print("env:  " + ", ".join(config_lib.available("env")))
+        print("      or env=<source>:<id> (the ids: an unknown id's error lists them):")
+        print(envs.sources_text())
         print("algo: " + ", ".join(config_lib.available("algo")))
         print(config_lib.option_help())
         return 0

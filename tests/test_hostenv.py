@@ -191,15 +191,19 @@ def test_unnamed_env_trains(name, steps, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["brax:reacher", "playground:PendulumSwingup"])
-def test_unnamed_mjx_env_trains(name):
-    """A tiny run of an unnamed Brax and Playground env (MJX programs compile for tens of
-    seconds on CPU, hence slow)."""
-    cfg = load(f"env={name}", "algo=ppo", "total_steps=16", "num_envs=2", "num_steps=8",
-               "minibatches=1", "epochs=1", *TINY_NET, "seeds=1", "eval_every=0", "progress=false",
-               "env.episode_length=8")
-    s = train.run(cfg, None, log=lambda *_: None)
-    assert s["updates_done"] == 1 and np.all(np.isfinite(s["final_return"]))
+@pytest.mark.parametrize("name", ["brax:fast", "playground:PendulumSwingup"])
+def test_unnamed_mjx_env_steps(name):
+    """An unnamed Brax env (``fast``, brax's own test env) and Playground env (PendulumSwingup on
+    MJX) build from their names and step under jit with the VecEnv contract; the training program
+    around an env does not depend on its source (test_unnamed_env_trains). Slow: MJX compiles."""
+    env = make_vec_env(resolve(name), 2, episode_length=3)
+    step = jax.jit(env.step)
+    vs = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    for t in range(3):
+        vs, out = step(vs, jnp.zeros((2, env.spec.action_dim)))
+    assert out.obs.shape == (2, env.spec.obs_dim) and np.all(np.isfinite(np.asarray(out.obs)))
+    assert np.all(np.asarray(out.truncated) | np.asarray(out.terminated))  # the 3-step limit
+    assert env_info(name).source == name.partition(":")[0] and not env_info(name).discrete
 
 
 @pytest.mark.parametrize("name, msg", [
