@@ -12,6 +12,10 @@
 #        wall time (command start to first update) is in its summary.json
 #   5    ant parity with brax at equal env steps, 3 seeds each, entropy=tanh_sample on our side
 #        (experiments/gpu_parity.sh; Welch's t in parity_ant.json)
+#   6    issue 24: Gymnasium's MuJoCo -v5 tasks through the host-env bridge on the machine's 16
+#        cores (env.workers=16) against Gymnasium's SyncVectorEnv, humanoid_v5 and ant_v5, 9 rows x
+#        8 envs (experiments/host_bridge_bench.py; needs the imageio wheel in .whl:
+#        ../shared/device/fetch-wheels imageio==2.38.2)
 # MuJoCo Warp against MJX needs warp-lang and mujoco-warp wheels for Python 3.12 in .whl/
 # (../shared/device/fetch-wheels warp-lang==V mujoco-warp==V); check the carry limit (64 MB)
 # before planning that call.
@@ -33,6 +37,11 @@ case ${CALL:-} in
   5)
     ENVS=ant STEPS=${STEPS:-20000000} SEEDS=3 PARITY_ARGS="--override entropy=tanh_sample" \
       bash experiments/gpu_parity.sh ;;
-  *) echo "CALL must be 1-5"; exit 2 ;;
+  6)
+    for env in humanoid_v5 ant_v5; do
+      timeout 250 python3 experiments/host_bridge_bench.py --env $env --rows 9 --envs 8 --steps 128 \
+        --repeats 2 --workers 16 --out $OUT/host_bridge_$env.json 2>&1 | grep -v -i warn | tail -6
+    done ;;
+  *) echo "CALL must be 1-6"; exit 2 ;;
 esac
 ls -la $OUT

@@ -3,9 +3,10 @@
     python -m overlap_jax.paper SUITE [--budget-scale F] [--seeds N] [--out DIR] [--envs a,b]
                                       [--algos a,b] [--dry-run] [--summarize] [OVERRIDE ...]
 
-SUITE is ``mujoco`` (Brax), ``dmc`` (MuJoCo Playground), ``classic`` (gymnax) or ``box2d``
+SUITE is ``mujoco`` (Brax), ``dmc`` (MuJoCo Playground), ``classic`` (gymnax), ``box2d``
 (Gymnasium's LunarLander-v3 and BipedalWalker-v3 through the host-env bridge; written under
-``results/appendix/box2d``). Each env of the
+``results/appendix/box2d``) or ``mujoco_v5`` (Gymnasium's -v5 MuJoCo tasks, the paper's own,
+through the bridge with 16 worker processes: the GPU machine's cores). Each env of the
 suite is ONE compiled program: its algorithms (x the entropy coefficients, for ``classic``) x
 seeds are rows (``sweep.algo``), with the env's YAML layout and shared hyperparameters and each
 algo's own values (its YAML's beta; for ``classic`` the beta the paper's table states). The paper
@@ -240,7 +241,24 @@ BOX2D = Suite(
     overrides=("eval_episodes=5", "eval_every=25", "progress=true"), out=os.path.join("results", "appendix", "box2d"),
 )
 
-SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC, BOX2D)}
+_V5 = {e: f"{e}_v5" for e in MUJOCO.envs}
+
+MUJOCO_V5 = Suite(
+    name="mujoco_v5", title="MuJoCo -v5 (Gymnasium, stepped on the host)",
+    envs=tuple(_V5.values()), algos=PAPER_ALGOS, seeds=9, steps={e: 1_000_000 for e in _V5.values()},
+    budget_note="1M env steps per seed (the paper's Humanoid figure states 10M): Gymnasium's MuJoCo "
+                "steps in Python on the host, about 1-2k steps/s per core, so 36 rows x 1M steps per "
+                "task is what the GPU machine's 16 cores (env.workers=16) can step in a few device calls.",
+    source_note="Gymnasium's own -v5 MuJoCo tasks, the paper's: the numbers are on its scale "
+                "(at a tenth of its budget). The layout is the Gymnasium source's (SB3's PPO "
+                "defaults: 8 envs x 256 steps, 10 epochs of 32 minibatches), not the paper's, which "
+                "it does not state.",
+    paper={_V5[e]: v for e, v in MUJOCO.paper.items()},
+    claims=tuple(dataclasses.replace(c, envs=tuple(_V5.get(e, e) for e in c.envs)) for c in MUJOCO.claims),
+    overrides=("env.workers=16",),
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC, BOX2D, MUJOCO_V5)}
 
 
 # ---- planning -------------------------------------------------------------------------------
