@@ -34,6 +34,7 @@ import json
 import logging
 import os
 import platform
+import re
 import shutil
 import sys
 import tempfile
@@ -71,7 +72,8 @@ class RunFailed(RuntimeError):
 
 def default_run_dir(cfg: Config) -> str:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return os.path.join(cfg.runs_root, f"{cfg.static.env}-{cfg.static.algo}-{stamp}")
+    env = re.sub(r"[^A-Za-z0-9_.-]", "_", cfg.static.env)  # gymnasium:ALE/Pong-v5 -> one folder
+    return os.path.join(cfg.runs_root, f"{env}-{cfg.static.algo}-{stamp}")
 
 
 def check_writable(path: str) -> None:

@@ -265,3 +265,30 @@ def test_worker_processes_step_the_same_envs():
     assert load("env=lunar_lander", "env.workers=2").static.env_workers == 2
     with pytest.raises(ConfigError, match="env.workers applies to host"):
         load("env=cartpole", "env.workers=2")
+
+
+@pytest.mark.slow  # a 2-device subprocess compiles its own program
+def test_sharded_program_gives_each_device_its_own_envs(tmp_path):
+    """On two XLA:CPU devices each device's shard calls the bridge with its own rows and gets its
+    own envs (a pool per device shard): the first update of 4 seeds equals the one-device run's
+    (float32 rounding; helpers.SHARDED_TOL)."""
+    import os
+    import subprocess
+    import sys
+
+    from helpers import SHARDED_TOL
+
+    over = ["env=lunar_lander", "algo=ppo", "seeds=4", "total_steps=256", "num_envs=4", "num_steps=64",
+            *TINY_NET, "epochs=1", "minibatches=1", "eval_every=0", "progress=false"]
+    env = dict(os.environ, PYTHONPATH=os.getcwd() + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+    d2, d1 = str(tmp_path / "two"), str(tmp_path / "one")
+    p = subprocess.run([sys.executable, "-m", "overlap_jax.train", *over, f"run_dir={d2}"], env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "device=cpu x2" in p.stdout
+    assert train.main([*over, f"run_dir={d1}"]) == 0
+    a, b = runs.read_metrics(d2), runs.read_metrics(d1)
+    np.testing.assert_array_equal(a["episodes"], b["episodes"])
+    for name in ("episode_return", "value_loss", "kl"):
+        assert_close(a[name].to_numpy(), b[name].to_numpy(), err_msg=name, tol=SHARDED_TOL)

@@ -13,8 +13,9 @@ key alone, so a row steps the same envs whether it runs alone or among others.
 
 State: the device holds only a handle (the pool's id) per row; the envs themselves live in this
 process. They cannot be checkpointed: a resumed run resets them (``hostloop`` says so in one
-line). One live state per pool: a second ``reset`` of the same ``HostVecEnv`` at the same batch
-shape re-seeds the same envs (a new ``init`` starts over).
+line). A pool belongs to (the ``HostVecEnv``, the batch shape of rows, the device shard: each
+device of a sharded program calls the callback with its own rows); a second ``reset`` there
+re-seeds the same envs, so one state per pool is live (a new ``init`` starts over).
 
 Why ``pure_callback`` and not ``io_callback``: io_callback's vmap rule loops over rows (one host
 call per row); the env step is a function of (handle, actions) whose outputs always feed the
@@ -32,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from overlap_jax.devices import AXIS
 from overlap_jax.envs.base import EnvSpec, StepOut, VecState
 
 Array = jax.Array
@@ -166,19 +168,20 @@ class HostVecEnv:
 
     # ---- host side ---------------------------------------------------------------------
 
-    def _pool(self, rows: tuple) -> int:
+    def _pool(self, rows: tuple, shard: int) -> int:
         with _LOCK:
-            if rows not in self._pools or self._pools[rows] not in _POOLS:
+            at = (rows, shard)
+            if at not in self._pools or self._pools[at] not in _POOLS:
                 pid = next(_IDS)
                 _POOLS[pid] = self._make_batch(int(np.prod(rows, dtype=np.int64)) * self.num_envs,
                                                self.max_episode_steps)
-                self._pools[rows] = pid
-            return self._pools[rows]
+                self._pools[at] = pid
+            return self._pools[at]
 
-    def _host_reset(self, keys: np.ndarray):
+    def _host_reset(self, keys: np.ndarray, shard: np.ndarray):
         keys = np.asarray(keys)
         rows = keys.shape[:-1]
-        pid = self._pool(rows)
+        pid = self._pool(rows, int(np.asarray(shard).reshape(-1)[0]))
         obs = _POOLS[pid].reset(env_seeds(keys, self.num_envs).reshape(-1))
         return (np.full(rows, pid, np.int32),
                 obs.reshape(rows + (self.num_envs, self.spec.obs_dim)).astype(np.float32))
@@ -206,7 +209,8 @@ class HostVecEnv:
         data = jax.random.key_data(k) if jnp.issubdtype(k.dtype, jax.dtypes.prng_key) else k
         n, d = self.num_envs, self.spec.obs_dim
         shapes = (jax.ShapeDtypeStruct((), jnp.int32), jax.ShapeDtypeStruct((n, d), jnp.float32))
-        handle, obs = jax.pure_callback(self._host_reset, shapes, data, vmap_method="expand_dims")
+        handle, obs = jax.pure_callback(self._host_reset, shapes, data, _shard_index(),
+                                        vmap_method="expand_dims")
         return VecState(env_state=handle, obs=obs, t=jnp.zeros(n, jnp.int32),
                         ep_return=jnp.zeros(n, jnp.float32), key=key)
 
@@ -225,6 +229,14 @@ class HostVecEnv:
         new_vs = VecState(env_state=vs.env_state, obs=obs, t=jnp.where(done, 0, t),
                           ep_return=jnp.where(done, 0.0, ep_return), key=vs.key)
         return new_vs, StepOut(obs, reward, terminated, truncated, final_obs, ep_return, t)
+
+
+def _shard_index() -> Array:
+    """This device's index in a program sharded over ``devices.AXIS`` (``program.build``), else 0."""
+    try:
+        return jax.lax.axis_index(AXIS)
+    except NameError:  # not inside shard_map: one shard
+        return jnp.zeros((), jnp.int32)
 
 
 def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
