@@ -3,6 +3,10 @@ envs, rows of one program equal to the rows alone, resume, learning, and one-lin
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -15,7 +19,7 @@ from overlap_jax.envs import env_info, gymnasium as gym_source, host, make_vec_e
 from overlap_jax.trainer import make_train
 
 from conftest import TINY_NET, load
-from helpers import assert_close
+from helpers import SHARDED_TOL, assert_close
 
 BRIDGED = ["lunar_lander", "lunar_lander_continuous", "bipedal_walker", "hopper_v5"]
 
@@ -272,12 +276,6 @@ def test_sharded_program_gives_each_device_its_own_envs(tmp_path):
     """On two XLA:CPU devices each device's shard calls the bridge with its own rows and gets its
     own envs (a pool per device shard): the first update of 4 seeds equals the one-device run's
     (float32 rounding; helpers.SHARDED_TOL)."""
-    import os
-    import subprocess
-    import sys
-
-    from helpers import SHARDED_TOL
-
     over = ["env=lunar_lander", "algo=ppo", "seeds=4", "total_steps=256", "num_envs=4", "num_steps=64",
             *TINY_NET, "epochs=1", "minibatches=1", "eval_every=0", "progress=false"]
     env = dict(os.environ, PYTHONPATH=os.getcwd() + os.pathsep + os.environ.get("PYTHONPATH", ""))

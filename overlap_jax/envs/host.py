@@ -51,6 +51,9 @@ class HostBatch(Protocol):
         """(obs, reward, terminated, truncated, final_obs) of one step of every env; an env that
         finished is reset at once (obs is then its new first observation, final_obs the last)."""
 
+    def close(self) -> None:
+        """Release the envs."""
+
 
 def _serve(conn, make: Callable[[], HostBatch]) -> None:
     """A worker process: build its slice of envs, then answer (method, argument) requests."""
@@ -151,7 +154,7 @@ class HostVecEnv:
         self.source = source
         self.max_episode_steps = int(max_episode_steps or spec.max_episode_steps)
         self._make_batch = make_batch
-        self._pools: dict[tuple, int] = {}  # batch shape of rows -> pool id
+        self._pools: dict[tuple, int] = {}  # (batch shape of rows, device shard) -> pool id
         self._siblings: dict[tuple, HostVecEnv] = {}
 
     @property
