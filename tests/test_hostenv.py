@@ -222,21 +222,27 @@ def test_bad_env_names_are_one_line(name, msg, capsys):
     assert len(err.splitlines()) == 1 and msg in err, err
 
 
-def test_missing_box2d_is_one_line_with_the_extra(monkeypatch, capsys):
-    """Without Box2D (or pygame) a Box2D env's error names the extra to install."""
+@pytest.mark.parametrize("env, raised, extra", [
+    ("bipedal_walker", gym.error.DependencyNotInstalled('pygame is not installed, run `pip install "gymnasium[box2d]"`'),
+     "pip install 'overlap_jax[box2d]'"),
+    ("hopper_v5", ModuleNotFoundError("No module named 'imageio'"), "pip install 'overlap_jax[mujoco]'"),
+])
+def test_missing_optional_package_is_one_line_with_the_extra(env, raised, extra, monkeypatch, capsys):
+    """Without Box2D / pygame (Box2D envs) or imageio (MuJoCo -v5) the env's error names the
+    extra to install, in one line, before anything compiles."""
     def missing(*_, **__):
-        raise gym.error.DependencyNotInstalled('Box2D is not installed, run `pip install "gymnasium[box2d]"`')
+        raise raised
 
     gym_source.probe.cache_clear()
     env_info.cache_clear()
     monkeypatch.setattr(gym, "make", missing)
     try:
-        assert train.main(["env=bipedal_walker"]) == 2
+        assert train.main([f"env={env}"]) == 2
     finally:
         gym_source.probe.cache_clear()
         env_info.cache_clear()
     err = capsys.readouterr().err.strip()
-    assert err.splitlines() == [err] and "pip install 'overlap_jax[box2d]'" in err, err
+    assert err.splitlines() == [err] and extra in err, err
 
 
 def test_host_env_options_that_do_not_apply_are_refused():

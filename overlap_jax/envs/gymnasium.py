@@ -17,7 +17,7 @@ from overlap_jax.envs.host import HostVecEnv, ProcessBatch, rescale
 
 # what a missing optional dependency of an id family needs (one line, before anything compiles)
 EXTRAS = {"box2d": "pip install 'overlap_jax[box2d]' (the Box2D wheel)",
-          "mujoco": "pip install mujoco (MuJoCo's Python bindings)"}
+          "mujoco": "pip install 'overlap_jax[mujoco]' (imageio, which Gymnasium's MuJoCo envs import)"}
 
 
 def _gym():
@@ -42,9 +42,13 @@ def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
         raise ValueError(f"unknown gymnasium env {env_id!r}; gymnasium offers: {', '.join(ids())}")
     try:
         return gym.make(env_id, max_episode_steps=max_episode_steps, disable_env_checker=True, **kwargs)
-    except gym.error.DependencyNotInstalled as e:
-        family = "box2d" if "box2d" in str(e).lower() else "mujoco" if "mujoco" in str(e).lower() else None
-        hint = EXTRAS.get(family, str(e).strip().splitlines()[0])
+    except (gym.error.DependencyNotInstalled, ImportError) as e:
+        # Box2D's family needs box2d and pygame; MuJoCo's needs mujoco and imageio (a plain
+        # ImportError from its rendering module, not DependencyNotInstalled)
+        text = str(e).lower()
+        family = ("box2d" if any(w in text for w in ("box2d", "pygame")) else
+                  "mujoco" if any(w in text for w in ("mujoco", "imageio")) else None)
+        hint = EXTRAS.get(family, str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
         raise MissingDependency(f"env gymnasium:{env_id} needs {family or 'a missing package'}: {hint}") from None
 
 
