@@ -18,6 +18,11 @@
 #   6  dmc cartpole_swingup, walker_walk        36 rows x 10M each
 #   7  dmc cheetah_run, hopper_hop              36 rows x 10M each
 #   8  dmc humanoid_walk                        36 rows x 10M
+#   9  mujoco_v5 ENV (default humanoid_v5): Gymnasium's -v5 task through the host-env bridge on the
+#      machine's 16 cores (env.workers=16), 36 rows x 1M steps, about 36M host MuJoCo steps: more
+#      than one call. This call's checkpoints come back too (networks of 64x64: small), so run it
+#      again with carry [".whl", "results/paper/mujoco_v5"] until the env finishes (a resumed run
+#      resets the host envs: docs/envs.md).
 source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 case ${CALL:-} in
@@ -29,8 +34,9 @@ case ${CALL:-} in
   6) SUITE=dmc ENVS=cartpole_swingup,walker_walk ;;
   7) SUITE=dmc ENVS=cheetah_run,hopper_hop ;;
   8) SUITE=dmc ENVS=humanoid_walk ;;
+  9) SUITE=mujoco_v5 ENVS=${ENV:-humanoid_v5} KEEP_CHECKPOINTS=1 ;;
   "") ;;
-  *) echo "CALL must be 1-8"; exit 2 ;;
+  *) echo "CALL must be 1-9"; exit 2 ;;
 esac
 suite=${SUITE:?SUITE=mujoco|dmc}; envs=${ENVS:?ENVS=env,env}; out=results/paper/$suite; mkdir -p $out
 tag=${envs//,/_}${ARGS:+_${ARGS//[^a-z_,]/}}; log=$out/train_$tag.log
@@ -43,5 +49,6 @@ kill $smi 2>/dev/null
 grep -v -i warn $log | grep -v "^  update" | tail -40
 grep "^  update" $log | tail -3
 echo "rc=$rc"
-tar czf $OUT/paper_$suite.tgz --exclude=checkpoints $out
+exclude=--exclude=checkpoints; [ -n "${KEEP_CHECKPOINTS:-}" ] && exclude=  # CALL=9 resumes from them
+tar czf $OUT/paper_$suite.tgz $exclude $out
 ls -la $OUT
