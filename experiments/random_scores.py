@@ -3,7 +3,7 @@
     python experiments/random_scores.py cartpole frozen_lake ...   # default: every env
 
 Uniform random actions (discrete: uniform over the actions; continuous: uniform in [-1, 1]^d)
-through this package's own adapters and time limits (``VecEnv``), ``--episodes`` complete
+through this package's own adapters and time limits (``envs.make_vec_env``), ``--episodes`` complete
 episodes per env (one per vectorised env slot, the first episode of each slot), seed 0.
 Prints one ``env: mean (std, n)`` line per env.
 """
@@ -18,13 +18,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import overlap_jax  # noqa: F401  (XLA:CPU flag)
-from overlap_jax.envs import ENVS, VecEnv, make_env
+from overlap_jax.envs import ENVS, make_vec_env
 
 
 def random_returns(name: str, episodes: int, seed: int = 0) -> np.ndarray:
-    env = make_env(name)
-    vec = VecEnv(env, episodes, reset_mode="fresh")
-    spec = env.spec
+    vec = make_vec_env(name, episodes, reset_mode="fresh")  # the host-env bridge for Gymnasium envs
+    spec = vec.spec
 
     def act(key):
         if spec.discrete:

@@ -473,6 +473,8 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
     if unref:
         notes.append("no reference score, left out of the normalised aggregates: " + ", ".join(unref))
     envs = [e for e in envs if e in reference]
+    if not envs:
+        return {}, envs, notes
     methods = list(methods or dict.fromkeys(scores["method"]))
     had = {(e, m) for e, m in zip(scores["env"], scores["method"])}
     scores = scores[scored_mask(scores)]

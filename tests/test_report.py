@@ -132,6 +132,9 @@ def test_score_matrices_normalise_and_notes():
     np.testing.assert_allclose(mats["ppo"], [[0.5, 0.5], [1.0, 1.0]])
     text = " ".join(notes)
     assert "mountain_car_continuous" in text and "bppo" in text and "first 2" in text
+    # no env with a reference: no matrices, a note, no error (a suite of unreferenced envs)
+    mats, envs, notes = report.score_matrices(df[df["env"] == "mountain_car_continuous"], ref)
+    assert (mats, envs) == ({}, []) and "mountain_car_continuous" in " ".join(notes)
 
 
 def test_reference_file_covers_every_env_with_sources():

@@ -82,3 +82,51 @@ envs:
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
     max: 1000
     max_source: "largest return: rewards in [0, 1] over 1000 steps (DeepMind Control Suite)"
+  # Box2D on Gymnasium (the host-env bridge)
+  lunar_lander:
+    min: -189.7
+    min_source: "random policy, 100 episodes (experiments/random_scores.py)"
+    max: 200
+    max_source: "the solved threshold: an episode scoring 200 or more is a solution (Gymnasium LunarLander-v3 docs)"
+  bipedal_walker:
+    min: -100.0
+    min_source: "random policy, 100 episodes (experiments/random_scores.py)"
+    max: 300
+    max_source: "the solved threshold: 300 points in 1600 steps (Gymnasium BipedalWalker-v3 docs)"
+  lunar_lander_continuous:
+    min: -219.8
+    min_source: "random policy, 100 episodes (experiments/random_scores.py)"
+    max: 200
+    max_source: "the solved threshold: an episode scoring 200 or more is a solution (Gymnasium LunarLander-v3 docs)"
+  # MuJoCo -v5 on Gymnasium (the host-env bridge): the paper's tasks themselves. max: the best
+  # per-env IQM of the paper's MuJoCo IQM table, as for the Brax ports above.
+  ant_v5:
+    min: -38.43
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1470.8
+    max_source: "paper, MuJoCo IQM table: PPO on Ant-v5"
+  halfcheetah_v5:
+    min: -272.5
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 3856.3
+    max_source: "paper, MuJoCo IQM table: BPPO on HalfCheetah-v5"
+  hopper_v5:
+    min: 16.42
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1321.6
+    max_source: "paper, MuJoCo IQM table: BPPO on Hopper-v5"
+  humanoid_v5:
+    min: 106.3
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1099.2
+    max_source: "paper, MuJoCo IQM table: BPPO on Humanoid-v5"
+  inverted_pendulum_v5:
+    min: 5.0
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 1000
+    max_source: "largest return: +1 per step alive, 1000-step episodes (Gymnasium InvertedPendulum-v5)"
+  walker2d_v5:
+    min: -0.5092
+    min_source: "random policy, 16 episodes (experiments/random_scores.py)"
+    max: 2697.3
+    max_source: "paper, MuJoCo IQM table: BPPO on Walker2d-v5"

@@ -1,0 +1,305 @@
+algo: bppo+bppo_bc+bppo_kl+btrpo+ppo+ppo_chi2+ppo_bc+ppo_js+ppo_jeffreys+ppo_kl+ppo_reverse_kl+trpo_kl+wpo
+seeds: 4
+seed: 0
+env:
+  name: bipedal_walker
+  backend: null
+  episode_length: null
+  reset_mode: null
+  workers: 0
+total_steps: 40960
+num_envs: 8
+num_steps: 256
+epochs: 10
+minibatches: 32
+network:
+  policy_hidden:
+  - 64
+  - 64
+  value_hidden:
+  - 64
+  - 64
+  activation: tanh
+  std_type: param
+  init_std: 1.0
+  squash: clip
+  init: orthogonal
+normalize_obs: true
+obs_norm_update: after
+unroll_length: 0
+recompute_adv: false
+entropy: gaussian
+anneal_lr: true
+adaptive_beta: false
+cg_iters: 10
+line_search_steps: 10
+eval_every: 25
+eval_episodes: 5
+lr: 0.0003
+clip_eps: 0.2
+beta: 0.0
+beta_target: 0.01
+beta_min: 1.0e-06
+beta_max: 1000000.0
+max_kl: 0.01
+max_h2: 0.0025
+cg_damping: 0.1
+ent_coef: 0.0
+vf_coef: 0.5
+gamma: 0.99
+gae_lambda: 0.95
+max_grad_norm: 0.5
+reward_scale: 1.0
+adam_eps: 1.0e-05
+run_dir: /tmp/box2d_bw/bipedal_walker/run
+runs_root: runs
+updates_per_chunk: null
+progress: true
+checkpoint_every: null
+keep_checkpoints: 3
+resume: null
+overwrite: false
+logger: csv
+wandb_project: null
+wandb_group: null
+memory_limit_mb: null
+algo_hyper:
+  bppo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  bppo_bc:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 2.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  bppo_kl:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.1
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  btrpo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 2.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_chi2:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_bc:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 2.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_js:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_jeffreys:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_kl:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  ppo_reverse_kl:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  trpo_kl:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.1
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+  wpo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+    ent_coef: 0.0
+    vf_coef: 0.5
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+sweep:
+  algo:
+  - bppo
+  - bppo_bc
+  - bppo_kl
+  - btrpo
+  - ppo
+  - ppo_chi2
+  - ppo_bc
+  - ppo_js
+  - ppo_jeffreys
+  - ppo_kl
+  - ppo_reverse_kl
+  - trpo_kl
+  - wpo
+  ent_coef:
+  - 0.0
+  - 0.01
