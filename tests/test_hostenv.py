@@ -196,17 +196,15 @@ def test_unnamed_env_trains(name, steps, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["brax:fast", "playground:PendulumSwingup"])
-def test_unnamed_mjx_env_steps(name):
-    """An unnamed Brax env (``fast``, brax's own test env) and Playground env (PendulumSwingup on
-    MJX) build from their names and step under jit with the VecEnv contract; the training program
-    around an env does not depend on its source (test_unnamed_env_trains). Slow: MJX compiles."""
+def test_unnamed_mjx_env_builds(name):
+    """An unnamed Brax env (``fast``, brax's own test env) and Playground env (PendulumSwingup)
+    build from their names into the trainer's VecEnv with the env's own sizes; the step of each
+    source is tested on named envs (test_envs, test_paper), and the training program around an env
+    does not depend on its source (test_unnamed_env_trains). Slow: Brax and Playground import in
+    seconds."""
     env = make_vec_env(resolve(name), 2, episode_length=3)
-    step = jax.jit(env.step)
-    vs = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    for t in range(3):
-        vs, out = step(vs, jnp.zeros((2, env.spec.action_dim)))
-    assert out.obs.shape == (2, env.spec.obs_dim) and np.all(np.isfinite(np.asarray(out.obs)))
-    assert np.all(np.asarray(out.truncated) | np.asarray(out.terminated))  # the 3-step limit
+    obs = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs
+    assert obs.shape == (2, env.spec.obs_dim) and env.spec.action_dim > 0 and env.max_episode_steps == 3
     assert env_info(name).source == name.partition(":")[0] and not env_info(name).discrete
 
 
