@@ -351,6 +351,11 @@ class Static:
     recompute_adv: bool = opt(False, "GAE again in every minibatch with the current critic over whole "
                               "segments (brax)", sweep=True)
     # "gaussian": exact, of the pre-squash Gaussian; "tanh_sample": of tanh(u), one sample (brax)
+    # "bootstrap": a truncated episode's return continues as V(final obs); "terminate": it ends
+    # there, as if terminated (what PureJaxRL / gymnax's single done flag does)
+    truncation: str = opt("bootstrap", "truncated episodes in GAE: bootstrap from V(final obs) | "
+                          "terminate (as a termination: PureJaxRL)", sweep=True,
+                          allowed=("bootstrap", "terminate"))
     entropy: str = opt("gaussian", "entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of "
                        "tanh(u), one sample: brax)", sweep=True, allowed=ENTROPY_ESTIMATES)
     anneal_lr: bool = opt(True, "linear decay of lr to 0 over the run", sweep=True, compat=REQUIRED)
@@ -418,6 +423,9 @@ class Hyper:
                           sweep=True, allowed=NON_NEGATIVE)
     ent_coef: Any = opt(0.0, "entropy bonus coefficient", sweep=True, allowed=NON_NEGATIVE)
     vf_coef: Any = opt(0.5, "value loss coefficient", sweep=True, allowed=NON_NEGATIVE)
+    vf_clip: Any = opt(0.0, "value clipping: the larger of the squared errors of V and of the rollout's "
+                       "value moved by at most vf_clip (PureJaxRL, CleanRL); 0: off", sweep=True,
+                       allowed=NON_NEGATIVE)
     gamma: Any = opt(0.99, "discount", sweep=True, allowed=Range(0, 1, lo_open=True))
     gae_lambda: Any = opt(0.95, "GAE lambda", sweep=True, allowed=Range(0, 1))
     max_grad_norm: Any = opt(0.5, "global gradient-norm clip", sweep=True, allowed=POSITIVE)

@@ -71,6 +71,7 @@ class Batch(NamedTuple):
     adv: Array
     target: Array
     dist_params: Any
+    value: Array  # the rollout critic's V(s) (value clipping: vf_clip)
 
 
 class Segments(NamedTuple):
@@ -86,6 +87,7 @@ class Segments(NamedTuple):
     terminated: Array
     truncated: Array
     trunc_value: Array  # V(final obs) under the rollout critic, used where truncated
+    value: Array  # [n, L]: the rollout critic's V(s) (value clipping: vf_clip)
 
 
 class RuleMetrics(NamedTuple):
@@ -132,9 +134,17 @@ def policy_terms(trainer: "Trainer", dist_params, action: Array, logp_old: Array
     return pl, ent
 
 
-def value_loss(value: Array, target: Array) -> Array:
-    """0.5 * mean squared error of the critic."""
-    return 0.5 * jnp.mean(jnp.square(value - target))
+def value_loss(value: Array, target: Array, value_old: Array | None = None,
+               vf_clip: Array | float = 0.0) -> Array:
+    """0.5 * mean squared error of the critic; with ``vf_clip > 0`` (and ``value_old``, the
+    rollout's values), per sample the larger of the errors of ``value`` and of ``value_old +
+    clip(value - value_old, -vf_clip, vf_clip)`` (PureJaxRL's and CleanRL's value clipping)."""
+    err = jnp.square(value - target)
+    if value_old is None:
+        return 0.5 * jnp.mean(err)
+    clipped = value_old + jnp.clip(value - value_old, -vf_clip, vf_clip)
+    err = jnp.where(vf_clip > 0, jnp.maximum(err, jnp.square(clipped - target)), err)
+    return 0.5 * jnp.mean(err)
 
 
 def shuffled_epochs(static, minibatch, carry, data, key: Array):
@@ -209,7 +219,7 @@ class MinibatchSGD(Rule):
             return self._segment_loss(params, mb, hyper, beta)
         dist_params, value = self.tr.apply(params, mb.obs)
         return self._loss_terms(dist_params, value, mb.action, mb.logp, mb.dist_params, mb.adv,
-                                mb.target, hyper, beta)
+                                mb.target, mb.value, hyper, beta)
 
     def _segment_loss(self, params, mb: Segments, hyper: Hyper, beta: Array):
         """The loss with GAE recomputed over the minibatch's segments by the current critic
@@ -225,12 +235,12 @@ class MinibatchSGD(Rule):
         flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         return self._loss_terms(jax.tree.map(flat, dist_params), flat(value), flat(mb.action),
                                 flat(mb.logp), jax.tree.map(flat, mb.dist_params), flat(tm(adv)),
-                                flat(tm(target)), hyper, beta)
+                                flat(tm(target)), flat(mb.value), hyper, beta)
 
-    def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target,
+    def _loss_terms(self, dist_params, value, action, logp_old, dist_old, adv, target, value_old,
                     hyper: Hyper, beta: Array):
         pl, ent = policy_terms(self.tr, dist_params, action, logp_old, dist_old, adv, hyper, beta)
-        vl = value_loss(value, target)
+        vl = value_loss(value, target, value_old, hyper.vf_clip)
         total = pl + hyper.vf_coef * vl - hyper.ent_coef * ent
         return total, (pl, vl, ent)
 
@@ -328,7 +338,8 @@ class NaturalStep(Rule):
     def critic_steps(self, critic_params, opt_state, batch: Batch, hyper: Hyper, lr: Array, key: Array):
         """``epochs`` passes of shuffled minibatches of the value loss, the critic's own Adam."""
         opt = MinibatchSGD.optimizer(hyper)
-        grad_fn = jax.value_and_grad(lambda p, mb: value_loss(self.tr.critic.apply(p, mb.obs), mb.target))
+        grad_fn = jax.value_and_grad(lambda p, mb: value_loss(self.tr.critic.apply(p, mb.obs), mb.target,
+                                                              mb.value, hyper.vf_clip))
 
         def minibatch(carry, mb):
             p, st = carry

@@ -171,15 +171,23 @@ class Trainer:
         final_values = self.value(params, self.normalize(stats, traj.final_obs))
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
         cut = traj.terminated | traj.truncated
+        terminated = self.terminal(traj)
         if s.unroll_length:  # the recursion also stops at every segment end (V bootstraps there)
             seg_end = (jnp.arange(s.num_steps) + 1) % s.unroll_length == 0
             cut = cut | seg_end.reshape((-1,) + (1,) * (cut.ndim - 1))
         adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
-                              traj.terminated, cut, hyper.gamma, hyper.gae_lambda)
+                              terminated, cut, hyper.gamma, hyper.gae_lambda)
         flat = self._flat
         batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
-                      flat(adv), flat(target), jax.tree.map(flat, traj.dist_params))
+                      flat(adv), flat(target), jax.tree.map(flat, traj.dist_params), flat(traj.value))
         return env_state, traj, batch, next_values
+
+    def terminal(self, traj) -> Array:
+        """Where GAE's return ends with no bootstrap: terminations, and truncations too with
+        ``truncation=terminate`` (then V(final obs) is never read)."""
+        if self.static.truncation == "terminate":
+            return traj.terminated | traj.truncated
+        return traj.terminated
 
     def segments(self, traj, env_state: VecState, next_values: Array, batch: Batch,
                  stats: RunningStats, hyper: Hyper) -> Segments:
@@ -198,7 +206,7 @@ class Trainer:
         obs = batch.obs.reshape(traj.obs.shape)
         return Segments(seg(obs), self.normalize(stats, boot), seg(traj.action), seg(traj.logp),
                         jax.tree.map(seg, traj.dist_params), seg(traj.reward * hyper.reward_scale),
-                        seg(traj.terminated), seg(traj.truncated), seg(next_values))
+                        seg(self.terminal(traj)), seg(traj.truncated), seg(next_values), seg(traj.value))
 
     def diagnose(self, params, batch: Batch, hyper: Hyper) -> dict[str, Array]:
         """Ratio statistics, sample and closed-form divergences and the penalty between the

@@ -55,7 +55,8 @@ def test_old_run_directory_reads_back(case, tmp_path):
 # options declared after tests/data/config_v0_1.yaml was written (issue 23: trpo, btrpo_natural,
 # adaptive beta's range); an old run directory gets their defaults
 ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping",
-               "env_workers"}  # issue 24: the host-env bridge's worker processes
+               "env_workers",  # issue 24: the host-env bridge's worker processes
+               "truncation", "vf_clip"}  # issue 34: PureJaxRL's conventions as options
 
 
 # ---- the derived sets and listings -------------------------------------------------------
@@ -74,7 +75,7 @@ OLD_HYPER_FIELDS = ("lr", "clip_eps", "beta", "beta_target", "ent_coef", "vf_coe
 
 def test_sweepable_sets_equal_the_old_hand_written_ones():
     """The derived sets are the old hand-written ones plus the options declared since."""
-    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC + ("cg_iters", "line_search_steps"))
+    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC + ("cg_iters", "line_search_steps", "truncation"))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
     assert config.SWEEP_TRACED == config.HYPER_FIELDS
     assert [h for h in config.HYPER_FIELDS if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)

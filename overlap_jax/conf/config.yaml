@@ -38,6 +38,7 @@ normalize_obs: true
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)
+truncation: bootstrap # truncated episodes in GAE: bootstrap from V(final obs) | terminate (as PureJaxRL)
 entropy: gaussian     # entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of tanh(u), one sample: brax)
 anneal_lr: true       # linear decay of lr to 0 over the run
 adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
@@ -59,6 +60,7 @@ max_h2: 0.0025        # btrpo_natural: H^2 = 1 - BC after the step (~ KL / 4 loc
 cg_damping: 0.1       # trpo / btrpo_natural: damping of the Fisher in conjugate gradient
 ent_coef: 0.0
 vf_coef: 0.5
+vf_clip: 0.0          # value clipping (PureJaxRL, CleanRL): max of the errors of V and of the clipped V; 0 = off
 gamma: 0.99
 gae_lambda: 0.95
 max_grad_norm: 0.5
