@@ -43,6 +43,9 @@ from scipy import stats  # noqa: E402
 
 from overlap_jax import config, loggers, train  # noqa: E402
 
+sys.path.insert(0, os.path.join(ROOT, "tests"))
+import learning  # noqa: E402  (tests/learning.py: the score of a seed)
+
 PJRL_CONFIG = {"LR": 2.5e-4, "NUM_ENVS": 4, "NUM_STEPS": 128, "TOTAL_TIMESTEPS": 5e5,
                "UPDATE_EPOCHS": 4, "NUM_MINIBATCHES": 4, "GAMMA": 0.99, "GAE_LAMBDA": 0.95,
                "CLIP_EPS": 0.2, "ENT_COEF": 0.01, "VF_COEF": 0.5, "MAX_GRAD_NORM": 0.5,
@@ -60,7 +63,7 @@ critic, advantages normalised per minibatch, the lr annealed per update)."""
 
 VARIANTS = {"default": "", "vf_clip": "vf_clip=0.2", "terminate": "truncation=terminate",
             "vf_clip+terminate": "vf_clip=0.2,truncation=terminate"}
-WINDOW = 10  # updates whose finished episodes make a seed's score
+WINDOW = learning.WINDOW  # updates whose finished episodes make a seed's score
 
 
 class _OneDone:
@@ -101,7 +104,9 @@ def purejaxrl_scores(path: str, seeds: int, total_steps: int) -> np.ndarray:
     info = jax.device_get(out["metrics"])  # [seeds, updates, steps, envs]
     done = info["returned_episode"][:, -WINDOW:].reshape(seeds, -1)
     ret = info["returned_episode_returns"][:, -WINDOW:].reshape(seeds, -1)
-    return (ret * done).sum(1) / np.maximum(done.sum(1), 1)
+    if (done.sum(1) == 0).any():
+        raise RuntimeError("a PureJaxRL seed ended no episode in the last 10 updates: widen WINDOW")
+    return (ret * done).sum(1) / done.sum(1)
 
 
 def our_scores(overrides: list[str], seeds: int, total_steps: int) -> np.ndarray:
@@ -110,8 +115,7 @@ def our_scores(overrides: list[str], seeds: int, total_steps: int) -> np.ndarray
     mem = loggers.InMemory()
     train.run(cfg, None, log=lambda *_: None, loggers=[mem])
     a = mem.arrays()
-    ret, n = a["episode_return"][:, -WINDOW:], a["episodes"][:, -WINDOW:]  # mean per update, count
-    return (ret * n).sum(1) / np.maximum(n.sum(1), 1)
+    return learning.window_score(a["episode_return"], a["episodes"], WINDOW)
 
 
 def describe(name: str, s: np.ndarray, ref: np.ndarray | None, secs: float) -> str:

@@ -320,3 +320,52 @@ def test_conventions_brax_sets_every_option_and_command_line_wins():
     ant = load("env=ant").static
     assert (ant.unroll_length, ant.recompute_adv, ant.obs_norm_update, ant.init) == (0, False, "after", "orthogonal")
     assert load("env=humanoid", "conventions=brax", "unroll_length=20").static.unroll_length == 20
+
+
+# ---- PureJaxRL's conventions, as options (truncation, vf_clip) --------------------------------
+
+
+def test_truncation_terminate_ends_the_return_at_a_time_limit():
+    """truncation=terminate: a truncated step's advantage is r - V(s), as at a termination (the
+    final observation's value is not read); the default bootstraps it from V(final obs). Both
+    equal GAE by hand from the same rollout (CartPole with a 5-step time limit)."""
+    from overlap_jax import gae
+
+    for mode in ("bootstrap", "terminate"):
+        tr, hyper, state = _init("env.episode_length=5", f"truncation={mode}")
+        _, traj, batch, nxt = tr.collect(state.params, state.obs_stats, state.env_state, state.key, hyper)
+        assert bool(traj.truncated.any())
+        ends = traj.terminated | traj.truncated
+        term = ends if mode == "terminate" else traj.terminated
+        want, _ = gae.gae(traj.reward * hyper.reward_scale, traj.value, nxt, term, ends,
+                          hyper.gamma, hyper.gae_lambda)
+        adv = np.asarray(batch.adv).reshape(traj.reward.shape)
+        np.testing.assert_allclose(adv, want, rtol=1e-5, atol=1e-6)
+        at = np.asarray(traj.truncated)
+        r_minus_v = np.asarray(traj.reward * hyper.reward_scale - traj.value)[at]
+        if mode == "terminate":
+            np.testing.assert_allclose(adv[at], r_minus_v, rtol=1e-5, atol=1e-6)
+        else:
+            assert np.all(np.abs(adv[at] - r_minus_v) > 1e-3)  # V(final obs) enters
+
+
+def test_value_clipping_against_hand_computed():
+    """vf_clip > 0: per sample the larger of (V - target)^2 and (V_old + clip(V - V_old, +-c) -
+    target)^2, halved and averaged; vf_clip = 0 is the plain squared error; a sample whose V moved
+    past the clip towards its target gets no gradient (its clipped error is the larger)."""
+    from overlap_jax import rules
+
+    v, t, old = np.array([1.0, 0.1, 2.0, -1.0]), np.array([3.0, 0.5, 0.0, -1.2]), np.array([0.5, 0.2, 2.1, -0.4])
+    c = 0.2
+    clipped = old + np.clip(v - old, -c, c)
+    want = 0.5 * np.mean(np.maximum((v - t) ** 2, (clipped - t) ** 2))
+    got = rules.value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), c)
+    np.testing.assert_allclose(float(got), want, rtol=1e-6)
+    plain = rules.value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), 0.0)
+    np.testing.assert_allclose(float(plain), 0.5 * np.mean((v - t) ** 2), rtol=1e-6)
+    g = np.asarray(jax.grad(lambda x: rules.value_loss(x, jnp.asarray(t), jnp.asarray(old), c))(jnp.asarray(v)))
+    # sample 0 moved +0.5 (> c) towards its target 3: the clipped error 2.3^2 is the larger, no gradient;
+    # sample 3 moved -0.6 (> c) towards its target -1.2, to -1.0: unclipped error 0.04 < clipped 0.36, no gradient;
+    # samples 1 and 2 (moved -0.1, within c) have the plain gradient (v - t) / n
+    assert g[0] == 0.0 and g[3] == 0.0
+    np.testing.assert_allclose(g[1:3], (v[1:3] - t[1:3]) / 4, rtol=1e-6)
