@@ -3,7 +3,7 @@
     git clone https://github.com/luchris429/purejaxrl /tmp/purejaxrl     # not part of this repo
     python experiments/purejaxrl_cartpole.py --purejaxrl /tmp/purejaxrl --seeds 32
     python experiments/purejaxrl_cartpole.py --purejaxrl /tmp/purejaxrl --seeds 32 \\
-        --variant default= --variant pjrl=truncation=terminate,vf_clip=0.2
+        --variant default= --variant pjrl=conventions=purejaxrl
 
 Both run in this process, each as one program vmapped over ``--seeds`` seeds: PureJaxRL's
 ``make_train`` unmodified (its ``__main__`` config, 4 envs x 128 steps, 4 epochs x 4 minibatches,
@@ -62,7 +62,9 @@ defaults: orthogonal gains sqrt 2 / 0.01 / 1, one Adam and one global-norm clip 
 critic, advantages normalised per minibatch, the lr annealed per update)."""
 
 VARIANTS = {"default": "", "vf_clip": "vf_clip=0.2", "terminate": "truncation=terminate",
-            "vf_clip+terminate": "vf_clip=0.2,truncation=terminate"}
+            "conventions=purejaxrl": "conventions=purejaxrl"}
+"""Ours as is, then each of PureJaxRL's two differing conventions alone, then both
+(``conventions=purejaxrl``: vf_clip=0.2, truncation=terminate; normalize_obs=false is in OURS)."""
 WINDOW = learning.WINDOW  # updates whose finished episodes make a seed's score
 
 
@@ -140,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     t = time.perf_counter()
     ref = purejaxrl_scores(a.purejaxrl, a.seeds, a.total_steps)
     print(describe("PureJaxRL ppo.py", ref, None, time.perf_counter() - t), flush=True)
-    table = {"purejaxrl": ref}
+    table = {"purejaxrl ppo.py": ref}
     for name, extra in variants.items():
         t = time.perf_counter()
         s = our_scores([x for x in extra.split(",") if x], a.seeds, a.total_steps)
@@ -153,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             w.writerow(["variant", "overrides", "seed", "score"])
             for name, s in table.items():
                 for i, v in enumerate(s):
-                    w.writerow([name, "" if name == "purejaxrl" else variants[name], i, round(float(v), 3)])
+                    w.writerow([name, "" if name == "purejaxrl ppo.py" else variants[name], i, round(float(v), 3)])
     return 0
 
 

@@ -115,4 +115,7 @@ LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total
                                           "eval_every=0", "progress=false"),
                      seeds=2, threshold=-100, need=2, runner="cli")
 
-CHECKS = {c.name: c for c in (CARTPOLE_BPPO, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER)}
+CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=100000"),
+                     seeds=4, threshold=475, need=2)
+
+CHECKS = {c.name: c for c in (CARTPOLE_BPPO, CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER)}

@@ -46,7 +46,7 @@ BAD = [
     (["entropy=tanh"], "entropy must be one of gaussian, tanh_sample"),
     (["env=mountain_car_continuous", "network.squash=clip", "entropy=tanh_sample"],
      "entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs network.squash=tanh"),
-    (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default"),
+    (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default, purejaxrl"),
     (["noequals"], "key=value"),
 ]
 
