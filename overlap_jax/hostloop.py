@@ -48,8 +48,18 @@ class StopRequest:
 
     def __init__(self) -> None:
         self.signal: str | None = None
+        self.training = False  # set once the first chunk starts: from then on, stop at a chunk end
         self._old: dict = {}
         self._outer: StopRequest | None = None
+
+    def check(self, stage: str, run_dir: str | None = None, resume: bool = False) -> None:
+        """Before training starts (``training`` unset), a pending stop request ends the command
+        here: ``runs.Interrupted`` (one line, exit code 128 + the signal's number). ``stage``
+        says where, e.g. "while planning memory"."""
+        if self.signal is not None and not self.training:
+            again = f"; the run is as it was: resume with: python -m overlap_jax.train resume={run_dir}" \
+                if resume and run_dir else ""
+            raise runs.Interrupted(self.signal, f"{stage}, before training started: nothing was trained{again}")
 
     def _handle(self, signum, frame) -> None:
         if self.signal is not None and signum == signal.SIGINT:
@@ -349,7 +359,7 @@ class Job:
         storage error says how to resume."""
         ckpt_at = set(checkpoint_updates(self.N, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
         bar = Progress(self.N * book.plan.chunks, self.cfg.progress, self.log, book.span0 * self.N + book.start)
-        stopped = None
+        stopped, stop.training = None, True
         try:
             for i in range(book.span0, book.plan.chunks):  # one span unless memory is short
                 stopped = self.train_span(book, out, i, bar, stop, stop_after, run_dir, ckpt_at)

@@ -45,6 +45,7 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import functools
+import io
 import json
 import math
 import os
@@ -135,9 +136,14 @@ def _read_json(path: str) -> dict:
     return d
 
 
-def _read_csv(path: str, required: Sequence[str]):
+def _read_csv(path: str, required: Sequence[str], cut: list[str] | None = None):
+    """A run CSV as a DataFrame; a last line cut off mid-write is left out and its note appended
+    to ``cut`` (``runs.read_csv_lines``); damage inside it is ``ConfigError``."""
     try:
-        df = pd.read_csv(runs.csv_path(path))
+        lines, note = runs.read_csv_lines(runs.csv_path(path))
+        df = pd.read_csv(io.StringIO("".join(lines)))
+        if note and cut is not None:
+            cut.append(note)
     except FileNotFoundError:
         raise ConfigError(f"{path}: missing") from None
     except (OSError, ValueError) as e:  # pandas' EmptyDataError / ParserError are ValueErrors
@@ -215,10 +221,11 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
                 raise ConfigError(f"{rd}/summary.json: no '{k}'")
         env, algo = summary["env"], summary["algo"]
         rows = _row_table(summary, rd)
-        metrics = _read_csv(os.path.join(rd, "metrics.csv"), ("seed", "update", "env_steps"))
+        cut: list[str] = []  # notes of CSVs cut off mid-line
+        metrics = _read_csv(os.path.join(rd, "metrics.csv"), ("seed", "update", "env_steps"), cut)
         ev = None
         if os.path.isfile(os.path.join(rd, "eval.csv")):
-            ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"))
+            ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut)
         if "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
             seed_to_row = {r["seed"]: r["row"] for r in rows}
             metrics.insert(0, "row", metrics["seed"].map(seed_to_row))
@@ -255,7 +262,8 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
         runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
                           "env_steps": int(metrics["env_steps"].max()),
                           "eval": ev is not None or "final_eval_return_det" in summary,
-                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"])})
+                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
+                          "truncated": cut})
     scores = pd.DataFrame(score_rows)
     scores["method"] = _method_labels(scores)
     scores = scores.drop(columns="_config")
@@ -787,6 +795,7 @@ def _run_status_text(r: dict) -> str:
         parts.append(f"{r['failed_rows']} of {r['rows']} rows failed {FAILED_MARK}")
     if r.get("interrupted"):
         parts.append(f"interrupted at {r['updates_done']}/{r['num_updates']} updates {INTERRUPTED_MARK}")
+    parts += [f"not complete: {t}" for t in r.get("truncated") or ()]
     return "; ".join(parts) or "complete"
 
 
@@ -797,6 +806,9 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     report.md. Input errors raise ``ConfigError`` before anything is written. Failed rows and
     interrupted runs are marked wherever a number of theirs is shown (``Marks``)."""
     res = load(paths, eval)
+    for t in (t for r in res.runs for t in r.get("truncated") or ()):
+        print(f"overlap_jax.report: warning: {t}; reported without that line, and not as complete",
+              file=sys.stderr)
     ref = load_reference(reference)
     if not isinstance(reps, int) or reps < 10:
         raise ConfigError(f"--reps must be an integer >= 10, got {reps!r}")

@@ -57,15 +57,35 @@ def row_inputs(cfg: Config, rows: Sequence[Row]) -> tuple[jax.Array, Hyper]:
     key is its swept value, else its algo's (multi-algo programs: ``cfg.algo_hyper``, as
     ``algo=<id>`` would give), else ``cfg.hyper``'s; ``algo_index`` says which of
     ``cfg.static.algo_ids`` it trains."""
-    keys = jnp.stack([jax.random.PRNGKey(r.seed) for r in rows])
-    ids = cfg.static.algo_ids
-    per_algo = dict(cfg.algo_hyper)
-    base = [per_algo.get(r.hyper.get("algo"), cfg.hyper) for r in rows]
-    cols = {name: [float(r.hyper.get(name, getattr(b, name))) for r, b in zip(rows, base)]
-            for name in HYPER_FIELDS}
-    index = [ids.index(r.hyper["algo"]) if len(ids) > 1 else 0 for r in rows]
-    return keys, Hyper(**{k: jnp.asarray(v, jnp.float32) for k, v in cols.items()},
-                       algo_index=jnp.asarray(index, jnp.int32))
+    keys = prng_keys([r.seed for r in rows])
+    cache: dict = {}  # the rows of one grid point share their values: computed once per point
+    values = [_row_values(cfg, r, cache) for r in rows]
+    table = np.asarray([v[0] for v in values], np.float32).reshape(len(rows), len(HYPER_FIELDS))
+    index = np.asarray([v[1] for v in values], np.int32)
+    return keys, Hyper(**{k: jnp.asarray(table[:, i]) for i, k in enumerate(HYPER_FIELDS)},
+                       algo_index=jnp.asarray(index))
+
+
+def _row_values(cfg: Config, r: Row, cache: dict) -> tuple[tuple[float, ...], int]:
+    """(every traced value, algo index) of row ``r``, looked up in ``cache`` by its swept values."""
+    at = tuple(sorted((k, repr(v)) for k, v in r.hyper.items()))
+    if at not in cache:
+        ids = cfg.static.algo_ids
+        base = dict(cfg.algo_hyper).get(r.hyper.get("algo"), cfg.hyper)
+        cache[at] = (tuple(float(r.hyper.get(n, getattr(base, n))) for n in HYPER_FIELDS),
+                     ids.index(r.hyper["algo"]) if len(ids) > 1 else 0)
+    return cache[at]
+
+
+def prng_keys(seeds: Sequence[int]) -> jax.Array:
+    """``PRNGKey(s)`` for every seed, [R, 2], in one vectorised call: the same keys bit for bit
+    (tested), where stacking R keys built one by one takes time quadratic in R (minutes for
+    100,000 rows). A Python int seed is taken modulo 2**32 without x64, as ``PRNGKey`` does."""
+    if jax.config.jax_enable_x64:
+        arr = np.asarray(seeds, np.int64)
+    else:
+        arr = np.asarray([int(s) % 2**32 for s in seeds], np.uint32)
+    return jax.vmap(jax.random.PRNGKey)(jnp.asarray(arr))
 
 
 def hp_keys(cfg: Config) -> list[str]:

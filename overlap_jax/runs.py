@@ -29,6 +29,7 @@ import csv
 import datetime as _dt
 import fnmatch
 import gc
+import gzip
 import io
 import json
 import logging
@@ -41,9 +42,10 @@ import tempfile
 import threading
 import time
 import traceback
+import warnings
 from collections import Counter
 from importlib import metadata
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 import yaml
@@ -70,6 +72,18 @@ class RunFailed(RuntimeError):
     Its message is one line; the command line exits with code 3."""
 
 
+class Interrupted(RuntimeError):
+    """A stop request (SIGINT / SIGTERM) that ends the command at once: before training started,
+    or a second Ctrl-C. Its message is one line, "stopped by <signal> <what>"; the exit code is
+    128 + the signal's number."""
+
+    def __init__(self, signal_name: str, what: str):
+        import signal as _signal
+
+        self.code = 128 + int(getattr(_signal, signal_name, _signal.SIGINT))
+        super().__init__(f"stopped by {signal_name} {what}")
+
+
 def default_run_dir(cfg: Config) -> str:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     env = re.sub(r"[^A-Za-z0-9_.-]", "_", cfg.static.env)  # gymnasium:ALE/Pong-v5 -> one folder
@@ -88,35 +102,110 @@ def check_writable(path: str) -> None:
         raise ConfigError(f"cannot write to run_dir {path!r}: {e.strerror or e}") from None
 
 
+# ---- the run directory's lock: one process trains into a run directory at a time ---------
+
+LOCK_FILE = ".lock"  # RUN_DIR/.lock: held (flock) by the process training there; removed at its end
+_HELD: dict[str, int] = {}  # realpath of a run directory -> the open lock file this process holds
+
+
+def lock_run_dir(path: str) -> None:
+    """Hold ``path``'s exclusive lock (``RUN_DIR/.lock``, an ``flock`` the kernel releases
+    however the process ends, SIGKILL included) until ``unlock_run_dir``; idempotent within a
+    process. A lock file left by a dead process (its pid inside) is stale: taken over. Another
+    live holder: ``ConfigError`` (one line, naming its pid). ``path`` must exist."""
+    import fcntl
+
+    real = os.path.realpath(path)
+    if real in _HELD:
+        return
+    lock = os.path.join(path, LOCK_FILE)
+    for _ in range(10):  # retried only if the file was replaced under us (a holder released it)
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise ConfigError(f"cannot write to run_dir {path!r}: {e.strerror or e}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 400).decode(errors="replace").strip() or "a process that is starting"
+            os.close(fd)
+            raise ConfigError(f"run_dir {path!r} is in use by another overlap_jax process ({holder}); "
+                              "wait for it to end, or choose another run_dir") from None
+        try:
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    else:
+        raise ConfigError(f"could not lock run_dir {path!r}: its {LOCK_FILE} kept changing")
+    stamp = _dt.datetime.now().isoformat(timespec="seconds")
+    os.ftruncate(fd, 0)
+    os.write(fd, f"pid {os.getpid()} since {stamp}: {command_line()}\n".encode())
+    _HELD[real] = fd
+
+
+def unlock_run_dir(path: str) -> None:
+    """Release ``path``'s lock if this process holds it (its lock file is removed first)."""
+    fd = _HELD.pop(os.path.realpath(path), None)
+    if fd is None:
+        return
+    try:
+        os.remove(os.path.join(path, LOCK_FILE))
+    except OSError:
+        pass
+    os.close(fd)
+
+
+def unlock_all() -> None:
+    """Release every run directory lock this process holds (a command's end)."""
+    for real in list(_HELD):
+        unlock_run_dir(real)
+
+
 def _run_entries(path: str) -> list[str]:
     return sorted(n for n in os.listdir(path)
                   if n in RUN_FILES or any(fnmatch.fnmatch(n, p) for p in RUN_FILE_PATTERNS))
 
 
 def prepare(cfg: Config) -> str:
-    """Create the run directory (call it after the config validated, before any compilation).
+    """Create the run directory and lock it for this process (``lock_run_dir``; call it after
+    the config validated, before any compilation; ``train.run`` releases the lock at its end).
 
-    Refuses a non-empty existing directory with a one-line ``ConfigError`` unless
-    ``cfg.overwrite``; then only an overlap_jax run directory (one holding config.yaml) is
-    accepted, and only the files a run writes (``RUN_FILES``) are removed, after the directory
-    proved writable. Unwritable locations are refused too.
+    Refuses, with a one-line ``ConfigError``: a run directory another process holds; a
+    non-empty existing directory unless ``cfg.overwrite``, and then one that is not an
+    overlap_jax run directory (no config.yaml); only the files a run writes (``RUN_FILES``) are
+    removed. Unwritable locations are refused too.
     """
     path = cfg.run_dir or default_run_dir(cfg)
     if os.path.exists(path) and not os.path.isdir(path):
         raise ConfigError(f"run_dir {path!r} exists and is not a directory")
-    if os.path.isdir(path) and os.listdir(path):
-        if not cfg.overwrite:
-            raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another "
-                              f"run_dir, resume it with resume={path}, or pass overwrite=true")
-        if not any(os.path.exists(os.path.join(path, f)) for f in ("config.yaml", "sweep.json")):
-            raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml "
-                              "or sweep.json); refusing to overwrite it")
-        check_writable(path)
-        for name in _run_entries(path):
-            p = os.path.join(path, name)
-            shutil.rmtree(p) if os.path.isdir(p) else os.remove(p)
-    check_writable(path)
+    check_writable(path)  # creates it
+    held = os.path.realpath(path) in _HELD
+    lock_run_dir(path)  # before looking inside: a second process on it is refused here
+    try:
+        _clear(cfg, path)
+    except BaseException:
+        if not held:
+            unlock_run_dir(path)
+        raise
     return path
+
+
+def _clear(cfg: Config, path: str) -> None:
+    """``prepare``'s check of a run directory's contents, and ``overwrite``'s removal."""
+    if not [n for n in os.listdir(path) if n != LOCK_FILE]:
+        return
+    if not cfg.overwrite:
+        raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another "
+                          f"run_dir, resume it with resume={path}, or pass overwrite=true")
+    if not any(os.path.exists(os.path.join(path, f)) for f in ("config.yaml", "sweep.json")):
+        raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml "
+                          "or sweep.json); refusing to overwrite it")
+    for name in _run_entries(path):
+        p = os.path.join(path, name)
+        shutil.rmtree(p) if os.path.isdir(p) else os.remove(p)
 
 
 def _write_atomic(path: str, text: str) -> None:
@@ -164,16 +253,61 @@ def append_text(path: str, text: str) -> None:
         raise StorageError(f"could not write {path}: {e.strerror or e}; its earlier rows are intact") from None
 
 
+class CsvLines(NamedTuple):
+    """A run CSV's lines (header first, line ends kept) without a last line cut off mid-write,
+    and ``cut``: one sentence saying which line was cut and in which update (None if whole)."""
+
+    lines: list[str]
+    cut: str | None
+
+
+def read_csv_lines(path: str) -> CsvLines:
+    """The lines of a run CSV (metrics.csv, eval.csv, either gzipped). A last line with no line
+    end, or fewer cells than the header, is what a process killed while appending leaves: it is
+    left out and ``cut`` says so. Damage inside the file is ``ConfigError`` (one line): the
+    header again (two processes wrote into one run directory) or a line of the wrong width."""
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt", newline="") as f:
+        lines = f.read().splitlines(keepends=True)
+    if not lines:
+        return CsvLines(lines, None)
+    width, cut = lines[0].count(","), None
+    last = lines[-1]
+    if len(lines) > 1 and (not last.endswith("\n") or last.count(",") < width):
+        lines.pop()
+        cut = f"{path} is truncated: line {len(lines) + 1} is cut off mid-line ({_cut_update(lines, last)})"
+    for i, ln in enumerate(lines[1:], 2):
+        if ln == lines[0]:
+            raise ConfigError(f"{path} is corrupt: line {i} repeats its header (two processes wrote "
+                              "into this run directory); its metrics are mixed: train again into a new run_dir")
+        if ln.count(",") != width:
+            raise ConfigError(f"{path} is corrupt: line {i} has {ln.count(',') + 1} cells, the header "
+                              f"{width + 1}; repair or remove that line")
+    return CsvLines(lines, cut)
+
+
+def _cut_update(lines: list[str], cut: str) -> str:
+    """Which update a cut-off line was writing ("while writing update U" where its update cell
+    is whole, else "after update U" of the last whole line)."""
+    col = next(csv.reader([lines[0]])).index("update") if "update" in lines[0] else None
+    cells = cut.rstrip("\r\n").split(",")
+    if col is not None and len(cells) > col + 1 and cells[col].isdigit():
+        return f"while writing update {cells[col]}"
+    if col is not None and len(lines) > 1:
+        return f"after update {lines[-1].split(',')[col]}"
+    return "no whole line before it"
+
+
 def truncate_csv(path: str, last_update: int, first_row: int = 0, end_row: int | None = None) -> int:
     """Drop the lines of a run CSV (metrics.csv, eval.csv) that a resume from a checkpoint after
     ``last_update`` updates of rows [first_row, end_row) recomputes: those rows' lines above
     ``last_update`` and every line of a row from ``end_row`` on (later memory spans); lines of
     rows before ``first_row`` (finished spans) stay. Files without a ``row`` column: every line
-    above ``last_update``. Atomic: a temporary file replaces it. Returns the lines dropped."""
+    above ``last_update``. A last line cut off mid-write goes too; a corrupt file is refused
+    (``read_csv_lines``). Atomic: a temporary file replaces it. Returns the lines dropped."""
     if not os.path.exists(path):
         return 0
-    with open(path, newline="") as f:
-        lines = f.read().splitlines(keepends=True)
+    lines, cut = read_csv_lines(path)
     if not lines:
         return 0
     header = next(csv.reader([lines[0]]))
@@ -188,12 +322,12 @@ def truncate_csv(path: str, last_update: int, first_row: int = 0, end_row: int |
         return r < first_row or ((end_row is None or r < end_row) and int(cells[col]) <= last_update)
 
     keep = [lines[0]] + [ln for ln in lines[1:] if keep_line(ln)]
-    if len(keep) < len(lines):
+    if len(keep) < len(lines) or cut:
         try:
             _write_atomic(path, "".join(keep))
         except OSError as e:
             raise StorageError(f"could not rewrite {path}: {e.strerror or e}; it is unchanged") from None
-    return len(lines) - len(keep)
+    return len(lines) - len(keep) + bool(cut)
 
 
 class MetricsWriter:
@@ -291,10 +425,16 @@ def csv_path(path: str) -> str:
 
 
 def read_metrics(run_dir: str, filename: str = "metrics.csv"):
-    """``metrics.csv`` (or ``eval.csv``; either may be gzipped: ``csv_path``) as a pandas DataFrame."""
+    """``metrics.csv`` (or ``eval.csv``; either may be gzipped: ``csv_path``) as a pandas
+    DataFrame. A last line cut off mid-write is left out, with a warning that says so; a corrupt
+    file (a second header, a line of the wrong width) is one line of ``ConfigError``
+    (``read_csv_lines``)."""
     import pandas as pd  # deferred: ~0.4 s, and the training path (which imports runs) never reads a CSV
 
-    return pd.read_csv(csv_path(os.path.join(run_dir, filename)))
+    lines, cut = read_csv_lines(csv_path(os.path.join(run_dir, filename)))
+    if cut:
+        warnings.warn(cut + "; read without it", stacklevel=2)
+    return pd.read_csv(io.StringIO("".join(lines)))
 
 
 def command_line() -> str:
@@ -442,11 +582,14 @@ def cli_exit(body: Callable[[Boundary], Any]) -> int:
         try:
             body(b)
             exc: Exception | None = None
+        except KeyboardInterrupt:  # a second Ctrl-C, or one outside a stop request's reach
+            exc = Interrupted("SIGINT", "at once" + (f"; what was written is in {b.run_dir}" if b.run_dir else ""))
         except Exception as e:  # noqa: BLE001 - the one place where errors become exit codes
             exc = e
             if b.held or _third_party(e):  # a library failed: let its threads finish first
                 b.settle()
-    known = next((c for t, c in EXIT_CODES if isinstance(exc, t)), None)
+    known = exc.code if isinstance(exc, Interrupted) else next(
+        (c for t, c in EXIT_CODES if isinstance(exc, t)), None)
     if exc is None or (known is None and b.run_dir is None):
         b.release()
         if exc is not None:  # a bug before any run directory exists: the ordinary traceback
@@ -459,5 +602,5 @@ def cli_exit(body: Callable[[Boundary], Any]) -> int:
         msg = str(exc)
     if b.held or known is None or (b.run_dir and _third_party(exc)):
         msg += b.write_log(exc)
-    print(f"overlap_jax: error: {msg}", file=sys.stderr)
+    print(f"overlap_jax: {'' if isinstance(exc, Interrupted) else 'error: '}{msg}", file=sys.stderr)
     return 1 if known is None else known

@@ -46,18 +46,26 @@ def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False
     ``stop_after`` updates (for tests), stop the run at the next chunk boundary with a
     checkpoint. ``loggers`` get every chunk's metrics too (e.g. ``loggers.InMemory()``).
     """
-    with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
-        if cfg.static_sweep:
-            return _run_static_sweep(cfg, run_dir, log, resume, stop, stop_after)
-        return _run(cfg, run_dir, log, resume, stop_after, stop, loggers)
+    if run_dir:  # one process trains into a run directory (held already after runs.prepare)
+        runs.lock_run_dir(run_dir)
+    try:
+        with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
+            if cfg.static_sweep:
+                return _run_static_sweep(cfg, run_dir, log, resume, stop, stop_after)
+            return _run(cfg, run_dir, log, resume, stop_after, stop, loggers)
+    finally:
+        if run_dir:
+            runs.unlock_run_dir(run_dir)
 
 
 def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | None,
          stop: StopRequest, loggers: Sequence = ()) -> dict[str, Any]:
     """One program's rows, trained by the host loop's named steps (``overlap_jax.hostloop``)."""
     job = Job.start(cfg, log)
+    stop.check("while building the program", run_dir, resume)  # a signal before training: stop now
     book = job.restore(run_dir) if resume else job.fresh()
     log(memory.describe(book.plan, job.n, job.prog.devices))
+    stop.check("after planning memory", run_dir, resume)
     with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
         job.compile(book, resume)
         stopped = job.train(book, out, stop, stop_after, run_dir)
@@ -182,26 +190,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
     def body(edge: runs.Boundary) -> None:
-        config_lib.check_unique(argv)  # Hydra would silently take the last of a repeated key
-        resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
-        if resume not in (None, "", "null"):
-            rest = [a for a in argv if not a.startswith("resume=")]
-            note = finished_note(resume, read_run_config(resume, rest))
-            if note:
-                print(note)
-                return
-            cfg = resume_config(resume, rest)
-            edge.run_dir = resume
-            summary = run(cfg, resume, resume=True)
-        else:
-            cfg = config_lib.load(argv)
-            if cfg.static_sweep:  # compose and validate every program before anything is created
-                sweep.programs(cfg)
-            edge.run_dir = runs.prepare(cfg)
-            summary = run(cfg, edge.run_dir)
-        _check_scored(summary, edge.run_dir)
+        with StopRequest() as stop:  # Ctrl-C / SIGTERM before training: stop at the next stage
+            try:
+                summary = _command(argv, edge, stop)
+            finally:
+                runs.unlock_all()
+        if summary is not None:
+            _check_scored(summary, edge.run_dir)
 
     return runs.cli_exit(body)
+
+
+def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[str, Any] | None:
+    """The command line's run: a new one (``runs.prepare`` locks its directory) or a resume
+    (its directory locked before anything in it is read); None when there is nothing to do."""
+    config_lib.check_unique(argv)  # Hydra would silently take the last of a repeated key
+    resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
+    if resume not in (None, "", "null"):
+        rest = [a for a in argv if not a.startswith("resume=")]
+        if os.path.isdir(resume):
+            runs.lock_run_dir(resume)
+        note = finished_note(resume, read_run_config(resume, rest))
+        if note:
+            print(note)
+            return None
+        cfg = resume_config(resume, rest)
+        stop.check("while checking the checkpoint", resume, True)
+        edge.run_dir = resume
+        return run(cfg, resume, resume=True)
+    cfg = config_lib.load(argv)
+    if cfg.static_sweep:  # compose and validate every program before anything is created
+        sweep.programs(cfg)
+    stop.check("while reading the configuration")  # before prepare: nothing created yet
+    edge.run_dir = runs.prepare(cfg)
+    return run(cfg, edge.run_dir)
 
 
 if __name__ == "__main__":

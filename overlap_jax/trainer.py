@@ -446,8 +446,10 @@ def metric_names(rule: Any) -> tuple[str, ...]:
 
 def seed_keys(seed: int, seeds: int) -> Array:
     """Keys for seeds ``seed, ..., seed + seeds - 1``: seed k of a vmapped run uses the same key
-    as ``seeds=1 seed=seed+k``."""
-    return jnp.stack([jax.random.PRNGKey(seed + i) for i in range(seeds)])
+    as ``seeds=1 seed=seed+k`` (``rows.prng_keys``: one vectorised call)."""
+    from overlap_jax.rows import prng_keys
+
+    return prng_keys(range(seed, seed + seeds))
 
 
 __all__ = ["EVAL_NAMES", "METRIC_NAMES", "NONFINITE_BITS", "EvalResult", "TrainState", "Trainer",

@@ -429,3 +429,114 @@ def test_ablation_tables_leave_failed_rows_out():
     md = ablation.table_markdown(recs, clip, args, "MountainCarContinuous-v0").splitlines()
     assert md[-3] == "| 0.2 | 8192 | 3e-4 | 90.0 † | 80.0 † | 21.1 | failed † | failed † | -15.1 |"
     assert md[-1].startswith("† 3 of 4 rows of these cells were stopped by the NaN/Inf guard")
+
+
+# ---- issue 33: a locked run directory, corrupt CSVs, stop requests before training ---------
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _hold_lock(d: str):
+    """Another process holding run directory ``d``'s lock (as a training process does)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, time; from overlap_jax import runs; runs.lock_run_dir(sys.argv[1]); "
+            "print('held', flush=True); time.sleep(120)")
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-c", code, d], stdout=subprocess.PIPE, text=True, env=env)
+    assert p.stdout.readline() == "held\n"
+    return p
+
+
+def test_a_locked_run_dir_is_refused_and_a_dead_holder_taken_over(tmp_path):
+    """A second process on a run directory (a new run, overwrite=true, resume=) is refused in
+    one line, exit 2, before anything is read, written or removed; once the holder dies by
+    SIGKILL its lock file (its pid inside) is stale and taken over; release removes it."""
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.yaml").write_text("precious")
+    p = _hold_lock(str(d))
+    try:
+        for argv in (TINY + [f"run_dir={d}"], TINY + [f"run_dir={d}", "overwrite=true"], [f"resume={d}"]):
+            rc, out, err = _main(argv)
+            assert rc == 2 and len(err.splitlines()) == 1, err
+            assert f"is in use by another overlap_jax process (pid {p.pid} since" in err, err
+        assert sorted(os.listdir(d)) == [".lock", "config.yaml"]
+        assert (d / "config.yaml").read_text() == "precious"
+    finally:
+        p.kill()
+        p.wait()
+    assert f"pid {p.pid} " in (d / ".lock").read_text()  # left by the killed holder
+    runs.lock_run_dir(str(d))
+    assert f"pid {os.getpid()} " in (d / ".lock").read_text()
+    runs.unlock_run_dir(str(d))
+    assert sorted(os.listdir(d)) == ["config.yaml"]
+
+
+HEADER = "row,seed,update,env_steps,episode_return\n"
+WHOLE = HEADER + "0,0,1,64,1.5\n1,1,1,64,2.5\n"
+
+
+def test_a_csv_with_a_second_header_is_one_line(tmp_path):
+    """Two processes' lines in one metrics.csv (what an unlocked run directory got): reading it
+    and resuming from it say so in one line, instead of a pandas frame of strings or
+    ``invalid literal for int() with base 10: 'row'``."""
+    (tmp_path / "metrics.csv").write_text(WHOLE + HEADER + "0,1,1,64,9.0\n")
+    with pytest.raises(config.ConfigError, match="line 4 repeats its header .two processes wrote"):
+        runs.read_metrics(str(tmp_path))
+    with pytest.raises(config.ConfigError, match="line 4 repeats its header"):
+        runs.truncate_csv(str(tmp_path / "metrics.csv"), 1)
+    (tmp_path / "metrics.csv").write_text(WHOLE + "0,0,2,12\n" + "1,1,2,128,3.5\n")
+    with pytest.raises(config.ConfigError, match="line 4 has 4 cells, the header 5"):
+        runs.read_metrics(str(tmp_path))
+
+
+def test_a_csv_cut_mid_line_is_read_without_that_line(tmp_path):
+    """The last line of a process killed while appending: read without it (a warning says which
+    line and update), dropped by a resume's truncation."""
+    path = tmp_path / "metrics.csv"
+    for cut, where in (("0,0,2,128,1.", "while writing update 2"), ("0,0,2", "after update 1")):
+        path.write_text(WHOLE + cut)
+        with pytest.warns(UserWarning, match=f"line 4 is cut off mid-line .{where}"):
+            df = runs.read_metrics(str(tmp_path))
+        assert df["update"].tolist() == [1, 1] and df["episode_return"].tolist() == [1.5, 2.5]
+        assert runs.truncate_csv(str(path), 1) == 1 and path.read_text() == WHOLE
+
+
+def test_report_over_a_cut_csv_says_so_and_not_complete(cartpole_run, tmp_path, capsys):
+    d = _copy(cartpole_run[0], tmp_path / "run")
+    text = open(os.path.join(d, "metrics.csv")).read()
+    n = text.count("\n")
+    with open(os.path.join(d, "metrics.csv"), "w") as f:
+        f.write(text[:-40])  # the last line (row 1, update 32) cut
+    rc = report.main([d, "--out", str(tmp_path / "rep"), "--reps", "20"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 0 and len(err.splitlines()) == 1, err
+    assert f"metrics.csv is truncated: line {n} is cut off mid-line (while writing update 32)" in err
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| complete |" not in md and "not complete: " in md
+
+
+def test_a_stop_request_before_training_ends_at_once(tmp_path, monkeypatch):
+    """SIGTERM while the program is built (here: sent by the stage itself): exit 128 + 15 with
+    one line, nothing trained or written, the lock released; before, the run compiled and
+    trained a first chunk."""
+    import signal
+
+    from overlap_jax import hostloop
+
+    start = hostloop.Job.start.__func__
+
+    def start_then_signal(cls, cfg, log):
+        job = start(cls, cfg, log)
+        signal.raise_signal(signal.SIGTERM)
+        return job
+
+    monkeypatch.setattr(hostloop.Job, "start", classmethod(start_then_signal))
+    d = tmp_path / "run"
+    rc, out, err = _main(TINY + [f"run_dir={d}"])
+    assert rc == 128 + signal.SIGTERM, err
+    assert err.splitlines() == ["overlap_jax: stopped by SIGTERM while building the program, before "
+                                "training started: nothing was trained"]
+    assert os.listdir(d) == []

@@ -327,3 +327,36 @@ def test_static_sweep_runs_programs(tmp_path, separate_runs):
     assert list(df.columns[:6]) == ["row", "seed", "hp_num_steps", "hp_lr", "update", "env_steps"]
     assert (df.hp_num_steps == 8).all() and df["update"].max() == 2048 // (4 * 8)
     assert df.env_steps.max() == 2048
+
+
+def test_row_keys_are_the_per_row_keys():
+    """``rows.prng_keys`` (one vectorised call) gives ``PRNGKey(seed)`` of each row bit for bit,
+    also for seeds past 2**31 and 2**32."""
+    from overlap_jax import rows
+
+    seeds = [0, 1, 7, 2**31 - 1, 2**31, 2**32 - 1, 2**32 + 5, 10**12]
+    old = np.stack([np.asarray(jax.random.PRNGKey(s)) for s in seeds])
+    np.testing.assert_array_equal(np.asarray(rows.prng_keys(seeds)), old)
+    cfg = config.load(["seeds=3", "seed=11", "sweep.lr=[1e-4,1e-3]", "sweep.algo=[bppo,ppo]"])
+    r = rows.rows(cfg)
+    keys, hyper = rows.row_inputs(cfg, r)
+    np.testing.assert_array_equal(np.asarray(keys), np.stack([jax.random.PRNGKey(x.seed) for x in r]))
+    assert np.asarray(hyper.lr).tolist() == [np.float32(x.hyper["lr"]) for x in r]
+    assert np.asarray(hyper.algo_index).tolist() == [("bppo", "ppo").index(x.hyper["algo"]) for x in r]
+
+
+def test_100000_rows_plan_in_seconds():
+    """100,000 rows: their inputs and the memory plan line in seconds (stacking one key per row
+    took minutes: quadratic)."""
+    import time
+
+    from overlap_jax import memory
+    from overlap_jax.hostloop import Job
+
+    cfg = config.load(TINY[:1] + ["seeds=100000", "total_steps=128", "num_envs=4", "num_steps=32",
+                                  "network.policy_hidden=[8]", "network.value_hidden=[8]"])
+    t = time.perf_counter()
+    job = Job.start(cfg, quiet)
+    line = memory.describe(job.fresh().plan, job.n, job.prog.devices)
+    assert time.perf_counter() - t < 10
+    assert job.keys.shape == (100000, 2) and "100000 rows on 1 device(s)" in line
