@@ -32,6 +32,7 @@ from tqdm import tqdm
 from overlap_jax import checkpoint, devices, loggers, memory, program, rows as rows_lib, runs, tblog
 from overlap_jax import config as config_lib
 from overlap_jax.config import Config, ConfigError
+from overlap_jax.envs import host as envs_host
 from overlap_jax.stats import iqm
 from overlap_jax.trainer import EVAL_NAMES, NONFINITE_BITS
 
@@ -366,9 +367,12 @@ class Job:
                 if stopped:
                     break
         except runs.StorageError as e:
-            have = checkpoint.latest(run_dir) if run_dir else None
-            hint = f"; resume with: python -m overlap_jax.train resume={run_dir}" if have is not None else ""
-            raise runs.StorageError(f"{e}{hint}") from None
+            raise runs.StorageError(f"{e}{_resume_hint(run_dir)}") from None
+        except Exception as e:
+            failure = envs_host.take_failure()  # an env worker died: JAX's error says only "callback"
+            if failure is None:
+                raise
+            raise runs.RunError(f"{failure} while training {self.cfg.static.env}{_resume_hint(run_dir, True)}") from e
         finally:
             bar.close()
         return stopped
@@ -419,6 +423,15 @@ class Job:
         """Every row's final state (for in-process callers; not written to disk)."""
         st = book.states
         return st[0] if len(st) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *st)
+
+
+def _resume_hint(run_dir: str | None, intact: bool = False) -> str:
+    """"; [checkpoint N is intact;] resume with: ..." where ``run_dir`` has a checkpoint."""
+    have = checkpoint.latest(run_dir) if run_dir else None
+    if have is None:
+        return "; no checkpoint was written yet: train again" if intact and run_dir else ""
+    return (f"; checkpoint {have} is intact" if intact else "") + \
+        f"; resume with: python -m overlap_jax.train resume={run_dir}"
 
 
 def eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:

@@ -67,6 +67,11 @@ class StorageError(RuntimeError):
     survived."""
 
 
+class RunError(RuntimeError):
+    """Training stopped by a failure outside the program (an env worker process died); its
+    message is one line, says what survived and how to resume; exit code 1."""
+
+
 class RunFailed(RuntimeError):
     """Training ended but nothing can be scored: every row was stopped by the NaN/Inf guard.
     Its message is one line; the command line exits with code 3."""
@@ -444,7 +449,8 @@ def command_line() -> str:
 # ---- the command line's edge: one line per error -----------------------------------------
 
 # Libraries that print on their own (orbax logs through absl's logger; asyncio its task errors).
-THIRD_PARTY_LOGGERS = ("absl", "orbax", "asyncio", "tensorstore")
+# jax._src.callback logs the traceback of a failed host callback (a dead env worker) itself.
+THIRD_PARTY_LOGGERS = ("absl", "orbax", "asyncio", "tensorstore", "jax._src.callback")
 
 
 class _Hold(logging.Handler):
@@ -569,7 +575,7 @@ def _third_party(exc: BaseException) -> bool:
     return False
 
 
-EXIT_CODES = ((ConfigError, 2), (StorageError, 1), (RunFailed, 3))
+EXIT_CODES = ((ConfigError, 2), (StorageError, 1), (RunError, 1), (RunFailed, 3))
 
 
 def cli_exit(body: Callable[[Boundary], Any]) -> int:

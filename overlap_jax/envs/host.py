@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing
+import signal
 import threading
 from typing import Callable, Protocol
 
@@ -75,6 +76,9 @@ class ProcessBatch:
 
     def __init__(self, make: Callable[[int], HostBatch], n: int, workers: int):
         self.n = n
+        if workers > n:  # one env per worker at most
+            print(f"overlap_jax: env.workers={workers} is more than the {n} envs of this batch: "
+                  f"{n} workers step one env each", flush=True)
         sizes = [len(s) for s in np.array_split(np.arange(n), min(workers, n))]
         ctx = multiprocessing.get_context("spawn")
         self._conns, self._procs = [], []
@@ -87,9 +91,27 @@ class ProcessBatch:
         self._bounds = np.cumsum([0] + sizes)
 
     def _call(self, method: str, arrays: np.ndarray):
-        for c, a, b in zip(self._conns, self._bounds[:-1], self._bounds[1:]):
-            c.send((method, arrays[a:b]))
-        return [c.recv() for c in self._conns]
+        try:
+            for c, a, b in zip(self._conns, self._bounds[:-1], self._bounds[1:]):
+                c.send((method, arrays[a:b]))
+            return [c.recv() for c in self._conns]
+        except (OSError, EOFError) as e:  # a worker died (its pipe broke or closed)
+            raise WorkerDied(self._death()) from e
+
+    def _death(self) -> str:
+        """Which worker died and how (recorded for ``take_failure``: the error reaches the
+        training loop only as JAX's callback error)."""
+        text = "an env worker's pipe broke"
+        for i, p in enumerate(self._procs):
+            p.join(timeout=1.0)  # reaped at once if it is dead
+            if p.exitcode is not None:
+                code = p.exitcode
+                how = signal.Signals(-code).name if code < 0 else f"exit code {code}"
+                text = f"env worker {i + 1} of {len(self._procs)} (pid {p.pid}) died ({how})"
+                break
+        with _LOCK:
+            _FAILURES.append(text)
+        return text
 
     def reset(self, seeds: np.ndarray) -> np.ndarray:
         return np.concatenate(self._call("reset", seeds))
@@ -100,8 +122,28 @@ class ProcessBatch:
 
     def close(self) -> None:
         for c, p in zip(self._conns, self._procs):
-            c.send(("close", None))
+            try:
+                c.send(("close", None))
+            except OSError:  # died already
+                pass
             p.join(timeout=10)
+
+
+class WorkerDied(RuntimeError):
+    """An env worker process ended while its envs were in use; the message says which and how."""
+
+
+_FAILURES: list[str] = []  # what ended host envs, newest last (``take_failure``)
+
+
+def take_failure() -> str | None:
+    """The newest recorded failure of host envs (e.g. "env worker 2 of 2 (pid N) died (SIGKILL)"),
+    cleared; None if none. A failure inside a callback reaches the caller as JAX's error, whose
+    text is a traceback: this says what happened in one phrase."""
+    with _LOCK:
+        text = _FAILURES[-1] if _FAILURES else None
+        _FAILURES.clear()
+    return text
 
 
 class _Bound:
@@ -249,4 +291,5 @@ def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
     return np.where(finite, scaled, action).astype(np.float32)
 
 
-__all__ = ["HostBatch", "HostVecEnv", "ProcessBatch", "close_all", "env_seeds", "rescale"]
+__all__ = ["HostBatch", "HostVecEnv", "ProcessBatch", "WorkerDied", "close_all", "env_seeds", "rescale",
+           "take_failure"]
