@@ -332,3 +332,37 @@ def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
     log = (d / "error.log").read_text()
     assert "jax.pure_callback failed" in log and "WorkerDied" in log
     host.close_all()
+
+
+@pytest.mark.parametrize("name", ["playground:Go1JoystickFlatTerrain", "playground:PandaPickCube"])
+def test_playground_tasks_that_download_are_refused(name, monkeypatch, tmp_path, capsys):
+    """Playground's locomotion / manipulation tasks load mujoco_menagerie, which Playground
+    fetches with git clone: refused by name in one line with the supported list, exit 2, before
+    any run directory or download (here the download would fail the test)."""
+    from mujoco_playground._src import mjx_env
+
+    def no_download():
+        raise AssertionError("mujoco_menagerie download started")
+
+    monkeypatch.setattr(mjx_env, "ensure_menagerie_exists", no_download)
+    d = tmp_path / "run"
+    assert train.main([f"env={name}", f"run_dir={d}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [err] and f"playground env {name.partition(':')[2]!r} is not supported" in err
+    assert "need the mujoco_menagerie robot models" in err
+    assert "supported: the DM Control suite: AcrobotSwingup, " in err and "WalkerWalk" in err
+    assert not d.exists()
+
+
+def test_image_observations_are_refused(tmp_path, capsys):
+    """CarRacing-v3's 96x96x3 pixels were accepted as a flat Box (~1.86 GiB per row estimated)."""
+    d = tmp_path / "run"
+    assert train.main(["env=gymnasium:CarRacing-v3", f"run_dir={d}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [
+        "overlap_jax: error: gymnasium:CarRacing-v3 has image observations (Box(0, 255, (96, 96, 3), "
+        "uint8)): not supported until a CNN torso exists; flat Box observations only (e.g. "
+        "LunarLander-v3, BipedalWalker-v3, the MuJoCo -v5 tasks)"]
+    assert not d.exists()
+    assert not gym_source.is_image(gym.spaces.Box(-1, 1, (8,))) and gym_source.is_image(
+        gym.spaces.Box(0, 255, (84, 84), np.uint8))

@@ -82,9 +82,23 @@ def _brax_ids() -> list[str]:
 
 
 def _playground_ids() -> list[str]:
-    from mujoco_playground import registry  # ~4.5 s, imports mujoco
+    from mujoco_playground import registry  # ~4.5 s, imports mujoco (importing it downloads nothing)
 
     return list(registry.ALL_ENVS)
+
+
+def _playground_supported(env_id: str) -> None:
+    """ValueError (one line, with the supported ids) for a Playground task outside the DM Control
+    suite: its locomotion and manipulation tasks load robot models from mujoco_menagerie, which
+    ``registry.load`` would fetch with ``git clone`` on first use, and most have dict observations."""
+    from mujoco_playground import dm_control_suite
+
+    if env_id not in dm_control_suite.ALL_ENVS:
+        raise ValueError(
+            f"playground env {env_id!r} is not supported: Playground's locomotion and manipulation "
+            f"tasks need the mujoco_menagerie robot models (Playground would download them with git "
+            f"clone), and most have dict observations; supported: the DM Control suite: "
+            f"{', '.join(dm_control_suite.ALL_ENVS)}")
 
 
 def _gymnasium_ids() -> list[str]:
@@ -95,13 +109,14 @@ class Source(NamedTuple):
     ids: Callable[[], list[str]]
     what: str  # for --help and errors
     host: bool  # stepped on the host through the bridge
+    supported: Callable[[str], None] | None = None  # ValueError for an id it offers that cannot train
 
 
 SOURCES: dict[str, Source] = {
     "gymnax": Source(_gymnax_ids, "classic control, MinAtar, bsuite (JAX)", False),
     "brax": Source(_brax_ids, "Brax MuJoCo-style tasks on MJX (JAX)", False),
-    "playground": Source(_playground_ids, "MuJoCo Playground: DM Control suite and more on MJX (JAX); "
-                         "flat observations only", False),
+    "playground": Source(_playground_ids, "MuJoCo Playground: the DM Control suite on MJX (JAX)", False,
+                         _playground_supported),
     "gymnasium": Source(_gymnasium_ids, "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)", True),
 }
 
@@ -136,6 +151,8 @@ def resolve(name: str) -> str:
     ids = source_ids(source)
     if env_id not in ids:
         raise ValueError(f"unknown {source} env {env_id!r}; {source} offers: {', '.join(ids)}")
+    if SOURCES[source].supported:
+        SOURCES[source].supported(env_id)
     return name
 
 

@@ -1,7 +1,7 @@
 """Gymnasium source, bridged (``envs/host.py``): Box2D, classic control and MuJoCo ``-v5`` tasks.
 
 ``env=gymnasium:<id>`` trains any registered Gymnasium id with a flat Box observation and a
-Discrete or Box action space; the named envs (``lunar_lander``, ``bipedal_walker``,
+Discrete or Box action space (image observations are refused until a CNN torso exists); the named envs (``lunar_lander``, ``bipedal_walker``,
 ``humanoid_v5``, ...) are such ids with a tuned YAML. Envs are stepped in this process, one after
 another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
 """
@@ -62,6 +62,10 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     env.close()
     if not isinstance(obs_space, gym.spaces.Box):
         raise ValueError(f"gymnasium:{env_id}: only Box observations are supported, got {obs_space}")
+    if is_image(obs_space):  # flattened pixels into an MLP: ~2 GiB per row, and nothing learns
+        raise ValueError(f"gymnasium:{env_id} has image observations ({obs_space}): not supported "
+                         "until a CNN torso exists; flat Box observations only (e.g. LunarLander-v3, "
+                         "BipedalWalker-v3, the MuJoCo -v5 tasks)")
     obs_dim = int(np.prod(obs_space.shape))
     if isinstance(act_space, gym.spaces.Discrete):
         return EnvSpec(env_id, obs_dim, True, int(act_space.n), int(limit or 1000)), None, None
@@ -69,6 +73,12 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
         spec = EnvSpec(env_id, obs_dim, False, int(act_space.shape[0]), int(limit or 1000))
         return spec, act_space.low.astype(np.float32), act_space.high.astype(np.float32)
     raise ValueError(f"gymnasium:{env_id}: only Discrete or 1-d Box actions are supported, got {act_space}")
+
+
+def is_image(space) -> bool:
+    """Whether a Box observation space holds images: [H, W, C] (C 1, 3 or 4), or [H, W] uint8."""
+    shape = tuple(space.shape)
+    return (len(shape) == 3 and shape[-1] in (1, 3, 4)) or (len(shape) == 2 and space.dtype == np.uint8)
 
 
 def _fresh_world(env) -> None:
