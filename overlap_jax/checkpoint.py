@@ -241,6 +241,32 @@ def check_compatible(meta: dict[str, Any], cfg: Config, rows: int | None = None)
                           f"has {rows}")
 
 
+# What a checkpoint's recorded config holds besides the static fields: the program's inputs
+INPUT_RECORD = ("hyper", "algo_hyper", "sweep", "program", "seed")
+
+
+def check_same_inputs(meta: dict[str, Any], cfg: Config) -> None:
+    """``ConfigError`` unless ``cfg``'s traced values, sweeps and seed are those the checkpoint was
+    trained with (config.yaml edited by hand after the run started, e.g. its lr). Keys a
+    checkpoint from an older version does not record are not compared."""
+    saved, mine = meta.get("config"), to_dict(cfg)
+    if not isinstance(saved, dict):
+        return
+    for part in (p for p in INPUT_RECORD if p in saved):
+        a, b = saved[part], mine.get(part)
+        if isinstance(a, dict) and isinstance(b, dict):
+            bad = next((k for k in a if k in b and a[k] != b[k]), None)
+            what = None if bad is None else (f"{part}.{bad}" if part != "hyper" else bad, a[bad], b[bad])
+        else:
+            what = None if a == b else (part, a, b)
+        if what:
+            key, was, now = what
+            raise ConfigError(f"config.yaml of {os.path.dirname(os.path.dirname(meta['path']))} no longer "
+                              f"matches its checkpoint {meta['update']}: {key} is {now!r} there but the "
+                              f"checkpoint was trained with {was!r} (edited by hand?); a resume continues "
+                              f"the run as it was: restore {key}, or train a new run_dir with the new value")
+
+
 def restore(run_dir: str, cfg: Config, abstract_state: Any, update: int | None = None
             ) -> tuple[Any, dict[str, Any]]:
     """Load a checkpoint (the latest by default) into the structure of ``abstract_state``

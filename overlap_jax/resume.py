@@ -61,7 +61,8 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
 def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
     """The configuration for ``resume=RUN_DIR``: the run's config.yaml with ``RESUME_KEYS``
     overridable; checks the run directory is writable and its latest checkpoint matches (every
-    static field, and one row per row of the run), all before anything compiles. For a static
+    static field, one row per row of the run, the traced values, sweeps and seed), all before
+    anything compiles. For a static
     sweep, every program directory that has a checkpoint is checked."""
     cfg = read_run_config(run_dir, overrides)
     runs.check_writable(run_dir)
@@ -71,11 +72,18 @@ def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
             sub = os.path.join(run_dir, sweep.program_dirname(i, p.program))
             if os.path.isdir(sub) and checkpoint.latest(sub) is not None and not finished(sub):
                 sub_cfg = read_run_config(sub, overrides)
-                checkpoint.check_compatible(checkpoint.read_meta(sub), sub_cfg, len(rows_lib.local_rows(sub_cfg)))
+                _check_checkpoint(sub, sub_cfg)
         return cfg
+    _check_checkpoint(run_dir, cfg)
+    return cfg
+
+
+def _check_checkpoint(run_dir: str, cfg: Config) -> None:
+    """The latest checkpoint of ``run_dir`` was written by ``cfg``'s program, for its rows, with
+    its traced values (``ConfigError``, one line, otherwise)."""
     meta = checkpoint.read_meta(run_dir)
     checkpoint.check_compatible(meta, cfg, len(rows_lib.local_rows(cfg)))
-    return cfg
+    checkpoint.check_same_inputs(meta, cfg)
 
 
 def finished_note(run_dir: str, cfg: Config) -> str | None:

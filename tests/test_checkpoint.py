@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from overlap_jax import checkpoint, config, program, runs, train
 from overlap_jax.trainer import METRIC_NAMES
@@ -593,6 +594,25 @@ def test_resume_refuses_another_row_count(full, tmp_path, capsys):
         f.write(text.replace("seeds: 2", "seeds: 3"))
     rc, err = _main_err([f"resume={d}"], capsys)
     assert rc == 2 and "holds 2 seeds/rows but this run has 3" in err
+
+
+@pytest.mark.parametrize("key,new", [("lr", "0.003"), ("seed", "7")])
+def test_resume_refuses_a_hand_edited_traced_value(full, tmp_path, capsys, key, new):
+    """config.yaml edited after the run started (a traced value, the seed): the run no longer
+    matches its checkpoint, refused in one line before anything compiles (was accepted
+    silently)."""
+    import re
+
+    d = _unfinished(full, tmp_path)
+    text = _read(f"{d}/config.yaml")
+    old = re.search(rf"^{key}: (.*)$", text, re.M)
+    with open(f"{d}/config.yaml", "w") as f:
+        f.write(text.replace(old.group(0), f"{key}: {new}"))
+    rc, err = _main_err([f"resume={d}"], capsys)
+    was = config.load(TINY).hyper.lr if key == "lr" else 0
+    assert rc == 2 and (f"config.yaml of {d} no longer matches its checkpoint 32: {key} is "
+                        f"{yaml.safe_load(new)!r} there but the checkpoint was trained with {was!r}") in err, err
+    assert checkpoint.updates(d) == [16, 24, 32] and "summary.json" not in os.listdir(d)
 
 
 @pytest.mark.slow
