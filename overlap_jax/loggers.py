@@ -25,9 +25,12 @@ before: no CSV, no event files, no W&B runs). See docs/loggers.md.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import io
 import json
 import os
+import sys
 from typing import Any, Iterable, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
@@ -39,6 +42,9 @@ from overlap_jax.rows import Row, as_rows
 LOGGERS = ("csv", "tensorboard", "wandb")
 
 WANDB_MISSING = "logger=wandb needs the wandb package: pip install 'overlap_jax[wandb]'"
+# wandb.init retries its server for 90 s by default (about 98 s without network): give up sooner
+# unless wandb's own WANDB_INIT_TIMEOUT says otherwise
+WANDB_INIT_TIMEOUT_S = 15.0
 WANDB_PROJECT = "overlap_jax"  # the default project (WANDB_PROJECT in the environment wins)
 
 
@@ -218,28 +224,37 @@ class WandbLogger:
         group = group or base
         self.runs: dict[int, Any] = {}
         self.floor: dict[int, int] = {}  # per row: steps below this are in the W&B run already
+        timeout, said = _init_timeout(), io.StringIO()  # what wandb prints while it starts
         try:
-            for r in rows:
-                rid = ids.get(str(r.row))
-                run = wandb.init(
-                    project=project, group=group, name=f"{base}/row{r.row}-seed{r.seed}",
-                    job_type="train", dir=run_dir, config=row_config(config, r, hp_keys),
-                    id=rid, resume="allow" if rid else None,
-                    reinit="create_new",  # one run per row, all open at once (wandb >= 0.19.10)
-                    # console="off": the host loop's own lines stay as they are (no stdout capture)
-                    settings=wandb.Settings(console="off", quiet=True))
-                self.runs[r.row] = run
-                self.floor[r.row] = int(getattr(run, "starting_step", 0) or 0) if rid else 0
-                ids[str(r.row)] = run.id
+            with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+                self._open(rows, ids, project, group, base, run_dir, config, hp_keys, timeout)
         except ConfigError:
             raise
         except Exception as e:  # noqa: BLE001 - wandb's errors (login, network) as one line
-            self.close()
-            text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            hint = "or set WANDB_MODE=offline" if "wandb login" in text else \
-                "log in with `wandb login`, or set WANDB_MODE=offline"
-            raise ConfigError(f"logger=wandb could not start a W&B run: {text} ({hint})") from None
+            with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+                self.close()
+            if said.getvalue().strip():  # to RUN_DIR/error.log with the traceback, not the terminal
+                e.add_note("wandb printed meanwhile:\n" + said.getvalue().rstrip())
+            raise ConfigError(_start_error(e, timeout)) from None
+        sys.stderr.write(said.getvalue())  # it started: what wandb said, as it would have
         runs.write_json(ids_path, ids)
+
+    def _open(self, rows: Sequence[Row], ids: dict[str, str], project: str, group: str, base: str,
+              run_dir: str, config: Mapping[str, Any], hp_keys: Sequence[str], timeout: float) -> None:
+        """One W&B run per row (resumed where ``ids`` has its id), each trying for ``timeout`` s."""
+        wandb = self.wandb
+        for r in rows:
+            rid = ids.get(str(r.row))
+            run = wandb.init(
+                project=project, group=group, name=f"{base}/row{r.row}-seed{r.seed}",
+                job_type="train", dir=run_dir, config=row_config(config, r, hp_keys),
+                id=rid, resume="allow" if rid else None,
+                reinit="create_new",  # one run per row, all open at once (wandb >= 0.19.10)
+                # console="off": the host loop's own lines stay as they are (no stdout capture)
+                settings=wandb.Settings(console="off", quiet=True, init_timeout=timeout))
+            self.runs[r.row] = run
+            self.floor[r.row] = int(getattr(run, "starting_step", 0) or 0) if rid else 0
+            ids[str(r.row)] = run.id
 
     def append(self, rows, first_update, batch_size, metrics, evals) -> None:
         rows = as_rows(rows)
@@ -264,6 +279,26 @@ class WandbLogger:
         runs_, self.runs = list(self.runs.values()), {}
         for run in runs_:
             run.finish()
+
+
+def _start_error(e: BaseException, timeout: float) -> str:
+    """The one line for a ``wandb.init`` that failed: its first line, the timeout where it
+    timed out, and what to do."""
+    text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    hint = "or set WANDB_MODE=offline" if "wandb login" in text else \
+        "log in with `wandb login`, or set WANDB_MODE=offline"
+    limit = (f" within {timeout:g} s (WANDB_INIT_TIMEOUT=<seconds> waits longer)"
+             if "timed out" in text.lower() else "")
+    return f"logger=wandb could not start a W&B run{limit}: {text} ({hint})"
+
+
+def _init_timeout() -> float:
+    """Seconds ``wandb.init`` may try: ``$WANDB_INIT_TIMEOUT`` if set, else ``WANDB_INIT_TIMEOUT_S``."""
+    try:
+        return float(os.environ.get("WANDB_INIT_TIMEOUT") or WANDB_INIT_TIMEOUT_S)
+    except ValueError:
+        raise ConfigError(f"WANDB_INIT_TIMEOUT must be a number of seconds, got "
+                          f"{os.environ['WANDB_INIT_TIMEOUT']!r}") from None
 
 
 class InMemory:

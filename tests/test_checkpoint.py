@@ -407,7 +407,9 @@ def test_existing_run_dir_and_overwrite(full, tmp_path, capsys):
     assert {f: _read(f"{d}/{f}") for f in before} == before and checkpoint.updates(d) == [16, 24, 32]
     cfg = config.load(TINY + [f"run_dir={d}", "overwrite=true"])
     assert runs.prepare(cfg) == d
-    assert os.listdir(d) == ["notes.txt"]  # only what a run writes was removed
+    assert sorted(os.listdir(d)) == [".lock", "notes.txt"]  # only what a run writes was removed;
+    runs.unlock_run_dir(d)  # prepare holds the run directory's lock until the run ends
+    assert os.listdir(d) == ["notes.txt"]
     other = tmp_path / "not_a_run"
     other.mkdir()
     (other / "data.bin").write_text("x")

@@ -262,6 +262,34 @@ def test_wandb_init_failure_is_one_line(tmp_path, fake_wandb):
                             "(no-tty) (log in with `wandb login`, or set WANDB_MODE=offline)")
 
 
+def test_wandb_without_network_fails_fast_in_one_line(tmp_path, monkeypatch, capsys):
+    """No network: wandb.init is given a bounded init_timeout (15 s, or $WANDB_INIT_TIMEOUT),
+    the line says so, and what wandb printed meanwhile goes with the traceback (RUN_DIR/error.log),
+    not to the terminal; before, init retried for ~98 s (wandb's 90 s default)."""
+    wandb = pytest.importorskip("wandb")
+    monkeypatch.setenv("WANDB_MODE", "online")
+    monkeypatch.setenv("WANDB_API_KEY", "a" * 40)
+    monkeypatch.setenv("WANDB_BASE_URL", "http://127.0.0.1:9")  # nothing listens: no network here
+    monkeypatch.setenv("WANDB_INIT_TIMEOUT", "3")
+    for v in ("WANDB_CONFIG_DIR", "WANDB_CACHE_DIR", "WANDB_DATA_DIR"):  # not the home directory
+        monkeypatch.setenv(v, str(tmp_path / v.lower()))
+    import time
+
+    t = time.perf_counter()
+    try:
+        with pytest.raises(ConfigError) as e:
+            loggers.open_loggers(("csv", "wandb"), str(tmp_path / "run"), ROWS[:1], METRICS, EVALS, CONFIG)
+    finally:
+        wandb.teardown()  # wandb's process-wide settings (online, this URL) would outlive the test
+    assert time.perf_counter() - t < 15
+    msg = str(e.value)
+    assert msg.startswith("logger=wandb could not start a W&B run within 3 s (WANDB_INIT_TIMEOUT="
+                          "<seconds> waits longer): ") and "\n" not in msg, msg
+    assert msg.endswith("(log in with `wandb login`, or set WANDB_MODE=offline)")
+    out, err = capsys.readouterr()
+    assert "wandb:" not in err, err
+
+
 def test_missing_wandb_is_one_line(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "wandb", None)  # `import wandb` raises ImportError
     with pytest.raises(ConfigError) as e:
@@ -355,4 +383,5 @@ def test_overwrite_removes_the_wandb_directory(tmp_path):
     (tmp_path / "wandb" / "offline-run-x").mkdir(parents=True)
     (tmp_path / "notes.txt").write_text("mine")
     runs.prepare(types.SimpleNamespace(run_dir=str(tmp_path), overwrite=True))
+    runs.unlock_run_dir(str(tmp_path))  # prepare holds the run directory's lock until the run ends
     assert os.listdir(tmp_path) == ["notes.txt"]  # wandb/ is the run's, notes.txt is not
