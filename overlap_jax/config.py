@@ -813,16 +813,21 @@ def close_keys(key: str, keys: Sequence[str]) -> list[str]:
     return list(dict.fromkeys(out))[:3]
 
 
-def check_override(o: str) -> None:
+def check_override(o: str, previous: str | None = None) -> None:
     """``ConfigError`` (one line: what is wrong, what is allowed) for an override Hydra would
     answer with its own messages: no ``=``, no key, dashes, ``+``/``~``, an unknown key (with
-    the closest valid keys), a mapping instead of a leaf, or a value it cannot parse."""
+    the closest valid keys), a mapping instead of a leaf, or a value it cannot parse. A word
+    without ``=`` after ``previous`` (``run_dir=my run`` unquoted in the shell) or a value with
+    spaces Hydra cannot parse gets the hint to quote it."""
     key, sep, value = o.partition("=")
     if o.startswith("-"):
         bare = o.lstrip("-")
         raise ConfigError(f"{o!r}: options are key=value without dashes, e.g. "
                           f"{bare if sep else bare + '=VALUE'}")
-    _check(bool(sep), f"override {o!r} is not of the form key=value")
+    glued = f"{previous} {o}" if previous and "=" in previous and not sep else None
+    _check(bool(sep), f"override {o!r} is not of the form key=value" + (
+        f"; if it is part of the value before it, quote the whole override for the shell: "
+        f"{_shell_quote(glued)}" if glued else ""))
     _check(bool(key), f"override {o!r} has no key before '='; give key=value, e.g. lr=3e-4")
     _check(key[0] not in "+~", f"{o!r}: '+' / '~' (add or delete a config key) are not supported; "
                                f"every option exists already, give it as {key.lstrip('+~')}=VALUE")
@@ -843,8 +848,22 @@ def check_override(o: str) -> None:
     try:
         OverridesParser.create().parse_override(o)
     except Exception as e:  # Hydra's lexer/parser messages name no key and span lines
+        quote = (f"; a value with spaces or ( ) [ ] = , characters is quoted for Hydra too: "
+                 f"{_shell_quote(key + '=' + _hydra_quote(value))}" if " " in value.strip() and not any(q in value for q in "'\"") else "")
         raise ConfigError(f"cannot parse the value of {o!r} ({_first_line(e)}); a value is a number, "
-                          "true/false, null, a string or a list such as [64,64]") from None
+                          f"true/false, null, a string or a list such as [64,64]{quote}") from None
+
+
+def _hydra_quote(value: str) -> str:
+    """``value`` as one quoted Hydra string."""
+    return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _shell_quote(text: str) -> str:
+    """``text`` as one shell word (double quotes unless it holds one)."""
+    import shlex
+
+    return f'"{text}"' if '"' not in text and "$" not in text and "`" not in text else shlex.quote(text)
 
 
 def check_unique(overrides: Sequence[str]) -> None:
@@ -861,8 +880,8 @@ def load(overrides: Sequence[str] = ()) -> Config:
     ``sweep.algo=[a,b,...]`` composes each algo as ``algo=<id>`` would and makes them rows of
     one program (``Static.algo`` = ``a+b+...``, their traced values in ``Config.algo_hyper``)."""
     checked, sweeps, per_algo = [], [], []
-    for o in overrides:
-        check_override(o)
+    for i, o in enumerate(overrides):
+        check_override(o, overrides[i - 1] if i else None)
         key, _, value = o.partition("=")
         if key.startswith("sweep."):
             sweeps.append(o)

@@ -48,6 +48,11 @@ BAD = [
      "entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs network.squash=tanh"),
     (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default"),
     (["noequals"], "key=value"),
+    # a run_dir with spaces, unquoted in the shell (two words) or with characters Hydra parses
+    (["run_dir=my", "run"], "override 'run' is not of the form key=value; if it is part of the value "
+                            "before it, quote the whole override for the shell: \"run_dir=my run\""),
+    (["run_dir=my run (2)"], "a value with spaces or ( ) [ ] = , characters is quoted for Hydra too: "
+                             "\"run_dir='my run (2)'\""),
 ]
 
 
