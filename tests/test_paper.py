@@ -35,6 +35,29 @@ def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     assert not os.listdir(tmp_path)  # a dry run writes nothing
 
 
+def test_mujoco_v5_dry_run_prints_no_mujoco_deprecation(capfd, tmp_path):
+    """MuJoCo's compiler warned on stderr (C, not Python warnings) that Gymnasium's HalfCheetah
+    model uses the deprecated settotalmass, each time the env was made; other MuJoCo warnings
+    still print."""
+    from overlap_jax import envs
+    from overlap_jax.envs import gymnasium as gym_source
+
+    gym_source.probe.cache_clear()  # the envs are made again here, not read from an earlier probe
+    envs.env_info.cache_clear()
+    try:
+        assert paper.main(["mujoco_v5", "--dry-run", "--out", str(tmp_path)]) == 0
+    finally:
+        gym_source.probe.cache_clear()
+        envs.env_info.cache_clear()
+    out, err = capfd.readouterr()
+    assert "halfcheetah_v5: 4 algos x 9 seeds" in out
+    assert "deprecated" not in err and "WARNING" not in err, err
+    import mujoco
+
+    mujoco.get_mju_user_warning()("Nan, Inf or huge value in QACC")
+    assert capfd.readouterr().err == "WARNING: Nan, Inf or huge value in QACC\n"
+
+
 @pytest.mark.parametrize("args, message", [
     (["atari"], "unknown suite 'atari'; allowed: mujoco, dmc, classic"),
     (["mujoco", "--envs", "pong"], "the mujoco suite has no env 'pong'"),

@@ -9,6 +9,7 @@ another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
 from __future__ import annotations
 
 import functools
+import sys
 
 import numpy as np
 
@@ -40,6 +41,8 @@ def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
     gym = _gym()
     if env_id not in gym.envs.registration.registry:
         raise ValueError(f"unknown gymnasium env {env_id!r}; gymnasium offers: {', '.join(ids())}")
+    if str(gym.spec(env_id).entry_point).startswith("gymnasium.envs.mujoco"):
+        _quiet_mujoco_deprecations()
     try:
         return gym.make(env_id, max_episode_steps=max_episode_steps, disable_env_checker=True, **kwargs)
     except (gym.error.DependencyNotInstalled, ImportError) as e:
@@ -50,6 +53,31 @@ def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
                   "mujoco" if any(w in text for w in ("mujoco", "imageio")) else None)
         hint = EXTRAS.get(family, str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
         raise MissingDependency(f"env gymnasium:{env_id} needs {family or 'a missing package'}: {hint}") from None
+
+
+def _quiet_mujoco_deprecations() -> None:
+    """MuJoCo's compiler warns on stderr about deprecated attributes of Gymnasium's own model
+    files (HalfCheetah-v5's ``settotalmass``), each time a model is built: nothing a user can act
+    on. Drop those; every other MuJoCo warning is printed as MuJoCo prints it (its handler,
+    ``mju_user_warning``, is process-wide: installed once, where Gymnasium's MuJoCo envs are made)."""
+    try:
+        import mujoco  # the env's module imports it next anyway
+    except ImportError:
+        return  # the env's own import error names the extra (_make)
+    previous = mujoco.get_mju_user_warning()
+    if getattr(previous, "overlap_jax", False):
+        return
+
+    def warn(msg: str) -> None:
+        if "is deprecated" in msg:
+            return
+        if previous is not None:
+            previous(msg)
+        else:
+            print(f"WARNING: {msg}", file=sys.stderr, flush=True)
+
+    warn.overlap_jax = True  # type: ignore[attr-defined]
+    mujoco.set_mju_user_warning(warn)
 
 
 @functools.lru_cache(maxsize=None)
