@@ -848,8 +848,9 @@ def check_override(o: str, previous: str | None = None) -> None:
     try:
         OverridesParser.create().parse_override(o)
     except Exception as e:  # Hydra's lexer/parser messages name no key and span lines
+        spaced = " " in value.strip() and not any(q in value for q in "'\"")
         quote = (f"; a value with spaces or ( ) [ ] = , characters is quoted for Hydra too: "
-                 f"{_shell_quote(key + '=' + _hydra_quote(value))}" if " " in value.strip() and not any(q in value for q in "'\"") else "")
+                 f"{_shell_quote(key + '=' + _hydra_quote(value))}" if spaced else "")
         raise ConfigError(f"cannot parse the value of {o!r} ({_first_line(e)}); a value is a number, "
                           f"true/false, null, a string or a list such as [64,64]{quote}") from None
 

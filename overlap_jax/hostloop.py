@@ -60,7 +60,8 @@ class StopRequest:
         if self.signal is not None and not self.training:
             again = f"; the run is as it was: resume with: python -m overlap_jax.train resume={run_dir}" \
                 if resume and run_dir else ""
-            raise runs.Interrupted(self.signal, f"{stage}, before training started: nothing was trained{again}")
+            raise runs.Interrupted(self.signal, f"{stage}, before training started: nothing was "
+                                                f"trained{again}")
 
     def _handle(self, signum, frame) -> None:
         if self.signal is not None and signum == signal.SIGINT:
@@ -372,7 +373,8 @@ class Job:
             failure = envs_host.take_failure()  # an env worker died: JAX's error says only "callback"
             if failure is None:
                 raise
-            raise runs.RunError(f"{failure} while training {self.cfg.static.env}{_resume_hint(run_dir, True)}") from e
+            raise runs.RunError(f"{failure} while training {self.cfg.static.env}"
+                                f"{_resume_hint(run_dir, True)}") from e
         finally:
             bar.close()
         return stopped

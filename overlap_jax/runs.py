@@ -284,7 +284,8 @@ def read_csv_lines(path: str) -> CsvLines:
     for i, ln in enumerate(lines[1:], 2):
         if ln == lines[0]:
             raise ConfigError(f"{path} is corrupt: line {i} repeats its header (two processes wrote "
-                              "into this run directory); its metrics are mixed: train again into a new run_dir")
+                              "into this run directory); its metrics are mixed: train again into a "
+                              "new run_dir")
         if ln.count(",") != width:
             raise ConfigError(f"{path} is corrupt: line {i} has {ln.count(',') + 1} cells, the header "
                               f"{width + 1}; repair or remove that line")
@@ -589,7 +590,8 @@ def cli_exit(body: Callable[[Boundary], Any]) -> int:
             body(b)
             exc: Exception | None = None
         except KeyboardInterrupt:  # a second Ctrl-C, or one outside a stop request's reach
-            exc = Interrupted("SIGINT", "at once" + (f"; what was written is in {b.run_dir}" if b.run_dir else ""))
+            where = f"; what was written is in {b.run_dir}" if b.run_dir else ""
+            exc = Interrupted("SIGINT", "at once" + where)
         except Exception as e:  # noqa: BLE001 - the one place where errors become exit codes
             exc = e
             if b.held or _third_party(e):  # a library failed: let its threads finish first

@@ -613,7 +613,8 @@ def test_resume_refuses_a_hand_edited_traced_value(full, tmp_path, capsys, key, 
     rc, err = _main_err([f"resume={d}"], capsys)
     was = config.load(TINY).hyper.lr if key == "lr" else 0
     assert rc == 2 and (f"config.yaml of {d} no longer matches its checkpoint 32: {key} is "
-                        f"{yaml.safe_load(new)!r} there but the checkpoint was trained with {was!r}") in err, err
+                        f"{yaml.safe_load(new)!r} there but the checkpoint was trained with "
+                        f"{was!r}") in err, err
     assert checkpoint.updates(d) == [16, 24, 32] and "summary.json" not in os.listdir(d)
 
 

@@ -1,8 +1,9 @@
 """Gymnasium source, bridged (``envs/host.py``): Box2D, classic control and MuJoCo ``-v5`` tasks.
 
 ``env=gymnasium:<id>`` trains any registered Gymnasium id with a flat Box observation and a
-Discrete or Box action space (image observations are refused until a CNN torso exists); the named envs (``lunar_lander``, ``bipedal_walker``,
-``humanoid_v5``, ...) are such ids with a tuned YAML. Envs are stepped in this process, one after
+Discrete or Box action space (image observations are refused until a CNN torso exists); the
+named envs (``lunar_lander``, ``bipedal_walker``, ``humanoid_v5``, ...) are such ids with a tuned
+YAML. Envs are stepped in this process, one after
 another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
 """
 
