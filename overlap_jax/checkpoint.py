@@ -261,7 +261,8 @@ def check_same_inputs(meta: dict[str, Any], cfg: Config) -> None:
             what = None if a == b else (part, a, b)
         if what:
             key, was, now = what
-            raise ConfigError(f"config.yaml of {os.path.dirname(os.path.dirname(meta['path']))} no longer "
+            where = cfg.run_dir or os.path.dirname(os.path.dirname(meta["path"]))
+            raise ConfigError(f"config.yaml of {where} no longer "
                               f"matches its checkpoint {meta['update']}: {key} is {now!r} there but the "
                               f"checkpoint was trained with {was!r} (edited by hand?); a resume continues "
                               f"the run as it was: restore {key}, or train a new run_dir with the new value")
