@@ -32,6 +32,7 @@ from tqdm import tqdm
 from overlap_jax import checkpoint, devices, loggers, memory, program, rows as rows_lib, runs, tblog
 from overlap_jax import config as config_lib
 from overlap_jax.config import Config, ConfigError
+from overlap_jax.envs import host as envs_host
 from overlap_jax.stats import iqm
 from overlap_jax.trainer import EVAL_NAMES, NONFINITE_BITS
 
@@ -48,8 +49,19 @@ class StopRequest:
 
     def __init__(self) -> None:
         self.signal: str | None = None
+        self.training = False  # set once the first chunk starts: from then on, stop at a chunk end
         self._old: dict = {}
         self._outer: StopRequest | None = None
+
+    def check(self, stage: str, run_dir: str | None = None, resume: bool = False) -> None:
+        """Before training starts (``training`` unset), a pending stop request ends the command
+        here: ``runs.Interrupted`` (one line, exit code 128 + the signal's number). ``stage``
+        says where, e.g. "while planning memory"."""
+        if self.signal is not None and not self.training:
+            again = f"; the run is as it was: resume with: python -m overlap_jax.train resume={run_dir}" \
+                if resume and run_dir else ""
+            raise runs.Interrupted(self.signal, f"{stage}, before training started: nothing was "
+                                                f"trained{again}")
 
     def _handle(self, signum, frame) -> None:
         if self.signal is not None and signum == signal.SIGINT:
@@ -349,16 +361,20 @@ class Job:
         storage error says how to resume."""
         ckpt_at = set(checkpoint_updates(self.N, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
         bar = Progress(self.N * book.plan.chunks, self.cfg.progress, self.log, book.span0 * self.N + book.start)
-        stopped = None
+        stopped, stop.training = None, True
         try:
             for i in range(book.span0, book.plan.chunks):  # one span unless memory is short
                 stopped = self.train_span(book, out, i, bar, stop, stop_after, run_dir, ckpt_at)
                 if stopped:
                     break
         except runs.StorageError as e:
-            have = checkpoint.latest(run_dir) if run_dir else None
-            hint = f"; resume with: python -m overlap_jax.train resume={run_dir}" if have is not None else ""
-            raise runs.StorageError(f"{e}{hint}") from None
+            raise runs.StorageError(f"{e}{_resume_hint(run_dir)}") from None
+        except Exception as e:
+            failure = envs_host.take_failure()  # an env worker died: JAX's error says only "callback"
+            if failure is None:
+                raise
+            raise runs.RunError(f"{failure} while training {self.cfg.static.env}"
+                                f"{_resume_hint(run_dir, True)}") from e
         finally:
             bar.close()
         return stopped
@@ -409,6 +425,15 @@ class Job:
         """Every row's final state (for in-process callers; not written to disk)."""
         st = book.states
         return st[0] if len(st) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *st)
+
+
+def _resume_hint(run_dir: str | None, intact: bool = False) -> str:
+    """"; [checkpoint N is intact;] resume with: ..." where ``run_dir`` has a checkpoint."""
+    have = checkpoint.latest(run_dir) if run_dir else None
+    if have is None:
+        return "; no checkpoint was written yet: train again" if intact and run_dir else ""
+    return (f"; checkpoint {have} is intact" if intact else "") + \
+        f"; resume with: python -m overlap_jax.train resume={run_dir}"
 
 
 def eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:

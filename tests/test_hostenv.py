@@ -294,3 +294,75 @@ def test_sharded_program_gives_each_device_its_own_envs(tmp_path):
     np.testing.assert_array_equal(a["episodes"], b["episodes"])
     for name in ("episode_return", "value_loss", "kl"):
         assert_close(a[name].to_numpy(), b[name].to_numpy(), err_msg=name, tol=SHARDED_TOL)
+
+
+def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
+    """env.workers=6 on 2 rows x 2 envs says, in one line, that 4 workers step one env each; one
+    of them killed by SIGKILL after the first checkpoint ends the run in one stderr line (which
+    worker, its pid, the signal, the checkpoint intact, the resume command), JAX's callback
+    traceback in RUN_DIR/error.log only; before, 25-30 lines ending in "unexpected
+    JaxRuntimeError: INTERNAL: CpuCallback error"."""
+    import signal
+
+    from overlap_jax import hostloop
+
+    save, killed = hostloop.Job.save, []
+
+    def save_then_kill(self, *a):
+        path = save(self, *a)
+        if not killed:
+            pool = next(p for p in host._POOLS.values() if isinstance(p, host.ProcessBatch))
+            victim = pool._procs[1]
+            os.kill(victim.pid, signal.SIGKILL)
+            victim.join()
+            killed.append(victim.pid)
+        return path
+
+    monkeypatch.setattr(hostloop.Job, "save", save_then_kill)
+    d = tmp_path / "run"
+    rc = train.main(["env=lunar_lander", "env.workers=6", "num_envs=2", "num_steps=16", "epochs=1",
+                     "minibatches=1", "total_steps=256", "seeds=2", "updates_per_chunk=2",
+                     "checkpoint_every=2", "eval_every=0", "progress=false", *TINY_NET, f"run_dir={d}"])
+    out, err = capsys.readouterr()
+    assert "env.workers=6 is more than the 4 envs of this batch: 4 workers step one env each" in out
+    assert rc == 1 and err.splitlines() == [
+        f"overlap_jax: error: env worker 2 of 4 (pid {killed[0]}) died (SIGKILL) while training "
+        f"lunar_lander; checkpoint 2 is intact; resume with: python -m overlap_jax.train "
+        f"resume={d}; full traceback in {d}/error.log"]
+    log = (d / "error.log").read_text()
+    assert "jax.pure_callback failed" in log and "WorkerDied" in log
+    host.close_all()
+
+
+@pytest.mark.parametrize("name", ["playground:Go1JoystickFlatTerrain", "playground:PandaPickCube"])
+def test_playground_tasks_that_download_are_refused(name, monkeypatch, tmp_path, capsys):
+    """Playground's locomotion / manipulation tasks load mujoco_menagerie, which Playground
+    fetches with git clone: refused by name in one line with the supported list, exit 2, before
+    any run directory or download (here the download would fail the test)."""
+    from mujoco_playground._src import mjx_env
+
+    def no_download():
+        raise AssertionError("mujoco_menagerie download started")
+
+    monkeypatch.setattr(mjx_env, "ensure_menagerie_exists", no_download)
+    d = tmp_path / "run"
+    assert train.main([f"env={name}", f"run_dir={d}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [err] and f"playground env {name.partition(':')[2]!r} is not supported" in err
+    assert "need the mujoco_menagerie robot models" in err
+    assert "supported: the DM Control suite: AcrobotSwingup, " in err and "WalkerWalk" in err
+    assert not d.exists()
+
+
+def test_image_observations_are_refused(tmp_path, capsys):
+    """CarRacing-v3's 96x96x3 pixels were accepted as a flat Box (~1.86 GiB per row estimated)."""
+    d = tmp_path / "run"
+    assert train.main(["env=gymnasium:CarRacing-v3", f"run_dir={d}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [
+        "overlap_jax: error: gymnasium:CarRacing-v3 has image observations (Box(0, 255, (96, 96, 3), "
+        "uint8)): not supported until a CNN torso exists; flat Box observations only (e.g. "
+        "LunarLander-v3, BipedalWalker-v3, the MuJoCo -v5 tasks)"]
+    assert not d.exists()
+    assert not gym_source.is_image(gym.spaces.Box(-1, 1, (8,))) and gym_source.is_image(
+        gym.spaces.Box(0, 255, (84, 84), np.uint8))

@@ -1,14 +1,16 @@
 """Gymnasium source, bridged (``envs/host.py``): Box2D, classic control and MuJoCo ``-v5`` tasks.
 
 ``env=gymnasium:<id>`` trains any registered Gymnasium id with a flat Box observation and a
-Discrete or Box action space; the named envs (``lunar_lander``, ``bipedal_walker``,
-``humanoid_v5``, ...) are such ids with a tuned YAML. Envs are stepped in this process, one after
+Discrete or Box action space (image observations are refused until a CNN torso exists); the
+named envs (``lunar_lander``, ``bipedal_walker``, ``humanoid_v5``, ...) are such ids with a tuned
+YAML. Envs are stepped in this process, one after
 another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
 """
 
 from __future__ import annotations
 
 import functools
+import sys
 
 import numpy as np
 
@@ -40,6 +42,8 @@ def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
     gym = _gym()
     if env_id not in gym.envs.registration.registry:
         raise ValueError(f"unknown gymnasium env {env_id!r}; gymnasium offers: {', '.join(ids())}")
+    if str(gym.spec(env_id).entry_point).startswith("gymnasium.envs.mujoco"):
+        _quiet_mujoco_deprecations()
     try:
         return gym.make(env_id, max_episode_steps=max_episode_steps, disable_env_checker=True, **kwargs)
     except (gym.error.DependencyNotInstalled, ImportError) as e:
@@ -52,6 +56,31 @@ def _make(env_id: str, max_episode_steps: int | None = None, **kwargs):
         raise MissingDependency(f"env gymnasium:{env_id} needs {family or 'a missing package'}: {hint}") from None
 
 
+def _quiet_mujoco_deprecations() -> None:
+    """MuJoCo's compiler warns on stderr about deprecated attributes of Gymnasium's own model
+    files (HalfCheetah-v5's ``settotalmass``), each time a model is built: nothing a user can act
+    on. Drop those; every other MuJoCo warning is printed as MuJoCo prints it (its handler,
+    ``mju_user_warning``, is process-wide: installed once, where Gymnasium's MuJoCo envs are made)."""
+    try:
+        import mujoco  # the env's module imports it next anyway
+    except ImportError:
+        return  # the env's own import error names the extra (_make)
+    previous = mujoco.get_mju_user_warning()
+    if getattr(previous, "overlap_jax", False):
+        return
+
+    def warn(msg: str) -> None:
+        if "is deprecated" in msg:
+            return
+        if previous is not None:
+            previous(msg)
+        else:
+            print(f"WARNING: {msg}", file=sys.stderr, flush=True)
+
+    warn.overlap_jax = True  # type: ignore[attr-defined]
+    mujoco.set_mju_user_warning(warn)
+
+
 @functools.lru_cache(maxsize=None)
 def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     """(spec, action low, action high) of ``env_id``, read from one env made and closed."""
@@ -62,6 +91,10 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     env.close()
     if not isinstance(obs_space, gym.spaces.Box):
         raise ValueError(f"gymnasium:{env_id}: only Box observations are supported, got {obs_space}")
+    if is_image(obs_space):  # flattened pixels into an MLP: ~2 GiB per row, and nothing learns
+        raise ValueError(f"gymnasium:{env_id} has image observations ({obs_space}): not supported "
+                         "until a CNN torso exists; flat Box observations only (e.g. LunarLander-v3, "
+                         "BipedalWalker-v3, the MuJoCo -v5 tasks)")
     obs_dim = int(np.prod(obs_space.shape))
     if isinstance(act_space, gym.spaces.Discrete):
         return EnvSpec(env_id, obs_dim, True, int(act_space.n), int(limit or 1000)), None, None
@@ -69,6 +102,12 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
         spec = EnvSpec(env_id, obs_dim, False, int(act_space.shape[0]), int(limit or 1000))
         return spec, act_space.low.astype(np.float32), act_space.high.astype(np.float32)
     raise ValueError(f"gymnasium:{env_id}: only Discrete or 1-d Box actions are supported, got {act_space}")
+
+
+def is_image(space) -> bool:
+    """Whether a Box observation space holds images: [H, W, C] (C 1, 3 or 4), or [H, W] uint8."""
+    shape = tuple(space.shape)
+    return (len(shape) == 3 and shape[-1] in (1, 3, 4)) or (len(shape) == 2 and space.dtype == np.uint8)
 
 
 def _fresh_world(env) -> None:
