@@ -71,10 +71,8 @@ if _CACHE_DIR is not None:  # in case jax was imported before this file: the sam
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
-# What XLA:CPU compiles with by default (the suite's _FAST_COMPILE, above, is not): for the few
-# tests that run long enough for machine-code speed to matter, e.g. ``jax.jit(f,
-# compiler_options=USER_OPTIMISATION)`` in the learning tests (about 3x faster to run there).
-USER_OPTIMISATION = {"xla_backend_optimization_level": 3, "xla_cpu_use_fusion_emitters": True}
+# The learning tests compile with XLA's defaults (tests/learning.py: USER_OPTIMISATION), as a
+# user's run does: they run long enough for machine-code speed to matter.
 
 # One hidden layer of 8 units: compiling a program costs per layer, not per unit, and no test
 # of the host side (checkpoints, sweeps, reports, evaluation) depends on the width.
@@ -181,6 +179,6 @@ def pytest_collection_modifyitems(items):
     first = [i for i in items if id(i) in moved]
     # longest first (measured: the learning tests, then the MJX / brax runs); xdist hands the
     # first tests out in turn, so the two learning tests go to different workers
-    order = ("learns_cartpole", "brax_train_checkpoint", "dmc_tiny", "parity_tiny", "mujoco_tiny")
+    order = ("learn_cartpole", "learns_cartpole", "brax_train_checkpoint", "dmc_tiny", "parity_tiny", "mujoco_tiny")
     first.sort(key=lambda i: next((k for k, n in enumerate(order) if n in i.name), len(order)))
     items[:] = first + [i for i in items if id(i) not in moved]

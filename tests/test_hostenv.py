@@ -18,6 +18,7 @@ from overlap_jax.config import ConfigError
 from overlap_jax.envs import env_info, gymnasium as gym_source, host, make_vec_env, resolve
 from overlap_jax.trainer import make_train
 
+import learning
 from conftest import TINY_NET, load
 from helpers import SHARDED_TOL, assert_close
 
@@ -143,32 +144,10 @@ def test_stop_and_resume_resets_the_host_envs(tmp_path):
     assert sorted(metrics["update"].unique().tolist()) == list(range(1, cfg.static.num_updates + 1))
 
 
-def _random_return(episodes: int = 20) -> float:
-    e = gym.make("LunarLander-v3", disable_env_checker=True)
-    rng = np.random.default_rng(0)
-    total = []
-    for i in range(episodes):
-        e.reset(seed=i)
-        ret, done = 0.0, False
-        while not done:
-            _, r, term, trunc, _ = e.step(int(rng.integers(4)))
-            ret, done = ret + r, term or trunc
-        total.append(ret)
-    return float(np.mean(total))
-
-
 @pytest.mark.slow
 def test_lunar_lander_learns_beyond_a_random_policy():
-    """ppo on LunarLander-v3 through the CLI's program (lunar_lander.yaml's layout), 2 seeds x
-    30,720 steps (15 updates): the training episode return of the last updates is above a random
-    policy's by 150 on every seed. Measured on the 2-core AMD EPYC: random -227 (20 episodes);
-    seeds 0-3 at -24.0, 42.3, -22.7, 11.2 (at 61,440 steps -35.0, 94.3, -16.4, 44.4)."""
-    cfg = config.load(["env=lunar_lander", "algo=ppo", "seeds=2", "total_steps=30720", "eval_every=0",
-                       "progress=false"])
-    s = train.run(cfg, None, log=lambda *_: None)
-    final = np.asarray(s["final_return"])
-    random = _random_return()
-    assert np.all(final > random + 150), (final, random)
+    """MEASURED_LUNAR"""
+    learning.LUNAR_LANDER.assert_passes()
 
 
 # ---- the open registry and its errors ----------------------------------------------------

@@ -10,7 +10,8 @@ import pytest
 from overlap_jax import config
 from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
-from conftest import NOTEBOOK_OVERRIDES, TINY_NET, USER_OPTIMISATION, load
+import learning
+from conftest import NOTEBOOK_OVERRIDES, TINY_NET, load
 from helpers import assert_close, assert_metrics_match, assert_trees_close
 
 TINY = ("env=cartpole", "total_steps=2048", *NOTEBOOK_OVERRIDES)  # 4 updates of 4 envs x 128 steps
@@ -156,23 +157,15 @@ def test_evaluate_matches_python_loop():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo,extra", [("bppo", ()), ("ppo", ("conventions=brax", "unroll_length=8"))],
-                         ids=["bppo", "ppo-brax-conventions"])
-def test_learns_cartpole(algo, extra):
-    """Each algorithm family once, with half the default budget (100k steps): bppo with the
-    default conventions and ppo with brax's (8-step GAE segments for CartPole's 32-step rollouts)
-    reach mean return >= 475 on CartPole-v1. (Measured on the 2-core AMD EPYC: every seed of both
-    at 500 with 100k steps, and 1 of 4 ppo and 3 of 4 bppo seeds below 475 with 60k. Plain ppo,
-    which learns as well, was a third run: its algorithm is checked here with brax's conventions,
-    the default conventions with bppo.)"""
-    cfg = load("env=cartpole", f"algo={algo}", "total_steps=100000", *extra)
-    train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
-    _, m = train(seed_keys(0, cfg.seeds))
-    final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
-    evaluated = np.asarray(m["eval_return_det"])[:, -1]  # the last update is always evaluated
-    print(algo, final, evaluated)
-    assert final.mean() >= 475, final
-    assert evaluated.mean() >= 475, evaluated
+def test_ppo_and_bppo_learn_cartpole():
+    """MEASURED_SGD"""
+    learning.CARTPOLE_SGD.assert_passes()
+
+
+@pytest.mark.slow
+def test_ppo_with_brax_conventions_learns_cartpole():
+    """MEASURED_BRAX"""
+    learning.CARTPOLE_PPO_BRAX.assert_passes()
 
 
 # ---- brax.training's conventions, as options (unroll_length, recompute_adv, obs_norm_update,

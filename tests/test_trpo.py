@@ -13,7 +13,8 @@ import pytest
 from overlap_jax import config, divergences, rows, rules, surrogates
 from overlap_jax.trainer import Trainer, make_train, seed_keys
 
-from conftest import TINY_NET, USER_OPTIMISATION, load
+import learning
+from conftest import TINY_NET, load
 
 CARTPOLE = ("env=cartpole", "num_envs=4", "num_steps=32", "total_steps=4096", *TINY_NET)
 MOUNTAIN = ("env=mountain_car_continuous", "num_envs=4", "num_steps=32", "minibatches=2",
@@ -124,17 +125,8 @@ def test_natural_algos_refuse_what_they_cannot_do():
 
 @pytest.mark.slow
 def test_trpo_and_btrpo_natural_learn_cartpole():
-    """trpo and btrpo_natural as rows of one program (2 seeds each, 150k steps, the CartPole
-    YAML's layout) reach a mean return >= 475 (measured: every row at 500)."""
-    cfg = load("env=cartpole", "sweep.algo=[trpo,btrpo_natural]", "seeds=2", "total_steps=150000")
-    keys, hyper = rows.row_inputs(cfg, rows.rows(cfg))
-    train = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
-    _, m = train(keys, hyper)
-    final = np.asarray(m["episode_return"])[:, -10:].mean(axis=1)
-    evaluated = np.asarray(m["eval_return_det"])[:, -1]
-    print(final, evaluated)
-    assert final[:2].mean() >= 475 and final[2:].mean() >= 475, final
-    assert evaluated[:2].mean() >= 475 and evaluated[2:].mean() >= 475, evaluated
+    """MEASURED_NATURAL"""
+    learning.CARTPOLE_NATURAL.assert_passes()
 
 
 def test_trpo_resume_is_exact(tmp_path):
