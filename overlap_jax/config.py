@@ -363,8 +363,9 @@ class Static:
                               "1.5 target]", sweep=True, compat=REQUIRED)
     cg_iters: int = opt(10, "trpo / btrpo_natural: conjugate-gradient iterations of the natural step",
                         sweep=True, allowed=AT_LEAST_1)
-    line_search_steps: int = opt(10, "trpo / btrpo_natural: halvings the line search tries before it "
-                                 "keeps the old policy", sweep=True, allowed=AT_LEAST_1)
+    line_search_steps: int = opt(10, "trpo / btrpo_natural: step sizes the line search tries (the full "
+                                 "step, then halved each time) before it keeps the old policy",
+                                 sweep=True, allowed=AT_LEAST_1)
     eval_every: int | None = opt(None, "updates between evaluations; null: about 10 per run; 0: none",
                                  allowed=Range(0), hint="0: no evaluation")
     eval_episodes: int = opt(10, "evaluation episodes per seed and policy mode (deterministic, "
@@ -418,7 +419,8 @@ class Hyper:
     max_kl: Any = opt(0.01, "trpo: trust region, mean KL(old || new) after the step", sweep=True,
                       allowed=POSITIVE)
     max_h2: Any = opt(0.0025, "btrpo_natural: trust region, squared Hellinger distance H^2 = 1 - BC "
-                      "after the step (H^2 ~ KL / 4 locally)", sweep=True, allowed=POSITIVE)
+                      "after the step (H^2 ~ KL / 4 locally; H^2 < 1 always)", sweep=True,
+                      allowed=Range(0, 1, lo_open=True, hi_open=True))
     cg_damping: Any = opt(0.1, "trpo / btrpo_natural: damping added to the Fisher in conjugate gradient",
                           sweep=True, allowed=NON_NEGATIVE)
     ent_coef: Any = opt(0.0, "entropy bonus coefficient", sweep=True, allowed=NON_NEGATIVE)

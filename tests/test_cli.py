@@ -46,6 +46,10 @@ BAD = [
     (["entropy=tanh"], "entropy must be one of gaussian, tanh_sample"),
     (["env=mountain_car_continuous", "network.squash=clip", "entropy=tanh_sample"],
      "entropy=tanh_sample estimates the entropy of tanh-squashed actions: it needs network.squash=tanh"),
+    (["algo=btrpo_natural", "max_h2=1"], "max_h2 must be in (0, 1), got 1"),
+    (["sweep.max_h2=[0.001,2]"], "max_h2 must be in (0, 1)"),
+    (["vf_clip=-0.2"], "vf_clip must be >= 0"),
+    (["truncation=drop"], "truncation must be one of bootstrap, terminate"),
     (["conventions=cleanrl"], "unknown conventions 'cleanrl'; allowed: brax, default, purejaxrl"),
     (["noequals"], "key=value"),
     # a run_dir with spaces, unquoted in the shell (two words) or with characters Hydra parses

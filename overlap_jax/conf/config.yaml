@@ -43,7 +43,7 @@ entropy: gaussian     # entropy bonus: gaussian (exact, pre-squash) | tanh_sampl
 anneal_lr: true       # linear decay of lr to 0 over the run
 adaptive_beta: false  # double / halve beta when the penalty is above 1.5x / below 1/1.5 of beta_target
 cg_iters: 10          # trpo / btrpo_natural: conjugate-gradient iterations of the natural step
-line_search_steps: 10 # trpo / btrpo_natural: halvings the line search tries before keeping the old policy
+line_search_steps: 10 # trpo / btrpo_natural: step sizes tried (the full step, then halved each time) before keeping the old policy
 # evaluation episodes inside the compiled program (separate envs; training is unaffected)
 eval_every: null      # updates between evaluations; null = about 10 per run; 0 = none
 eval_episodes: 10     # per seed, each with the deterministic (mode) and the stochastic policy
@@ -56,7 +56,7 @@ beta_target: 0.01
 beta_min: 1.0e-6      # adaptive_beta keeps beta in [beta_min, beta_max]
 beta_max: 1.0e+6
 max_kl: 0.01          # trpo: mean KL(old || new) after the step
-max_h2: 0.0025        # btrpo_natural: H^2 = 1 - BC after the step (~ KL / 4 locally)
+max_h2: 0.0025        # btrpo_natural: H^2 = 1 - BC after the step (~ KL / 4 locally), in (0, 1)
 cg_damping: 0.1       # trpo / btrpo_natural: damping of the Fisher in conjugate gradient
 ent_coef: 0.0
 vf_coef: 0.5
