@@ -63,13 +63,16 @@ def report(check: learning.Check, seeds: int) -> list[list]:
         print(f"    p = {p:.4f} (95% upper {up:.4f}); P(test fails) = {pf:.2e} (at the upper bound {pf_up:.2e})")
     print(f"  the test fails per run with probability {1 - total_ok:.2e} (at the upper bounds {1 - total_ok_up:.2e})",
           flush=True)
-    return [[check.name, a, i % seeds, round(float(x), 3)] for i, (x, a) in enumerate(zip(score, algos))]
+    first = next((int(o.split("=")[1]) for o in check.overrides if o.startswith("seed=")), 0)
+    return [[check.name, a, first + i % seeds, round(float(x), 3)] for i, (x, a) in enumerate(zip(score, algos))]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checks", nargs="*", default=list(learning.CHECKS), help=", ".join(learning.CHECKS))
     ap.add_argument("--seeds", type=int, default=64)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, first-seed + 1, ... (to add "
+                    "seeds to an earlier measurement)")
     ap.add_argument("--broken", choices=["sign", *BROKEN], default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an override added to every check's layout (to explore a criterion's layout)")
@@ -80,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     out = []
     for name in a.checks:
         check = learning.CHECKS[name]
-        extra = tuple(a.set) + (BROKEN[a.broken] if a.broken in BROKEN else ())
+        extra = tuple(a.set) + (BROKEN[a.broken] if a.broken in BROKEN else ()) + (
+            (f"seed={a.first_seed}",) if a.first_seed else ())
         if extra:
             check = replace(check, overrides=check.overrides + extra)
         out += [[*r, a.broken or "", " ".join(a.set)] for r in report(check, a.seeds)]

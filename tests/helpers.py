@@ -61,6 +61,18 @@ def assert_close(a: Any, b: Any, err_msg: str = "", tol: tuple[float, float] = (
                                atol=tol[1], equal_nan=True, err_msg=err_msg)
 
 
+def assert_leaf_close(a: Any, b: Any, err_msg: str = "") -> None:
+    """A float leaf of a train state (a weight matrix, a bias, an Adam moment) from two programs:
+    equal to float32 rounding at the leaf's own scale, ``|a - b| <= ATOL + RTOL * max|b|``. An
+    element's error after training is the accumulated rounding of its gradients, whose size does
+    not shrink with the element (measured: a 0.018 weight of a leaf of scale 1 off by 3e-6 after
+    32 updates, a multi-algo row against the algo alone), so the elementwise relative bound of
+    ``assert_close`` is wrong for a leaf's small elements."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    scale = float(np.max(np.abs(b[np.isfinite(b)]), initial=0.0))
+    np.testing.assert_allclose(a, b, rtol=0, atol=ATOL + RTOL * scale, equal_nan=True, err_msg=err_msg)
+
+
 def assert_frames_match(a: pd.DataFrame, b: pd.DataFrame, exact: Iterable[str] = CARTPOLE_EXACT,
                         tol: tuple[float, float] = (RTOL, ATOL)) -> None:
     """metrics.csv / eval.csv frames (same rows in the same order) of two programs: the same
@@ -92,12 +104,12 @@ def assert_metrics_match(a: dict[str, Any], b: dict[str, Any], names: Iterable[s
 def assert_trees_close(a: Any, b: Any) -> None:
     """Two pytrees (train states, parameters) of two programs: the same structure and shapes;
     integer, boolean and key leaves (counters, RNG keys, env flags) equal, float leaves
-    ``assert_close``."""
+    ``assert_leaf_close``."""
     assert jax.tree.structure(a) == jax.tree.structure(b)
     for i, (x, y) in enumerate(zip(jax.tree.leaves(a), jax.tree.leaves(b))):
         x, y = np.asarray(x), np.asarray(y)
         assert x.shape == y.shape, (i, x.shape, y.shape)
         if np.issubdtype(x.dtype, np.floating):
-            assert_close(x, y, err_msg=f"leaf {i}")
+            assert_leaf_close(x, y, err_msg=f"leaf {i}")
         else:
             np.testing.assert_array_equal(x, y, err_msg=f"leaf {i}")

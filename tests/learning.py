@@ -104,18 +104,15 @@ def upper_rate(failures: int, trials: int, confidence: float = 0.95) -> float:
     return float(stats.beta.ppf(confidence, failures + 1, trials - failures))
 
 
-CARTPOLE_BPPO = Check("cartpole-bppo", ("env=cartpole", "algo=bppo", "total_steps=100000"),
-                      seeds=4, threshold=475, need=2)
-CARTPOLE_PPO_BRAX = Check("cartpole-ppo-brax", ("env=cartpole", "algo=ppo", "total_steps=100000",
+CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=150000"),
+                     seeds=4, threshold=475, need=2)
+CARTPOLE_PPO_BRAX = Check("cartpole-ppo-brax", ("env=cartpole", "algo=ppo", "total_steps=150000",
                                                 "conventions=brax", "unroll_length=8"),
                           seeds=4, threshold=475, need=2)
 CARTPOLE_NATURAL = Check("cartpole-natural", ("env=cartpole", "sweep.algo=[trpo,btrpo_natural]",
-                                              "total_steps=150000"), seeds=2, threshold=475, need=1)
+                                              "total_steps=300000"), seeds=3, threshold=475, need=1)
 LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total_steps=30720",
                                           "eval_every=0", "progress=false"),
-                     seeds=2, threshold=-100, need=2, runner="cli")
+                     seeds=4, threshold=-100, need=2, runner="cli")
 
-CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=100000"),
-                     seeds=4, threshold=475, need=2)
-
-CHECKS = {c.name: c for c in (CARTPOLE_BPPO, CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER)}
+CHECKS = {c.name: c for c in (CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER)}

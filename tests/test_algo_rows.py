@@ -24,7 +24,7 @@ from overlap_jax import config, report, runs, surrogates, sweep, train
 from overlap_jax.config import ConfigError
 
 from conftest import CARTPOLE_TINY
-from helpers import assert_close
+from helpers import assert_close, assert_leaf_close
 
 IDS = tuple(surrogates.ALGOS)
 RNG = np.random.default_rng(0)
@@ -158,7 +158,7 @@ def _compare_rows(multi: dict, alone: dict, k: int, seeds: int, discrete: bool =
     for a, b in zip(jax.tree.leaves(multi["_state"]), jax.tree.leaves(alone["_state"])):
         a, b = np.asarray(a)[sl], np.asarray(b)
         if np.issubdtype(b.dtype, np.floating):
-            assert_close(a, b)
+            assert_leaf_close(a, b)
         else:  # counters and PRNG keys: exact by construction
             np.testing.assert_array_equal(a, b)
 

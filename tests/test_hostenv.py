@@ -286,11 +286,13 @@ def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
     from overlap_jax import hostloop
 
     save, killed = hostloop.Job.save, []
+    earlier = set(host._POOLS)  # pools of earlier tests in this process (an xdist worker) stay alive
 
     def save_then_kill(self, *a):
         path = save(self, *a)
         if not killed:
-            pool = next(p for p in host._POOLS.values() if isinstance(p, host.ProcessBatch))
+            pool = next(p for i, p in host._POOLS.items()
+                        if i not in earlier and isinstance(p, host.ProcessBatch))
             victim = pool._procs[1]
             os.kill(victim.pid, signal.SIGKILL)
             victim.join()
