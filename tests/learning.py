@@ -49,6 +49,12 @@ class Check:
     need: int
     runner: str = "jit"
 
+    @property
+    def layout(self) -> str:
+        """The overrides as one canonical string (a key given twice: the last value; ``seed``
+        left out): what identifies a measurement of this layout in a rates CSV."""
+        return layout_key(self.overrides)
+
     def config(self, seeds: int | None = None) -> config.Config:
         return config.load([*self.overrides, f"seeds={seeds or self.seeds}"])
 
@@ -80,6 +86,16 @@ class Check:
         bad = {a: k for a, k in reached.items() if k < self.need}
         assert not bad, (f"{self.name}: seeds at >= {self.threshold} per algo {reached}, "
                          f"need {self.need} of {self.seeds}; scores {np.round(score, 1).tolist()}")
+
+
+def layout_key(overrides) -> str:
+    """``key=value`` overrides, the last value of a repeated key kept, ``seed`` dropped, in the
+    order keys first appear."""
+    d: dict[str, str] = {}
+    for o in overrides:
+        k, _, v = o.partition("=")
+        d[k] = v
+    return " ".join(f"{k}={v}" for k, v in d.items() if k != "seed")
 
 
 def window_score(returns: np.ndarray, episodes: np.ndarray, window: int = WINDOW) -> np.ndarray:

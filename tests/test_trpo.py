@@ -125,7 +125,16 @@ def test_natural_algos_refuse_what_they_cannot_do():
 
 @pytest.mark.slow
 def test_trpo_and_btrpo_natural_learn_cartpole():
-    """MEASURED_NATURAL"""
+    """trpo and btrpo_natural as rows of one program (cartpole.yaml's layout, 300k env steps):
+    at least 1 of the 3 seeds of each scores >= 475 (``learning.CARTPOLE_NATURAL``).
+
+    Measured (2-core AMD EPYC, results/learning_tests/rates.csv): below 475, trpo 3 of 96 seeds
+    (p = 0.031, 95% upper bound 0.079), btrpo_natural 0 of 96 (upper 0.031); the test fails
+    with probability 3e-5 per run (5.2e-4 at the upper bounds). At 150k steps (the layout before)
+    trpo stalled on 6 of 32 seeds and btrpo_natural on 3 (results/beyond/notes.md), and the old
+    "mean of 2 seeds >= 475" failed about 1 run in 4 per algo. With the advantages' sign flipped
+    every seed of both scores 8.7; with max_kl = max_h2 = lr = 1e-9 (no step) about 22: the
+    test fails."""
     learning.CARTPOLE_NATURAL.assert_passes()
 
 
