@@ -133,7 +133,7 @@ def test_trpo_and_btrpo_natural_learn_cartpole():
     with probability 3e-5 per run (5.2e-4 at the upper bounds). At 150k steps (the layout before)
     trpo stalled on 6 of 32 seeds and btrpo_natural on 3 (results/beyond/notes.md), and the old
     "mean of 2 seeds >= 475" failed about 1 run in 4 per algo. With the advantages' sign flipped
-    every seed of both scores 8.7; with max_kl = max_h2 = lr = 1e-9 (no step) about 22: the
+    every seed of both scores 8.7; with max_kl = max_h2 = lr = 1e-9 (no step) 22-25: the
     test fails."""
     learning.CARTPOLE_NATURAL.assert_passes()
 
