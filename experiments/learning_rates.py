@@ -30,7 +30,7 @@ for p in (ROOT, os.path.join(ROOT, "tests")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from overlap_jax import rules  # noqa: E402
+from overlap_jax.rules import losses  # noqa: E402
 
 import learning  # noqa: E402  (tests/learning.py)
 
@@ -38,9 +38,10 @@ BROKEN = {"frozen": ("lr=1e-9", "max_kl=1e-9", "max_h2=1e-9")}
 
 
 def break_sign() -> None:
-    """Every rule reads normalised advantages through ``rules.normalize_advantages``: negate them."""
-    normalize = rules.normalize_advantages
-    rules.normalize_advantages = lambda adv: -normalize(adv)
+    """Every rule reads normalised advantages through ``rules.losses.normalize_advantages``
+    (``policy_terms``): negate them."""
+    normalize = losses.normalize_advantages
+    losses.normalize_advantages = lambda adv: -normalize(adv)
 
 
 def report(check: learning.Check, seeds: int) -> list[list]:

@@ -44,7 +44,8 @@ import numpy as np
 
 from overlap_jax import config as config_lib
 from overlap_jax import devices, program, rows as rows_lib, runs
-from overlap_jax.config import Config, ConfigError, Static
+from overlap_jax.config import Config, ConfigError
+from overlap_jax.options import Static
 from overlap_jax.envs import env_info, make_env
 from overlap_jax.trainer import Trainer
 

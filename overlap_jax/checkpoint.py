@@ -17,7 +17,6 @@ line naming the file and what was expected.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import json
@@ -33,7 +32,7 @@ import jax
 import numpy as np
 
 from overlap_jax import __version__
-from overlap_jax.config import Config, ConfigError, to_dict
+from overlap_jax.config import Config, ConfigError, static_values, to_dict
 from overlap_jax.runs import StorageError
 
 FORMAT = 1
@@ -88,8 +87,9 @@ def _unstorable(abstract: Any, tree: Any) -> Any:
 
 
 def _static_dict(cfg: Config) -> dict[str, Any]:
-    # through JSON so tuples compare equal to the lists read back
-    return json.loads(json.dumps(dataclasses.asdict(cfg.static)))
+    # every static option, the rule's included (flat, as config.json has them); through JSON so
+    # tuples compare equal to the lists read back
+    return json.loads(json.dumps(static_values(cfg.static)))
 
 
 @functools.cache

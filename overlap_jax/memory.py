@@ -19,7 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from overlap_jax.config import Config, Hyper
+from overlap_jax.config import Config
+from overlap_jax.options import Hyper
 from overlap_jax.rollout import Transition
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh
 
 from overlap_jax import devices, memory
-from overlap_jax.config import ConfigError, Static
+from overlap_jax.options import ConfigError, Static
 from overlap_jax.trainer import EVAL_NAMES, Trainer
 
 

@@ -4,7 +4,7 @@
 cartesian grid of the traced sweep (first key slowest) times the seeds (fastest). Row
 ``g * seeds + k`` is grid point ``g`` with seed ``seed + k`` and uses the same PRNG key as a plain
 run with ``seed=seed+k``, so every row is the run you would get by setting those values by hand.
-The traced hyperparameters (``config.Hyper``) get a leading axis R and are vmapped together with
+The traced hyperparameters (``options.Hyper``) get a leading axis R and are vmapped together with
 the keys. Under ``jax.distributed.initialize()`` each process takes the rows with
 ``row % process_count == process_index`` (rows are independent: no cross-host communication).
 """
@@ -19,7 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax.config import HYPER_FIELDS, Config, Hyper
+from overlap_jax.config import Config
+from overlap_jax.options import Hyper
 from overlap_jax.stats import iqm
 
 
@@ -58,21 +59,23 @@ def row_inputs(cfg: Config, rows: Sequence[Row]) -> tuple[jax.Array, Hyper]:
     ``algo=<id>`` would give), else ``cfg.hyper``'s; ``algo_index`` says which of
     ``cfg.static.algo_ids`` it trains."""
     keys = prng_keys([r.seed for r in rows])
+    names = list(cfg.hyper.values())  # Hyper's and the rule's traced options
     cache: dict = {}  # the rows of one grid point share their values: computed once per point
-    values = [_row_values(cfg, r, cache) for r in rows]
-    table = np.asarray([v[0] for v in values], np.float32).reshape(len(rows), len(HYPER_FIELDS))
+    values = [_row_values(cfg, names, r, cache) for r in rows]
+    table = np.asarray([v[0] for v in values], np.float32).reshape(len(rows), len(names))
     index = np.asarray([v[1] for v in values], np.int32)
-    return keys, Hyper(**{k: jnp.asarray(table[:, i]) for i, k in enumerate(HYPER_FIELDS)},
-                       algo_index=jnp.asarray(index))
+    hyper = cfg.hyper.with_values(**{k: jnp.asarray(table[:, i]) for i, k in enumerate(names)})
+    return keys, hyper.replace(algo_index=jnp.asarray(index))
 
 
-def _row_values(cfg: Config, r: Row, cache: dict) -> tuple[tuple[float, ...], int]:
-    """(every traced value, algo index) of row ``r``, looked up in ``cache`` by its swept values."""
+def _row_values(cfg: Config, names: Sequence[str], r: Row, cache: dict) -> tuple[tuple[float, ...], int]:
+    """(every traced value of ``names``, algo index) of row ``r``, looked up in ``cache`` by its
+    swept values."""
     at = tuple(sorted((k, repr(v)) for k, v in r.hyper.items()))
     if at not in cache:
         ids = cfg.static.algo_ids
-        base = dict(cfg.algo_hyper).get(r.hyper.get("algo"), cfg.hyper)
-        cache[at] = (tuple(float(r.hyper.get(n, getattr(base, n))) for n in HYPER_FIELDS),
+        base = dict(cfg.algo_hyper).get(r.hyper.get("algo"), cfg.hyper).values()
+        cache[at] = (tuple(float(r.hyper.get(n, base[n])) for n in names),
                      ids.index(r.hyper["algo"]) if len(ids) > 1 else 0)
     return cache[at]
 

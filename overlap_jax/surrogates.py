@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from overlap_jax import divergences
+from overlap_jax.constraints import HELLINGER, KL, Constraint
 
 Array = jax.Array
 
@@ -101,15 +102,16 @@ class Surrogate:
 
     ``penalty`` is a key of ``divergences.ESTIMATORS`` (sample estimates from log r) or of
     ``DIST_PENALTIES`` (``"w2"``: squared 2-Wasserstein distance in closed form between diagonal
-    Gaussians; continuous actions only). ``rule`` is the update rule that optimises it (a key of
-    ``overlap_jax.rules.RULES``).
+    Gaussians; continuous actions only). ``rule`` is the update rule that optimises it (a rule's
+    ``name``: ``overlap_jax.rules.registry.RULES``); ``constraint`` the trust region a natural
+    rule keeps (``overlap_jax.constraints``).
     """
 
     base: str
     penalty: str | None = None
     paper_name: str = ""
     rule: str = "sgd"
-    constraint: str | None = None  # the natural rule's trust region: "kl" or "hellinger"
+    constraint: Constraint | None = None  # the trust region of a natural-step rule
 
     @property
     def needs_dists(self) -> bool:
@@ -139,10 +141,10 @@ ALGOS: dict[str, Surrogate] = {
     "bppo_kl": Surrogate("sqrt_clip", "kl", paper_name="BPPO-KL"),
     "bppo_bc": Surrogate("sqrt_clip", "bc", paper_name="BPPO-BC"),
     "wpo": Surrogate("ratio_clip", "w2", paper_name="WPO"),
-    # beyond the paper: the natural-gradient rule (rules.NaturalStep) and adaptive beta
-    "trpo": Surrogate("ratio", paper_name="TRPO (Schulman et al. 2015)", rule="natural", constraint="kl"),
+    # beyond the paper: the natural-gradient rule (rules/natural.py) and adaptive beta
+    "trpo": Surrogate("ratio", paper_name="TRPO (Schulman et al. 2015)", rule="natural", constraint=KL),
     "btrpo_natural": Surrogate("sqrt", paper_name="BTRPO, natural step with an H^2 trust region",
-                               rule="natural", constraint="hellinger"),
+                               rule="natural", constraint=HELLINGER),
     "btrpo_adaptive": Surrogate("sqrt", "bc", paper_name="BTRPO with adaptive beta"),
     "ppo_kl_adaptive": Surrogate("ratio_clip", "kl", paper_name="PPO-KL with adaptive beta"),
 }

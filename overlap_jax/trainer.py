@@ -1,8 +1,9 @@
 """The pure training program: rollout -> GAE -> the update rule -> diagnostics.
 
 ``Trainer(static)`` builds the env, networks and update rule for one static configuration (the
-rule is the table row's ``Surrogate.rule``, built by ``rules.make_rule``: the trainer calls only
-the contract of ``overlap_jax.rules``, never a rule class) and exposes pure functions:
+rule is the table row's ``Surrogate.rule``, built by ``rules.registry.make_rule`` from a
+``rules.base.Model``, the networks and spaces it may read: the trainer calls only the contract
+of ``overlap_jax.rules.base``, never a rule class) and exposes pure functions:
 
     init(key, hyper) -> TrainState
     update(state, hyper) -> (state, metrics)            one update (SPEC section 4)
@@ -28,13 +29,16 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from overlap_jax import divergences, gae, rules, surrogates
-from overlap_jax.config import Config, Hyper, Static
-from overlap_jax.envs import ENVS, VecState, make_vec_env
+from overlap_jax import divergences, gae, surrogates
+from overlap_jax.config import Config
+from overlap_jax.envs import VecState, make_vec_env
 from overlap_jax.networks import Actor, ActionHead, Critic
 from overlap_jax.normalize import RunningStats
+from overlap_jax.options import Hyper, Static
 from overlap_jax.rollout import rollout
-from overlap_jax.rules import Batch, Segments, normalize_advantages  # noqa: F401  (part of this module's API)
+from overlap_jax.rules import registry
+from overlap_jax.rules.base import Batch, Model, Segments
+from overlap_jax.rules.losses import normalize_advantages
 
 Array = jax.Array
 
@@ -65,7 +69,7 @@ METRIC_NAMES = (
 """Per-update, per-seed scalars (SPEC section 5), in the metrics CSV's column order: the one
 list of them. ``update`` reports them from their producers without naming them again: ``diagnose``
 (ratio statistics, divergences, ``clip_frac``, ``penalty``), the rule's ``RuleMetrics``
-(``rules.CORE_METRICS``) and the trainer's bookkeeping (the rest); a rule's extra
+(``rules.base.CORE_METRICS``) and the trainer's bookkeeping (the rest); a rule's extra
 ``metric_names`` follow them (``Trainer.metric_names``). ``kl``/``bc``/``h2`` are the sample
 estimates of SPEC section 3 on the whole batch after the last epoch; ``*_exact`` are the closed
 forms between pi_old(.|s) and pi_theta(.|s) averaged over the batch states. ``nonfinite`` is
@@ -112,16 +116,18 @@ class Trainer:
         self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
                            static.activation, static.std_type, static.init_std, weight_init=static.init)
         self.critic = Critic(static.value_hidden, static.activation, static.init)
-        self.rule = rules.make_rule(self)  # the update: owns the optimiser state and the loss
+        # what the rule may read; the rule owns the optimiser state, the losses and its options
+        self.model = Model(static, self.algos, self.spec, self.head, self.actor, self.critic)
+        self.rule = registry.make_rule(self.model)
         self.metric_names = metric_names(self.rule)
 
     # ---- networks ------------------------------------------------------------------------
 
     def apply(self, params, obs: Array) -> tuple[Any, Array]:
-        return self.actor.apply(params["actor"], obs), self.critic.apply(params["critic"], obs)
+        return self.model.apply(params, obs)
 
     def value(self, params, obs: Array) -> Array:
-        return self.critic.apply(params["critic"], obs)
+        return self.model.value(params, obs)
 
     def normalize(self, stats: RunningStats, obs: Array) -> Array:
         return stats.normalize(obs) if self.static.normalize_obs else obs
@@ -461,4 +467,4 @@ def seed_keys(seed: int, seeds: int) -> Array:
 
 
 __all__ = ["EVAL_NAMES", "METRIC_NAMES", "NONFINITE_BITS", "EvalResult", "TrainState", "Trainer",
-           "make_train", "metric_names", "nonfinite_mask", "seed_keys", "ENVS"]
+           "make_train", "metric_names", "nonfinite_mask", "seed_keys"]

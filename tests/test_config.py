@@ -1,6 +1,7 @@
 """Options declared once (issue 22, item 4): every option's type, default, allowed values,
-static/traced/host, sweepability, back-compat default and help come from one declaration in
-``overlap_jax/config.py``; validation, ``from_dict``, ``to_dict``, the sweepable sets and the
+static/traced/host, sweepability, back-compat default and help come from one declaration (the
+program's in ``overlap_jax/options.py``, an update rule's in its module, the host's in
+``overlap_jax/config.py``); validation, ``from_dict``, ``to_dict``, the sweepable sets and the
 ``--help`` listing are derived from them. Old run directories still load."""
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import os
 import pytest
 import yaml
 
-from overlap_jax import config, sweep, train
+from overlap_jax import config, options, resume, sweep
+from overlap_jax.rules import registry
 
 DATA = os.path.join(os.path.dirname(__file__), "data", "config_v0_1.yaml")
 with open(DATA) as _f:
@@ -35,19 +37,19 @@ def test_old_run_directory_reads_back(case, tmp_path):
         yaml.safe_dump(case["config_yaml"], f, sort_keys=False)
     with open(os.path.join(d, "config.json"), "w") as f:
         json.dump(case["config_json"], f)
-    got = train.read_run_config(d)
+    got = resume.read_run_config(d)
     assert got == dataclasses.replace(want, run_dir=d, overrides=got.overrides)
     assert got.overrides == tuple(case["config_yaml"].get("overrides") or ())
     # the static and traced values those files were written with, field for field; options
     # added since (ADDED_SINCE) take their declared defaults
-    static = json.loads(json.dumps(dataclasses.asdict(got.static)))
+    static = config.to_dict(got)["static"]
     assert {k: v for k, v in static.items() if k not in ADDED_SINCE} == case["config_json"]["static"]
     hyper = config.to_dict(got)["hyper"]
     assert {k: v for k, v in hyper.items() if k not in ADDED_SINCE} == case["config_json"]["hyper"]
+    values = {**config.static_values(got.static), **got.hyper.values()}
     for o in config.OPTIONS:
-        if o.name in ADDED_SINCE:
-            obj = got.static if o.owner == "static" else got.hyper
-            assert getattr(obj, o.name) == o.default, o.name
+        if o.name in ADDED_SINCE and o.name in values:  # (a rule's options: its programs' only)
+            assert values[o.name] == o.default, o.name
     saved = config.from_saved(case["config_yaml"], case["config_json"].get("program"))
     assert saved == dataclasses.replace(want, overrides=saved.overrides)
 
@@ -74,34 +76,41 @@ OLD_HYPER_FIELDS = ("lr", "clip_eps", "beta", "beta_target", "ent_coef", "vf_coe
 
 
 def test_sweepable_sets_equal_the_old_hand_written_ones():
-    """The derived sets are the old hand-written ones plus the options declared since."""
+    """The derived sets are the old hand-written ones plus the options declared since (the
+    natural step's among them, declared by its rule module)."""
     assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC + ("cg_iters", "line_search_steps", "truncation"))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
-    assert config.SWEEP_TRACED == config.HYPER_FIELDS
-    assert [h for h in config.HYPER_FIELDS if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
+    assert config.SWEEP_TRACED == config.TRACED_NAMES
+    assert [h for h in config.TRACED_NAMES if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
     assert config.SWEEP_ALGO == "algo"
-    assert set(config.HYPER_RANGES) == set(config.HYPER_FIELDS)
+    natural = {o.name for o in registry.rule_options(registry.RULES["natural"], "static")
+               + registry.rule_options(registry.RULES["natural"], "traced")}
+    assert natural == {"cg_iters", "line_search_steps", "max_kl", "max_h2", "cg_damping"}
+    assert not natural & {f.name for cls in (options.Static, options.Hyper) for f in dataclasses.fields(cls)}
 
 
 def _yaml_leaves() -> dict:
     with open(os.path.join(config.CONF_DIR, "config.yaml")) as f:
         d = yaml.safe_load(f)
-    return {k: config._lookup(d, k)[1] for k in config._leaves(d)}
+    return {k: options.lookup(d, k)[1] for k in config._leaves(d)}
 
 
 def test_every_option_has_a_yaml_line_with_its_default_and_a_help():
+    """Every option of the program, of every registered rule and of the host has its line."""
     leaves = _yaml_leaves()
-    fields = {f.name for cls in (config.Static, config.Hyper, config.Config) for f in dataclasses.fields(cls)}
+    owners = {"static": [options.Static] + [r.static_options for r in registry.RULES.values()],
+              "traced": [options.Hyper] + [r.traced_options for r in registry.RULES.values()],
+              "host": [config.Config]}
+    fields = {f.name: owner for owner, classes in owners.items() for cls in classes if cls is not None
+              for f in dataclasses.fields(cls)}
     internal = {"static", "hyper", "sweep", "static_sweep", "program", "algo_hyper", "overrides", "raw",
-                "algo_index"}
-    assert {o.name for o in config.OPTIONS} == fields - internal
+                "algo_index", "rule"}
+    assert {o.name for o in config.OPTIONS} == set(fields) - internal
     for o in config.OPTIONS:
         assert o.yaml_key in leaves, f"{o.yaml_key} has no line in conf/config.yaml"
-        assert config.convert_option(o, leaves[o.yaml_key]) == o.default, o.yaml_key
+        assert options.convert_option(o, leaves[o.yaml_key]) == o.default, o.yaml_key
         assert o.help.strip() and "\n" not in o.help, o.name
-        assert o.owner == {"Static": "static", "Hyper": "traced", "Config": "host"}[
-            next(c.__name__ for c in (config.Static, config.Hyper, config.Config)
-                 if o.name in {f.name for f in dataclasses.fields(c)})]
+        assert o.owner == fields[o.name], o.name
     # the YAML keys that are no option of a Config: train.py's resume=RUN_DIR
     assert set(leaves) - {o.yaml_key for o in config.OPTIONS} == {"resume"}
 
@@ -123,37 +132,37 @@ def test_option_help_one_line_per_option():
 
 
 @dataclasses.dataclass(frozen=True)
-class _Toy(config.Static):
-    colour: str = config.opt("red", "a toy choice", allowed=("red", "blue"), sweep=True)
-    depth: int | None = config.opt(None, "a toy integer", allowed=config.Range(2, 5), hint="levels")
-    scale: float = config.opt(1.0, "a toy number", allowed=config.POSITIVE, compat=0.5, key="toy.scale")
+class _Toy(options.Static):
+    colour: str = options.opt("red", "a toy choice", allowed=("red", "blue"), sweep=True)
+    depth: int | None = options.opt(None, "a toy integer", allowed=options.Range(2, 5), hint="levels")
+    scale: float = options.opt(1.0, "a toy number", allowed=options.POSITIVE, compat=0.5, key="toy.scale")
 
 
 def test_one_declaration_gives_validation_defaults_and_help():
-    opts = config.options(_Toy, "static")
+    opts = options.options(_Toy, "static")
     new = {o.name: o for o in opts if o.name in ("colour", "depth", "scale")}
-    assert [o.name for o in opts][:len(config.STATIC_OPTIONS)] == [o.name for o in config.STATIC_OPTIONS]
+    assert [o.name for o in opts][:len(options.STATIC_OPTIONS)] == [o.name for o in options.STATIC_OPTIONS]
     colour, depth, scale = new["colour"], new["depth"], new["scale"]
     assert (colour.kind, depth.kind, depth.nullable, scale.kind) == ("str", "int", True, "float")
     assert colour.sweep_key == "colour" and scale.yaml_key == "toy.scale" and depth.sweep_key is None
     # from_dict's defaults: a mapping without the keys (an older config.yaml) gets the declared ones
     base = config.load([]).raw
-    got = config.read_options(opts, base)
+    got = options.read_options(opts, base)
     assert (got["colour"], got["depth"], got["scale"]) == ("red", None, 0.5)
-    got = config.read_options(opts, {**base, "colour": "blue", "depth": 3.0, "toy": {"scale": 2}})
+    got = options.read_options(opts, {**base, "colour": "blue", "depth": 3.0, "toy": {"scale": 2}})
     assert (got["colour"], got["depth"], got["scale"]) == ("blue", 3, 2.0)
-    with pytest.raises(config.ConfigError, match=r"^depth must be an integer, got 'deep'$"):
-        config.read_options(opts, {**base, "depth": "deep"})
+    with pytest.raises(options.ConfigError, match=r"^depth must be an integer, got 'deep'$"):
+        options.read_options(opts, {**base, "depth": "deep"})
     # validation
-    toy = _Toy(**config.read_options(opts, base))
+    toy = _Toy(**options.read_options(opts, base))
     for o in opts:
-        config.check_option(o, getattr(toy, o.name))
-    with pytest.raises(config.ConfigError, match=r"^colour must be one of red, blue, got 'green'$"):
-        config.check_option(colour, "green")
-    with pytest.raises(config.ConfigError, match=r"^depth must be an integer in \[2, 5\] \(levels\) or null, got 7$"):
-        config.check_option(depth, 7)
-    with pytest.raises(config.ConfigError, match=r"^toy.scale must be > 0, got -1"):
-        config.check_option(scale, -1.0)
+        options.check_option(o, getattr(toy, o.name))
+    with pytest.raises(options.ConfigError, match=r"^colour must be one of red, blue, got 'green'$"):
+        options.check_option(colour, "green")
+    with pytest.raises(options.ConfigError, match=r"^depth must be an integer in \[2, 5\] \(levels\) or null, got 7$"):
+        options.check_option(depth, 7)
+    with pytest.raises(options.ConfigError, match=r"^toy.scale must be > 0, got -1"):
+        options.check_option(scale, -1.0)
     # help
     lines = {ln.split()[0]: ln for ln in config.option_help(opts).splitlines()}
     assert "a toy choice" in lines["colour"] and "one of red, blue" in lines["colour"]
@@ -164,10 +173,10 @@ def test_one_declaration_gives_validation_defaults_and_help():
 def test_an_option_needs_a_known_type():
     @dataclasses.dataclass(frozen=True)
     class Bad:
-        x: dict = config.opt(None, "a mapping")
+        x: dict = options.opt(None, "a mapping")
 
     with pytest.raises(TypeError, match="Bad.x"):
-        config.options(Bad, "host")
+        options.options(Bad, "host")
 
 
 # ---- round trips and values not allowed --------------------------------------------------
@@ -208,14 +217,14 @@ def _bad_value(o: config.Option):
     a = o.allowed
     if isinstance(a, tuple):
         return "not_a_choice"
-    if isinstance(a, config.Range):
+    if isinstance(a, options.Range):
         if a.lo is not None:
             return (a.lo - 1) if o.kind == "int" else a.lo - 1.0
         return a.hi + 1
     raise AssertionError(o.name)
 
 
-CHECKED = [o for o in config.OPTIONS if isinstance(o.allowed, (tuple, config.Range))]
+CHECKED = [o for o in config.OPTIONS if isinstance(o.allowed, (tuple, options.Range))]
 
 
 @pytest.mark.parametrize("o", CHECKED, ids=[o.yaml_key for o in CHECKED])
@@ -228,7 +237,7 @@ def test_a_value_not_allowed_is_one_line_naming_the_allowed(o):
         config.load([f"{key}={bad}"])
     msg = str(e.value)
     assert "\n" not in msg
-    if isinstance(o.allowed, config.Range):
+    if isinstance(o.allowed, options.Range):
         assert o.yaml_key in msg and (o.allowed_text() in msg if o.kind == "int" else o.allowed.text() in msg), msg
     else:
         assert "not_a_choice" in msg and all(c in msg for c in o.allowed), msg

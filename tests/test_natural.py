@@ -1,4 +1,5 @@
-"""The natural-gradient pieces (overlap_jax/natural.py) against explicit linear algebra."""
+"""The natural step's pieces (overlap_jax/rules/natural.py) and the trust regions' quadratic
+models (overlap_jax/constraints.py) against explicit linear algebra."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from overlap_jax import divergences, natural
+from overlap_jax import divergences
+from overlap_jax.constraints import HELLINGER, KL
+from overlap_jax.rules import natural
 
 
 def spd(n: int, seed: int = 0) -> np.ndarray:
@@ -72,12 +75,12 @@ def test_fisher_vector_product_equals_the_explicit_fisher(discrete):
     assert eig.min() > -1e-5 and np.allclose(hess, hess.T, atol=1e-6)
 
 
-@pytest.mark.parametrize("constraint", ["kl", "hellinger"])
+@pytest.mark.parametrize("constraint", [KL, HELLINGER], ids=str)
 def test_step_scale_puts_the_quadratic_model_on_the_bound(constraint):
     a = jnp.asarray(spd(6, 4), jnp.float32)
     d = jnp.arange(1.0, 7.0)
-    s = natural.step_scale(d, a @ d, jnp.float32(0.01), natural.QUADRATIC[constraint])
-    model = natural.QUADRATIC[constraint] * (s * d) @ a @ (s * d)
+    s = natural.step_scale(d, a @ d, jnp.float32(0.01), constraint.quadratic)
+    model = constraint.quadratic * (s * d) @ a @ (s * d)
     assert float(model) == pytest.approx(0.01, rel=1e-5)
 
 
@@ -86,9 +89,9 @@ def test_hellinger_quadratic_model_matches_the_gaussian_closed_form():
     sigma, dmu = 0.7, 1e-2
     bc = divergences.gaussian_bc(jnp.zeros(1), jnp.full(1, sigma), jnp.full(1, dmu), jnp.full(1, sigma))
     h2 = 1.0 - float(bc)
-    assert h2 == pytest.approx(natural.QUADRATIC["hellinger"] * dmu**2 / sigma**2, rel=1e-3)
+    assert h2 == pytest.approx(HELLINGER.quadratic * dmu**2 / sigma**2, rel=1e-3)
     kl = float(divergences.gaussian_kl(jnp.zeros(1), jnp.full(1, sigma), jnp.full(1, dmu), jnp.full(1, sigma)))
-    assert kl == pytest.approx(natural.QUADRATIC["kl"] * dmu**2 / sigma**2, rel=1e-3)
+    assert kl == pytest.approx(KL.quadratic * dmu**2 / sigma**2, rel=1e-3)
 
 
 def test_line_search_accepts_the_first_improving_step_within_the_bound():

@@ -346,17 +346,17 @@ def test_value_clipping_against_hand_computed():
     """vf_clip > 0: per sample the larger of (V - target)^2 and (V_old + clip(V - V_old, +-c) -
     target)^2, halved and averaged; vf_clip = 0 is the plain squared error; a sample whose V moved
     past the clip towards its target gets no gradient (its clipped error is the larger)."""
-    from overlap_jax import rules
+    from overlap_jax.rules.losses import value_loss
 
     v, t, old = np.array([1.0, 0.1, 2.0, -1.0]), np.array([3.0, 0.5, 0.0, -1.2]), np.array([0.5, 0.2, 2.1, -0.4])
     c = 0.2
     clipped = old + np.clip(v - old, -c, c)
     want = 0.5 * np.mean(np.maximum((v - t) ** 2, (clipped - t) ** 2))
-    got = rules.value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), c)
+    got = value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), c)
     np.testing.assert_allclose(float(got), want, rtol=1e-6)
-    plain = rules.value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), 0.0)
+    plain = value_loss(jnp.asarray(v), jnp.asarray(t), jnp.asarray(old), 0.0)
     np.testing.assert_allclose(float(plain), 0.5 * np.mean((v - t) ** 2), rtol=1e-6)
-    g = np.asarray(jax.grad(lambda x: rules.value_loss(x, jnp.asarray(t), jnp.asarray(old), c))(jnp.asarray(v)))
+    g = np.asarray(jax.grad(lambda x: value_loss(x, jnp.asarray(t), jnp.asarray(old), c))(jnp.asarray(v)))
     # sample 0 moved +0.5 (> c) towards its target 3: the clipped error 2.3^2 is the larger, no gradient;
     # sample 3 moved -0.6 (> c) towards its target -1.2, to -1.0: unclipped error 0.04 < clipped 0.36, no gradient;
     # samples 1 and 2 (moved -0.1, within c) have the plain gradient (v - t) / n

@@ -1,5 +1,5 @@
 """Beyond the paper's baselines: real TRPO and the overlap-constrained natural step
-(``rules.NaturalStep``), and the adaptive-beta algos."""
+(``rules.natural.NaturalStep``), and the adaptive-beta algos."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config, divergences, rows, rules, surrogates
+from overlap_jax import config, divergences, rows, surrogates
+from overlap_jax.rules.losses import policy_terms
 from overlap_jax.trainer import Trainer, make_train, seed_keys
 
 import learning
@@ -48,12 +49,12 @@ def test_one_natural_step_keeps_its_trust_region_and_improves_the_surrogate(algo
     old_d, new_d = tr.actor.apply(actor0, batch.obs), tr.actor.apply(new, batch.obs)
     kl = float(jnp.mean(divergences.policy_kl(tr.spec.discrete, old_d, new_d)))
     h2 = 1.0 - float(jnp.mean(divergences.policy_bc(tr.spec.discrete, old_d, new_d)))
-    measured, bound = (kl, cfg.hyper.max_kl) if algo == "trpo" else (h2, cfg.hyper.max_h2)
+    measured, bound = (kl, cfg.hyper.rule.max_kl) if algo == "trpo" else (h2, cfg.hyper.rule.max_h2)
     assert bool(extra["step_accepted"]) and 0 < measured <= bound * (1 + 1e-4), (measured, bound)
     assert float(extra["constraint_after"]) == pytest.approx(measured, rel=1e-3, abs=1e-7)
     def objective(a):  # maximised: the surrogate plus the entropy bonus
-        pl, ent = rules.policy_terms(tr, tr.actor.apply(a, batch.obs), batch.action, batch.logp,
-                                     batch.dist_params, batch.adv, hyper, state.beta)
+        pl, ent = policy_terms(tr.model, tr.actor.apply(a, batch.obs), batch.action, batch.logp,
+                               batch.dist_params, batch.adv, hyper, state.beta)
         return -pl + hyper.ent_coef * ent
     gain = float(objective(new) - objective(actor0))
     assert gain > 0 and gain == pytest.approx(float(extra["surrogate_gain"]), rel=1e-3, abs=1e-6)
