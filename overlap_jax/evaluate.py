@@ -38,6 +38,7 @@ from PIL import Image, ImageDraw
 from overlap_jax import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
 from overlap_jax.config import Config, ConfigError, check_unique, close_keys
 from overlap_jax.envs import env_info
+from overlap_jax.stats import iqm
 from overlap_jax.trainer import Trainer
 
 KEYS = ("checkpoint", "episodes", "key", "render", "render_seed")
@@ -267,7 +268,7 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
         **{k: v.tolist() for k, v in res.items()},
         **{f"{k}_mean": v.mean(axis=1).tolist() for k, v in res.items()},
         **{f"{k}_std": v.std(axis=1).tolist() for k, v in res.items()},
-        **{f"{k}_iqm": runs.iqm(res[k].mean(axis=1)[ok]) if ok.any() else None
+        **{f"{k}_iqm": iqm(res[k].mean(axis=1)[ok]) if ok.any() else None
            for k in ("return_det", "return_stoch")},
     }
     if cfg.sweep or cfg.program:

@@ -1,13 +1,13 @@
 """The host loop of one training program: a few named steps around the compiled chunks.
 
-``train.run`` composes them::
+``train_program`` composes them (``train.run`` calls it, or ``sweep.run`` for each program)::
 
-    job = Job.start(cfg, log)               rows, program, row inputs, the header line
-    book = job.restore(run_dir) / job.fresh()  what a checkpoint holds besides the state
-    out = job.outputs(run_dir, resume)        the run directory's writers and loggers
-    job.compile(book, resume)                 compile, check the memory plan (replan)
-    job.train(book, out, ...)                 the spans of rows, the chunks of each span
-    job.summary(book, ...)                    summary.json
+    job = Job.start(cfg, log)                    rows, program, row inputs, the header line
+    record = job.restore(run_dir) / job.fresh()  the host-side ``Record`` (a checkpoint's, or new)
+    out = job.outputs(run_dir, resume)           the run directory's writers and loggers
+    job.compile(record, resume)                  compile, check the memory plan (replan)
+    job.train(record, out, ...)                  the spans of rows, the chunks of each span
+    job.summary(record, ...)                     summary.json
 
 The compiled work is ``program.Program``'s; everything here is host-side bookkeeping:
 returns for the progress bar and the summary, the NaN/Inf guard's reports, evaluation results,
@@ -145,25 +145,29 @@ class Progress:
 
 
 @dataclasses.dataclass
-class Book:
-    """What a checkpoint's host metadata holds besides the train state: every row's returns and
-    progress, the NaN/Inf guard's failures, the last evaluation and the memory plan; plus where
-    this session starts (span, update within it) and the finished spans' final states."""
+class Record:
+    """The host-side record of one program's run: what a checkpoint's host metadata holds besides
+    the train state (every row's returns and updates, the NaN/Inf guard's failures, the last
+    evaluation, the memory plan), where this session starts (a resume: span, update within it,
+    the checkpoint's state) and, as it trains, the updates done and the finished spans' states."""
 
+    # what a checkpoint records (``host_record``)
     returns: np.ndarray  # [rows, num_updates]: each update's mean training episode return
-    row_done: np.ndarray  # updates each row has trained
+    row_updates: np.ndarray  # [rows]: updates each row has trained
     plan: memory.Plan
     failures: dict[str, dict] = dataclasses.field(default_factory=dict)
     last_eval: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-    span0: int = 0
-    start: int = 0
-    restored: Any = None  # the checkpoint's state (every row), or None
-    updates_before: int = 0  # row-updates trained before this session (a resume)
-    progress: int = 0  # updates done over all spans (span * num_updates + update within it)
-    states: list = dataclasses.field(default_factory=list)  # finished spans' states (unpadded)
+    # where this session starts
+    start_span: int = 0  # the span of rows (a memory-plan chunk) trained first
+    start_update: int = 0  # updates that span has done already
+    restored_state: Any = None  # the checkpoint's state (every row), or None
+    row_updates_before: int = 0  # row-updates trained before this session (a resume)
+    # as the session trains
+    updates_done: int = 0  # over all spans (span * num_updates + update within it)
+    span_states: list = dataclasses.field(default_factory=list)  # finished spans' states (unpadded)
 
     def host_record(self, span: int, done: int) -> dict[str, Any]:
-        return {"returns": self.returns.tolist(), "row_updates": self.row_done.tolist(),
+        return {"returns": self.returns.tolist(), "row_updates": self.row_updates.tolist(),
                 "failures": self.failures,
                 "last_eval": {name: np.asarray(v).tolist() for name, v in self.last_eval.items()},
                 "plan": memory.plan_record(self.plan), "span": span, "span_update": done}
@@ -189,11 +193,13 @@ class Job:
     train_time: float = 0.0
 
     @property
-    def n(self) -> int:
+    def num_rows(self) -> int:
+        """This process's rows of the program."""
         return len(self.rows)
 
     @property
-    def N(self) -> int:
+    def num_updates(self) -> int:
+        """Updates per row (``Static.num_updates``)."""
         return self.cfg.static.num_updates
 
     @classmethod
@@ -211,15 +217,15 @@ class Job:
             f"device={jax.devices()[0].platform} x{prog.devices}")
         return cls(cfg, log, rows, prog, *rows_lib.row_inputs(cfg, rows))
 
-    def fresh(self) -> Book:
+    def fresh(self) -> Record:
         """A new run's record, with the memory plan estimated from shapes."""
         budget, source = memory.device_budget(self.cfg, self.prog.mesh)
         per_row = memory.estimate_row_bytes(self.prog.trainer, self.cfg.hyper.as_arrays(), self.prog.k,
                                             len(self.prog.trainer.metric_names) + len(EVAL_NAMES))
-        plan = memory.plan(self.n, per_row, budget, self.prog.devices, source)
-        return Book(np.zeros((self.n, self.N), np.float32), np.zeros(self.n, np.int64), plan)
+        plan = memory.plan(self.num_rows, per_row, budget, self.prog.devices, source)
+        return Record(np.zeros((self.num_rows, self.num_updates), np.float32), np.zeros(self.num_rows, np.int64), plan)
 
-    def restore(self, run_dir: str | None) -> Book:
+    def restore(self, run_dir: str | None) -> Record:
         """The record and state of ``run_dir``'s latest checkpoint; CSV lines after it dropped."""
         if not run_dir:
             raise ConfigError("resume needs a run directory")
@@ -227,22 +233,22 @@ class Job:
         abstract = jax.eval_shape(jax.vmap(self.prog.trainer.init), self.keys, self.hyper)
         restored, meta = checkpoint.restore(run_dir, self.cfg, abstract)
         host = meta["host"]
-        book = Book(np.asarray(host["returns"], np.float32).reshape(self.n, self.N),
+        record = Record(np.asarray(host["returns"], np.float32).reshape(self.num_rows, self.num_updates),
                     np.asarray(host["row_updates"], np.int64), memory.plan_from_record(host["plan"]),
                     dict(host.get("failures", {})),
                     {name: np.asarray(v, np.float32) for name, v in host.get("last_eval", {}).items()},
                     int(host["span"]), int(host["span_update"]), restored)
-        if book.start % k:
-            raise ConfigError(f"checkpoint {meta['path']} is at update {book.start}, not at a chunk "
+        if record.start_update % k:
+            raise ConfigError(f"checkpoint {meta['path']} is at update {record.start_update}, not at a chunk "
                               f"end of {k} updates (was updates_per_chunk changed?)")
-        book.updates_before = int(book.row_done.sum())
-        book.progress = book.span0 * self.N + book.start
-        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), book.start, *book.plan.spans[book.span0])
+        record.row_updates_before = int(record.row_updates.sum())
+        record.updates_done = record.start_span * self.num_updates + record.start_update
+        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), record.start_update, *record.plan.spans[record.start_span])
                       for f in runs.CSV_FILES)
         self.log(f"resuming {run_dir} from checkpoint {meta['update']} ({dropped} later csv lines dropped)")
-        book.states = [devices.unpad(jax.tree.map(lambda x: x[a:b], restored), b - a)
-                       for a, b in book.plan.spans[:book.span0]]
-        return book
+        record.span_states = [devices.unpad(jax.tree.map(lambda x: x[a:b], restored), b - a)
+                       for a, b in record.plan.spans[:record.start_span]]
+        return record
 
     def outputs(self, run_dir: str | None, resume: bool, extra: Sequence = ()) -> loggers.Loggers:
         """The run's loggers (``cfg.logger``: csv with a run directory, tensorboard, wandb) and
@@ -261,40 +267,40 @@ class Job:
         out.loggers.extend(extra)
         return out
 
-    def inputs(self, book: Book, a: int, b: int):
+    def inputs(self, record: Record, a: int, b: int):
         """Rows [a, b), padded to one chunk of rows and placed on the mesh."""
         return self.prog.place(self.keys[a:b], jax.tree.map(lambda x: x[a:b], self.hyper),
-                               book.plan.rows_per_chunk)
+                               record.plan.rows_per_chunk)
 
-    def compile(self, book: Book, resume: bool) -> None:
+    def compile(self, record: Record, resume: bool) -> None:
         """Compile for the first span's rows, then check the plan against the compiled program's
         own memory figure (the estimate can miss env internals); a resumed run keeps the plan of
         its checkpoint: the rows' spans must not move."""
         t0 = time.perf_counter()
-        used = memory.compiled_bytes(self.prog.compiled(*self.inputs(book, *book.plan.spans[0]), self.log).step)
-        new = None if resume else memory.replan(book.plan, self.n, self.prog.devices, used)
+        used = memory.compiled_bytes(self.prog.compiled(*self.inputs(record, *record.plan.spans[0]), self.log).step)
+        new = None if resume else memory.replan(record.plan, self.num_rows, self.prog.devices, used)
         if new is not None:
-            book.plan = new
-            self.log(memory.describe(new, self.n, self.prog.devices))
+            record.plan = new
+            self.log(memory.describe(new, self.num_rows, self.prog.devices))
         self.compile_time += time.perf_counter() - t0
 
-    def save(self, run_dir: str, book: Book, state: Any, span: int, done: int) -> str:
+    def save(self, run_dir: str, record: Record, state: Any, span: int, done: int) -> str:
         """Checkpoint ``state`` (rows of span ``span`` after ``done`` updates) with the finished
         spans' rows; rows of later spans hold placeholder copies (their ``row_updates`` is 0)."""
-        a, b = book.plan.spans[span]
-        full = devices.pad_rows(_concat_rows(book.states + [devices.unpad(state, b - a)]), self.n)
-        return checkpoint.save(run_dir, full, self.cfg, span * self.N + done, book.host_record(span, done))
+        a, b = record.plan.spans[span]
+        full = devices.pad_rows(_concat_rows(record.span_states + [devices.unpad(state, b - a)]), self.num_rows)
+        return checkpoint.save(run_dir, full, self.cfg, span * self.num_updates + done, record.host_record(span, done))
 
-    def span_state(self, book: Book, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int, program.Compiled]:
+    def span_state(self, record: Record, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int, program.Compiled]:
         """The state span ``i`` starts from (the checkpoint's, or init), its first chunk and the
         executables that train it."""
-        a, b = book.plan.spans[i]
+        a, b = record.plan.spans[i]
         t0 = time.perf_counter()
         compiled = self.prog.compiled(keys, hyper, self.log)
-        if i == book.span0 and book.restored is not None:
-            state = devices.place(devices.pad_rows(jax.tree.map(lambda x: x[a:b], book.restored),
-                                                   book.plan.rows_per_chunk), self.prog.mesh)
-            first = book.start // self.prog.k
+        if i == record.start_span and record.restored_state is not None:
+            state = devices.place(devices.pad_rows(jax.tree.map(lambda x: x[a:b], record.restored_state),
+                                                   record.plan.rows_per_chunk), self.prog.mesh)
+            first = record.start_update // self.prog.k
             if self.prog.trainer.env.host:  # the checkpoint holds a handle, not the envs
                 state = state.replace(env_state=compiled.init(keys, hyper).env_state)
                 self.log(f"{self.cfg.static.env} is stepped on the host and its envs cannot be "
@@ -306,65 +312,65 @@ class Job:
         self.compile_time += time.perf_counter() - t0
         return state, first, compiled
 
-    def record(self, book: Book, out: loggers.Loggers, i: int, c: int, metrics: dict) -> str:
-        """Book one chunk's metrics (returns, failures, evaluations, the writers); returns the
+    def record(self, record: Record, out: loggers.Loggers, i: int, c: int, metrics: dict) -> str:
+        """Record one chunk's metrics (returns, failures, evaluations, the writers); returns the
         progress text."""
-        a, b = book.plan.spans[i]
+        a, b = record.plan.spans[i]
         k = self.prog.k
         metrics = devices.unpad(metrics, b - a)
-        book.returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
-        book.row_done[a:b] = (c + 1) * k
-        report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, self.rows[a:b], book.failures, self.log)
+        record.returns[a:b, c * k:(c + 1) * k] = metrics["episode_return"]
+        record.row_updates[a:b] = (c + 1) * k
+        report_nonfinite(np.asarray(metrics["nonfinite"]), c * k, self.rows[a:b], record.failures, self.log)
         evals = runs.eval_rows(metrics, EVAL_NAMES)
         out.append(self.rows[a:b], c * k, self.cfg.static.batch_size, metrics, evals)
         r = metrics["episode_return"][:, -1]
         text = f"return {r.mean():.1f} ± {r.std():.1f}"
         if len(evals):
             for name in EVAL_NAMES:
-                book.last_eval.setdefault(name, np.full(self.n, np.nan, np.float32))[a:b] = \
+                record.last_eval.setdefault(name, np.full(self.num_rows, np.nan, np.float32))[a:b] = \
                     metrics[name][:, evals[-1]]
             e = metrics["eval_return_det"][:, evals[-1]]
             text += f" | eval {e.mean():.1f} ± {e.std():.1f}"
         return text
 
-    def train_span(self, book: Book, out: loggers.Loggers, i: int, bar: Progress, stop: StopRequest,
+    def train_span(self, record: Record, out: loggers.Loggers, i: int, bar: Progress, stop: StopRequest,
                    stop_after: int | None, run_dir: str | None, ckpt_at: set[int]) -> str | None:
         """Every remaining chunk of span ``i``; returns the stop signal if one stopped it."""
-        a, b = book.plan.spans[i]
-        keys, hyper = self.inputs(book, a, b)
-        state, first, compiled = self.span_state(book, i, keys, hyper)
+        a, b = record.plan.spans[i]
+        keys, hyper = self.inputs(record, a, b)
+        state, first, compiled = self.span_state(record, i, keys, hyper)
         k, bs = self.prog.k, self.cfg.static.batch_size
-        total, stopped = self.N * book.plan.chunks, None
+        total, stopped = self.num_updates * record.plan.chunks, None
         t1 = time.perf_counter()
-        for c in range(first, self.N // k):
+        for c in range(first, self.num_updates // k):
             state, metrics = self.prog.chunk(compiled, state, hyper, c)
-            text = self.record(book, out, i, c, metrics)
+            text = self.record(record, out, i, c, metrics)
             done = (c + 1) * k
-            book.progress = progress = i * self.N + done
+            record.updates_done = progress = i * self.num_updates + done
             sps = (done - first * k) * bs * (b - a) / (time.perf_counter() - t1)
             bar.update(k, f"{text} | {sps:,.0f} steps/s")
             if stop.signal is None and stop_after is not None and progress >= stop_after:
                 stop.signal = "stop_after"
             last = progress == total
             if run_dir and (done in ckpt_at or (stop.signal and not last)):
-                self.save(run_dir, book, state, i, done)
+                self.save(run_dir, record, state, i, done)
             if stop.signal and not last:
                 stopped = stop.signal
                 break
         self.train_time += time.perf_counter() - t1
-        book.states.append(devices.unpad(state, b - a))
+        record.span_states.append(devices.unpad(state, b - a))
         return stopped
 
-    def train(self, book: Book, out: loggers.Loggers, stop: StopRequest, stop_after: int | None,
+    def train(self, record: Record, out: loggers.Loggers, stop: StopRequest, stop_after: int | None,
               run_dir: str | None) -> str | None:
-        """Every span of rows from where the book starts; the stop signal if one stopped it. A
+        """Every span of rows from where the record starts; the stop signal if one stopped it. A
         storage error says how to resume."""
-        ckpt_at = set(checkpoint_updates(self.N, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
-        bar = Progress(self.N * book.plan.chunks, self.cfg.progress, self.log, book.span0 * self.N + book.start)
+        ckpt_at = set(checkpoint_updates(self.num_updates, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
+        bar = Progress(self.num_updates * record.plan.chunks, self.cfg.progress, self.log, record.start_span * self.num_updates + record.start_update)
         stopped, stop.training = None, True
         try:
-            for i in range(book.span0, book.plan.chunks):  # one span unless memory is short
-                stopped = self.train_span(book, out, i, bar, stop, stop_after, run_dir, ckpt_at)
+            for i in range(record.start_span, record.plan.chunks):  # one span unless memory is short
+                stopped = self.train_span(record, out, i, bar, stop, stop_after, run_dir, ckpt_at)
                 if stopped:
                     break
         except runs.StorageError as e:
@@ -379,17 +385,18 @@ class Job:
             bar.close()
         return stopped
 
-    def summary(self, book: Book, stopped: str | None, resume: bool, run_dir: str | None) -> dict[str, Any]:
+    def summary(self, record: Record, stopped: str | None, resume: bool, run_dir: str | None) -> dict[str, Any]:
         """summary.json: final returns per row, means and IQMs over the healthy rows (failed rows
         never enter a mean; with none left the means are None), throughput and provenance."""
-        cfg, s, n, N, plan = self.cfg, self.cfg.static, self.n, self.N, book.plan
-        window = max(1, min(10, N // 10))
-        final = np.array([book.returns[i, max(0, d - window):d].mean() if d else np.nan
-                          for i, d in enumerate(book.row_done)], np.float32)
-        healthy = np.array([str(r.row) not in book.failures for r in self.rows]) & (book.row_done > 0)
+        cfg, s, plan = self.cfg, self.cfg.static, record.plan
+        rows, updates = self.num_rows, self.num_updates
+        window = max(1, min(10, updates // 10))
+        final = np.array([record.returns[i, max(0, d - window):d].mean() if d else np.nan
+                          for i, d in enumerate(record.row_updates)], np.float32)
+        healthy = np.array([str(r.row) not in record.failures for r in self.rows]) & (record.row_updates > 0)
         good, scored = final[healthy], bool(healthy.any())
-        env_steps = N * s.batch_size
-        steps_now = int(book.row_done.sum() - book.updates_before) * s.batch_size
+        env_steps = updates * s.batch_size
+        steps_now = int(record.row_updates.sum() - record.row_updates_before) * s.batch_size
         dev = jax.devices()[0]
         out = {
             "env": s.env, "algo": s.algo, "seeds": list(range(cfg.seed, cfg.seed + cfg.seeds)),
@@ -399,16 +406,16 @@ class Job:
             "final_return_std": float(good.std()) if scored else None,
             "final_return_iqm": iqm(good) if scored else None,
             "scored_rows": int(healthy.sum()),  # rows in the means: trained and not failed
-            "all_failed": len(book.failures) == n,
+            "all_failed": len(record.failures) == rows,
             "final_window_updates": window,
-            **eval_summary(book.last_eval, healthy),
-            "num_updates": N, "updates_done": book.progress, "interrupted": stopped is not None,
-            "failed": sorted(book.failures.values(), key=lambda f: f["row"]),
-            "resumed_from": (book.span0 * N + book.start) if resume else None,
+            **eval_summary(record.last_eval, healthy),
+            "num_updates": updates, "updates_done": record.updates_done, "interrupted": stopped is not None,
+            "failed": sorted(record.failures.values(), key=lambda f: f["row"]),
+            "resumed_from": (record.start_span * updates + record.start_update) if resume else None,
             "checkpoint": (checkpoint.latest(run_dir) if run_dir else None),
-            "env_steps_per_seed": env_steps, "env_steps_total": env_steps * n,
+            "env_steps_per_seed": env_steps, "env_steps_total": env_steps * rows,
             "env_steps_per_sec": steps_now / max(self.train_time, 1e-9),
-            "env_steps_per_sec_per_seed": steps_now / n / max(self.train_time, 1e-9),
+            "env_steps_per_sec_per_seed": steps_now / rows / max(self.train_time, 1e-9),
             "compile_time_s": self.compile_time, "train_time_s": self.train_time,
             "device": str(dev), "platform": dev.platform, "devices": self.prog.devices,
             "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
@@ -417,14 +424,87 @@ class Job:
             "versions": runs.versions(), "command": runs.command_line(), "run_dir": run_dir,
         }
         if cfg.sweep or cfg.program:
-            out["grid"] = rows_lib.grid_summary(self.rows, final, book.last_eval.get("eval_return_det"),
-                                                {f["row"] for f in book.failures.values()})
+            out["grid"] = rows_lib.grid_summary(self.rows, final, record.last_eval.get("eval_return_det"),
+                                                {f["row"] for f in record.failures.values()})
         return out
 
-    def final_state(self, book: Book) -> Any:
+    def final_state(self, record: Record) -> Any:
         """Every row's final state (for in-process callers; not written to disk)."""
-        st = book.states
+        st = record.span_states
         return st[0] if len(st) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *st)
+
+
+# ---- one program, start to end, and its result lines ---------------------------------------
+
+
+def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | None,
+                  stop: StopRequest, loggers: Sequence = ()) -> dict[str, Any]:
+    """One program's rows, trained by the named steps above; the summary (written to
+    ``run_dir``), with the final state under ``_state`` for in-process callers."""
+    job = Job.start(cfg, log)
+    stop.check("while building the program", run_dir, resume)  # a signal before training: stop now
+    record = job.restore(run_dir) if resume else job.fresh()
+    log(memory.describe(record.plan, job.num_rows, job.prog.devices))
+    stop.check("after planning memory", run_dir, resume)
+    with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
+        job.compile(record, resume)
+        stopped = job.train(record, out, stop, stop_after, run_dir)
+    summary = job.summary(record, stopped, resume, run_dir)
+    if run_dir:
+        runs.write_summary(run_dir, summary)
+    log_results(summary, cfg, log)
+    if run_dir:
+        log(f"run directory: {run_dir}")
+    if stopped:
+        log(f"stopped by {stopped} after update {record.updates_done}/{job.num_updates * record.plan.chunks}; checkpoint "
+            f"{summary['checkpoint']} written")
+        if run_dir:
+            log(f"resume with: python -m overlap_jax.train resume={run_dir}")
+    summary["_state"] = job.final_state(record)  # for in-process callers; not written to disk
+    return summary
+
+
+def means_text(d: dict[str, Any], ev: bool) -> str:
+    """"return mean .. IQM .. | eval mean .. IQM .." of a summary or grid point."""
+    text = f"return mean {d['final_return_mean']:.1f} IQM {d['final_return_iqm']:.1f}"
+    if ev:
+        text += f" | eval mean {d['final_eval_return_det_mean']:.1f} IQM {d['final_eval_return_det_iqm']:.1f}"
+    return text
+
+
+def log_results(summary: dict[str, Any], cfg: Config, log) -> None:
+    """The CLI's result lines; rows stopped by the NaN/Inf guard are marked wherever a number
+    of theirs is shown and left out of every mean (a run whose rows all failed prints none:
+    ``main`` ends it with one error line)."""
+    failed = {f["row"] for f in summary["failed"]}
+    ev = "final_eval_return_det" in summary
+    n = len(summary["rows"])
+    if failed:
+        log("failed rows (excluded from mean/IQM): "
+            + ", ".join(f"row {f['row']} (seed {f['seed']})" for f in summary["failed"]))
+    if cfg.sweep:
+        for g in summary["grid"]:
+            head = "  " + " ".join(f"{h}={rows_lib.hp_text(v)}" for h, v in g["hyper"].items())
+            bad = len(g.get("failed_rows", []))
+            if bad == len(g["rows"]):
+                log(f"{head}: failed ({bad}/{bad} rows)")
+            else:
+                log(f"{head}: {means_text(g, ev)}" + (f" ({bad} of {len(g['rows'])} rows failed)" if bad else ""))
+    else:
+        def per_row(xs) -> str:
+            return " ".join(f"{x:.1f}" + ("*" if r["row"] in failed else "")
+                            for x, r in zip(xs, summary["rows"])) + (" (* failed)" if failed else "")
+
+        log(f"final return (mean of last {summary['final_window_updates']} updates) per seed: "
+            + per_row(summary["final_return"]))
+        if ev:
+            log(f"final eval return (deterministic, {cfg.static.eval_episodes} episodes) per seed: "
+                + per_row(summary["final_eval_return_det"]))
+    if summary["scored_rows"]:
+        rows = f"{summary['scored_rows']} of {n} rows ({n - summary['scored_rows']} left out)" \
+            if summary["scored_rows"] < n else f"{n} rows"
+        log(f"final {means_text(summary, ev)} over {rows} | {summary['env_steps_per_sec']:,.0f} env steps/s "
+            f"(compile {summary['compile_time_s']:.1f}s, train {summary['train_time_s']:.1f}s)")
 
 
 def _resume_hint(run_dir: str | None, intact: bool = False) -> str:

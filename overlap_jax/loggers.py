@@ -16,7 +16,7 @@ Every logger sees the same call per chunk::
 
     log.append(rows[a:b], first_update, batch_size, metrics, evals)
 
-``rows`` are the ``sweep.Row``s of the chunk, ``metrics[name]`` has shape [len(rows), K] for
+``rows`` are the ``rows.Row``s of the chunk, ``metrics[name]`` has shape [len(rows), K] for
 updates ``first_update + 1 .. first_update + K`` and ``evals`` are the indices j < K of the
 updates that carry an evaluation (``runs.eval_rows``). The step of every logger is the row's
 env-step count, ``update * batch_size``. Without a run directory nothing is written (as
@@ -332,7 +332,7 @@ def open_loggers(names: str | Sequence[str], run_dir: str | None, rows: Sequence
     """The loggers ``names`` (``LOGGERS``; an unknown name is a one-line ``ConfigError``) for the
     run directory ``run_dir`` and its ``rows`` (all rows this process trains), as one
     ``Loggers`` fan-out; CSV always comes first. Without ``run_dir`` the fan-out is empty
-    (false). ``config`` (``config.to_dict(cfg)``) and ``hp_keys`` (``sweep.hp_keys(cfg)``) feed
+    (false). ``config`` (``config.to_dict(cfg)``) and ``hp_keys`` (``rows.hp_keys(cfg)``) feed
     the CSV columns and the W&B configs; ``project`` / ``group`` the W&B runs; ``resume`` says
     the run continues from a checkpoint (W&B: the same runs); ``tb_names`` overrides the
     TensorBoard directory names (``tb_row_names``). If a logger fails to open, those already

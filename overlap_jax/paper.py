@@ -45,10 +45,11 @@ import numpy as np
 import pandas as pd
 from rliable import library as rly
 
-from overlap_jax import checkpoint, report, runs, surrogates, train
+from overlap_jax import checkpoint, report, resume, runs, surrogates, train
 from overlap_jax import config as config_lib
 from overlap_jax.config import ConfigError
 from overlap_jax.envs import env_info
+from overlap_jax.stats import iqm
 
 # ---- the suites (data) ----------------------------------------------------------------------
 
@@ -349,7 +350,7 @@ def discover(suite: Suite, out: str, seeds: int | None = None, scale: float = 1.
         found = sorted(x for x in os.listdir(d) if x.startswith("run")) if os.path.isdir(d) else []
         for name in found:
             rd = os.path.join(d, name)
-            ids = train.read_run_config(rd).static.algo_ids
+            ids = resume.read_run_config(rd).static.algo_ids
             jobs.append(_job(suite, out, env, ids, seeds, scale, extra, rd))
         if not found:
             jobs.append(_job(suite, out, env, env_algos(suite, env), seeds, scale, extra))
@@ -396,7 +397,7 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
     if job.status == "resume":
         log(f"{job.env}: continuing {job.run_dir} from its checkpoint")
         edge.run_dir = job.run_dir
-        return train.run(train.resume_config(job.run_dir), job.run_dir, log=log, resume=True)
+        return train.run(resume.resume_config(job.run_dir), job.run_dir, log=log, resume=True)
     if job.status == "incomplete" and not restart:
         raise ConfigError(f"{job.run_dir} holds an unfinished run without a checkpoint (e.g. brought "
                           f"back without it); pass --restart to train {job.env} again from the start")
@@ -410,7 +411,7 @@ def train_env(job: EnvJob, log: Callable[[str], None] = print, restart: bool = F
 def _check_same_program(job: EnvJob) -> None:
     """A run directory found under --out must be the program the plan asks for (same static
     config, rows and per-algo values); else one line says which settings differ."""
-    saved = train.read_run_config(job.run_dir)
+    saved = resume.read_run_config(job.run_dir)
     want = config_lib.load(list(job.overrides))
     fields = [f for f in ("static", "hyper", "seeds", "seed", "sweep", "algo_hyper")
               if getattr(saved, f) != getattr(want, f)]
@@ -492,11 +493,11 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
         cols = [grp[grp["env"] == e]["score"].to_numpy(np.float64) for e in envs]
         if any(len(c) == 0 for c in cols):
             continue
-        point = float(np.mean([report.iqm(c) for c in cols]))
+        point = float(np.mean([iqm(c) for c in cols]))
         lo = hi = math.nan
         if len({len(c) for c in cols}) == 1 and len(cols[0]) > 1:
             def func(x: np.ndarray) -> np.ndarray:
-                return np.array([np.mean([report.iqm(x[:, j]) for j in range(x.shape[1])])])
+                return np.array([np.mean([iqm(x[:, j]) for j in range(x.shape[1])])])
 
             with report._numpy_seed(seed):
                 _, ci = rly.get_interval_estimates({method: np.stack(cols, axis=1)}, func, reps=reps)

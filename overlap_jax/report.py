@@ -59,12 +59,11 @@ import yaml
 from matplotlib.ticker import EngFormatter, MaxNLocator
 from rliable import library as rly
 from rliable import metrics as rly_metrics
-from scipy.stats import trim_mean
 
 from overlap_jax import runs
 from overlap_jax.config import CONF_DIR, ConfigError
 from overlap_jax.envs import ENVS
-from overlap_jax.runs import iqm  # noqa: F401  (part of this module's API: rliable's IQM)
+from overlap_jax.stats import iqm
 
 REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
 RATIO_METRICS = ("ratio_mean", "ratio_p99", "ratio_max", "ratio_min")
@@ -555,7 +554,7 @@ def curve_band(g, x: str, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return above CartPole's 500, a value loss below 0), as mean +- std does."""
     grp = g.groupby(x)[metric]
     q = grp.quantile([0.25, 0.75]).unstack().sort_index()
-    mid = grp.agg(lambda v: trim_mean(v.dropna().to_numpy(np.float64), 0.25) if v.notna().any()
+    mid = grp.agg(lambda v: iqm(v.dropna().to_numpy(np.float64)) if v.notna().any()
                   else np.nan).reindex(q.index)
     return q.index.to_numpy(), mid.to_numpy(np.float64), q[0.25].to_numpy(np.float64), q[0.75].to_numpy(np.float64)
 

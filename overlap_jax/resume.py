@@ -70,7 +70,7 @@ def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
         cfg = dataclasses.replace(cfg, overrides=cfg.overrides + tuple(overrides))
         for i, p in enumerate(sweep.programs(cfg)):
             sub = os.path.join(run_dir, sweep.program_dirname(i, p.program))
-            if os.path.isdir(sub) and checkpoint.latest(sub) is not None and not finished(sub):
+            if os.path.isdir(sub) and checkpoint.latest(sub) is not None and not runs.finished(sub):
                 sub_cfg = read_run_config(sub, overrides)
                 _check_checkpoint(sub, sub_cfg)
         return cfg
@@ -92,22 +92,13 @@ def finished_note(run_dir: str, cfg: Config) -> str | None:
     if cfg.static_sweep:
         subs = [os.path.join(run_dir, sweep.program_dirname(i, p.program))
                 for i, p in enumerate(sweep.programs(cfg))]
-        if not all(finished(d) for d in subs):
+        if not all(runs.finished(d) for d in subs):
             return None
         what = f"all {len(subs)} programs of this static sweep"
-    elif finished(run_dir):
+    elif runs.finished(run_dir):
         s = runs.read_summary(run_dir)
         what = f"all {s.get('updates_done')} updates"
     else:
         return None
     return (f"overlap_jax: {run_dir} finished {what} earlier; nothing to resume, nothing was "
             f"changed (train longer with a new run_dir)")
-
-
-def finished(run_dir: str) -> bool:
-    try:
-        s = runs.read_summary(run_dir)
-    except (OSError, ValueError):
-        return False
-    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == (
-        s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1))

@@ -52,7 +52,6 @@ import yaml
 
 from overlap_jax.config import Config, ConfigError, to_dict
 from overlap_jax.rows import as_rows, hp_text
-from overlap_jax.stats import iqm  # noqa: F401  (runs.iqm: the package's one IQM)
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
@@ -353,7 +352,7 @@ class MetricsWriter:
     def append(self, rows: Sequence[Any], first_update: int, batch_size: int,
                metrics: dict[str, np.ndarray], updates: Sequence[int] | None = None) -> None:
         """``metrics[name]`` has shape [len(rows), K] for updates first_update .. +K-1;
-        ``updates`` selects some of the K (default: all). ``rows`` are ``sweep.Row``s, or plain
+        ``updates`` selects some of the K (default: all). ``rows`` are ``rows.Row``s, or plain
         seeds (then the row is the seed's index). All or nothing (see ``append_text``)."""
         rows = as_rows(rows)
         k = next(iter(metrics.values())).shape[1]
@@ -422,6 +421,16 @@ def write_json(path: str, obj: Any) -> None:
 def read_summary(run_dir: str) -> dict[str, Any]:
     with open(os.path.join(run_dir, "summary.json")) as f:
         return json.load(f)
+
+
+def finished(run_dir: str) -> bool:
+    """Whether ``run_dir``'s summary says it trained every update of every row chunk."""
+    try:
+        s = read_summary(run_dir)
+    except (OSError, ValueError):
+        return False
+    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == (
+        s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1))
 
 
 def csv_path(path: str) -> str:

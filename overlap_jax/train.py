@@ -18,27 +18,26 @@ so and changes nothing.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 from typing import Any, Sequence
 
-from overlap_jax import checkpoint, config as config_lib, envs, memory, rows as rows_lib, runs, sweep
-from overlap_jax import resume as resume_lib
+from overlap_jax import config as config_lib, envs, runs, sweep
 from overlap_jax.config import Config
-from overlap_jax.hostloop import Job, StopRequest, checkpoint_updates, report_nonfinite  # noqa: F401
-from overlap_jax.program import chunk_size  # noqa: F401  (train.chunk_size: earlier API)
-from overlap_jax.resume import RESUME_KEYS, finished_note, read_run_config, resume_config  # noqa: F401
+from overlap_jax.hostloop import StopRequest, train_program
+from overlap_jax.resume import finished_note, read_run_config, resume_config
 
 
 # ---- the training run ---------------------------------------------------------------------
 
 
 def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False,
-        stop_after: int | None = None, loggers: Sequence = ()) -> dict[str, Any]:
-    """Train every row of ``cfg`` (seeds, or a hyperparameter grid x seeds, see ``sweep``) in
+        stop_after: int | None = None, loggers: Sequence = (),
+        programs: Sequence[Config] | None = None) -> dict[str, Any]:
+    """Train every row of ``cfg`` (seeds, or a hyperparameter grid x seeds, see ``rows``) in
     one compiled program, sharded over the local devices; returns the summary. A static sweep
-    (``sweep.num_envs=[...]``, ...) trains one program after another (``sweep.run_programs``).
+    (``sweep.num_envs=[...]``, ...) trains one program after another (``sweep.run``; its
+    ``programs``, if the caller composed them already: ``sweep.programs``).
 
     With ``run_dir`` (already prepared, see ``runs.prepare``) the config, per-update metrics,
     checkpoints (every row) and summary are written there. ``resume=True`` continues ``run_dir``
@@ -51,115 +50,11 @@ def run(cfg: Config, run_dir: str | None = None, log=print, resume: bool = False
     try:
         with StopRequest() as stop:  # from the start: a signal during compilation stops after one chunk
             if cfg.static_sweep:
-                return _run_static_sweep(cfg, run_dir, log, resume, stop, stop_after)
-            return _run(cfg, run_dir, log, resume, stop_after, stop, loggers)
+                return sweep.run(cfg, run_dir, log, resume, stop, stop_after, programs)
+            return train_program(cfg, run_dir, log, resume, stop_after, stop, loggers)
     finally:
         if run_dir:
             runs.unlock_run_dir(run_dir)
-
-
-def _run(cfg: Config, run_dir: str | None, log, resume: bool, stop_after: int | None,
-         stop: StopRequest, loggers: Sequence = ()) -> dict[str, Any]:
-    """One program's rows, trained by the host loop's named steps (``overlap_jax.hostloop``)."""
-    job = Job.start(cfg, log)
-    stop.check("while building the program", run_dir, resume)  # a signal before training: stop now
-    book = job.restore(run_dir) if resume else job.fresh()
-    log(memory.describe(book.plan, job.n, job.prog.devices))
-    stop.check("after planning memory", run_dir, resume)
-    with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
-        job.compile(book, resume)
-        stopped = job.train(book, out, stop, stop_after, run_dir)
-    summary = job.summary(book, stopped, resume, run_dir)
-    if run_dir:
-        runs.write_summary(run_dir, summary)
-    _log_results(summary, cfg, log)
-    if run_dir:
-        log(f"run directory: {run_dir}")
-    if stopped:
-        log(f"stopped by {stopped} after update {book.progress}/{job.N * book.plan.chunks}; checkpoint "
-            f"{summary['checkpoint']} written")
-        if run_dir:
-            log(f"resume with: python -m overlap_jax.train resume={run_dir}")
-    summary["_state"] = job.final_state(book)  # for in-process callers; not written to disk
-    return summary
-
-
-def _run_static_sweep(cfg: Config, run_dir: str | None, log, resume: bool, stop: StopRequest,
-                      stop_after: int | None = None) -> dict[str, Any]:
-    """The programs of a static sweep in turn (``sweep.run_programs``), each in its own run
-    directory. RUN_DIR/config.yaml records the whole sweep; with ``resume`` a finished program
-    is skipped, an unfinished one resumed from its checkpoint and a missing one trained. A stop
-    request (or ``stop_after`` updates of one program, for tests) ends the sweep after that
-    program's checkpoint."""
-    if run_dir and not resume:
-        runs.write_config(run_dir, dataclasses.replace(
-            cfg, raw={**cfg.raw, "overrides": list(cfg.overrides)}))
-
-    def one(p: Config, sub: str | None, log) -> dict[str, Any]:
-        if stop.signal:  # stopped in an earlier program: leave the rest for the resume
-            return {"interrupted": True, "skipped": True}
-        if resume and sub and resume_lib.finished(sub):
-            log(f"{sub}: finished earlier, skipped")
-            return runs.read_summary(sub)
-        if resume and sub and checkpoint.latest(sub) is not None:
-            return _run(p, sub, log, True, stop_after, stop)
-        if sub:  # never started, or stopped before its first checkpoint: train it from the start
-            for f in runs.RUN_FILES:
-                path = os.path.join(sub, f)
-                if os.path.isfile(path):
-                    os.remove(path)
-        return _run(p, sub, log, False, stop_after, stop)
-
-    out = sweep.run_programs(cfg, run_dir, one, log)
-    if stop.signal and run_dir:
-        log(f"stopped by {stop.signal}; resume with: python -m overlap_jax.train resume={run_dir}")
-    return out
-
-
-# ---- results on the command line ----------------------------------------------------------
-
-
-def _means_text(d: dict[str, Any], ev: bool) -> str:
-    """"return mean .. IQM .. | eval mean .. IQM .." of a summary or grid point."""
-    text = f"return mean {d['final_return_mean']:.1f} IQM {d['final_return_iqm']:.1f}"
-    if ev:
-        text += f" | eval mean {d['final_eval_return_det_mean']:.1f} IQM {d['final_eval_return_det_iqm']:.1f}"
-    return text
-
-
-def _log_results(summary: dict[str, Any], cfg: Config, log) -> None:
-    """The CLI's result lines; rows stopped by the NaN/Inf guard are marked wherever a number
-    of theirs is shown and left out of every mean (a run whose rows all failed prints none:
-    ``main`` ends it with one error line)."""
-    failed = {f["row"] for f in summary["failed"]}
-    ev = "final_eval_return_det" in summary
-    n = len(summary["rows"])
-    if failed:
-        log("failed rows (excluded from mean/IQM): "
-            + ", ".join(f"row {f['row']} (seed {f['seed']})" for f in summary["failed"]))
-    if cfg.sweep:
-        for g in summary["grid"]:
-            head = "  " + " ".join(f"{h}={rows_lib.hp_text(v)}" for h, v in g["hyper"].items())
-            bad = len(g.get("failed_rows", []))
-            if bad == len(g["rows"]):
-                log(f"{head}: failed ({bad}/{bad} rows)")
-            else:
-                log(f"{head}: {_means_text(g, ev)}" + (f" ({bad} of {len(g['rows'])} rows failed)" if bad else ""))
-    else:
-        def per_row(xs) -> str:
-            return " ".join(f"{x:.1f}" + ("*" if r["row"] in failed else "")
-                            for x, r in zip(xs, summary["rows"])) + (" (* failed)" if failed else "")
-
-        log(f"final return (mean of last {summary['final_window_updates']} updates) per seed: "
-            + per_row(summary["final_return"]))
-        if ev:
-            log(f"final eval return (deterministic, {cfg.static.eval_episodes} episodes) per seed: "
-                + per_row(summary["final_eval_return_det"]))
-    if summary["scored_rows"]:
-        rows = f"{summary['scored_rows']} of {n} rows ({n - summary['scored_rows']} left out)" \
-            if summary["scored_rows"] < n else f"{n} rows"
-        log(f"final {_means_text(summary, ev)} over {rows} | {summary['env_steps_per_sec']:,.0f} env steps/s "
-            f"(compile {summary['compile_time_s']:.1f}s, train {summary['train_time_s']:.1f}s)")
 
 
 def _check_scored(summary: dict[str, Any], run_dir: str | None) -> None:
@@ -219,11 +114,11 @@ def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[st
         edge.run_dir = resume
         return run(cfg, resume, resume=True)
     cfg = config_lib.load(argv)
-    if cfg.static_sweep:  # compose and validate every program before anything is created
-        sweep.programs(cfg)
+    # a static sweep: every program composed and validated before anything is created, once
+    programs = sweep.programs(cfg) if cfg.static_sweep else None
     stop.check("while reading the configuration")  # before prepare: nothing created yet
     edge.run_dir = runs.prepare(cfg)
-    return run(cfg, edge.run_dir)
+    return run(cfg, edge.run_dir, programs=programs)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from overlap_jax import config, report, runs, surrogates, sweep, train
+from overlap_jax import config, report, rows as rows_lib, runs, surrogates, train
 from overlap_jax.config import ConfigError
 
 from conftest import CARTPOLE_TINY
@@ -103,17 +103,17 @@ def test_rows_take_their_algos_yaml_values_and_swept_values_win():
     swept value beats both."""
     cfg = config.load(["env=cartpole", "seeds=2", "sweep.algo=[ppo,btrpo]"])
     assert cfg.static.algo == "ppo+btrpo" and cfg.static.algo_ids == ("ppo", "btrpo")
-    rows = sweep.rows(cfg)
+    rows = rows_lib.rows(cfg)
     assert [(r.seed, r.hyper["algo"]) for r in rows] == [(0, "ppo"), (1, "ppo"), (0, "btrpo"), (1, "btrpo")]
-    _, h = sweep.row_inputs(cfg, rows)
+    _, h = rows_lib.row_inputs(cfg, rows)
     assert h.algo_index.dtype == jnp.int32 and h.algo_index.tolist() == [0, 0, 1, 1]
     alone = {a: config.load(["env=cartpole", f"algo={a}"]).hyper for a in ("ppo", "btrpo")}
     assert h.beta.tolist() == [alone["ppo"].beta] * 2 + [alone["btrpo"].beta] * 2 == [0.0, 0.0, 1.0, 1.0]
     cfg = config.load(["env=cartpole", "seeds=1", "beta=0.25", "sweep.algo=[ppo,btrpo]", "sweep.beta=[0.5,2.0]"])
-    _, h = sweep.row_inputs(cfg, sweep.rows(cfg))
+    _, h = rows_lib.row_inputs(cfg, rows_lib.rows(cfg))
     assert h.beta.tolist() == [0.5, 2.0, 0.5, 2.0]  # the algo key given first: it is the slowest
     cfg = config.load(["env=cartpole", "seeds=1", "beta=0.25", "sweep.algo=[ppo,btrpo]"])
-    assert sweep.row_inputs(cfg, sweep.rows(cfg))[1].beta.tolist() == [0.25, 0.25]
+    assert rows_lib.row_inputs(cfg, rows_lib.rows(cfg))[1].beta.tolist() == [0.25, 0.25]
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -463,7 +463,7 @@ def test_bench_times_the_clis_compiled_program(tmp_path):
 
     cfg = load(*CARTPOLE, "algo=ppo", "seeds=2", "updates_per_chunk=4", "eval_every=0")
     prep = bench.prepare_ours(cfg, 2, chunk=4)
-    assert prep["program"] is program.build(cfg.static, train.chunk_size(cfg.static.num_updates, 4))
+    assert prep["program"] is program.build(cfg.static, program.chunk_size(cfg.static.num_updates, 4))
     bench.compile_prepared([prep])
     result = bench.ours(cfg, 2, updates=4, warmup=0, prepared=prep)
     timed = bench._compiled(prep)

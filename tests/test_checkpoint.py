@@ -23,7 +23,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from overlap_jax import checkpoint, config, program, runs, train
+from overlap_jax import checkpoint, config, hostloop, program, resume, runs, train
 from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY as TINY, TINY_NET
@@ -78,10 +78,10 @@ def _unfinished(full, tmp_path) -> str:
 
 
 def test_checkpoint_schedule():
-    assert train.checkpoint_updates(32, 4, 8) == [8, 16, 24, 32]
-    assert train.checkpoint_updates(30, 3, 7) == [9, 15, 21, 30]  # first chunk end past each multiple
-    assert train.checkpoint_updates(32, 4, None) == [4, 8, 12, 16, 20, 24, 28, 32]  # ~10% of the run
-    assert train.checkpoint_updates(100, 50, 1) == [50, 100]
+    assert hostloop.checkpoint_updates(32, 4, 8) == [8, 16, 24, 32]
+    assert hostloop.checkpoint_updates(30, 3, 7) == [9, 15, 21, 30]  # first chunk end past each multiple
+    assert hostloop.checkpoint_updates(32, 4, None) == [4, 8, 12, 16, 20, 24, 28, 32]  # ~10% of the run
+    assert hostloop.checkpoint_updates(100, 50, 1) == [50, 100]
 
 
 def test_checkpoints_hold_the_full_state(full):
@@ -117,7 +117,7 @@ def test_resume_after_crash_is_exact(full, tmp_path):
     assert train.main([f"resume={d}"]) == 0
     for f in ("metrics.csv", "eval.csv"):
         assert _read(f"{d}/{f}") == _read(f"{d_full}/{f}"), f
-    cfg = train.resume_config(d)
+    cfg = resume.resume_config(d)
     state, _ = checkpoint.restore(d, cfg, jax.eval_shape(lambda: s_full["_state"]))
     _assert_same_tree(state, s_full["_state"])
     s = runs.read_summary(d)
@@ -171,14 +171,14 @@ def guarded():
     """Eight seeds through the CLI's own 8-row programs (program.build: the ones test_sweep's
     grid and the NaN sweep below run, so compiled once): 4 good updates, then 4 updates where seed
     1 alone has lr=1e30 (per-row Hyper), against the same 4 updates with every lr good."""
-    from overlap_jax import sweep
+    from overlap_jax import devices, rows as rows_lib
 
     cfg = config.load(TINY + ["seeds=8"])
-    mesh = sweep.row_mesh()
+    mesh = devices.row_mesh()
     prog = program.build(cfg.static, 4, mesh)
-    keys, good = sweep.row_inputs(cfg, sweep.local_rows(cfg))
+    keys, good = rows_lib.row_inputs(cfg, rows_lib.local_rows(cfg))
     bad = good.replace(lr=good.lr.at[1].set(1e30))
-    keys, good, bad = (sweep.place(x, mesh) for x in (keys, good, bad))
+    keys, good, bad = (devices.place(x, mesh) for x in (keys, good, bad))
     compiled = prog.compiled(keys, good, log=lambda *_: None)
     copy = lambda t: jax.tree.map(jnp.copy, t)  # noqa: E731  (the chunk program donates its state)
     state4, _ = prog.chunk(compiled, compiled[0](keys, good), good, 0)
@@ -207,8 +207,8 @@ def test_nonfinite_seed_frozen_others_bit_identical(guarded):
 def test_report_nonfinite_once_per_seed():
     failures, lines = {}, []
     nf = np.array([[0, 0, 0], [0, 4, 4], [3, 3, 3]])
-    train.report_nonfinite(nf, 10, [5, 6, 7], failures, lines.append)
-    train.report_nonfinite(nf, 13, [5, 6, 7], failures, lines.append)
+    hostloop.report_nonfinite(nf, 10, [5, 6, 7], failures, lines.append)
+    hostloop.report_nonfinite(nf, 13, [5, 6, 7], failures, lines.append)
     assert failures == {"1": {"row": 1, "seed": 6, "update": 12, "quantity": ["parameters"]},
                         "2": {"row": 2, "seed": 7, "update": 11, "quantity": ["loss", "gradient"]}}
     assert len(lines) == 2 and "seed 6: non-finite parameters at update 12" in lines[0]
@@ -546,11 +546,11 @@ def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
 def spans():
     """seeds=4 with a memory limit that fits two rows per device: two spans of two rows, each
     trained by the very 2-row program of the plain TINY run."""
-    from overlap_jax import sweep
+    from overlap_jax import devices, memory
     from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
 
     cfg = config.load(TINY)
-    per_row = sweep.estimate_row_bytes(program.build(cfg.static, 4, sweep.row_mesh()).trainer,
+    per_row = memory.estimate_row_bytes(program.build(cfg.static, 4, devices.row_mesh()).trainer,
                                        cfg.hyper.as_arrays(), 4, len(METRIC_NAMES) + len(EVAL_NAMES))
     return ["seeds=4", f"memory_limit_mb={2.5 * per_row / 2**20}"]
 
@@ -582,7 +582,7 @@ def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
     assert train.main([f"resume={d}"]) == 0
     for f in CSVS:
         assert _read(f"{d}/{f}") == _read(f"{d_ref}/{f}"), f
-    cfg = train.resume_config(d)
+    cfg = resume.resume_config(d)
     state, _ = checkpoint.restore(d, cfg, jax.eval_shape(lambda: s_ref["_state"]))
     _assert_same_tree(state, s_ref["_state"])
     assert runs.read_summary(d)["final_return"] == s_ref["final_return"]

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import config, report, runs, sweep, train
+from overlap_jax import config, hostloop, report, rows as rows_lib, runs, train
 
 # the layout of tests/test_checkpoint.py: one compiled program serves both files
 TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
@@ -76,10 +76,10 @@ def test_healthy_run_unchanged_exit_0(trio):
 
 
 def test_grid_points_leave_failed_rows_out():
-    rows = sweep.as_rows([0, 1, 0, 1])
+    rows = rows_lib.as_rows([0, 1, 0, 1])
     rows = [r._replace(hyper={"lr": lr}) for r, lr in zip(rows, (1e-3, 1e-3, 1e30, 1e30))]
     final, ev = np.array([10.0, 20.0, 30.0, 40.0]), np.array([1.0, 2.0, 3.0, 4.0])
-    g = sweep.grid_summary(rows, final, ev, failed={1, 2, 3})
+    g = rows_lib.grid_summary(rows, final, ev, failed={1, 2, 3})
     assert g[0]["final_return_mean"] == 10.0 and g[0]["final_eval_return_det_iqm"] == 1.0
     assert g[0]["failed_rows"] == [1]
     assert g[1]["final_return_mean"] is None and g[1]["final_eval_return_det_mean"] is None
@@ -91,7 +91,7 @@ def test_grid_points_leave_failed_rows_out():
                "final_return_mean": 10.0, "final_return_iqm": 10.0, "final_eval_return_det": [1, 2, 3, 4],
                "final_eval_return_det_mean": 1.0, "final_eval_return_det_iqm": 1.0,
                "env_steps_per_sec": 1.0, "compile_time_s": 1.0, "train_time_s": 1.0}
-    train._log_results(summary, cfg, lines.append)
+    hostloop.log_results(summary, cfg, lines.append)
     assert "  lr=1e+30: failed (2/2 rows)" in lines
     assert any(ln.startswith("  lr=0.001: return mean 10.0") and "(1 of 2 rows failed)" in ln for ln in lines)
     assert any("over 1 of 4 rows (3 left out)" in ln for ln in lines)
@@ -523,8 +523,6 @@ def test_a_stop_request_before_training_ends_at_once(tmp_path, monkeypatch):
     one line, nothing trained or written, the lock released; before, the run compiled and
     trained a first chunk."""
     import signal
-
-    from overlap_jax import hostloop
 
     start = hostloop.Job.start.__func__
 

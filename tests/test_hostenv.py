@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config, runs, train
+from overlap_jax import config, resume, runs, train
 from overlap_jax.config import ConfigError
 from overlap_jax.envs import env_info, gymnasium as gym_source, host, make_vec_env, resolve
 from overlap_jax.trainer import make_train
@@ -136,7 +136,7 @@ def test_stop_and_resume_resets_the_host_envs(tmp_path):
     s = train.run(cfg, runs.prepare(cfg), log=lambda *_: None, stop_after=2)
     assert s["interrupted"] and s["updates_done"] == 2
     lines = []
-    cfg2 = train.resume_config(d)
+    cfg2 = resume.resume_config(d)
     s2 = train.run(cfg2, d, log=lines.append, resume=True)
     assert not s2["interrupted"] and s2["updates_done"] == cfg.static.num_updates
     assert any("cannot be checkpointed: they were reset" in ln for ln in lines)

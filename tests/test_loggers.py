@@ -46,7 +46,7 @@ def chunk(rows, c: int) -> dict[str, np.ndarray]:
 
 
 def feed(log, spans=((0, 2), (2, 4)), chunks=2):
-    """What train._run does: spans of rows one after the other, chunks of K updates each."""
+    """What hostloop.train_program does: spans of rows one after the other, chunks of K updates each."""
     for a, b in spans:
         for c in range(chunks):
             m = chunk(ROWS[a:b], c)

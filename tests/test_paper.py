@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from overlap_jax import paper, runs
+from overlap_jax.stats import iqm
 from overlap_jax.paper import FAILS, HOLDS, NOT_RUN, OPEN, Claim, Estimate
 
 TINY = ["num_envs=4", "num_steps=8", "epochs=2", "minibatches=2", "network.policy_hidden=[16]",
@@ -109,11 +110,9 @@ def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
     recs.append({"env": "a", "method": "bppo", "score": 1e6, "status": "failed"})  # left out, counted
     scores = pd.DataFrame(recs)
     means = paper.mean_iqm(scores, ["a", "b"], reps=200)
-    from overlap_jax import report
-
     for m in ("ppo", "bppo"):
         ok = scores[(scores.method == m) & (scores.status == "ok")]
-        want = np.mean([report.iqm(ok[ok.env == e].score.to_numpy()) for e in ("a", "b")])
+        want = np.mean([iqm(ok[ok.env == e].score.to_numpy()) for e in ("a", "b")])
         assert means[m].iqm == pytest.approx(want)
         assert means[m].lo < means[m].iqm < means[m].hi and means[m].hi - means[m].lo < 5
     assert means["bppo"].failed == 1 and means["ppo"].failed == 0

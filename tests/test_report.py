@@ -16,6 +16,7 @@ import pytest
 from rliable import library, metrics as rl_metrics
 
 from overlap_jax import config, report, runs, tblog, train
+from overlap_jax.stats import iqm
 from overlap_jax.config import ConfigError
 from overlap_jax.trainer import METRIC_NAMES
 
@@ -37,14 +38,14 @@ def fixed_scores() -> dict[str, np.ndarray]:
 def test_iqm_by_hand():
     x = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [100.0, 0.0]])
     # sorted: 0 1 2 3 10 20 30 100 -> the middle half 2 3 10 20
-    assert report.iqm(x) == pytest.approx((2 + 3 + 10 + 20) / 4, abs=1e-12)
-    assert report.iqm(np.arange(8.0)) == pytest.approx(3.5, abs=1e-12)
-    # the package's one IQM (runs.iqm: summaries, evaluate, reports) is rliable's
+    assert iqm(x) == pytest.approx((2 + 3 + 10 + 20) / 4, abs=1e-12)
+    assert iqm(np.arange(8.0)) == pytest.approx(3.5, abs=1e-12)
+    # the package's one IQM (stats.iqm: summaries, evaluate, reports, paper) is rliable's
     from rliable import metrics
 
     y = np.random.default_rng(0).normal(size=(9, 4))
-    assert report.iqm is runs.iqm
-    assert runs.iqm(y) == pytest.approx(float(metrics.aggregate_iqm(y)), abs=1e-12)
+    assert report.iqm is iqm and not hasattr(runs, "iqm")  # the one function, not a second IQM
+    assert iqm(y) == pytest.approx(float(metrics.aggregate_iqm(y)), abs=1e-12)
 
 
 def test_aggregate_equals_rliable_and_hand():
@@ -197,7 +198,7 @@ def test_report_over_two_real_runs(tiny_runs, built_report):
         got = res.scores[res.scores["algo"] == algo].sort_values("seed")["score"]
         np.testing.assert_allclose(got, final)
         # ... and the table shows their IQM
-        v = report.iqm(np.asarray(final)[:, None])
+        v = iqm(np.asarray(final)[:, None])
         assert v == pytest.approx(table.loc[("cartpole", algo), "IQM"])
         assert report._num(v) in text
     assert len(res.evals) and set(res.evals["method"]) == {"ppo", "bppo"}

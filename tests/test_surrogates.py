@@ -454,17 +454,18 @@ def test_unknown_algo_raises_with_allowed_list():
 
 
 def test_trpo_rows_are_natural_steps_without_a_penalty():
-    """'trpo' is real TRPO (``rules.NaturalStep`` under a KL trust region) and 'btrpo_natural'
+    """'trpo' is real TRPO (``rules.natural.NaturalStep`` under a KL trust region) and 'btrpo_natural'
     its H^2 variant: no penalty in the objective; the adaptive rows are their base rows'
     surrogates."""
-    from overlap_jax import config, sweep
+    from overlap_jax import config, rows as rows_lib
+    from overlap_jax.constraints import HELLINGER, KL
 
     t, b = ALGOS["trpo"], ALGOS["btrpo_natural"]
-    assert (t.base, t.penalty, t.rule, t.constraint) == ("ratio", None, "natural", "kl")
-    assert (b.base, b.penalty, b.rule, b.constraint) == ("sqrt", None, "natural", "hellinger")
+    assert (t.base, t.penalty, t.rule, t.constraint) == ("ratio", None, "natural", KL)
+    assert (b.base, b.penalty, b.rule, b.constraint) == ("sqrt", None, "natural", HELLINGER)
     for a, base in (("btrpo_adaptive", "btrpo"), ("ppo_kl_adaptive", "ppo_kl")):
         assert (ALGOS[a].base, ALGOS[a].penalty, ALGOS[a].rule) == (ALGOS[base].base, ALGOS[base].penalty, "sgd")
     assert surrogates.get("bppo") is ALGOS["bppo"]
     cfg = config.load(["env=cartpole", "seeds=1", "beta=0.25", "sweep.algo=[ppo,btrpo]"])
-    assert sweep.row_inputs(cfg, sweep.rows(cfg))[1].beta.tolist() == [0.25, 0.25]
+    assert rows_lib.row_inputs(cfg, rows_lib.rows(cfg))[1].beta.tolist() == [0.25, 0.25]
 

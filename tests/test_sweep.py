@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import config, program, runs, sweep, train
+from overlap_jax import config, devices, memory, program, rows as rows_lib, runs, sweep, train
 from overlap_jax.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY
@@ -117,8 +117,8 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
     exactly, the states to float32 rounding (two programs: helpers.py)."""
     d, summary = grid_run
     cfg = config.load(TINY + GRID)
-    k = train.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
-    per_row = sweep.estimate_row_bytes(program.build(cfg.static, k, sweep.row_mesh()).trainer,
+    k = program.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
+    per_row = memory.estimate_row_bytes(program.build(cfg.static, k, devices.row_mesh()).trainer,
                                        cfg.hyper.as_arrays(), k, len(METRIC_NAMES))
     limit = 2.5 * per_row / 2**20
     split = train.run(config.load(TINY + GRID + [f"memory_limit_mb={limit}"]), log=quiet)
@@ -201,62 +201,62 @@ def test_memory_estimate_traces_no_env_step_and_counts_the_rollout(overrides):
     st = jax.eval_shape(tr.init, jax.random.PRNGKey(0), cfg.hyper.as_arrays())
     real = jax.eval_shape(lambda st: rollout(tr.apply, tr.head, tr.env, st.params, st.obs_stats,
                                              s.normalize_obs, st.env_state, st.key, s.num_steps)[1], st)
-    one = jax.eval_shape(lambda st: sweep.transition_shapes(tr, st), st)
+    one = jax.eval_shape(lambda st: memory.transition_shapes(tr, st), st)
     assert jax.tree.structure(real) == jax.tree.structure(one)
     assert [(x.shape[1:], x.dtype) for x in jax.tree.leaves(real)] == [(x.shape, x.dtype) for x in jax.tree.leaves(one)]
-    assert s.num_steps * sweep.tree_bytes(one) == sweep.tree_bytes(real)
+    assert s.num_steps * memory.tree_bytes(one) == memory.tree_bytes(real)
 
 
 def test_rows_order_and_keys():
     cfg = config.load(["seeds=3", "seed=2", "sweep.lr=[1e-4,1e-3]", "sweep.gamma=[0.9,0.99]"])
-    r = sweep.rows(cfg)
+    r = rows_lib.rows(cfg)
     assert [x.row for x in r] == list(range(12))
     assert [x.seed for x in r] == [2, 3, 4] * 4
     assert [x.hyper for x in r[::3]] == [{"lr": 1e-4, "gamma": 0.9}, {"lr": 1e-4, "gamma": 0.99},
                                          {"lr": 1e-3, "gamma": 0.9}, {"lr": 1e-3, "gamma": 0.99}]
-    keys, hyper = sweep.row_inputs(cfg, r)
+    keys, hyper = rows_lib.row_inputs(cfg, r)
     np.testing.assert_array_equal(keys[4], jax.random.PRNGKey(3))  # a plain run with seed=3
     np.testing.assert_allclose(hyper.gamma, [0.9] * 3 + [0.99] * 3 + [0.9] * 3 + [0.99] * 3)
     assert np.all(np.asarray(hyper.clip_eps) == np.float32(cfg.hyper.clip_eps))  # unswept
-    plain = sweep.rows(config.load(["seeds=2"]))
-    assert plain == [sweep.Row(0, 0, {}), sweep.Row(1, 1, {})]
+    plain = rows_lib.rows(config.load(["seeds=2"]))
+    assert plain == [rows_lib.Row(0, 0, {}), rows_lib.Row(1, 1, {})]
 
 
 def test_plan_chunks():
     mib = 2**20
-    one = sweep.plan(10, mib, 100 * mib, 1)
+    one = memory.plan(10, mib, 100 * mib, 1)
     assert one.spans == [(0, 10)] and one.rows_per_chunk == 10
     # 4 devices, 10 rows -> 3 per device, padded to 12
-    assert sweep.plan(10, mib, 100 * mib, 4).rows_per_chunk == 12
+    assert memory.plan(10, mib, 100 * mib, 4).rows_per_chunk == 12
     # 2 rows fit per device: 3 per device needs 2 chunks of 2 per device (8 rows each)
-    p = sweep.plan(10, mib, 2 * mib, 4)
+    p = memory.plan(10, mib, 2 * mib, 4)
     assert p.spans == [(0, 8), (8, 10)] and p.rows_per_chunk == 8
     # balanced chunks: 9 rows, 4 fit -> 3 chunks of 3, not 4 + 4 + 1
-    assert sweep.plan(9, mib, 4 * mib, 1).spans == [(0, 3), (3, 6), (6, 9)]
+    assert memory.plan(9, mib, 4 * mib, 1).spans == [(0, 3), (3, 6), (6, 9)]
     # not even one row fits: one row per device at a time
-    assert sweep.plan(3, 10 * mib, mib, 1).spans == [(0, 1), (1, 2), (2, 3)]
+    assert memory.plan(3, 10 * mib, mib, 1).spans == [(0, 1), (1, 2), (2, 3)]
 
 
 def test_replan_from_compiled_figure():
     mib = 2**20
-    p = sweep.plan(8, mib, 100 * mib, 1)  # the estimate says all 8 rows fit
-    assert sweep.replan(p, 8, 1, 90 * mib) is None  # and they do
-    assert sweep.replan(p, 8, 1, None) is None  # backend reports nothing
-    q = sweep.replan(p, 8, 1, 240 * mib)  # measured 30 MiB per row: 33 with the margin, 3 fit
+    p = memory.plan(8, mib, 100 * mib, 1)  # the estimate says all 8 rows fit
+    assert memory.replan(p, 8, 1, 90 * mib) is None  # and they do
+    assert memory.replan(p, 8, 1, None) is None  # backend reports nothing
+    q = memory.replan(p, 8, 1, 240 * mib)  # measured 30 MiB per row: 33 with the margin, 3 fit
     assert q.spans == [(0, 3), (3, 6), (6, 8)] and q.per_row_bytes == 33 * mib
-    assert "measured" in sweep.describe(q, 8, 1)
-    one = sweep.plan(2, mib, 100 * mib, 2)  # one row per device cannot be split further
-    assert sweep.replan(one, 2, 2, 500 * mib) is None
+    assert "measured" in memory.describe(q, 8, 1)
+    one = memory.plan(2, mib, 100 * mib, 2)  # one row per device cannot be split further
+    assert memory.replan(one, 2, 2, 500 * mib) is None
 
 
 def test_pad_unpad_and_process_share():
     x = {"a": np.arange(3.0), "b": np.arange(6).reshape(3, 2)}
-    p = sweep.pad_rows(x, 4)
+    p = devices.pad_rows(x, 4)
     np.testing.assert_array_equal(p["a"], [0, 1, 2, 2])
     np.testing.assert_array_equal(p["b"][3], [4, 5])
-    np.testing.assert_array_equal(sweep.unpad(p, 3)["b"], x["b"])
-    r = sweep.rows(config.load(["seeds=5"]))
-    shares = [sweep.process_share(r, i, 2) for i in range(2)]
+    np.testing.assert_array_equal(devices.unpad(p, 3)["b"], x["b"])
+    r = rows_lib.rows(config.load(["seeds=5"]))
+    shares = [rows_lib.process_share(r, i, 2) for i in range(2)]
     assert [x.row for x in shares[0]] == [0, 2, 4] and [x.row for x in shares[1]] == [1, 3]
 
 
@@ -274,7 +274,7 @@ def test_static_sweep_programs_compose_like_the_command_line():
     assert all(dict(p.sweep)["lr"] == (1e-3, 3e-3) and not p.static_sweep for p in progs)
     assert progs[1].program == (("network.policy_hidden", (16, 16)),)
     assert sweep.program_dirname(1, progs[1].program) == "p01-policy_hidden=16x16"
-    algos = [r.hyper["algo"] for r in sweep.rows(progs[1])]  # algo x lr x seeds
+    algos = [r.hyper["algo"] for r in rows_lib.rows(progs[1])]  # algo x lr x seeds
     assert len(algos) == 2 * 2 * cfg.seeds and algos.count("btrpo") == len(algos) // 2
 
 
@@ -357,6 +357,6 @@ def test_100000_rows_plan_in_seconds():
                                   "network.policy_hidden=[8]", "network.value_hidden=[8]"])
     t = time.perf_counter()
     job = Job.start(cfg, quiet)
-    line = memory.describe(job.fresh().plan, job.n, job.prog.devices)
+    line = memory.describe(job.fresh().plan, job.num_rows, job.prog.devices)
     assert time.perf_counter() - t < 10
     assert job.keys.shape == (100000, 2) and "100000 rows on 1 device(s)" in line

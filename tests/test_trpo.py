@@ -134,7 +134,7 @@ def test_trpo_resume_is_exact(tmp_path):
     """A trpo run stopped after a checkpoint and resumed writes the same metrics.csv, byte for
     byte, as the run without the stop (the natural rule's state is the critic's Adam: it is in
     the checkpoint like every rule's ``opt_state``; same compiled program, same inputs)."""
-    from overlap_jax import runs, train
+    from overlap_jax import resume, runs, train
 
     ov = [*CARTPOLE, "algo=trpo", "total_steps=2048", "seeds=2", "updates_per_chunk=4",
           "checkpoint_every=8", "eval_every=8", "eval_episodes=2", "progress=false"]
@@ -144,7 +144,7 @@ def test_trpo_resume_is_exact(tmp_path):
         os.makedirs(d)
     train.run(load(*ov, f"run_dir={whole}"), whole, log=quiet)
     train.run(load(*ov, f"run_dir={stopped}"), stopped, log=quiet, stop_after=8)
-    train.run(train.resume_config(stopped), stopped, log=quiet, resume=True)
+    train.run(resume.resume_config(stopped), stopped, log=quiet, resume=True)
     for name in ("metrics.csv", "eval.csv"):
         with open(os.path.join(whole, name)) as a, open(os.path.join(stopped, name)) as b:
             assert a.read() == b.read(), name
