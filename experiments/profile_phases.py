@@ -7,7 +7,7 @@ For each seed count S (vmapped, as the CLI runs them) it compiles and times:
 * ``ceiling``  -- VecEnv + the initial policy under ``lax.scan`` (``bench.ceiling``), S=1 only;
 * ``collect``  -- the trainer's rollout + GAE + batch flattening (``Trainer.collect``) and the
   SGD's input (``Trainer.prepare``: normaliser update, segments when ``recompute_adv``);
-* ``sgd``      -- the epochs x minibatches of SGD on that batch (``Trainer._sgd``);
+* ``sgd``      -- the update rule's step on that batch (``Trainer.rule.step``);
 * ``update``   -- one whole update (``update_chunk`` of 1, evaluation compiled in, not due);
 * ``flat``     -- ``collect`` for ONE seed with S x num_envs envs (is a nested seed x env vmap
   of the env step slower than one flat batch of the same size?).

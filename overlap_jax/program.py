@@ -1,4 +1,5 @@
-"""The program builder: the one place that jits, vmaps, shards and compiles our programs.
+"""The program builder: the one place that jits, vmaps, shards and compiles the training programs
+(the env-ceiling, render and profiling programs are others: docs/layout.md lists them).
 
 ``build(static, k, mesh)`` gives the ``Program`` of one static configuration: the row-vmapped
 ``init``, the chunk of ``k`` updates and the evaluation, each ``jit(shard_map(vmap(...)))`` over

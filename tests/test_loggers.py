@@ -20,7 +20,7 @@ import pytest
 
 from overlap_jax import loggers, runs, tblog
 from overlap_jax.config import ConfigError
-from overlap_jax.sweep import Row
+from overlap_jax.rows import Row
 
 METRICS = ["episode_return", "policy_loss", "nonfinite"]
 EVALS = ["eval_return_det", "eval_return_stoch"]
