@@ -76,17 +76,22 @@ OLD_HYPER_FIELDS = ("lr", "clip_eps", "beta", "beta_target", "ent_coef", "vf_coe
 
 
 def test_sweepable_sets_equal_the_old_hand_written_ones():
-    """The derived sets are the old hand-written ones plus the options declared since (the
-    natural step's among them, declared by its rule module)."""
-    assert sorted(config.SWEEP_STATIC) == sorted(OLD_SWEEP_STATIC + ("cg_iters", "line_search_steps", "truncation"))
+    """The derived sets are the old hand-written ones plus the options declared since: the
+    program's own, and every registered rule's (the natural step's among them, from its module)."""
+    def own(owner: str, rule: str) -> list[str]:
+        return [o.sweep_key for o in config.OPTIONS if o.owner == owner and o.rule == rule and o.sweep]
+
+    assert sorted(own("static", "")) == sorted(OLD_SWEEP_STATIC + ("truncation",))
+    assert config.SWEEP_STATIC == tuple(own("static", "")) + tuple(
+        k for r in registry.RULES for k in own("static", r))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
     assert config.SWEEP_TRACED == config.TRACED_NAMES
-    assert [h for h in config.TRACED_NAMES if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
+    assert [h for h in own("traced", "") if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
     assert config.SWEEP_ALGO == "algo"
-    natural = {o.name for o in registry.rule_options(registry.RULES["natural"], "static")
-               + registry.rule_options(registry.RULES["natural"], "traced")}
-    assert natural == {"cg_iters", "line_search_steps", "max_kl", "max_h2", "cg_damping"}
-    assert not natural & {f.name for cls in (options.Static, options.Hyper) for f in dataclasses.fields(cls)}
+    assert (own("static", "natural"), own("traced", "natural")) == (
+        ["cg_iters", "line_search_steps"], ["max_kl", "max_h2", "cg_damping"])
+    assert not {o.name for o in config.OPTIONS if o.rule} & {
+        f.name for cls in (options.Static, options.Hyper) for f in dataclasses.fields(cls)}
 
 
 def _yaml_leaves() -> dict:
