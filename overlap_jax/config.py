@@ -226,7 +226,8 @@ def validate(cfg: Config) -> Config:
     rule = registry.rule_of(s.algo) if _known_algo(s.algo) else None
     own = [(STATIC_OPTIONS, s), (HYPER_OPTIONS, cfg.hyper)]
     if rule is not None:  # the rule's options as the config holds them (None: its defaults)
-        own += [(registry.rule_options(rule, "static"), s.rule), (registry.rule_options(rule, "traced"), cfg.hyper.rule)]
+        own += [(registry.rule_options(rule, "static"), s.rule),
+                (registry.rule_options(rule, "traced"), cfg.hyper.rule)]
     for opts, obj in own + [(HOST_OPTIONS, cfg)]:
         for o in opts if obj is not None else ():
             check_option(o, getattr(obj, o.name))

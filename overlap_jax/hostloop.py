@@ -223,7 +223,8 @@ class Job:
         per_row = memory.estimate_row_bytes(self.prog.trainer, self.cfg.hyper.as_arrays(), self.prog.k,
                                             len(self.prog.trainer.metric_names) + len(EVAL_NAMES))
         plan = memory.plan(self.num_rows, per_row, budget, self.prog.devices, source)
-        return Record(np.zeros((self.num_rows, self.num_updates), np.float32), np.zeros(self.num_rows, np.int64), plan)
+        rows = self.num_rows
+        return Record(np.zeros((rows, self.num_updates), np.float32), np.zeros(rows, np.int64), plan)
 
     def restore(self, run_dir: str | None) -> Record:
         """The record and state of ``run_dir``'s latest checkpoint; CSV lines after it dropped."""
@@ -243,7 +244,8 @@ class Job:
                               f"end of {k} updates (was updates_per_chunk changed?)")
         record.row_updates_before = int(record.row_updates.sum())
         record.updates_done = record.start_span * self.num_updates + record.start_update
-        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), record.start_update, *record.plan.spans[record.start_span])
+        span = record.plan.spans[record.start_span]
+        dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), record.start_update, *span)
                       for f in runs.CSV_FILES)
         self.log(f"resuming {run_dir} from checkpoint {meta['update']} ({dropped} later csv lines dropped)")
         record.span_states = [devices.unpad(jax.tree.map(lambda x: x[a:b], restored), b - a)
@@ -277,7 +279,8 @@ class Job:
         own memory figure (the estimate can miss env internals); a resumed run keeps the plan of
         its checkpoint: the rows' spans must not move."""
         t0 = time.perf_counter()
-        used = memory.compiled_bytes(self.prog.compiled(*self.inputs(record, *record.plan.spans[0]), self.log).step)
+        first = self.prog.compiled(*self.inputs(record, *record.plan.spans[0]), self.log)
+        used = memory.compiled_bytes(first.step)
         new = None if resume else memory.replan(record.plan, self.num_rows, self.prog.devices, used)
         if new is not None:
             record.plan = new
@@ -289,7 +292,8 @@ class Job:
         spans' rows; rows of later spans hold placeholder copies (their ``row_updates`` is 0)."""
         a, b = record.plan.spans[span]
         full = devices.pad_rows(_concat_rows(record.span_states + [devices.unpad(state, b - a)]), self.num_rows)
-        return checkpoint.save(run_dir, full, self.cfg, span * self.num_updates + done, record.host_record(span, done))
+        return checkpoint.save(run_dir, full, self.cfg, span * self.num_updates + done,
+                               record.host_record(span, done))
 
     def span_state(self, record: Record, i: int, keys: jax.Array, hyper: Any) -> tuple[Any, int, program.Compiled]:
         """The state span ``i`` starts from (the checkpoint's, or init), its first chunk and the
@@ -365,8 +369,10 @@ class Job:
               run_dir: str | None) -> str | None:
         """Every span of rows from where the record starts; the stop signal if one stopped it. A
         storage error says how to resume."""
-        ckpt_at = set(checkpoint_updates(self.num_updates, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
-        bar = Progress(self.num_updates * record.plan.chunks, self.cfg.progress, self.log, record.start_span * self.num_updates + record.start_update)
+        updates = self.num_updates
+        ckpt_at = set(checkpoint_updates(updates, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
+        bar = Progress(updates * record.plan.chunks, self.cfg.progress, self.log,
+                       record.start_span * updates + record.start_update)
         stopped, stop.training = None, True
         try:
             for i in range(record.start_span, record.plan.chunks):  # one span unless memory is short
@@ -456,7 +462,8 @@ def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_afte
     if run_dir:
         log(f"run directory: {run_dir}")
     if stopped:
-        log(f"stopped by {stopped} after update {record.updates_done}/{job.num_updates * record.plan.chunks}; checkpoint "
+        total = job.num_updates * record.plan.chunks
+        log(f"stopped by {stopped} after update {record.updates_done}/{total}; checkpoint "
             f"{summary['checkpoint']} written")
         if run_dir:
             log(f"resume with: python -m overlap_jax.train resume={run_dir}")

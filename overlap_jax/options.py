@@ -417,8 +417,8 @@ class Hyper:
     def as_arrays(self) -> "Hyper":
         """The same values as float32 arrays (``algo_index`` int32): the form the compiled
         program takes."""
-        rule = None if self.rule is None else self.rule.replace(
-            **{f.name: jnp.asarray(getattr(self.rule, f.name), jnp.float32) for f in dataclasses.fields(self.rule)})
+        rule = None if self.rule is None else self.rule.replace(**{
+            f.name: jnp.asarray(getattr(self.rule, f.name), jnp.float32) for f in dataclasses.fields(self.rule)})
         return Hyper(**{k: jnp.asarray(getattr(self, k), jnp.float32) for k in HYPER_FIELDS},
                      algo_index=jnp.asarray(self.algo_index, jnp.int32), rule=rule)
 
