@@ -33,7 +33,7 @@ for p in (ROOT, os.path.join(ROOT, "tests")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from overlap_jax import rules  # noqa: E402
+from overlap_jax.rules import losses  # noqa: E402
 
 import learning  # noqa: E402  (tests/learning.py)
 
@@ -42,9 +42,10 @@ COLUMNS = ["check", "layout", "broken", "algo", "seed", "score"]
 
 
 def break_sign() -> None:
-    """Every rule reads normalised advantages through ``rules.normalize_advantages``: negate them."""
-    normalize = rules.normalize_advantages
-    rules.normalize_advantages = lambda adv: -normalize(adv)
+    """Every rule reads normalised advantages through ``rules.losses.normalize_advantages``
+    (``policy_terms``): negate them."""
+    normalize = losses.normalize_advantages
+    losses.normalize_advantages = lambda adv: -normalize(adv)
 
 
 def describe(check: learning.Check, scores: dict[str, np.ndarray]) -> None:
