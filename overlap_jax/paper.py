@@ -97,6 +97,10 @@ class Suite:
     throughput: dict[str, tuple[float, str]] = dataclasses.field(default_factory=dict)
     overrides: tuple[str, ...] = ()  # for every env of the suite (before the command line's)
     out: str = ""  # default output directory; "" = results/paper/<name>
+    # RESULTS.md's heading after the title: what the run is to the paper (a replication at its
+    # budget, or not); the "paper IQM" column is then labelled with what it is
+    heading: str = "the paper's comparison, re-run"
+    paper_column: str = "paper IQM"
 
 
 def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
@@ -240,6 +244,8 @@ BOX2D = Suite(
                   "bppo (ent_coef=0.01)", "ppo (ent_coef=0.01)", ("bipedal_walker",))),
     ent_coefs=(0.0, 0.01), betas=APPENDIX_BETA, platform="cpu",
     overrides=("eval_episodes=5", "eval_every=25", "progress=true"), out=os.path.join("results", "appendix", "box2d"),
+    heading="an early-training budget beside the paper's numbers (not a replication)",
+    paper_column="paper IQM (its budget, unstated)",
 )
 
 _V5 = {e: f"{e}_v5" for e in MUJOCO.envs}
@@ -582,7 +588,7 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
         lines.append(f"- `{os.path.basename(j.run_dir)}`: {', '.join(j.algos)}; {j.steps:,} env steps per row, "
                      f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
-    lines += ["", "| method | ours: IQM [95% CI] | n | paper IQM |", "|---|---|---|---|"]
+    lines += ["", f"| method | ours: IQM [95% CI] | n | {suite.paper_column} |", "|---|---|---|---|"]
     d = _digits(suite, env)
     for m in methods(suite, env):
         e = est.get(m)
@@ -607,15 +613,47 @@ def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate
     return lines + [""]
 
 
-def claims_section(suite: Suite, est, means) -> list[str]:
+def claim_poi(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000, seed: int = 0) -> str:
+    """For a pairwise claim ("a beats b"): P(a > b) per env with its 95% bootstrap CI (rliable's
+    probability of improvement over the healthy rows' scores); "" for other claims or no data."""
+    if claim.kind != "gt" or not len(scores):
+        return ""
+    ok, parts = scores[scores["status"] == "ok"], []
+    for env in claim.envs or tuple(suite_envs):
+        cols = {m: ok[(ok["env"] == env) & (ok["method"] == m)]["score"].to_numpy(np.float64)[:, None]
+                for m in (claim.a, claim.b)}
+        if min(len(v) for v in cols.values()) == 0:
+            return ""
+        point, interval = report.probability_of_improvement(cols, claim.b, reps, seed)
+        key = f"{claim.a},{claim.b}"
+        lo, hi = np.ravel(interval[key])
+        parts.append(f"{env}: {float(np.ravel(point[key])[0]):.2f} [{lo:.2f}, {hi:.2f}]")
+    return "; ".join(parts)
+
+
+def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000) -> list[str]:
     lines = ["## The paper's claims", "",
              "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
-             "against it, and is inconclusive when they overlap.", "",
-             "| claim (the paper) | verdict | our numbers |", "|---|---|---|"]
+             "against it, and is inconclusive when they overlap. For a claim that one method beats "
+             "another, P(a > b) is the probability that a run of a scores higher than a run of b "
+             "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie.", "",
+             "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
     for c in suite.claims:
         v, why = verdict(c, est, means, suite.envs)
-        lines.append(f"| {c.text} | **{v}** | {why} |")
+        poi = claim_poi(c, scores, suite.envs, reps) if scores is not None else ""
+        lines.append(f"| {c.text} | **{v}** | {why} | {poi} |")
     return lines + [""]
+
+
+def few_seeds_note(seeds: int) -> str:
+    """What the CIs can show with few seeds (empty from 5 seeds on)."""
+    if seeds > 4:
+        return ""
+    return (f" With {seeds} seeds per method the 95% bootstrap CI of an IQM is the range from its "
+            "lowest to its highest seed (with 4 seeds a resample's IQM equals the lowest seed with "
+            "probability 5%, more than the CI's 2.5% tail), so a claim can hold only where every seed "
+            "of one method beats every seed of the other: \"inconclusive\" is the expected verdict "
+            "at this seed count, not evidence against the claim.")
 
 
 def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, command: str,
@@ -624,7 +662,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     est = estimates(scores, reps) if len(scores) else {}
     done = [j.env for j in jobs if j.status == "finished"]
     means = mean_iqm(scores, done, reps) if done else {}
-    lines = [f"# {suite.title}: the paper's comparison, re-run", "",
+    lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
              + ("; the GPU calls that ran it: `experiments/gpu_paper.sh`" if suite.platform == "gpu" else "; on CPU")
              + "). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
@@ -635,10 +673,11 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              "method runs at one setting: the env's YAML layout and shared values, and "
              + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
              "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "
-             f"bootstrap CIs (rliable, {reps} resamples). Failed (NaN-guarded) rows are left out and counted.",
+             f"bootstrap CIs (rliable, {reps} resamples). Failed (NaN-guarded) rows are left out and counted."
+             + few_seeds_note(suite.seeds),
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
-    lines += claims_section(suite, est, means)
+    lines += claims_section(suite, est, means, scores, reps)
     if not suite.ent_coefs:  # the appendix tables have no mean over envs (their scales differ)
         lines += mean_section(suite, jobs, means)
     lines += ["## Per env", ""]

@@ -535,10 +535,35 @@ def _plt():
 
 
 def method_colors(methods: Sequence[str]) -> dict[str, Any]:
-    """One colour per method (seaborn's colourblind palette, as rliable's plots use)."""
-    sns = _figure_modules()[1]
+    """One colour per method: matplotlib's tab10 (ten hues that stay apart; seaborn's
+    colourblind palette has two oranges and two pinks among eight), tab20 beyond ten."""
+    plt = _plt()
     methods = list(dict.fromkeys(methods))
-    return dict(zip(methods, sns.color_palette("colorblind", n_colors=max(1, len(methods)))))
+    cmap = plt.get_cmap("tab10" if len(methods) <= 10 else "tab20")
+    return {m: cmap(i % cmap.N) for i, m in enumerate(methods)}
+
+
+def method_styles(methods: Sequence[str]) -> dict[str, str]:
+    """A line style per method, solid for the first five and dashed for the next five (then
+    dotted), so that the curves of many methods stay apart where two colours are close."""
+    methods = list(dict.fromkeys(methods))
+    return {m: ("-", "--", ":")[min(i // 5, 2)] for i, m in enumerate(methods)}
+
+
+SMOOTH = 10
+"""Updates in the trailing mean that smooths each seed's per-update curve before the band across
+seeds is taken (``smooth=1``: raw); metrics.csv keeps the raw values."""
+
+
+def smoothed(df, metric: str, window: int, x: str = "env_steps"):
+    """``df`` with ``metric`` replaced per (run, row) by its trailing mean over ``window``
+    consecutive points (fewer at the start)."""
+    if window <= 1:
+        return df
+    df = df.sort_values(["run", "row", x])
+    df[metric] = df.groupby(["run", "row"], sort=False)[metric].transform(
+        lambda v: v.rolling(window, min_periods=1).mean())
+    return df
 
 
 def _env_title(env: str) -> str:
@@ -560,13 +585,16 @@ def curve_band(g, x: str, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
-                logy: Sequence[str] = (), ncols: int = 3):
+                logy: Sequence[str] = (), ncols: int = 3, smooth: int = 1):
     """One panel per (env, metric), one line per method: the IQM across rows (seeds) at each
-    x, shaded between the 25th and 75th percentiles (``curve_band``). Several metrics: a row of panels per env; one metric: the envs
-    wrapped into ``ncols`` columns."""
+    x, shaded between the 25th and 75th percentiles (``curve_band``), each row's curve first
+    smoothed over ``smooth`` points (``smoothed``). Several metrics: a row of panels per env;
+    one metric: the envs wrapped into ``ncols`` columns. The legend sits below the panels, in
+    as many rows as it needs, clear of the x-axis labels."""
     plt = _plt()
     envs = _order_envs(df["env"])
     colors = colors or method_colors(df["method"])
+    styles = method_styles(colors)
     panels = [(e, m) for e in envs for m in metrics]
     if len(metrics) > 1:
         nrows, ncol = len(envs), len(metrics)
@@ -584,11 +612,11 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
-        for method, g in sub.groupby("method", sort=False):
+        for method, g in smoothed(sub.copy(), metric, smooth, x).groupby("method", sort=False):
             xs, mid, lo, hi = curve_band(g, x, metric)
             if metric in logy:  # a log axis cannot show values <= 0: floor the band at the data
                 lo = np.maximum(lo, np.nanmin(g[metric].to_numpy()[g[metric].to_numpy() > 0], initial=np.inf))
-            ax.plot(xs, mid, color=colors.get(method), label=method, lw=1.5)
+            ax.plot(xs, mid, color=colors.get(method), ls=styles.get(method, "-"), label=method, lw=1.5)
             ax.fill_between(xs, lo, hi, color=colors.get(method), alpha=0.2, lw=0)
         if metric in logy:
             ax.set_yscale("log")
@@ -600,17 +628,23 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax in flat:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             labels.setdefault(lab, h)
-    fig.tight_layout(rect=(0, 0.07 if labels else 0, 1, 1))
+    # as many legend columns as fit the figure's width (an entry: a line sample plus its label)
+    entry = 0.45 + 0.075 * max((len(str(k)) for k in labels), default=0)
+    ncol_legend = max(1, min(len(labels), 4, int(fig.get_figwidth() // entry)))
+    legend_rows = -(-len(labels) // ncol_legend) if labels else 0
+    # the legend's height (about 0.25 inch a row) as a fraction of the figure's, reserved below
+    bottom = (0.25 * legend_rows + 0.1) / fig.get_figheight() if labels else 0
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     if labels:
         fig.legend(list(labels.values()), list(labels), loc="lower center", frameon=False,
-                   ncol=min(len(labels), 4), bbox_to_anchor=(0.5, 0.0))
+                   ncol=ncol_legend, bbox_to_anchor=(0.5, 0.0))
     return fig
 
 
-def plot_learning_curves(curves, metric: str = "episode_return", colors=None):
+def plot_learning_curves(curves, metric: str = "episode_return", colors=None, smooth: int = SMOOTH):
     """Training-episode return (or ``metric``) vs env steps, IQM and interquartile range across
     seeds, one panel per env."""
-    fig = _curve_grid(curves, [metric], colors)
+    fig = _curve_grid(curves, [metric], colors, smooth=smooth)
     for ax in fig.axes:
         ax.set_ylabel(metric.replace("_", " "))
     return fig
@@ -625,19 +659,19 @@ def plot_eval_curves(evals, kind: str = "det", colors=None):
     return fig
 
 
-def plot_ratio_diagnostics(curves, colors=None):
+def plot_ratio_diagnostics(curves, colors=None, smooth: int = SMOOTH):
     """mean, p99, max and min of r = pi_theta / pi_old per update (the paper's ratio plots)."""
-    return _curve_grid(curves, RATIO_METRICS, colors, logy=("ratio_max",))
+    return _curve_grid(curves, RATIO_METRICS, colors, logy=("ratio_max",), smooth=smooth)
 
 
-def plot_trust_region(curves, colors=None):
+def plot_trust_region(curves, colors=None, smooth: int = SMOOTH):
     """Clip fraction, KL(old||new), BC and H^2 sample estimates over training."""
-    return _curve_grid(curves, TRUST_METRICS, colors)
+    return _curve_grid(curves, TRUST_METRICS, colors, smooth=smooth)
 
 
-def plot_losses(curves, colors=None):
+def plot_losses(curves, colors=None, smooth: int = SMOOTH):
     """Policy loss, value loss, entropy and penalty over training."""
-    return _curve_grid(curves, LOSS_METRICS, colors)
+    return _curve_grid(curves, LOSS_METRICS, colors, smooth=smooth)
 
 
 def plot_aggregates(point, interval, colors=None):
@@ -800,7 +834,7 @@ def _run_status_text(r: dict) -> str:
 
 def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: str = "det",
                  reps: int = 2000, seed: int = 0, reference: str | None = None,
-                 log=print) -> str:
+                 log=print, smooth: int = SMOOTH) -> str:
     """Build ``out/report.md`` and ``out/figures/*`` from run directories; returns the path of
     report.md. Input errors raise ``ConfigError`` before anything is written. Failed rows and
     interrupted runs are marked wherever a number of theirs is shown (``Marks``)."""
@@ -811,6 +845,8 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     ref = load_reference(reference)
     if not isinstance(reps, int) or reps < 10:
         raise ConfigError(f"--reps must be an integer >= 10, got {reps!r}")
+    if not isinstance(smooth, int) or smooth < 1:
+        raise ConfigError(f"--smooth must be an integer >= 1 (1: raw curves), got {smooth!r}")
     try:
         os.makedirs(os.path.join(out, "figures"), exist_ok=True)
     except OSError as e:
@@ -825,7 +861,7 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     figures: list[tuple[str, str, str]] = []
     md += _aggregates_md(scores, ref, envs, methods, marks, baseline, reps, seed, reference,
                          os.path.join(out, "figures"), notes, figures)
-    figures = _curve_figures(res, methods, marks, eval, os.path.join(out, "figures")) + figures
+    figures = _curve_figures(res, methods, marks, eval, os.path.join(out, "figures"), smooth) + figures
     md.append("## Figures\n")
     md.append("Each figure is also written as SVG next to its PNG.\n")
     for name, caption, path in figures:
@@ -1001,9 +1037,11 @@ def _improvement_md(mats, marks: Marks, baseline: str, dead: Sequence[str], reps
     return md
 
 
-def _curve_figures(res: Results, methods, marks: Marks, eval: str, fig_dir: str) -> list[tuple[str, str, str]]:
+def _curve_figures(res: Results, methods, marks: Marks, eval: str, fig_dir: str,
+                   smooth: int = SMOOTH) -> list[tuple[str, str, str]]:
     """Learning, evaluation, ratio, trust-region and loss curves of the rows that did not fail,
-    one line per method (labelled with its markers)."""
+    one line per method (labelled with its markers); the per-update curves smoothed over
+    ``smooth`` updates per seed, the evaluation curves (a point every few updates) raw."""
     failed = set(zip(res.scores.loc[res.scores["failed"], "run"], res.scores.loc[res.scores["failed"], "row"]))
 
     def keep(df):
@@ -1013,19 +1051,22 @@ def _curve_figures(res: Results, methods, marks: Marks, eval: str, fig_dir: str)
 
     colors = {marks.label(m): c for m, c in method_colors(methods).items()}
     curves, note = keep(res.curves), marks.caption()
+    band = BAND + (f"; each seed's curve a trailing mean over {smooth} updates (metrics.csv: raw)"
+                   if smooth > 1 else "")
     kind = "deterministic" if eval == "det" else "stochastic"
-    figs = [("learning_curves", f"Learning curves: training-episode return, {BAND}.{note}",
-             save_figure(plot_learning_curves(curves, colors=colors), fig_dir, "learning_curves")[0])]
+    figs = [("learning_curves", f"Learning curves: training-episode return, {band}.{note}",
+             save_figure(plot_learning_curves(curves, colors=colors, smooth=smooth), fig_dir,
+                         "learning_curves")[0])]
     if len(res.evals):
         figs.append(("eval_curves", f"Evaluation return ({kind}), {BAND}.{note}",
                      save_figure(plot_eval_curves(keep(res.evals), eval, colors), fig_dir, "eval_curves")[0]))
     figs.append(("ratio_diagnostics", "Ratio diagnostics: mean, p99, max (log scale) and min "
-                 f"of r = π_θ/π_old per update, {BAND}.{note}",
-                 save_figure(plot_ratio_diagnostics(curves, colors), fig_dir, "ratio_diagnostics")[0]))
-    figs.append(("trust_region", f"Clip fraction, KL(old‖new), BC and H² per update, {BAND}.{note}",
-                 save_figure(plot_trust_region(curves, colors), fig_dir, "trust_region")[0]))
-    figs.append(("losses", f"Policy loss, value loss, entropy and penalty per update, {BAND}.{note}",
-                 save_figure(plot_losses(curves, colors), fig_dir, "losses")[0]))
+                 f"of r = π_θ/π_old per update, {band}.{note}",
+                 save_figure(plot_ratio_diagnostics(curves, colors, smooth), fig_dir, "ratio_diagnostics")[0]))
+    figs.append(("trust_region", f"Clip fraction, KL(old‖new), BC and H² per update, {band}.{note}",
+                 save_figure(plot_trust_region(curves, colors, smooth), fig_dir, "trust_region")[0]))
+    figs.append(("losses", f"Policy loss, value loss, entropy and penalty per update, {band}.{note}",
+                 save_figure(plot_losses(curves, colors, smooth), fig_dir, "losses")[0]))
     return figs
 
 
@@ -1044,10 +1085,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     p.add_argument("--reference", default=None,
                    help="reference-score YAML (default: overlap_jax/conf/reference_scores.yaml)")
+    p.add_argument("--smooth", type=int, default=SMOOTH,
+                   help=f"updates in each seed's trailing mean on the per-update curves (default {SMOOTH}; 1: raw)")
     a = p.parse_args(argv)
     out = a.out or os.path.join("reports", "report-" + _dt.datetime.now().strftime("%Y%m%d-%H%M%S"))
     try:
-        write_report(a.runs, out, a.baseline, a.eval, a.reps, a.seed, a.reference)
+        write_report(a.runs, out, a.baseline, a.eval, a.reps, a.seed, a.reference, smooth=a.smooth)
     except ConfigError as e:
         print(f"overlap_jax.report: error: {e}", file=sys.stderr)
         return 2

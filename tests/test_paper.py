@@ -175,3 +175,17 @@ def test_dmc_tiny_run(tmp_path):
     out = str(tmp_path / "dmc")
     assert _tiny("dmc", "cartpole_swingup", 6.4e-6, out) == 0
     _check_outputs(out, paper.DMC, "cartpole_swingup")
+
+
+def test_pairwise_claims_carry_the_probability_of_improvement():
+    """A "beats" claim's row shows P(a > b) per env: the fraction of (a run, b run) pairs that a
+    wins, ties counting half (here 6 of 9 pairs), with a bootstrap CI inside [0, 1]; a "best"
+    claim shows none."""
+    scores = pd.DataFrame({"env": "cartpole", "method": ["x"] * 3 + ["y"] * 3,
+                           "score": [1.0, 3.0, 5.0, 2.0, 2.0, 2.0], "status": "ok"})
+    gt = paper.Claim("x beats y", "gt", "x", "y", ("cartpole",))
+    text = paper.claim_poi(gt, scores, ("cartpole",), reps=200)
+    assert text.startswith("cartpole: 0.67 [")
+    lo, hi = (float(v) for v in text.split("[")[1].rstrip("]").split(", "))
+    assert 0.0 <= lo <= 0.67 <= hi <= 1.0
+    assert paper.claim_poi(paper.Claim("x is best", "best", "x", envs=("cartpole",)), scores, ("cartpole",)) == ""

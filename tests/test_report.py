@@ -230,10 +230,16 @@ def test_curve_figures_draw_every_method(tiny_runs):
     assert [a.get_title().split(": ")[1] for a in axes] == list(report.RATIO_METRICS)
     for ax in axes:
         assert {ln.get_label() for ln in ax.get_lines()} == {"ppo", "bppo"}
-    # the plotted mean is the mean across the seeds at each env-step count
-    line = [ln for ln in axes[1].get_lines() if ln.get_label() == "bppo"][0]
-    c = res.curves[res.curves["method"] == "bppo"]
-    np.testing.assert_allclose(line.get_ydata(), c.groupby("env_steps")["ratio_p99"].mean().to_numpy())
+    # the plotted line: across the 2 seeds (IQM of 2 = their mean) of each seed's trailing mean
+    # over SMOOTH updates (fewer at the start); with smooth=1 the raw per-update mean
+    c = res.curves[res.curves["method"] == "bppo"].sort_values(["row", "update"])
+    seeds = [g["ratio_p99"].to_numpy() for _, g in c.groupby("row")]
+    for smooth, f in ((report.SMOOTH, fig), (1, report.plot_ratio_diagnostics(res.curves, smooth=1))):
+        line = [ln for ln in f.axes[1].get_lines() if ln.get_label() == "bppo"][0]
+        want = np.mean([[x[max(0, i - smooth + 1):i + 1].mean() for i in range(len(x))] for x in seeds], axis=0)
+        np.testing.assert_allclose(line.get_ydata(), want, rtol=1e-6)
+    assert report.method_styles(["a", "b", "c", "d", "e", "f"]) == {
+        "a": "-", "b": "-", "c": "-", "d": "-", "e": "-", "f": "--"}
 
 
 def _copy_run(src: str, dst: str, eval: bool = True) -> str:
