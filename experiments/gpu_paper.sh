@@ -23,6 +23,16 @@
 #      than one call. This call's checkpoints come back too (networks of 64x64: small), so run it
 #      again with carry [".whl", "results/paper/mujoco_v5"] until the env finishes (a resumed run
 #      resets the host envs: docs/envs.md).
+#  10 robustness (issue 37) on humanoid, the brax layout: ppo, bppo, btrpo, trpo_kl x lr {1e-4 ...
+#      3e-2} x 3 seeds (72 rows, one program) and trpo x 3 seeds, 3,276,800 steps per row (10
+#      updates of 2048 x 160): 246M steps, ~4.3 min at the 9-row 0.95M steps/s (more rows should
+#      only fill the GPU better; not measured) plus two compiles (~35 s each):
+#      `python3 experiments/robustness.py --envs humanoid --axes lr --train-only`. Its checkpoints
+#      (every row's 2048 MJX env states) stay on the device; if the call runs past TIMEOUT, call
+#      again on a fresh machine with a smaller budget (ROBUSTNESS_ARGS="--steps-scale 0.6").
+#      results/robustness/humanoid comes back as $OUT/robustness_humanoid.tgz; merge with
+#      tar xzf robustness_humanoid.tgz && python experiments/robustness.py --summarize
+#      (which then adds humanoid to every lr figure). Not run yet.
 source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 case ${CALL:-} in
@@ -35,8 +45,14 @@ case ${CALL:-} in
   7) SUITE=dmc ENVS=cheetah_run,hopper_hop ;;
   8) SUITE=dmc ENVS=humanoid_walk ;;
   9) SUITE=mujoco_v5 ENVS=${ENV:-humanoid_v5} KEEP_CHECKPOINTS=1 ;;
+  10) out=results/robustness; mkdir -p $out; log=$out/train_humanoid.log
+      timeout ${TIMEOUT:-560} python3 experiments/robustness.py --envs humanoid --axes lr --train-only \
+        ${ROBUSTNESS_ARGS:-} progress=true > $log 2>&1
+      rc=$?; grep -v -i warn $log | grep -v "^  update" | tail -40; echo "rc=$rc"
+      tar czf $OUT/robustness_humanoid.tgz --exclude=checkpoints $out/humanoid $log; ls -la $OUT
+      exit $rc ;;
   "") ;;
-  *) echo "CALL must be 1-9"; exit 2 ;;
+  *) echo "CALL must be 1-10"; exit 2 ;;
 esac
 suite=${SUITE:?SUITE=mujoco|dmc}; envs=${ENVS:?ENVS=env,env}; out=results/paper/$suite; mkdir -p $out
 tag=${envs//,/_}${ARGS:+_${ARGS//[^a-z_,]/}}; log=$out/train_$tag.log

@@ -296,7 +296,10 @@ def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scal
     return tuple(out) + suite.overrides + tuple(extra)
 
 
-def _status(run_dir: str) -> str:
+def job_status(run_dir: str) -> str:
+    """What ``run_dir`` holds: ``finished`` (a summary of a run that was not interrupted),
+    ``resume`` (a checkpoint to continue from), ``incomplete`` (a directory without either) or
+    ``new`` (no directory)."""
     if os.path.isfile(os.path.join(run_dir, "summary.json")):
         s = runs.read_summary(run_dir)
         if not s.get("interrupted"):
@@ -336,7 +339,7 @@ def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale
     rows = len(ids) * max(1, len(suite.ent_coefs)) * seeds
     steps = max(1, int(round(suite.steps[env] * scale)))
     return EnvJob(env, tuple(ids), env_overrides(suite, env, ids, seeds, scale, extra), rd, rows, steps,
-                  _status(rd))
+                  job_status(rd))
 
 
 def discover(suite: Suite, out: str, seeds: int | None = None, scale: float = 1.0,

@@ -1,0 +1,63 @@
+"""experiments/robustness.py: its plan, its cells, and one tiny run end to end (CartPole, 2 lrs x
+2 algos x 2 seeds, trpo and one epochs program) that writes the CSV and the six figures."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pandas as pd
+
+from conftest import experiment
+
+rob = experiment("robustness")
+
+
+def test_plan_programs_and_reuse(tmp_path):
+    progs = rob.plan(["cartpole", "acrobot"], rob.Settings(), str(tmp_path))
+    names = [q.job.env for q in progs]
+    # lr axes (and trpo) first; acrobot's YAML epochs (4) come from its lr program, cartpole's (20)
+    # are a fourth point of its epochs axis
+    assert names == ["cartpole/lr", "cartpole/trpo", "acrobot/lr", "acrobot/trpo", "cartpole/epochs4",
+                     "cartpole/epochs10", "cartpole/epochs30", "acrobot/epochs10", "acrobot/epochs30"]
+    lr = progs[0]
+    assert lr.job.rows == 4 * 6 * 16 and "sweep.lr=[0.0001,0.0003,0.001,0.003,0.01,0.03]" in lr.job.overrides
+    assert [q.also_epochs for q in progs[:4]] == [True, False, True, False]
+    assert "epochs=30" in progs[6].job.overrides and "lr=0.001" in progs[6].job.overrides
+    assert all(q.job.status == "new" for q in progs)
+
+
+def test_cells_leave_failed_rows_out_and_count_them():
+    rows = [{"env": "cartpole", "axis": "lr", "algo": "ppo", "lr": 0.03, "epochs": 20, "steps": 10,
+             "score": s, "status": st, "collapsed": c, "threshold": 21.64, "peak_score": p,
+             **{k: 2.0 for k in (*rob.RATIO_STATS, "ratio_max_peak")}}
+            for s, st, c, p in ((500.0, "ok", False, 500.0), (9.0, "ok", True, 300.0),
+                                (400.0, "failed", True, 400.0), (450.0, "ok", False, 480.0))]
+    cells = rob.cell_table(pd.DataFrame(rows), reps=50)
+    r = cells.iloc[0]
+    assert (r["rows"], r["failed"], r["n"], r["collapsed"], r["lost"]) == (4, 1, 3, 2, 2)
+    assert np.isclose(r["iqm"], np.mean([500.0, 9.0, 450.0]))  # the failed row's 400 is not in it
+    assert rob.wilson(0, 16)[0] == 0.0 and 0.15 < rob.wilson(0, 16)[1] < 0.25
+
+
+def test_end_to_end_tiny(tmp_path):
+    out = str(tmp_path / "rob")
+    argv = ["--envs", "cartpole", "--algos", "ppo,bppo", "--lrs", "1e-3,3e-2", "--seeds", "2", "--epochs", "4",
+            "--steps-scale", "0.0256", "--out", out, "--reps", "20", "eval_episodes=2", "progress=false"]
+    assert rob.main(argv) == 0
+    df = pd.read_csv(os.path.join(out, "scores.csv"))
+    # 2 algos x 2 lrs x 2 seeds, trpo x 2 seeds, the epochs=4 program's 2 algos x 2 seeds and the
+    # lr program's lr=1e-3 rows again as the epochs axis' point at the YAML's 20 epochs
+    assert len(df) == 8 + 2 + 4 + 4
+    assert sorted(df.groupby("axis").size().items()) == [("epochs", 8), ("lr", 8), ("reference", 2)]
+    assert sorted(set(df.loc[df["axis"] == "epochs", "epochs"])) == [4, 20]
+    assert set(df.loc[df["axis"] == "lr", "lr"]) == {1e-3, 3e-2} and set(df["steps"]) == {2560}
+    assert df[["score", "ratio_p99", "ratio_max", "kl_exact", "h2_exact"]].notna().all().all()
+    assert set(df["status"]) <= {"ok", "failed"} and df["collapsed"].dtype == bool
+    for axis in ("lr", "epochs"):
+        for kind in ("scores", "collapse", "ratios"):
+            assert os.path.getsize(os.path.join(out, f"{axis}_{kind}.png")) > 10_000
+    assert "| lr | ppo | 0.03 |" in open(os.path.join(out, "summary.md")).read()
+    # finished programs are read back, not trained again; --summarize rewrites the same CSV
+    assert rob.main(argv) == 0 and rob.main(argv + ["--summarize"]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(os.path.join(out, "scores.csv")), df)
