@@ -82,15 +82,16 @@ class EnvPlan:
 
 
 _RANDOM = "a uniformly random policy's mean return"
+_MEASURED = "1 core of the 2-core CPU, 384 rows, no evaluation, 2026-12-21"
 ENVS: dict[str, EnvPlan] = {p.key: p for p in (
     EnvPlan("cartpole", "cartpole", "CartPole-v1", 100_000, 16, 21.64,
-            f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)"),
+            f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)", throughput=(43_766.0, _MEASURED)),
     EnvPlan("acrobot", "gymnax:Acrobot-v1", "Acrobot-v1", 300_000, 16, -498.6,
-            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)"),
+            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)", throughput=(122_887.0, _MEASURED)),
     EnvPlan("mountain_car_continuous", "mountain_car_continuous", "MountainCarContinuous-v0", 500_000, 16,
-            -33.13, f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)"),
+            -33.13, f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)", throughput=(177_333.0, _MEASURED)),
     EnvPlan("pendulum", "gymnax:Pendulum-v1", "Pendulum-v1", 500_000, 16, -1221.0,
-            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)"),
+            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)", throughput=(152_553.0, _MEASURED)),
     # 10 updates of the brax layout's 2048 x 160 batch: what one GPU call holds for 75 rows
     EnvPlan("humanoid", "humanoid", "Humanoid (Brax, MJX)", 3_276_800, 3, 114.8,
             f"{_RANDOM} (16 episodes, conf/reference_scores.yaml)", platform="gpu",
