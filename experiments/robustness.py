@@ -6,7 +6,8 @@
     python experiments/robustness.py --envs humanoid --axes lr --train-only   # the GPU call
 
 Per env, with the env's YAML layout (``overlap_jax/conf/env/``, or the gymnax source's for
-Acrobot-v1 and Pendulum-v1) and the same env steps and seeds for every program:
+Acrobot-v1 and Pendulum-v1) and the same env steps for every program; 16 seeds on the lr axis
+and for trpo, 8 on the epochs axis (30 epochs cost 3-7x an lr row: 16 would not fit 2 hours):
 
 * ``lr``: ppo, bppo, btrpo, trpo_kl x lr {1e-4 ... 3e-2} x seeds, the rows of ONE program
   (``sweep.algo`` and ``sweep.lr`` are traced); each algo's YAML values otherwise (btrpo and
@@ -15,7 +16,8 @@ Acrobot-v1 and Pendulum-v1) and the same env steps and seeds for every program:
   step, so its line is the reference on every lr figure (its critic keeps the YAML lr);
 * ``epochs<E>``: the same four algos x seeds at lr 1e-3 with E epochs, E in {4, 10, 30} (epochs
   changes shapes: one program each). The ``lr`` program's lr=1e-3 rows are the axis' point at the
-  env's YAML epochs: read from it, not trained again (CartPole's 20 epochs add a fourth point).
+  env's YAML epochs: its first 8 seeds are read from it, not trained again (CartPole's 20 epochs
+  add a fourth point).
 
 The command is resumable: a program whose run directory finished is read back, one with a
 checkpoint continues from it, the others train, ``lr`` and ``trpo`` of every env first, then the
@@ -73,12 +75,13 @@ class EnvPlan:
     env: str  # env=... for overlap_jax.train
     title: str
     steps: int  # env steps per row
-    seeds: int
+    seeds: int  # the lr axis (and trpo)
     threshold: float  # a final return below it counts as collapsed
     threshold_source: str
     platform: str = "cpu"
     throughput: tuple[float, str] = (0.0, "")  # measured env steps/s of the lr program (all rows)
     trpo_overrides: tuple[str, ...] = ()  # where the natural step cannot take the YAML layout
+    epoch_seeds: int = 8  # the epochs axis: 30 epochs cost 3-7x an lr row, so 8 seeds fit the 2 h
 
 
 _RANDOM = "a uniformly random policy's mean return"
@@ -114,6 +117,7 @@ class Settings:
     epochs: tuple[int, ...] = EPOCHS
     axes: tuple[str, ...] = AXES
     seeds: int | None = None  # None: each env's
+    epoch_seeds: int | None = None  # the epochs axis; None: each env's
     scale: float = 1.0
     extra: tuple[str, ...] = ()  # key=value overrides for every program
 
@@ -127,7 +131,7 @@ class Program:
     axis: str  # lr | reference | epochs
     epochs: int | None  # the epochs axis' value
     job: paper.EnvJob
-    also_epochs: bool = False  # lr program: its rows at FIXED_LR are the epochs axis' point at the YAML epochs
+    also_epochs: int = 0  # lr program: its first N seeds at FIXED_LR are the epochs axis' point at the YAML epochs
 
 
 def _fmt(xs: Sequence[float]) -> str:
@@ -141,29 +145,33 @@ def yaml_epochs(p: EnvPlan) -> int:
 def programs(p: EnvPlan, st: Settings, out: str) -> list[Program]:
     """The env's programs, each composed and validated (``ConfigError`` before anything trains)."""
     seeds = st.seeds or p.seeds
+    eseeds = min(st.epoch_seeds or p.epoch_seeds, seeds) if "lr" in st.axes else st.epoch_seeds or p.epoch_seeds
     steps = max(1, int(round(p.steps * st.scale)))
-    base = [f"env={p.env}", f"seeds={seeds}", f"total_steps={steps}"]
+    base = [f"env={p.env}", f"total_steps={steps}"]
     algos = f"sweep.algo=[{','.join(st.algos)}]"
     specs: list[tuple[str, str, int | None, list[str], tuple[str, ...]]] = []
     own = yaml_epochs(p)
     # the lr program's rows at FIXED_LR are the epochs axis' point at the YAML epochs (cartpole: 20)
     reuse = "lr" in st.axes and "epochs" in st.axes and FIXED_LR in st.lrs
     if "lr" in st.axes:
-        specs.append(("lr", "lr", None, base + [algos, f"sweep.lr={_fmt(st.lrs)}"], st.algos))
-        specs.append(("trpo", "reference", None, base + ["algo=trpo", *p.trpo_overrides], ("trpo",)))
+        specs.append(("lr", "lr", None, base + [f"seeds={seeds}", algos, f"sweep.lr={_fmt(st.lrs)}"], st.algos))
+        specs.append(("trpo", "reference", None, base + [f"seeds={seeds}", "algo=trpo", *p.trpo_overrides],
+                      ("trpo",)))
     if "epochs" in st.axes:
         for e in st.epochs:
             if e == own and reuse:
                 continue  # read from the lr program (see records_of)
-            specs.append((f"epochs{e}", "epochs", e, base + [algos, f"epochs={e}", f"lr={FIXED_LR:g}"], st.algos))
+            specs.append((f"epochs{e}", "epochs", e,
+                          base + [f"seeds={eseeds}", algos, f"epochs={e}", f"lr={FIXED_LR:g}"], st.algos))
     out_progs = []
     for name, axis, e, ov, ids in specs:
         ov = tuple(ov) + tuple(st.extra)
         config_lib.load(list(ov))
         rd = os.path.join(out, p.key, name)
-        job = paper.EnvJob(f"{p.key}/{name}", ids, ov, rd, len(ids) * (len(st.lrs) if name == "lr" else 1) * seeds,
+        n = eseeds if axis == "epochs" else seeds
+        job = paper.EnvJob(f"{p.key}/{name}", ids, ov, rd, len(ids) * (len(st.lrs) if name == "lr" else 1) * n,
                            steps, paper.job_status(rd))
-        out_progs.append(Program(p, name, axis, e, job, reuse and name == "lr"))
+        out_progs.append(Program(p, name, axis, e, job, eseeds if reuse and name == "lr" else 0))
     return out_progs
 
 
@@ -225,7 +233,8 @@ def _rows(summary: dict) -> list[dict]:
 
 def records_of(q: Program, root: str) -> list[dict[str, Any]]:
     """One record per row of a finished program (CSV_COLUMNS); the lr program's rows at
-    FIXED_LR with the YAML epochs are repeated as the epochs axis' point at those epochs."""
+    FIXED_LR with the YAML epochs (its first ``also_epochs`` seeds, the epochs axis' seed count)
+    are repeated as the epochs axis' point at those epochs."""
     rd = q.job.run_dir
     s = runs.read_summary(rd)
     cfg = config_lib.load(list(q.job.overrides))
@@ -235,6 +244,7 @@ def records_of(q: Program, root: str) -> list[dict[str, Any]]:
     failed = {int(f["row"]): int(f["update"]) for f in s.get("failed") or []}
     det, stoch = s.get("final_eval_return_det"), s.get("final_eval_return_stoch")
     out = []
+    first = sorted({int(r["seed"]) for r in _rows(s)})[:q.also_epochs]
     for i, r in enumerate(_rows(s)):
         row, hyper = int(r["row"]), r.get("hyper") or {}
         score = float(det[i]) if det else math.nan
@@ -248,7 +258,7 @@ def records_of(q: Program, root: str) -> list[dict[str, Any]]:
         if row in stats.index:
             rec.update({k: float(stats.loc[row, k]) for k in (*RATIO_STATS, "ratio_max_peak", "healthy_updates")})
         out.append(rec)
-        if q.also_epochs and math.isclose(rec["lr"], FIXED_LR):  # the epochs axis' point at the YAML epochs
+        if rec["seed"] in first and math.isclose(rec["lr"], FIXED_LR):  # the epochs axis' point at the YAML epochs
             out.append({**rec, "axis": "epochs"})
     return out
 
@@ -574,7 +584,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--algos", help=f"comma-separated subset of {','.join(SGD_ALGOS)}")
     p.add_argument("--lrs", help=f"comma-separated (default {','.join(f'{x:g}' for x in LRS)})")
     p.add_argument("--epochs", help=f"comma-separated (default {','.join(map(str, EPOCHS))})")
-    p.add_argument("--seeds", type=int, help="seeds per cell (default: each env's)")
+    p.add_argument("--seeds", type=int, help="seeds per cell of the lr axis and trpo (default: each env's, 16)")
+    p.add_argument("--epoch-seeds", type=int, help="seeds per cell of the epochs axis (default: each env's, 8; "
+                   "at most --seeds when both axes run: the lr program gives the YAML-epochs point)")
     p.add_argument("--steps-scale", type=float, default=1.0, help="multiply every env's steps by F")
     p.add_argument("--out", default=os.path.join("results", "robustness"))
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
@@ -591,13 +603,14 @@ def _list(x: str | None, cast: Callable[[str], Any], default: tuple) -> tuple:
 
 
 def settings(a: argparse.Namespace) -> Settings:
-    if a.seeds is not None and a.seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {a.seeds}")
+    for flag, v in (("--seeds", a.seeds), ("--epoch-seeds", a.epoch_seeds)):
+        if v is not None and v < 1:
+            raise ConfigError(f"{flag} must be >= 1, got {v}")
     if not (math.isfinite(a.steps_scale) and a.steps_scale > 0):
         raise ConfigError(f"--steps-scale must be positive, got {a.steps_scale}")
     try:
         return Settings(_list(a.algos, str, SGD_ALGOS), _list(a.lrs, float, LRS), _list(a.epochs, int, EPOCHS),
-                        _list(a.axes, str, AXES), a.seeds, a.steps_scale, tuple(a.overrides))
+                        _list(a.axes, str, AXES), a.seeds, a.epoch_seeds, a.steps_scale, tuple(a.overrides))
     except ValueError as e:
         raise ConfigError(f"bad list: {e}") from None
 

@@ -22,8 +22,9 @@ def test_plan_programs_and_reuse(tmp_path):
                      "cartpole/epochs10", "cartpole/epochs30", "acrobot/epochs10", "acrobot/epochs30"]
     lr = progs[0]
     assert lr.job.rows == 4 * 6 * 16 and "sweep.lr=[0.0001,0.0003,0.001,0.003,0.01,0.03]" in lr.job.overrides
-    assert [q.also_epochs for q in progs[:4]] == [True, False, True, False]
+    assert [q.also_epochs for q in progs[:4]] == [8, 0, 8, 0]  # the epochs axis' 8 seeds of its 16
     assert "epochs=30" in progs[6].job.overrides and "lr=0.001" in progs[6].job.overrides
+    assert progs[6].job.rows == 4 * 8 and "seeds=8" in progs[6].job.overrides
     assert all(q.job.status == "new" for q in progs)
 
 
@@ -42,14 +43,15 @@ def test_cells_leave_failed_rows_out_and_count_them():
 
 def test_end_to_end_tiny(tmp_path):
     out = str(tmp_path / "rob")
-    argv = ["--envs", "cartpole", "--algos", "ppo,bppo", "--lrs", "1e-3,3e-2", "--seeds", "2", "--epochs", "4",
+    argv = ["--envs", "cartpole", "--algos", "ppo,bppo", "--lrs", "1e-3,3e-2", "--seeds", "2", "--epoch-seeds", "1", "--epochs", "4",
             "--steps-scale", "0.0256", "--out", out, "--reps", "20", "eval_episodes=2", "progress=false"]
     assert rob.main(argv) == 0
     df = pd.read_csv(os.path.join(out, "scores.csv"))
-    # 2 algos x 2 lrs x 2 seeds, trpo x 2 seeds, the epochs=4 program's 2 algos x 2 seeds and the
-    # lr program's lr=1e-3 rows again as the epochs axis' point at the YAML's 20 epochs
-    assert len(df) == 8 + 2 + 4 + 4
-    assert sorted(df.groupby("axis").size().items()) == [("epochs", 8), ("lr", 8), ("reference", 2)]
+    # 2 algos x 2 lrs x 2 seeds, trpo x 2 seeds, the epochs=4 program's 2 algos x 1 seed and the
+    # lr program's lr=1e-3 rows of its first seed again as the epochs axis' point at the YAML's 20 epochs
+    assert len(df) == 8 + 2 + 2 + 2
+    assert sorted(df.groupby("axis").size().items()) == [("epochs", 4), ("lr", 8), ("reference", 2)]
+    assert df.loc[df["axis"] == "epochs"].groupby("epochs")["seed"].nunique().tolist() == [1, 1]
     assert sorted(set(df.loc[df["axis"] == "epochs", "epochs"])) == [4, 20]
     assert set(df.loc[df["axis"] == "lr", "lr"]) == {1e-3, 3e-2} and set(df["steps"]) == {2560}
     assert df[["score", "ratio_p99", "ratio_max", "kl_exact", "h2_exact"]].notna().all().all()
