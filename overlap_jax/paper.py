@@ -101,6 +101,17 @@ class Suite:
     # budget, or not); the "paper IQM" column is then labelled with what it is
     heading: str = "the paper's comparison, re-run"
     paper_column: str = "paper IQM"
+    # an env key may name a second program of an env at another budget (e.g. "cartpole_200k"):
+    # its ``env=`` name, its fixed seed count (not --seeds) and a line for its section; such a
+    # program is shown beside the paper's numbers but no claim reads it
+    env_ids: dict[str, str] = dataclasses.field(default_factory=dict)
+    env_seeds: dict[str, int] = dataclasses.field(default_factory=dict)
+    env_notes: dict[str, str] = dataclasses.field(default_factory=dict)
+
+
+def env_id(suite: Suite, key: str) -> str:
+    """The ``env=`` name of the suite's env ``key`` (the key itself unless it is an alias)."""
+    return suite.env_ids.get(key, key)
 
 
 def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
@@ -163,24 +174,30 @@ def _appendix(*rows: tuple[str, float, float]) -> dict[str, float]:
     return out
 
 
+# the appendix table has one CartPole column; both our budgets sit beside it
+_CARTPOLE_PAPER = _appendix(("bppo", 383.85, 448.21), ("bppo_bc", 458.66, 492.09), ("bppo_kl", 480.47, 482.86),
+                          ("btrpo", 490.21, 483.43), ("ppo", 487.00, 477.38), ("ppo_chi2", 491.66, 482.37),
+                          ("ppo_bc", 489.57, 489.09), ("ppo_js", 465.42, 462.86), ("ppo_jeffreys", 462.69, 482.52),
+                          ("ppo_kl", 485.52, 483.01), ("ppo_reverse_kl", 460.91, 469.60),
+                          ("trpo_kl", 488.66, 480.65), ("wpo", 462.32, 440.34))
+
 CLASSIC = Suite(
     name="classic", title="Classic control (gymnax)",
-    envs=("cartpole", "mountain_car_continuous", "frozen_lake"),
-    algos=_CLASSIC_ALGOS, seeds=4,
-    steps={"cartpole": 200_000, "mountain_car_continuous": 1_000_000, "frozen_lake": 500_000},
-    budget_note="The appendix states no budget for these tables. Ours: the env YAMLs' (CartPole-v1 "
-                "200k steps, at which ppo and bppo already reach 500 on 8/8 seeds; "
-                "MountainCarContinuous-v0 1M, the budget its ablation section states; FrozenLake-v1 500k).",
+    envs=("cartpole", "cartpole_200k", "mountain_car_continuous", "frozen_lake"),
+    algos=_CLASSIC_ALGOS, seeds=16,
+    steps={"cartpole": 40_960, "cartpole_200k": 200_000, "mountain_car_continuous": 1_000_000,
+           "frozen_lake": 500_000},
+    budget_note="The appendix states no budget for these tables. Ours: CartPole-v1 40,960 env steps "
+                "(160 updates), where the methods do not all saturate (measured: see its section), "
+                "and the env YAML's 200k beside it (`cartpole_200k`, 4 seeds, saturated); "
+                "MountainCarContinuous-v0 1M, the budget its ablation section states; FrozenLake-v1 "
+                "500k (the env YAMLs' budgets).",
     source_note="gymnax's ports of the Gymnasium tasks (CartPole-v1, MountainCarContinuous-v0, "
                 "FrozenLake-v1 4x4 slippery): the same dynamics and rewards. wpo's closed-form W2 "
                 "needs Gaussian policies, so it runs on MountainCarContinuous only (the paper also "
                 "lists it for CartPole and FrozenLake without saying how).",
     paper={
-        "cartpole": _appendix(("bppo", 383.85, 448.21), ("bppo_bc", 458.66, 492.09), ("bppo_kl", 480.47, 482.86),
-                              ("btrpo", 490.21, 483.43), ("ppo", 487.00, 477.38), ("ppo_chi2", 491.66, 482.37),
-                              ("ppo_bc", 489.57, 489.09), ("ppo_js", 465.42, 462.86), ("ppo_jeffreys", 462.69, 482.52),
-                              ("ppo_kl", 485.52, 483.01), ("ppo_reverse_kl", 460.91, 469.60),
-                              ("trpo_kl", 488.66, 480.65), ("wpo", 462.32, 440.34)),
+        "cartpole": _CARTPOLE_PAPER, "cartpole_200k": _CARTPOLE_PAPER,
         "mountain_car_continuous": _appendix(
             ("bppo", -14.05, 91.77), ("bppo_bc", -14.30, -14.14), ("bppo_kl", -14.13, 38.98),
             ("btrpo", -14.16, -14.19), ("ppo", -14.07, -13.94), ("ppo_chi2", -14.30, -14.26),
@@ -193,6 +210,24 @@ CLASSIC = Suite(
                                  ("ppo_kl", 0.07, 0.07), ("ppo_reverse_kl", 0.06, 0.06), ("trpo_kl", 0.13, 0.12),
                                  ("wpo", 0.09, 0.08)),
     },
+    env_ids={"cartpole_200k": "cartpole"}, env_seeds={"cartpole_200k": 4},
+    env_notes={
+        "cartpole": "CartPole-v1 at 40,960 env steps per seed (160 updates of 8 envs x 32 steps, the "
+                    "YAML's layout and its annealed lr schedule over this budget). The budget was chosen "
+                    "from the 200k run's evaluations (`cartpole_200k/run/eval.csv`, 4 seeds per method): "
+                    "at 39,936 steps the 24 methods' median returns range from 105 to 500 and the "
+                    "fraction of seeds at >= 475 from 0 to 1, while from 100k on every method but btrpo "
+                    "at entropy 0 is at 500 on (nearly) every seed. The paper's claim for this env is "
+                    "tested here.",
+        "cartpole_200k": "CartPole-v1 at the env YAML's 200k env steps per seed, 4 seeds (run "
+                         "2026-12-17): every method but btrpo at entropy 0 ends at 500 on every seed, "
+                         "so this budget ranks nothing; kept as the budget row beside the paper's "
+                         "numbers. No claim reads it.",
+        "mountain_car_continuous": "results/beyond (1M steps, 4 seeds, the same YAML at ent_coef "
+                                   "0.01 but beta 1 for btrpo and trpo_kl) has ppo and bppo at 93.45 "
+                                   "and 93.46: both solve the task there, where the paper's PPO "
+                                   "is at -13.94.",
+    },
     claims=(Claim("MountainCarContinuous: BPPO with entropy 0.01 has the best IQM (91.77; most others "
                   "near -14)", "best", "bppo (ent_coef=0.01)", envs=("mountain_car_continuous",)),
             Claim("MountainCarContinuous: BPPO (entropy 0.01) beats PPO (entropy 0.01)", "gt",
@@ -202,6 +237,9 @@ CLASSIC = Suite(
             Claim("FrozenLake: BPPO-KL without entropy has the best IQM (0.16)", "best",
                   "bppo_kl (ent_coef=0)", envs=("frozen_lake",))),
     ent_coefs=(0.0, 0.01), betas=APPENDIX_BETA, platform="cpu",
+    throughput={"cartpole_200k": (20_891.0, "this CPU, 96 rows, 2026-12-17 (the run's summary.json)"),
+                "mountain_car_continuous": (177_333.0, "1 core of this CPU, 384 rows of the same YAML, "
+                                            "2026-12-21 (experiments/robustness.py)")},
 )
 
 BOX2D = Suite(
@@ -288,14 +326,15 @@ def env_algos(suite: Suite, env: str, algos: Sequence[str] | None = None) -> tup
     """The suite's algos (or those of ``algos``) that ``env`` can train (wpo needs continuous
     actions), in the suite's order."""
     chosen = suite.algos if algos is None else tuple(algos)
-    return tuple(a for a in suite.algos if a in chosen and not (surrogates.get(a).continuous_only and env_info(env).discrete))
+    return tuple(a for a in suite.algos if a in chosen and not (surrogates.get(a).continuous_only
+                                                               and env_info(env_id(suite, env)).discrete))
 
 
 def env_overrides(suite: Suite, env: str, algos: Sequence[str], seeds: int, scale: float,
                   extra: Sequence[str] = ()) -> tuple[str, ...]:
     """The command-line overrides of ``env``'s program (``extra`` last, so it wins)."""
     steps = max(1, int(round(suite.steps[env] * scale)))
-    out = [f"env={env}", f"seeds={seeds}", f"total_steps={steps}", f"sweep.algo=[{','.join(algos)}]"]
+    out = [f"env={env_id(suite, env)}", f"seeds={suite.env_seeds.get(env, seeds)}", f"total_steps={steps}", f"sweep.algo=[{','.join(algos)}]"]
     if suite.ent_coefs:
         out.append("sweep.ent_coef=[" + ",".join(f"{e:g}" for e in suite.ent_coefs) + "]")
     out += [f"algo_hyper.{a}.beta={suite.betas[a]:g}" for a in algos if a in suite.betas]
@@ -342,7 +381,7 @@ def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Seque
 def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
          extra: Sequence[str], run_dir: str | None = None) -> EnvJob:
     rd = run_dir or os.path.join(out, env, run_dir_name(suite, env, ids))
-    rows = len(ids) * max(1, len(suite.ent_coefs)) * seeds
+    rows = len(ids) * max(1, len(suite.ent_coefs)) * suite.env_seeds.get(env, seeds)
     steps = max(1, int(round(suite.steps[env] * scale)))
     return EnvJob(env, tuple(ids), env_overrides(suite, env, ids, seeds, scale, extra), rd, rows, steps,
                   job_status(rd))
@@ -366,6 +405,11 @@ def discover(suite: Suite, out: str, seeds: int | None = None, scale: float = 1.
     return jobs
 
 
+def job_seeds(suite: Suite, job: EnvJob) -> int:
+    """Seeds per method of ``job``'s program."""
+    return job.rows // max(1, len(job.algos) * max(1, len(suite.ent_coefs)))
+
+
 def _check_number(x: float, name: str) -> None:
     if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
         raise ConfigError(f"{name} must be a positive number, got {x!r}")
@@ -382,7 +426,7 @@ def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
             sps, where = suite.throughput[j.env]
             est = f", ~{total / sps / 60:.1f} min of training at {sps:,.0f} steps/s ({where})"
         ent = f" x {len(suite.ent_coefs)} entropies" if suite.ent_coefs else ""
-        seeds = j.rows // max(1, len(j.algos) * max(1, len(suite.ent_coefs)))
+        seeds = job_seeds(suite, j)
         lines.append(f"  {j.env}: {len(j.algos)} algos{ent} x {seeds} seeds = {j.rows} rows x "
                      f"{j.steps:,} steps = {total:,} env steps [{j.status}]{est}")
         lines.append(f"    python -m overlap_jax.train {' '.join(j.overrides)} run_dir={j.run_dir}")
@@ -439,7 +483,12 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
     if not done:
         return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
                                      "final_return", "score", "status"])
-    scores = report.load([j.run_dir for j in done], eval).scores
+    # an alias key (an env again at another budget) is loaded on its own: loaded together, the
+    # runs of one env would be told apart by their differing settings in every method's label
+    alias = {j.env for j in done if f"env={j.env}" not in j.overrides}  # key != its env= name
+    groups = [[j for j in done if j.env not in alias]] + [[j for j in done if j.env == k] for k in sorted(alias)]
+    scores = pd.concat([report.load([j.run_dir for j in g], eval).scores for g in groups if g], ignore_index=True)
+    scores["env"] = scores["run"].map({j.run_dir: j.env for j in done})  # the suite's key (aliases too)
     runs_of = scores.groupby(["env", "method"])["run"].nunique()
     if (runs_of > 1).any():
         (env, method), _ = next((k, v) for k, v in runs_of.items() if v > 1)
@@ -586,9 +635,12 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
     done = [j for j in jobs if j.status == "finished"]
     if not done:
         return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).", ""]
+    if env in suite.env_notes:
+        lines += [suite.env_notes[env] + few_seeds_note(min(job_seeds(suite, j) for j in done)), ""]
     for j in done:
         s = runs.read_summary(j.run_dir)
-        lines.append(f"- `{os.path.basename(j.run_dir)}`: {', '.join(j.algos)}; {j.steps:,} env steps per row, "
+        lines.append(f"- `{os.path.relpath(j.run_dir, os.path.dirname(os.path.dirname(j.run_dir)))}`: "
+                     f"{', '.join(j.algos)}; {j.steps:,} env steps per row, "
                      f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
     lines += ["", f"| method | ours: IQM [95% CI] | n | {suite.paper_column} |", "|---|---|---|---|"]
@@ -634,6 +686,18 @@ def claim_poi(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000,
     return "; ".join(parts)
 
 
+def claim_seeds(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
+                suite_envs: Sequence[str]) -> int:
+    """The fewest healthy seeds behind any estimate a claim's verdict reads (0: none)."""
+    if claim.kind == "best":
+        table = means if claim.envs[0] == "mean" else est.get(claim.envs[0], {})
+        ns = [e.n for e in table.values()]
+    else:
+        ns = [est.get(env, {})[m].n for env in claim.envs or tuple(suite_envs) for m in (claim.a, claim.b)
+              if m in est.get(env, {})]
+    return min(ns, default=0)
+
+
 def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000) -> list[str]:
     lines = ["## The paper's claims", "",
              "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
@@ -644,7 +708,8 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000) -> l
     for c in suite.claims:
         v, why = verdict(c, est, means, suite.envs)
         poi = claim_poi(c, scores, suite.envs, reps) if scores is not None else ""
-        lines.append(f"| {c.text} | **{v}** | {why} | {poi} |")
+        n = claim_seeds(c, est, means, suite.envs)
+        lines.append(f"| {c.text} | **{v}**{f' ({n} seeds)' if v != NOT_RUN and n else ''} | {why} | {poi} |")
     return lines + [""]
 
 
@@ -677,7 +742,8 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
              "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "
              f"bootstrap CIs (rliable, {reps} resamples). Failed (NaN-guarded) rows are left out and counted."
-             + few_seeds_note(suite.seeds),
+             + few_seeds_note(min([job_seeds(suite, j) for j in jobs if j.env not in suite.env_ids]
+                                  or [suite.seeds])),
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
     lines += claims_section(suite, est, means, scores, reps)
@@ -757,9 +823,12 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
     os.makedirs(out, exist_ok=True)
     scores = collect_scores(jobs)
     write_scores(scores, os.path.join(out, "scores.csv"))
-    done = [j.run_dir for j in jobs if j.status == "finished"]
-    if done:
-        report.write_report(done, os.path.join(out, "report"), baseline="ppo", reps=reps)
+    done = [j for j in jobs if j.status == "finished"]
+    # one report per program set: an alias key's runs (another budget of an env) get their own
+    for key in [None] + [k for k in suite.env_ids if any(j.env == k for j in done)]:
+        dirs = [j.run_dir for j in done if (j.env == key if key else j.env not in suite.env_ids)]
+        if dirs:
+            report.write_report(dirs, os.path.join(out, "report", *([key] if key else [])), baseline="ppo", reps=reps)
     if suite.name == "mujoco":
         fig = next((f for f in (ratio_figure(j, os.path.join(out, "humanoid_ratios.png"))
                                 for j in jobs if j.env == "humanoid") if f), None)

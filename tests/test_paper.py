@@ -3,6 +3,7 @@ hand-made estimates, and a tiny run of each suite end to end (CPU, tiny layouts 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -21,7 +22,8 @@ TINY = ["num_envs=4", "num_steps=8", "epochs=2", "minibatches=2", "network.polic
 @pytest.mark.slow
 def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     """mujoco: six envs of 4 algos x 9 seeds at 10M steps; classic: wpo only where actions are
-    continuous, each algo with the beta of the paper's table, two entropies x 4 seeds."""
+    continuous, each algo with the beta of the paper's table, two entropies x 16 seeds; CartPole at
+    40,960 steps and, as the alias key cartpole_200k, at the YAML's 200k with its fixed 4 seeds."""
     assert paper.main(["mujoco", "--dry-run", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     for env in paper.MUJOCO.envs:
@@ -29,8 +31,10 @@ def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     assert "sweep.algo=[ppo,trpo_kl,btrpo,bppo]" in out
     assert paper.main(["classic", "--dry-run", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "cartpole: 12 algos x 2 entropies x 4 seeds = 96 rows" in out
-    assert "mountain_car_continuous: 13 algos x 2 entropies x 4 seeds = 104 rows" in out
+    assert "cartpole: 12 algos x 2 entropies x 16 seeds = 384 rows x 40,960 steps" in out
+    assert "cartpole_200k: 12 algos x 2 entropies x 4 seeds = 96 rows x 200,000 steps" in out
+    assert "env=cartpole seeds=4 total_steps=200000 " in out
+    assert "mountain_car_continuous: 13 algos x 2 entropies x 16 seeds = 416 rows" in out
     assert "algo_hyper.btrpo.beta=2 " in out and "algo_hyper.trpo_kl.beta=0.1 " in out
     assert "sweep.ent_coef=[0,0.01]" in out
     assert not os.listdir(tmp_path)  # a dry run writes nothing
@@ -102,6 +106,18 @@ def test_verdicts_follow_the_confidence_intervals():
                                                   "ppo": Estimate(1, math.nan, math.nan, 1)}}, {}, [])[0] == OPEN
 
 
+def test_a_verdict_says_how_many_seeds_it_rests_on():
+    """The fewest healthy seeds among the estimates a claim reads, shown beside its verdict."""
+    est = {"hopper": {"bppo": _e(1300, 40, n=16), "ppo": _e(900, 40, n=14)}, "ant": {"bppo": _e(1, 1, n=3)}}
+    suite = dataclasses.replace(paper.MUJOCO, claims=(Claim("b beats p", "gt", "bppo", "ppo", ("hopper",)),
+                                                      Claim("b best", "best", "bppo", envs=("ant",)),
+                                                      Claim("w best", "best", "wpo", envs=("walker2d",))))
+    assert paper.claim_seeds(suite.claims[0], est, {}, suite.envs) == 14
+    rows = [r for r in paper.claims_section(suite, est, {}) if r.startswith("| b") or r.startswith("| w")]
+    assert "**holds at our budget** (14 seeds)" in rows[0]
+    assert "**not run** |" in rows[2] and "seeds)" not in rows[2]
+
+
 def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
     rng = np.random.default_rng(0)
     recs = [{"env": env, "method": m, "score": float(rng.normal(loc, 1.0)), "status": "ok"}
@@ -159,6 +175,16 @@ def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
     assert _tiny("classic", "cartpole", 0.005, out, "lr=1e-2") == 2
     err = capsys.readouterr().err
     assert "was trained with other settings (" in err and "algo_hyper" in err
+    # the alias key: CartPole again at another budget, its fixed 4 seeds whatever --seeds says,
+    # scored under its own key (not as more cartpole seeds), with its own report and section
+    assert _tiny("classic", "cartpole_200k", 0.005, out) == 0
+    scores = pd.read_csv(os.path.join(out, "scores.csv"))
+    assert scores.groupby("env").size().to_dict() == {"cartpole": 8, "cartpole_200k": 16}
+    assert os.path.isfile(os.path.join(out, "report", "cartpole_200k", "report.md"))
+    text = open(os.path.join(out, "RESULTS.md")).read()
+    assert "so this budget ranks nothing" in text and "a claim can hold only where every seed" in text
+    alias = text[text.index("### cartpole_200k"):text.index("### mountain_car_continuous")]
+    assert "| bppo (ent_coef=0.01) |" in alias and alias.count("| 4 | ") == 4  # its 4 seeds per method
 
 
 @pytest.mark.slow
