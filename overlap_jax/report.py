@@ -221,11 +221,16 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
         env, algo = summary["env"], summary["algo"]
         rows = _row_table(summary, rd)
         cut: list[str] = []  # notes of CSVs cut off mid-line
-        metrics = _read_csv(os.path.join(rd, "metrics.csv"), ("seed", "update", "env_steps"), cut)
+        # a committed run may hold eval.csv and summary.json without its per-update metrics.csv
+        # (docs/paper.md): its scores load; it has no training curves
+        mpath = os.path.join(rd, "metrics.csv")
+        metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
+                   if os.path.exists(runs.csv_path(mpath)) or not os.path.isfile(os.path.join(rd, "eval.csv"))
+                   else None)
         ev = None
         if os.path.isfile(os.path.join(rd, "eval.csv")):
             ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut)
-        if "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
+        if metrics is not None and "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
             seed_to_row = {r["seed"]: r["row"] for r in rows}
             metrics.insert(0, "row", metrics["seed"].map(seed_to_row))
         if ev is not None and "row" not in ev.columns:
@@ -253,13 +258,15 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
                    "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
             rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
             score_rows.append(rec)
-        metrics.insert(0, "run", rd)
-        curves.append(metrics)
+        if metrics is not None:
+            metrics.insert(0, "run", rd)
+            curves.append(metrics)
         if ev is not None:
             ev.insert(0, "run", rd)
             evals.append(ev)
         runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
-                          "env_steps": int(metrics["env_steps"].max()),
+                          "env_steps": int((metrics if metrics is not None else ev)["env_steps"].max()),
+                          "curves": metrics is not None,
                           "eval": ev is not None or "final_eval_return_det" in summary,
                           "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
                           "truncated": cut})
@@ -281,7 +288,8 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
         df.insert(3, "method", [key["method"].get(x) for x in at])
         return df
 
-    curves_df = tag(pd.concat(curves, ignore_index=True))
+    curves_df = tag(pd.concat(curves, ignore_index=True)) if curves else pd.DataFrame(
+        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
     evals_df = tag(pd.concat(evals, ignore_index=True)) if evals else pd.DataFrame(
         columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
     return Results(scores, curves_df, evals_df, runs_info, eval)
@@ -864,6 +872,11 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     figures = _curve_figures(res, methods, marks, eval, os.path.join(out, "figures"), smooth) + figures
     md.append("## Figures\n")
     md.append("Each figure is also written as SVG next to its PNG.\n")
+    bare = [r["run"] for r in res.runs if not r.get("curves", True)]
+    if bare:  # committed without metrics.csv: scores and evaluation curves only
+        md.append(f"No per-update curves for {', '.join(f'`{x}`' for x in bare)}: its metrics.csv is not "
+                  "here (results are committed without it); scores and evaluation curves come from "
+                  "summary.json and eval.csv.\n")
     for name, caption, path in figures:
         md.append(f"### {caption}\n\n![{name}](figures/{os.path.basename(path)})\n")
     md.append("## Run directories\n")
@@ -1050,16 +1063,20 @@ def _curve_figures(res: Results, methods, marks: Marks, eval: str, fig_dir: str,
         return df
 
     colors = {marks.label(m): c for m, c in method_colors(methods).items()}
-    curves, note = keep(res.curves), marks.caption()
-    band = BAND + (f"; each seed's curve a trailing mean over {smooth} updates (metrics.csv: raw)"
-                   if smooth > 1 else "")
+    note = marks.caption()
     kind = "deterministic" if eval == "det" else "stochastic"
-    figs = [("learning_curves", f"Learning curves: training-episode return, {band}.{note}",
-             save_figure(plot_learning_curves(curves, colors=colors, smooth=smooth), fig_dir,
-                         "learning_curves")[0])]
+    figs = []
     if len(res.evals):
         figs.append(("eval_curves", f"Evaluation return ({kind}), {BAND}.{note}",
                      save_figure(plot_eval_curves(keep(res.evals), eval, colors), fig_dir, "eval_curves")[0]))
+    if not len(res.curves):  # runs committed without metrics.csv: no per-update curves
+        return figs
+    curves = keep(res.curves)
+    band = BAND + (f"; each seed's curve a trailing mean over {smooth} updates (metrics.csv: raw)"
+                   if smooth > 1 else "")
+    figs.insert(0, ("learning_curves", f"Learning curves: training-episode return, {band}.{note}",
+                    save_figure(plot_learning_curves(curves, colors=colors, smooth=smooth), fig_dir,
+                                "learning_curves")[0]))
     figs.append(("ratio_diagnostics", "Ratio diagnostics: mean, p99, max (log scale) and min "
                  f"of r = π_θ/π_old per update, {band}.{note}",
                  save_figure(plot_ratio_diagnostics(curves, colors, smooth), fig_dir, "ratio_diagnostics")[0]))

@@ -266,6 +266,25 @@ def test_before_evaluation_episodes(tiny_runs, tmp_path):
     assert not os.path.exists(tmp_path / "rep" / "figures" / "eval_curves.png")
 
 
+def test_committed_run_without_metrics_csv(tiny_runs, tmp_path):
+    """A run committed as results/ commits it (summary.json and eval.csv, no metrics.csv): its
+    scores load unchanged and its report has evaluation curves only, saying why; a run with
+    neither file is still refused."""
+    d = _copy_run(tiny_runs["ppo"], str(tmp_path / "committed"))
+    want = report.load([d]).scores
+    os.remove(os.path.join(d, "metrics.csv"))
+    res = report.load([d])
+    pd.testing.assert_frame_equal(res.scores, want)
+    assert res.curves.empty and res.runs[0]["curves"] is False
+    text = open(report.write_report([d], str(tmp_path / "rep"), reps=50, log=lambda *a: None)).read()
+    assert "No per-update curves for" in text and "its metrics.csv is not here" in text
+    assert os.path.exists(tmp_path / "rep" / "figures" / "eval_curves.png")
+    assert not os.path.exists(tmp_path / "rep" / "figures" / "learning_curves.png")
+    os.remove(os.path.join(d, "eval.csv"))
+    with pytest.raises(ConfigError, match="metrics.csv: missing"):
+        report.load([d])
+
+
 def test_eval_and_sweep_columns(tiny_runs, tmp_path):
     """After eval.csv and the sweep columns exist (contracts.md): scores come from the last
     evaluation, and swept hyperparameters tell methods apart."""
