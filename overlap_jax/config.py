@@ -35,6 +35,7 @@ from overlap_jax import surrogates
 from overlap_jax.envs import ALIASES, ENVS, SOURCES
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
+from overlap_jax.networks import NATURE_MIN_SIZE
 from overlap_jax.options import (AT_LEAST_1, HYPER_FIELDS, HYPER_OPTIONS, POSITIVE, REQUIRED,
                                  STATIC_OPTIONS, ConfigError, Hyper, Option, Range, Static, check_option,
                                  checked_env_info, convert_option, lookup, opt, options, put, read_options,
@@ -176,6 +177,32 @@ def _check_backend(cfg: Config) -> None:
                f"unknown {what} {s.env_backend!r}; allowed: {', '.join(allowed)}")
 
 
+def _check_procgen(cfg: Config) -> None:
+    s, source = cfg.static, checked_env_info(cfg.static.env).source
+    given = [k for k, v in (("env.distribution_mode", s.distribution_mode), ("env.num_levels", s.num_levels),
+                            ("env.start_level", s.start_level)) if v is not None]
+    require(source == "procgen" or not given, f"{given[0] if given else ''} applies to procgen envs; "
+           f"{s.env} is a {source} env: leave it null")
+    require(source != "procgen" or s.env_workers == 0, f"env.workers does not apply to procgen envs (each "
+           f"row's envs are one ProcgenGym3Env stepping on its own threads), got {s.env_workers}; leave it 0")
+
+
+def _check_observations(cfg: Config) -> None:
+    """Image observations: no running normalisation (scaled in the network), a CNN torso that
+    fits the frame; vector observations: no CNN."""
+    s, info = cfg.static, checked_env_info(cfg.static.env)
+    if not info.pixels:
+        require(s.torso in (None, "mlp"), f"network.torso={s.torso} is a CNN for image observations; "
+               f"{s.env} has vector observations: use mlp or null")
+        return
+    require(s.normalize_obs is not True, f"normalize_obs=true: {s.env} has image observations "
+           f"{'x'.join(map(str, info.obs_shape))}, scaled to [0, 1] inside the network and never "
+           "normalised; leave normalize_obs null or false")
+    require(s.torso != "nature" or min(info.obs_shape[:2]) >= NATURE_MIN_SIZE,
+           f"network.torso=nature needs frames of at least {NATURE_MIN_SIZE}x{NATURE_MIN_SIZE} (its 8x8/4, "
+           f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {'x'.join(map(str, info.obs_shape[:2]))}: use impala")
+
+
 def _check_clip(cfg: Config) -> None:
     s, h = cfg.static, cfg.hyper
     require(surrogates.get(s.algo).base != "sqrt_clip" or h.clip_eps < 1,
@@ -194,8 +221,8 @@ def _check_rule(cfg: Config) -> None:
 
 
 CROSS_CHECKS: tuple[Callable[[Config], None], ...] = (
-    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_clip,
-    _check_beta, _check_rule)
+    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_procgen,
+    _check_observations, _check_clip, _check_beta, _check_rule)
 """The checks that relate several options, run in this order after every option's own."""
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from jax.sharding import Mesh
 
 from overlap_jax.config import Config
+from overlap_jax.networks import torso_floats
 from overlap_jax.options import Hyper
 from overlap_jax.rollout import Transition
 
@@ -33,9 +34,9 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
 
     The state is counted three times (the input, the output and the scan's working copy), the
     rollout's transitions four times (the trajectory, the flattened batch, the permuted
-    minibatch copy and GAE's temporaries), the networks' activations over the whole batch 1.25
-    times (the diagnostics' full-batch passes and the minibatch backward passes), plus the
-    metrics of one call. On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the
+    minibatch copy and GAE's temporaries; frames at their own dtype, uint8 for pixels), the
+    networks' activations over the whole batch 1.25 times (the diagnostics' full-batch passes and
+    the minibatch backward passes), a CNN torso's (``cnn_bytes``), plus the metrics of one call. On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the
     compiled program (MountainCar, CartPole; 8k-33k batches; 64- and 256-wide networks). Env
     internals that never leave a step (MJX contact buffers) are not in it: the compiled
     program's own figure is checked after compiling (``compiled_bytes``).
@@ -44,8 +45,17 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
     state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), hyper)
     traj = s.num_steps * tree_bytes(jax.eval_shape(lambda st: transition_shapes(trainer, st), state))
     activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden)) * 4
-    return int(3 * tree_bytes(state) + 4 * traj + 1.25 * activations
+    return int(3 * tree_bytes(state) + 4 * traj + 1.25 * activations + cnn_bytes(trainer)
                + 4 * updates_per_call * n_metrics)
+
+
+def cnn_bytes(trainer: Any) -> int:
+    """A CNN torso's activations (float32): kept for the backward pass of one minibatch through
+    actor and critic (each its own torso), twice for their gradients, plus one minibatch-sized
+    chunk of a full-batch pass (``Trainer.batched``); 0 for an MLP. The frames themselves are in
+    the trajectory at their own dtype (uint8 for pixels: ``transition_shapes``)."""
+    per_obs = torso_floats(trainer.torso, trainer.spec.shape)
+    return int(4 * per_obs * trainer.static.minibatch_size * (2 * 2 + 1))
 
 
 def transition_shapes(trainer: Any, state: Any) -> Transition:

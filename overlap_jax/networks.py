@@ -36,7 +36,9 @@ def orthogonal(scale: float = 1.0):
     """
 
     def init(key, shape, dtype=jnp.float32):
-        rows, cols = shape[0], int(np.prod(shape[1:]))
+        # a dense kernel is [in, out]; a conv kernel [kh, kw, in, out] is orthogonal as the
+        # [kh * kw * in, out] matrix (flax's column_axis=-1)
+        rows, cols = int(np.prod(shape[:-1])), shape[-1]
         n, m = max(rows, cols), min(rows, cols)
         a = jax.random.normal(key, (n, m), jnp.float32)
 
@@ -56,6 +58,102 @@ def orthogonal(scale: float = 1.0):
     return init
 
 
+def _kernel(weight_init: str, gain: float):
+    return orthogonal(gain) if weight_init == "orthogonal" else nn.initializers.lecun_uniform()
+
+
+TORSOS = ("mlp", "impala", "nature")
+"""What turns an observation into features before the hidden layers: ``mlp`` (none: the
+observation, flattened), ``impala`` (Espeholt et al. 2018's CNN: three stacks of 16, 32, 32
+channels, each a 3x3 conv, a 3x3 max-pool of stride 2 and two residual blocks, then ReLU and a
+256-unit dense layer with ReLU) or ``nature`` (the DQN CNN, Mnih et al. 2015: 32 8x8/4, 64 4x4/2,
+64 3x3/1 VALID convs, then a 512-unit dense layer with ReLU). Actor and critic each have their
+own torso (docs/envs.md says why)."""
+
+NATURE_MIN_SIZE = 36  # the smallest frame side the nature CNN's VALID convs leave a pixel of
+
+
+def torso_for(torso: str | None, pixels: bool) -> str:
+    """The torso in force: ``torso``, or (null) ``impala`` for image observations, else ``mlp``."""
+    return torso or ("impala" if pixels else "mlp")
+
+
+def torso_floats(torso: str, shape: Sequence[int]) -> int:
+    """Activations one forward pass of ``torso`` keeps per observation of ``shape`` (floats; what
+    the memory planner counts for a CNN: each conv, pool and residual output, and the dense)."""
+    if torso == "impala":
+        (h, w, _), total = shape, 0
+        for c in (16, 32, 32):
+            total += h * w * c  # the conv
+            h, w = -(-h // 2), -(-w // 2)
+            total += 9 * h * w * c  # the pool, then 2 residual blocks of (relu, conv, relu, conv) + sum
+        return total + h * w * 32 + 256
+    if torso == "nature":
+        (h, w, _), total = shape, 0
+        for c, k, st in ((32, 8, 4), (64, 4, 2), (64, 3, 1)):
+            h, w = (h - k) // st + 1, (w - k) // st + 1
+            total += 2 * h * w * c  # conv, relu
+        return total + 512
+    return 0
+
+
+class ImpalaCNN(nn.Module):
+    """Espeholt et al. 2018's CNN (``TORSOS``); frames [..., H, W, C] -> 256 features."""
+
+    weight_init: str = "orthogonal"
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        def conv(c):
+            return nn.Conv(c, (3, 3), padding="SAME", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))
+
+        for c in (16, 32, 32):
+            x = conv(c)(x)
+            x = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
+            for _ in range(2):
+                x = x + conv(c)(nn.relu(conv(c)(nn.relu(x))))
+        x = nn.relu(x).reshape(x.shape[:-3] + (-1,))
+        return nn.relu(nn.Dense(256, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+
+
+class NatureCNN(nn.Module):
+    """The DQN CNN (Mnih et al. 2015; ``TORSOS``); frames [..., H, W, C] -> 512 features."""
+
+    weight_init: str = "orthogonal"
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        for c, k, st in ((32, 8, 4), (64, 4, 2), (64, 3, 1)):
+            x = nn.relu(nn.Conv(c, (k, k), (st, st), padding="VALID",
+                                kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+        x = x.reshape(x.shape[:-3] + (-1,))
+        return nn.relu(nn.Dense(512, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+
+
+class Torso(nn.Module):
+    """Observations -> features: frames (``obs_rank`` 3) are cast to float32 and multiplied by
+    ``obs_scale`` here, inside the program (the rollout stores them as the env gives them:
+    uint8), then go through the CNN; ``mlp`` flattens them. Any leading batch axes."""
+
+    torso: str = "mlp"
+    obs_rank: int = 1
+    obs_scale: float = 1.0
+    weight_init: str = "orthogonal"
+
+    @nn.compact
+    def __call__(self, obs: Array) -> Array:
+        x = obs.astype(jnp.float32)
+        if self.obs_scale != 1.0:
+            x = x * self.obs_scale
+        if self.torso == "mlp":
+            return x if self.obs_rank == 1 else x.reshape(x.shape[:x.ndim - self.obs_rank] + (-1,))
+        lead = x.shape[:-3]
+        x = x.reshape((-1,) + x.shape[-3:])  # the convs and pools see one batch axis
+        cnn = ImpalaCNN if self.torso == "impala" else NatureCNN
+        x = cnn(self.weight_init)(x)
+        return x.reshape(lead + x.shape[-1:])
+
+
 class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
@@ -68,7 +166,7 @@ class MLP(nn.Module):
         act = ACTIVATIONS[self.activation]
 
         def kernel(gain):
-            return orthogonal(gain) if self.weight_init == "orthogonal" else nn.initializers.lecun_uniform()
+            return _kernel(self.weight_init, gain)
 
         for h in self.hidden:
             x = act(nn.Dense(h, kernel_init=kernel(np.sqrt(2.0)))(x))
@@ -86,9 +184,13 @@ class Actor(nn.Module):
     init_std: float = 1.0
     min_std: float = 1e-3
     weight_init: str = "orthogonal"  # see INITS
+    torso: str = "mlp"  # see TORSOS: this network's own
+    obs_rank: int = 1  # 3 for frames [H, W, C]
+    obs_scale: float = 1.0  # frames: multiplied by it in the torso (1/255 for uint8 pixels)
 
     @nn.compact
     def __call__(self, obs: Array):
+        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init)(obs)
         if self.discrete:
             return MLP(self.hidden, self.action_dim, self.activation, 0.01, self.weight_init)(obs)
         if self.std_type == "param":
@@ -109,9 +211,13 @@ class Critic(nn.Module):
     hidden: Sequence[int] = (64, 64)
     activation: str = "tanh"
     weight_init: str = "orthogonal"  # see INITS
+    torso: str = "mlp"  # see TORSOS: the critic's own, not the actor's
+    obs_rank: int = 1
+    obs_scale: float = 1.0
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
+        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init)(obs)
         return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
 
 

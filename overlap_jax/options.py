@@ -32,7 +32,8 @@ from flax import struct
 
 from overlap_jax import surrogates
 from overlap_jax.envs import SOURCES, check_available, env_info, resolve
-from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS
+from overlap_jax.envs.procgen import MODES as PROCGEN_MODES
+from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS, TORSOS
 
 class ConfigError(ValueError):
     """A user-caused configuration error; its message is one line."""
@@ -299,6 +300,12 @@ class Static:
                                  key="env.reset_mode", sweep=True, allowed=("fresh", "cached"))
     env_workers: int = opt(0, "host (gymnasium) envs: worker processes that step them; 0: this process",
                            key="env.workers", allowed=Range(0), hint="0 or more")
+    distribution_mode: str | None = opt(None, "procgen: the level distribution; null: easy",
+                                        key="env.distribution_mode", sweep=True, allowed=PROCGEN_MODES)
+    num_levels: int | None = opt(None, "procgen: training levels (0: unlimited); null: 200",
+                                 key="env.num_levels", sweep=True, allowed=Range(0), hint="0: unlimited")
+    start_level: int | None = opt(None, "procgen: the first training level's seed; null: 0",
+                                  key="env.start_level", sweep=True, allowed=Range(0), hint="0 or more")
     num_envs: int = opt(4, "parallel envs per seed", sweep=True, allowed=AT_LEAST_1, compat=REQUIRED)
     num_steps: int = opt(128, "rollout length T per env per update", sweep=True, allowed=AT_LEAST_1,
                          compat=REQUIRED)
@@ -322,8 +329,13 @@ class Static:
                       key="network.squash", sweep=True, allowed=("tanh", "clip"), compat=REQUIRED)
     init: str = opt("orthogonal", "network weights: orthogonal | lecun_uniform (every layer, as brax)",
                     key="network.init", sweep=True, allowed=INITS)
-    normalize_obs: bool = opt(True, "running mean/std observation normalisation", sweep=True,
-                              compat=REQUIRED)
+    torso: str | None = opt(None, "observations -> features before the hidden layers: mlp (none) | impala "
+                            "(Espeholt et al. 2018's CNN) | nature (the DQN CNN); actor and critic each "
+                            "have their own; null: impala for image observations, else mlp",
+                            key="network.torso", sweep=True, allowed=TORSOS)
+    normalize_obs: bool | None = opt(None, "running mean/std observation normalisation; null: on for "
+                                     "vector observations, off for images (scaled in the network)",
+                                     sweep=True, compat=REQUIRED)
     # "after": the update trains on the rollout's normalisation; "before": the statistics
     # absorb the batch first and the update re-normalises it (brax)
     obs_norm_update: str = opt("after", "after: train on the rollout's normalisation | before: absorb "

@@ -32,7 +32,7 @@ from flax import struct
 from overlap_jax import divergences, gae, surrogates
 from overlap_jax.config import Config
 from overlap_jax.envs import VecState, make_vec_env
-from overlap_jax.networks import Actor, ActionHead, Critic
+from overlap_jax.networks import Actor, ActionHead, Critic, torso_for
 from overlap_jax.normalize import RunningStats
 from overlap_jax.options import Hyper, Static
 from overlap_jax.rollout import rollout
@@ -107,15 +107,20 @@ class Trainer:
     def __init__(self, static: Static):
         self.static = static
         self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
+        procgen = {k: getattr(static, k) for k in ("distribution_mode", "num_levels", "start_level")}
         self.env = make_vec_env(static.env, static.num_envs, static.env_backend, static.episode_length,
-                                static.reset_mode, static.env_workers)
-        self.spec = self.env.spec
-        if self.spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
+                                static.reset_mode, static.env_workers, procgen)
+        self.spec = spec = self.env.spec
+        if spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
-        self.head = ActionHead(self.spec.discrete, static.squash)
-        self.actor = Actor(self.spec.action_dim, self.spec.discrete, static.policy_hidden,
-                           static.activation, static.std_type, static.init_std, weight_init=static.init)
-        self.critic = Critic(static.value_hidden, static.activation, static.init)
+        # null options resolved by the observations: frames get a CNN and no normalisation
+        self.torso = torso_for(static.torso, spec.pixels)
+        self.normalize_obs = not spec.pixels if static.normalize_obs is None else static.normalize_obs
+        self.head = ActionHead(spec.discrete, static.squash)
+        frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale)
+        self.actor = Actor(spec.action_dim, spec.discrete, static.policy_hidden, static.activation,
+                           static.std_type, static.init_std, weight_init=static.init, **frames)
+        self.critic = Critic(static.value_hidden, static.activation, static.init, **frames)
         # what the rule may read; the rule owns the optimiser state, the losses and its options
         self.model = Model(static, self.algos, self.spec, self.head, self.actor, self.critic)
         self.rule = registry.make_rule(self.model)
@@ -130,7 +135,15 @@ class Trainer:
         return self.model.value(params, obs)
 
     def normalize(self, stats: RunningStats, obs: Array) -> Array:
-        return stats.normalize(obs) if self.static.normalize_obs else obs
+        return stats.normalize(obs) if self.normalize_obs else obs
+
+    def batched(self, fn: Callable[[Array], Any], x: Array) -> Any:
+        """``fn`` over a batch ``x`` [B, ...]: in one pass for an MLP; a CNN's in minibatch-sized
+        chunks (``lax.map``), so a full-batch pass (diagnostics, the truncation bootstrap) holds
+        one minibatch's conv activations, not the whole batch's."""
+        if self.torso == "mlp":
+            return fn(x)
+        return jax.lax.map(fn, x, batch_size=self.static.minibatch_size)
 
     def act(self, params, stats: RunningStats, obs: Array, key: Array | None = None) -> Array:
         """Env action for raw observations: sampled if ``key`` is given, else the mode."""
@@ -142,11 +155,11 @@ class Trainer:
 
     def init(self, key: Array, hyper: Hyper) -> TrainState:
         k_actor, k_critic, k_env, key = jax.random.split(key, 4)
-        dummy = jnp.zeros((1, self.spec.obs_dim))
+        dummy = jnp.zeros((1,) + self.spec.shape, self.spec.obs_dtype)
         params = {"actor": self.actor.init(k_actor, dummy), "critic": self.critic.init(k_critic, dummy)}
         env_state = self.env.reset(k_env)
-        stats = RunningStats.create((self.spec.obs_dim,))
-        if self.static.normalize_obs:
+        stats = RunningStats.create(self.spec.shape)
+        if self.normalize_obs:
             stats = stats.update(env_state.obs)
         return TrainState(
             params=params,
@@ -172,9 +185,10 @@ class Trainer:
         (never used on termination)."""
         s = self.static
         env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
-                                  s.normalize_obs, env_state, key, s.num_steps)
+                                  self.normalize_obs, env_state, key, s.num_steps)
         last_value = self.value(params, self.normalize(stats, env_state.obs))
-        final_values = self.value(params, self.normalize(stats, traj.final_obs))
+        final_values = self.batched(lambda o: self.value(params, o),
+                                    self._flat(self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
         cut = traj.terminated | traj.truncated
         terminated = self.terminal(traj)
@@ -217,7 +231,7 @@ class Trainer:
     def diagnose(self, params, batch: Batch, hyper: Hyper) -> dict[str, Array]:
         """Ratio statistics, sample and closed-form divergences and the penalty between the
         rollout policy (``batch``) and ``params``, over the whole batch (SPEC section 5)."""
-        new_dist = self.actor.apply(params["actor"], batch.obs)
+        new_dist = self.batched(lambda o: self.actor.apply(params["actor"], o), batch.obs)
         logp_new = self.head.dist(new_dist).log_prob(batch.action)
         out = surrogates.ratio_diagnostics(self.algos, logp_new, batch.logp,
                                            normalize_advantages(batch.adv), hyper.clip_eps,
@@ -237,8 +251,8 @@ class Trainer:
         ``recompute_adv``; ``batch`` is re-normalised with ``new_stats`` when
         ``obs_norm_update=before``; ``new_stats`` have absorbed the rollout's observations."""
         s = self.static
-        new_stats = stats.update(traj.obs) if s.normalize_obs else stats
-        if s.normalize_obs and s.obs_norm_update == "before":
+        new_stats = stats.update(traj.obs) if self.normalize_obs else stats
+        if self.normalize_obs and s.obs_norm_update == "before":
             # brax's order: the update sees the batch normalised by statistics that include it
             # (pi_old's log-probabilities stay those of the rollout)
             batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))

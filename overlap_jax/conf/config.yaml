@@ -17,6 +17,9 @@ env:
   episode_length: null  # time limit (truncation); null = the env's own
   reset_mode: null    # fresh|cached; null = the source's default
   workers: 0          # gymnasium (host) envs: worker processes stepping them; 0 = this process
+  distribution_mode: null  # procgen: easy|hard|extreme|memory|exploration; null = easy
+  num_levels: null    # procgen: training levels (0 = unlimited); null = 200
+  start_level: null   # procgen: the first training level; null = 0
 
 # batch layout and budget (static: they set shapes)
 total_steps: 500000
@@ -33,8 +36,9 @@ network:
   init_std: 1.0
   squash: clip        # continuous actions: tanh (pre-squash sample stored) | clip
   init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
+  torso: null         # mlp | impala | nature (CNNs, actor and critic each their own); null = impala for images, else mlp
 
-normalize_obs: true
+normalize_obs: null   # running mean/std normalisation; null = on for vector observations, off for images
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 from typing import Callable, NamedTuple
 
-from overlap_jax.envs import gymnasium
+from overlap_jax.envs import gymnasium, procgen
 from overlap_jax.envs.base import Env, EnvSpec, StepOut, VecEnv, VecState
 from overlap_jax.envs.brax import BraxEnv
 from overlap_jax.envs.host import HostVecEnv
@@ -27,6 +27,12 @@ class EnvInfo(NamedTuple):
     env_id: str  # the id in that source
     discrete: bool
     paper_name: str
+    obs_shape: tuple[int, ...] = ()  # (): a vector; frames: (H, W, C)
+
+    @property
+    def pixels(self) -> bool:
+        """Whether the observations are frames [H, W, C] (a CNN torso's input)."""
+        return len(self.obs_shape) == 3
 
 
 ENVS: dict[str, EnvInfo] = {
@@ -118,6 +124,8 @@ SOURCES: dict[str, Source] = {
     "playground": Source(_playground_ids, "MuJoCo Playground: the DM Control suite on MJX (JAX)", False,
                          _playground_supported),
     "gymnasium": Source(_gymnasium_ids, "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)", True),
+    "procgen": Source(procgen.ids, "Procgen's 16 games, 64x64x3 frames, batched C++ envs (host, bridged; "
+                      "python -m overlap_jax.install procgen)", True),
 }
 
 
@@ -162,21 +170,28 @@ def env_info(name: str) -> EnvInfo:
     if name in ENVS:
         return ENVS[name]
     source, _, env_id = resolve(name).partition(":")
+    shape: tuple[int, ...] = ()
     if source == "gymnax":
-        discrete = _gymnax_discrete(env_id)
+        discrete, shape = _gymnax_spaces(env_id)
     elif source == "gymnasium":
-        discrete = gymnasium.probe(env_id)[0].discrete
-    else:  # brax and playground tasks are continuous control
+        spec = gymnasium.probe(env_id)[0]
+        discrete, shape = spec.discrete, spec.obs_shape
+    elif source == "procgen":
+        discrete, shape = True, procgen.OBS_SHAPE
+    else:  # brax and playground tasks are continuous control, vector observations
         discrete = False
-    return EnvInfo(source, env_id, discrete, env_id)
+    return EnvInfo(source, env_id, discrete, env_id, tuple(shape))
 
 
-def _gymnax_discrete(env_id: str) -> bool:
+def _gymnax_spaces(env_id: str) -> tuple[bool, tuple[int, ...]]:
+    """(discrete actions, the frame shape or () for vector observations) of a gymnax id."""
     import gymnax  # ~1.8 s, as in _gymnax_ids
     from gymnax.environments import spaces
 
     env, params = gymnax.make(env_id)
-    return isinstance(env.action_space(params), spaces.Discrete)
+    obs = env.observation_space(params)
+    frames = not isinstance(obs, spaces.Discrete) and len(obs.shape) == 3
+    return isinstance(env.action_space(params), spaces.Discrete), tuple(obs.shape) if frames else ()
 
 
 def check_available(name: str) -> None:
@@ -185,6 +200,8 @@ def check_available(name: str) -> None:
     info = env_info(name)
     if info.source == "gymnasium":
         gymnasium.probe(info.env_id)
+    if info.source == "procgen":
+        procgen.require()
 
 
 def is_host(name: str) -> bool:
@@ -216,13 +233,16 @@ def make_env(name: str, backend: str | None = None, episode_length: int | None =
 
 def make_vec_env(name: str, num_envs: int, backend: str | None = None,
                  episode_length: int | None = None, reset_mode: str | None = None,
-                 workers: int = 0) -> VecEnv | HostVecEnv:
+                 workers: int = 0, procgen_options: dict | None = None) -> VecEnv | HostVecEnv:
     """The batched env (``num_envs`` per row) the trainer steps: ``VecEnv`` over the JAX adapter,
-    or the host-env bridge for host sources (stepped in ``workers`` processes, 0: this one)."""
+    or the host-env bridge for host sources (stepped in ``workers`` processes, 0: this one;
+    ``procgen_options``: ``procgen.make``'s distribution_mode, num_levels, start_level)."""
     short = resolve(name)
     info = env_info(short)
     if info.source == "gymnasium":
         return gymnasium.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
+    if info.source == "procgen":
+        return procgen.make(info.env_id, num_envs, name=short, **(procgen_options or {}))
     return VecEnv(make_env(short, backend, episode_length), num_envs, reset_mode, episode_length)
 
 

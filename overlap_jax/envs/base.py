@@ -24,10 +24,23 @@ Array = jax.Array
 
 class EnvSpec(NamedTuple):
     name: str
-    obs_dim: int
+    obs_dim: int  # the observation's size (flat)
     discrete: bool
     action_dim: int  # number of actions (discrete) or action dimensions (continuous, in [-1, 1])
     max_episode_steps: int
+    obs_shape: tuple[int, ...] = ()  # (): a vector [obs_dim]; frames: (H, W, C)
+    obs_dtype: str = "float32"  # how the rollout stores observations (uint8 frames stay uint8)
+    obs_scale: float = 1.0  # what the network's torso multiplies them by (1/255: uint8 pixels)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """One observation's shape: ``(obs_dim,)`` or the frame's (H, W, C)."""
+        return tuple(self.obs_shape) or (self.obs_dim,)
+
+    @property
+    def pixels(self) -> bool:
+        """Whether observations are frames [H, W, C] (a CNN torso's input)."""
+        return len(self.shape) == 3
 
 
 class Env:
@@ -48,7 +61,7 @@ class Env:
 @struct.dataclass
 class VecState:
     env_state: Any
-    obs: Array  # [N, obs_dim], the observation the policy acts on next
+    obs: Array  # [N, *spec.shape] of spec.obs_dtype, the observation the policy acts on next
     t: Array  # [N] steps taken in the current episode
     ep_return: Array  # [N] undiscounted return of the current episode so far
     key: Array
@@ -97,7 +110,7 @@ class VecEnv:
     def reset(self, key: Array) -> VecState:
         key, k = jax.random.split(key)
         state, obs = jax.vmap(self.env.reset)(jax.random.split(k, self.num_envs))
-        obs = obs.astype(jnp.float32)
+        obs = obs.astype(self.spec.obs_dtype)
         cached = self.reset_mode == "cached"
         return VecState(
             env_state=state,
@@ -114,7 +127,7 @@ class VecEnv:
         state, obs, reward, terminated = jax.vmap(self.env.step)(
             jax.random.split(k_step, self.num_envs), vs.env_state, action
         )
-        obs = obs.astype(jnp.float32)
+        obs = obs.astype(self.spec.obs_dtype)
         reward = reward.astype(jnp.float32)
         terminated = terminated.astype(bool)
         t = vs.t + 1
@@ -125,10 +138,10 @@ class VecEnv:
             r_state, r_obs = vs.init_state, vs.init_obs
         else:
             r_state, r_obs = jax.vmap(self.env.reset)(jax.random.split(k_reset, self.num_envs))
-            r_obs = r_obs.astype(jnp.float32)
+            r_obs = r_obs.astype(self.spec.obs_dtype)
         new_vs = VecState(
             env_state=_where(done, r_state, state),
-            obs=jnp.where(done[:, None], r_obs, obs),
+            obs=_where(done, r_obs, obs),
             t=jnp.where(done, 0, t),
             ep_return=jnp.where(done, 0.0, ep_return),
             key=key,

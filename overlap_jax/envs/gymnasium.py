@@ -1,8 +1,9 @@
 """Gymnasium source, bridged (``envs/host.py``): Box2D, classic control and MuJoCo ``-v5`` tasks.
 
-``env=gymnasium:<id>`` trains any registered Gymnasium id with a flat Box observation and a
-Discrete or Box action space (image observations are refused until a CNN torso exists); the
-named envs (``lunar_lander``, ``bipedal_walker``, ``humanoid_v5``, ...) are such ids with a tuned
+``env=gymnasium:<id>`` trains any registered Gymnasium id with a Box observation and a
+Discrete or Box action space: a flat vector, or frames ([H, W, C], or [H, W] uint8 given a
+channel axis) for a CNN torso, stored as uint8 when the env gives uint8 (scaled by 1/255 in the
+network); the named envs (``lunar_lander``, ``bipedal_walker``, ``humanoid_v5``, ...) are such ids with a tuned
 YAML. Envs are stepped in this process, one after
 another (``GymnasiumBatch``), with same-step auto-reset as in ``VecEnv``.
 """
@@ -91,15 +92,16 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     env.close()
     if not isinstance(obs_space, gym.spaces.Box):
         raise ValueError(f"gymnasium:{env_id}: only Box observations are supported, got {obs_space}")
-    if is_image(obs_space):  # flattened pixels into an MLP: ~2 GiB per row, and nothing learns
-        raise ValueError(f"gymnasium:{env_id} has image observations ({obs_space}): not supported "
-                         "until a CNN torso exists; flat Box observations only (e.g. LunarLander-v3, "
-                         "BipedalWalker-v3, the MuJoCo -v5 tasks)")
     obs_dim = int(np.prod(obs_space.shape))
+    frames = {}
+    if is_image(obs_space):  # frames for a CNN torso (network.torso; null: impala)
+        uint8 = obs_space.dtype == np.uint8
+        frames = dict(obs_shape=tuple(obs_space.shape) + (() if len(obs_space.shape) == 3 else (1,)),
+                      obs_dtype="uint8" if uint8 else "float32", obs_scale=1.0 / 255.0 if uint8 else 1.0)
     if isinstance(act_space, gym.spaces.Discrete):
-        return EnvSpec(env_id, obs_dim, True, int(act_space.n), int(limit or 1000)), None, None
+        return EnvSpec(env_id, obs_dim, True, int(act_space.n), int(limit or 1000), **frames), None, None
     if isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1:
-        spec = EnvSpec(env_id, obs_dim, False, int(act_space.shape[0]), int(limit or 1000))
+        spec = EnvSpec(env_id, obs_dim, False, int(act_space.shape[0]), int(limit or 1000), **frames)
         return spec, act_space.low.astype(np.float32), act_space.high.astype(np.float32)
     raise ValueError(f"gymnasium:{env_id}: only Discrete or 1-d Box actions are supported, got {act_space}")
 
@@ -128,14 +130,17 @@ class GymnasiumBatch:
 
     def __init__(self, env_id: str, n: int, max_episode_steps: int):
         self.n = n
-        _, self._low, self._high = probe(env_id)
+        spec, self._low, self._high = probe(env_id)
+        self._shape, self._dtype = spec.shape, spec.obs_dtype
         self.envs = [_make(env_id, max_episode_steps) for _ in range(n)]
+
+    def _obs(self, o) -> np.ndarray:
+        return np.asarray(o, self._dtype).reshape(self._shape)
 
     def reset(self, seeds: np.ndarray) -> np.ndarray:
         for env in self.envs:
             _fresh_world(env)
-        return np.stack([np.asarray(e.reset(seed=int(s))[0], np.float32).reshape(-1)
-                         for e, s in zip(self.envs, seeds)])
+        return np.stack([self._obs(e.reset(seed=int(s))[0]) for e, s in zip(self.envs, seeds)])
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
         if self._low is not None:
@@ -145,9 +150,9 @@ class GymnasiumBatch:
         term, trunc = np.zeros(self.n, bool), np.zeros(self.n, bool)
         for i, (env, a) in enumerate(zip(self.envs, actions)):
             o, reward[i], term[i], trunc[i], _ = env.step(a if self._low is not None else int(a))
-            o = np.asarray(o, np.float32).reshape(-1)
+            o = self._obs(o)
             final.append(o)
-            obs.append(np.asarray(env.reset()[0], np.float32).reshape(-1) if term[i] or trunc[i] else o)
+            obs.append(self._obs(env.reset()[0]) if term[i] or trunc[i] else o)
         return np.stack(obs), reward, term, trunc, np.stack(final)
 
     def close(self) -> None:
@@ -174,7 +179,8 @@ def make(env_id: str, num_envs: int, episode_length: int | None = None,
     if episode_length:
         spec = spec._replace(max_episode_steps=int(episode_length))
 
-    def batch(n: int, limit: int):
+    def batch(rows: int, per_row: int, limit: int):
+        n = rows * per_row
         if workers > 0:
             return ProcessBatch(_Maker(env_id, limit), n, workers)
         return GymnasiumBatch(env_id, n, limit)

@@ -1,4 +1,10 @@
-"""gymnax adapter: CartPole-v1, MountainCarContinuous-v0, FrozenLake-v1 (``FrozenLake-misc``)."""
+"""gymnax adapter: CartPole-v1, MountainCarContinuous-v0, FrozenLake-v1 (``FrozenLake-misc``), the
+MinAtar tasks and any other gymnax id.
+
+Observations of three axes are frames [H, W, C], kept as such for a CNN torso: MinAtar's are
+binary (its ``Box(0, 1)`` channels hold 0 or 1 only), so the rollout stores them as uint8 (4x
+smaller, exact) and the torso reads them unscaled; other frames (``Pong-misc``) stay float32.
+"""
 
 from __future__ import annotations
 
@@ -25,6 +31,9 @@ class GymnaxEnv(Env):
         # Discrete observations (FrozenLake's tile index) are one-hot encoded.
         self._obs_onehot = obs_space.n if isinstance(obs_space, spaces.Discrete) else None
         obs_dim = self._obs_onehot or int(jnp.prod(jnp.array(obs_space.shape)))
+        frames = self._obs_onehot is None and len(obs_space.shape) == 3
+        self._shape = tuple(int(x) for x in obs_space.shape) if frames else (obs_dim,)
+        dtype = "uint8" if frames and env_id.endswith("-MinAtar") else "float32"
         discrete = isinstance(act_space, spaces.Discrete)
         if discrete:
             action_dim = int(act_space.n)
@@ -34,12 +43,13 @@ class GymnaxEnv(Env):
             self._high = jnp.asarray(act_space.high, jnp.float32)
         self._scalar_action = not discrete and not act_space.shape
         self.spec = EnvSpec(name or env_id, obs_dim, discrete, action_dim,
-                            int(params.max_steps_in_episode))
+                            int(params.max_steps_in_episode),
+                            self._shape if frames else (), dtype)
 
     def _obs(self, obs):
         if self._obs_onehot:
             return jax.nn.one_hot(obs, self._obs_onehot)
-        return jnp.reshape(obs, (-1,)).astype(jnp.float32)
+        return jnp.reshape(obs, self._shape).astype(self.spec.obs_dtype)
 
     def reset(self, key):
         obs, state = self._env.reset_env(key, self._params)

@@ -46,7 +46,7 @@ class HostBatch(Protocol):
     n: int
 
     def reset(self, seeds: np.ndarray) -> np.ndarray:
-        """Reset env i with ``seeds[i]``; returns obs [n, obs_dim] float32."""
+        """Reset env i with ``seeds[i]``; returns obs [n, *spec.shape] (of spec.obs_dtype)."""
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
         """(obs, reward, terminated, truncated, final_obs) of one step of every env; an env that
@@ -182,20 +182,24 @@ def close_all() -> None:
 class HostVecEnv:
     """``num_envs`` host envs per row behind ``VecEnv``'s interface (see the module docstring).
 
-    ``make_batch(n)`` builds a ``HostBatch`` of ``n`` envs with the time limit applied;
-    ``spec.max_episode_steps`` is that limit.
+    ``make_batch(rows, num_envs, limit)`` builds a ``HostBatch`` of rows x num_envs envs (row
+    major) with the time limit applied; ``spec.max_episode_steps`` is that limit. ``eval_batch``
+    (same signature; None: ``make_batch``) builds the evaluation envs (``for_eval``). Observations
+    keep ``spec.shape`` and ``spec.obs_dtype`` (uint8 frames cross the callback as uint8).
     """
 
     host = True  # the envs are not in the device state (checkpoints cannot hold them)
     reset_mode = "fresh"
 
-    def __init__(self, spec: EnvSpec, num_envs: int, make_batch: Callable[[int, int], HostBatch],
-                 source: str, max_episode_steps: int | None = None):
+    def __init__(self, spec: EnvSpec, num_envs: int, make_batch: Callable[[int, int, int], HostBatch],
+                 source: str, max_episode_steps: int | None = None,
+                 eval_batch: Callable[[int, int, int], HostBatch] | None = None):
         self.spec = spec
         self.num_envs = num_envs
         self.source = source
         self.max_episode_steps = int(max_episode_steps or spec.max_episode_steps)
         self._make_batch = make_batch
+        self._eval_batch = eval_batch
         self._pools: dict[tuple, int] = {}  # (batch shape of rows, device shard) -> pool id
         self._siblings: dict[tuple, HostVecEnv] = {}
 
@@ -207,8 +211,8 @@ class HostVecEnv:
         """Separate host envs (their own pools) for evaluation episodes."""
         key = (num_envs, max_episode_steps)
         if key not in self._siblings:
-            self._siblings[key] = HostVecEnv(self.spec, num_envs, self._make_batch, self.source,
-                                             max_episode_steps)
+            self._siblings[key] = HostVecEnv(self.spec, num_envs, self._eval_batch or self._make_batch,
+                                             self.source, max_episode_steps)
         return self._siblings[key]
 
     # ---- host side ---------------------------------------------------------------------
@@ -218,7 +222,7 @@ class HostVecEnv:
             at = (rows, shard)
             if at not in self._pools or self._pools[at] not in _POOLS:
                 pid = next(_IDS)
-                _POOLS[pid] = self._make_batch(int(np.prod(rows, dtype=np.int64)) * self.num_envs,
+                _POOLS[pid] = self._make_batch(int(np.prod(rows, dtype=np.int64)), self.num_envs,
                                                self.max_episode_steps)
                 self._pools[at] = pid
             return self._pools[at]
@@ -229,7 +233,7 @@ class HostVecEnv:
         pid = self._pool(rows, int(np.asarray(shard).reshape(-1)[0]))
         obs = _POOLS[pid].reset(env_seeds(keys, self.num_envs).reshape(-1))
         return (np.full(rows, pid, np.int32),
-                obs.reshape(rows + (self.num_envs, self.spec.obs_dim)).astype(np.float32))
+                obs.reshape(rows + (self.num_envs,) + self.spec.shape).astype(self.spec.obs_dtype))
 
     def _host_step(self, handle: np.ndarray, actions: np.ndarray):
         actions = np.asarray(actions)
@@ -242,28 +246,28 @@ class HostVecEnv:
                                "process or an earlier reset): reset the envs")
         flat = actions.reshape((pool.n,) + actions.shape[len(rows) + 1:])
         obs, reward, term, trunc, final = pool.step(flat)
-        shape = rows + (self.num_envs,)
-        return (obs.reshape(shape + (-1,)).astype(np.float32), reward.reshape(shape).astype(np.float32),
+        shape, frame, dtype = rows + (self.num_envs,), self.spec.shape, self.spec.obs_dtype
+        return (obs.reshape(shape + frame).astype(dtype), reward.reshape(shape).astype(np.float32),
                 term.reshape(shape).astype(bool), trunc.reshape(shape).astype(bool),
-                final.reshape(shape + (-1,)).astype(np.float32))
+                final.reshape(shape + frame).astype(dtype))
 
     # ---- device side (VecEnv's interface) ----------------------------------------------
 
     def reset(self, key: Array) -> VecState:
         key, k = jax.random.split(key)
         data = jax.random.key_data(k) if jnp.issubdtype(k.dtype, jax.dtypes.prng_key) else k
-        n, d = self.num_envs, self.spec.obs_dim
-        shapes = (jax.ShapeDtypeStruct((), jnp.int32), jax.ShapeDtypeStruct((n, d), jnp.float32))
+        obs = jax.ShapeDtypeStruct((self.num_envs,) + self.spec.shape, self.spec.obs_dtype)
+        n, shapes = self.num_envs, (jax.ShapeDtypeStruct((), jnp.int32), obs)
         handle, obs = jax.pure_callback(self._host_reset, shapes, data, _shard_index(),
                                         vmap_method="expand_dims")
         return VecState(env_state=handle, obs=obs, t=jnp.zeros(n, jnp.int32),
                         ep_return=jnp.zeros(n, jnp.float32), key=key)
 
     def step(self, vs: VecState, action: Array) -> tuple[VecState, StepOut]:
-        n, d = self.num_envs, self.spec.obs_dim
-        f32 = lambda *s: jax.ShapeDtypeStruct(s, jnp.float32)  # noqa: E731
-        shapes = (f32(n, d), f32(n), jax.ShapeDtypeStruct((n,), bool),
-                  jax.ShapeDtypeStruct((n,), bool), f32(n, d))
+        n = self.num_envs
+        obs = jax.ShapeDtypeStruct((n,) + self.spec.shape, self.spec.obs_dtype)
+        flag = jax.ShapeDtypeStruct((n,), bool)
+        shapes = (obs, jax.ShapeDtypeStruct((n,), jnp.float32), flag, flag, obs)
         if self.spec.discrete:
             action = action.astype(jnp.int32)
         obs, reward, terminated, truncated, final_obs = jax.pure_callback(
