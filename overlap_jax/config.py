@@ -200,7 +200,7 @@ def _check_observations(cfg: Config) -> None:
            "normalised; leave normalize_obs null or false")
     require(s.torso != "nature" or min(info.obs_shape[:2]) >= NATURE_MIN_SIZE,
            f"network.torso=nature needs frames of at least {NATURE_MIN_SIZE}x{NATURE_MIN_SIZE} (its 8x8/4, "
-           f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {'x'.join(map(str, info.obs_shape[:2]))}: use impala")
+           f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {'x'.join(map(str, info.obs_shape[:2]))}: use impala or small")
 
 
 def _check_clip(cfg: Config) -> None:

@@ -9,7 +9,7 @@ are exact: the tanh Jacobian is the same under pi_old and pi_theta and cancels i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import distrax
 import flax.linen as nn
@@ -62,20 +62,55 @@ def _kernel(weight_init: str, gain: float):
     return orthogonal(gain) if weight_init == "orthogonal" else nn.initializers.lecun_uniform()
 
 
-TORSOS = ("mlp", "impala", "nature")
+class Conv(nn.Module):
+    """A 2-D convolution, NHWC, its kernel [kh, kw, in, out] as ``nn.Conv``'s. On CPU it is computed
+    as image patches times the kernel matrix: XLA:CPU runs a convolution inside a loop (the SGD
+    epochs' scan) 5-7x slower than outside one, a matmul not (measured, jax 0.10, 10x10 frames);
+    elsewhere it is ``lax.conv_general_dilated`` (cuDNN on GPU). Both compute the same sums."""
+
+    features: int
+    kernel_size: tuple[int, int]
+    strides: tuple[int, int] = (1, 1)
+    padding: str = "SAME"
+    kernel_init: Callable = nn.initializers.lecun_uniform()
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        kh, kw = self.kernel_size
+        kernel = self.param("kernel", self.kernel_init, (kh, kw, x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        dims = ("NHWC", "HWIO", "NHWC")
+        if jax.default_backend() != "cpu":
+            y = jax.lax.conv_general_dilated(x, kernel, self.strides, self.padding, dimension_numbers=dims)
+            return y + bias
+        patches = jax.lax.conv_general_dilated_patches(x, (kh, kw), self.strides, self.padding,
+                                                       dimension_numbers=dims)
+        # the patches' features are ordered (in, kh, kw)
+        return patches @ kernel.transpose(2, 0, 1, 3).reshape(-1, self.features) + bias
+
+
+TORSOS = ("mlp", "impala", "nature", "small")
 """What turns an observation into features before the hidden layers: ``mlp`` (none: the
 observation, flattened), ``impala`` (Espeholt et al. 2018's CNN: three stacks of 16, 32, 32
 channels, each a 3x3 conv, a 3x3 max-pool of stride 2 and two residual blocks, then ReLU and a
-256-unit dense layer with ReLU) or ``nature`` (the DQN CNN, Mnih et al. 2015: 32 8x8/4, 64 4x4/2,
-64 3x3/1 VALID convs, then a 512-unit dense layer with ReLU). Actor and critic each have their
-own torso (docs/envs.md says why)."""
+256-unit dense layer with ReLU), ``nature`` (the DQN CNN, Mnih et al. 2015: 32 8x8/4, 64 4x4/2,
+64 3x3/1 VALID convs, then a 512-unit dense layer with ReLU) or ``small`` (a small Nature-style
+CNN, the MinAtar baselines' (Young & Tian 2019): one 16-channel 3x3/1 VALID conv, ReLU, a
+128-unit dense layer with ReLU). Actor and critic each have their own torso (docs/envs.md says
+why)."""
 
 NATURE_MIN_SIZE = 36  # the smallest frame side the nature CNN's VALID convs leave a pixel of
+SMALL_FRAMES = 32  # null torso: frames with a side below this (MinAtar's 10x10) get ``small``
 
 
-def torso_for(torso: str | None, pixels: bool) -> str:
-    """The torso in force: ``torso``, or (null) ``impala`` for image observations, else ``mlp``."""
-    return torso or ("impala" if pixels else "mlp")
+def torso_for(torso: str | None, shape: Sequence[int]) -> str:
+    """The torso in force for observations of ``shape``: ``torso``, or (null) ``mlp`` for vectors,
+    ``small`` for frames with a side under ``SMALL_FRAMES`` (MinAtar), ``impala`` for larger ones."""
+    if torso:
+        return torso
+    if len(shape) != 3:
+        return "mlp"
+    return "small" if min(shape[:2]) < SMALL_FRAMES else "impala"
 
 
 def torso_floats(torso: str, shape: Sequence[int]) -> int:
@@ -94,6 +129,9 @@ def torso_floats(torso: str, shape: Sequence[int]) -> int:
             h, w = (h - k) // st + 1, (w - k) // st + 1
             total += 2 * h * w * c  # conv, relu
         return total + 512
+    if torso == "small":
+        h, w, _ = shape
+        return 2 * (h - 2) * (w - 2) * 16 + 128
     return 0
 
 
@@ -105,7 +143,7 @@ class ImpalaCNN(nn.Module):
     @nn.compact
     def __call__(self, x: Array) -> Array:
         def conv(c):
-            return nn.Conv(c, (3, 3), padding="SAME", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))
+            return Conv(c, (3, 3), padding="SAME", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))
 
         for c in (16, 32, 32):
             x = conv(c)(x)
@@ -124,10 +162,25 @@ class NatureCNN(nn.Module):
     @nn.compact
     def __call__(self, x: Array) -> Array:
         for c, k, st in ((32, 8, 4), (64, 4, 2), (64, 3, 1)):
-            x = nn.relu(nn.Conv(c, (k, k), (st, st), padding="VALID",
+            x = nn.relu(Conv(c, (k, k), (st, st), padding="VALID",
                                 kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
         x = x.reshape(x.shape[:-3] + (-1,))
         return nn.relu(nn.Dense(512, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+
+
+class SmallCNN(nn.Module):
+    """A small Nature-style CNN (MinAtar's; ``TORSOS``); frames [..., H, W, C] -> 128 features."""
+
+    weight_init: str = "orthogonal"
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        x = nn.relu(Conv(16, (3, 3), padding="VALID", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+        x = x.reshape(x.shape[:-3] + (-1,))
+        return nn.relu(nn.Dense(128, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+
+
+CNNS = {"impala": ImpalaCNN, "nature": NatureCNN, "small": SmallCNN}
 
 
 class Torso(nn.Module):
@@ -149,8 +202,7 @@ class Torso(nn.Module):
             return x if self.obs_rank == 1 else x.reshape(x.shape[:x.ndim - self.obs_rank] + (-1,))
         lead = x.shape[:-3]
         x = x.reshape((-1,) + x.shape[-3:])  # the convs and pools see one batch axis
-        cnn = ImpalaCNN if self.torso == "impala" else NatureCNN
-        x = cnn(self.weight_init)(x)
+        x = CNNS[self.torso](self.weight_init)(x)
         return x.reshape(lead + x.shape[-1:])
 
 

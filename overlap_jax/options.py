@@ -330,8 +330,9 @@ class Static:
     init: str = opt("orthogonal", "network weights: orthogonal | lecun_uniform (every layer, as brax)",
                     key="network.init", sweep=True, allowed=INITS)
     torso: str | None = opt(None, "observations -> features before the hidden layers: mlp (none) | impala "
-                            "(Espeholt et al. 2018's CNN) | nature (the DQN CNN); actor and critic each "
-                            "have their own; null: impala for image observations, else mlp",
+                            "(Espeholt et al. 2018's CNN) | nature (the DQN CNN) | small (MinAtar's CNN); "
+                            "actor and critic each have their own; null: mlp for vectors, small for frames "
+                            "under 32 pixels a side, impala for larger ones",
                             key="network.torso", sweep=True, allowed=TORSOS)
     normalize_obs: bool | None = opt(None, "running mean/std observation normalisation; null: on for "
                                      "vector observations, off for images (scaled in the network)",

@@ -114,7 +114,7 @@ class Trainer:
         if spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         # null options resolved by the observations: frames get a CNN and no normalisation
-        self.torso = torso_for(static.torso, spec.pixels)
+        self.torso = torso_for(static.torso, spec.shape)
         self.normalize_obs = not spec.pixels if static.normalize_obs is None else static.normalize_obs
         self.head = ActionHead(spec.discrete, static.squash)
         frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale)

@@ -36,7 +36,7 @@ network:
   init_std: 1.0
   squash: clip        # continuous actions: tanh (pre-squash sample stored) | clip
   init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
-  torso: null         # mlp | impala | nature (CNNs, actor and critic each their own); null = impala for images, else mlp
+  torso: null         # mlp | impala | nature | small (CNNs: actor and critic each their own); null = mlp for vectors, small for frames < 32 a side, else impala
 
 normalize_obs: null   # running mean/std normalisation; null = on for vector observations, off for images
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
