@@ -148,8 +148,9 @@ class ImpalaCNN(nn.Module):
         for c in (16, 32, 32):
             x = conv(c)(x)
             x = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
-            for _ in range(2):
-                x = x + conv(c)(nn.relu(conv(c)(nn.relu(x))))
+            for _ in range(2):  # residual blocks: x + conv(relu(conv(relu(x))))
+                y = conv(c)(nn.relu(x))
+                x = x + conv(c)(nn.relu(y))
         x = nn.relu(x).reshape(x.shape[:-3] + (-1,))
         return nn.relu(nn.Dense(256, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
 

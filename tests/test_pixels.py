@@ -1,0 +1,124 @@
+"""Pixel observations: the CNN torsos, frames kept uint8 from the env to the rollout buffer,
+scaled inside the network, no observation normalisation, and the memory planner's count."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from overlap_jax import memory, networks
+from overlap_jax.config import ConfigError
+from overlap_jax.trainer import Trainer
+
+from conftest import load
+
+MINATAR = ["env=gymnax:Breakout-MinAtar", "algo=ppo", "num_envs=2", "num_steps=8", "epochs=1",
+           "minibatches=1", "total_steps=16", "eval_every=0"]
+
+
+def _convs(tree: dict) -> list[tuple[str, tuple[int, ...]]]:
+    """(module name, kernel shape) of every Conv in a params tree, in call order."""
+    return [(k, tuple(v["kernel"].shape)) for k, v in tree.items() if k.startswith("Conv_")]
+
+
+def test_impala_has_three_stacks_of_a_conv_a_pool_and_two_residual_blocks():
+    """Espeholt et al. 2018: stacks of 16, 32, 32 channels, each a 3x3 conv, a 3x3/2 max-pool
+    and two residual blocks of two 3x3 convs; then ReLU and a 256-unit dense layer."""
+    cnn = networks.ImpalaCNN()
+    x = jnp.zeros((2, 64, 64, 3))
+    params = cnn.init(jax.random.PRNGKey(0), x)["params"]
+    convs = sorted(_convs(params), key=lambda kv: int(kv[0].split("_")[1]))
+    assert len(convs) == 15  # 3 stacks x (1 + 2 blocks x 2)
+    widths = [shape[-1] for _, shape in convs]
+    assert widths == [16] * 5 + [32] * 5 + [32] * 5
+    assert all(shape[:2] == (3, 3) for _, shape in convs)
+    assert [shape[2] for _, shape in convs][:6] == [3, 16, 16, 16, 16, 16]  # stack 2 reads 16
+    assert params["Dense_0"]["kernel"].shape == (8 * 8 * 32, 256)  # 64 -> 32 -> 16 -> 8
+    out = cnn.apply({"params": params}, x)
+    assert out.shape == (2, 256) and bool(jnp.all(out >= 0))  # ReLU after the dense
+    # residual blocks: with every block's second conv zeroed, each block is the identity, so the
+    # output depends on the stacks' first convs alone
+    blocks = {f"Conv_{i}" for s in (0, 5, 10) for i in (s + 2, s + 4)}
+    zeroed = {k: (jax.tree.map(jnp.zeros_like, v) if k in blocks else v) for k, v in params.items()}
+    firsts = {f"Conv_{i}" for s in (0, 5, 10) for i in (s + 1, s + 3)}
+    other = {k: (jax.tree.map(lambda a: a + 1.0, v) if k in firsts else v) for k, v in zeroed.items()}
+    x = jax.random.uniform(jax.random.PRNGKey(2), (2, 64, 64, 3))
+    np.testing.assert_allclose(np.asarray(cnn.apply({"params": zeroed}, x)),
+                               np.asarray(cnn.apply({"params": other}, x)), rtol=1e-6, atol=1e-6)
+
+
+def test_small_and_nature_cnns_and_the_torso_for_each_shape():
+    small = networks.SmallCNN()
+    p = small.init(jax.random.PRNGKey(0), jnp.zeros((1, 10, 10, 4)))["params"]
+    assert _convs(p) == [("Conv_0", (3, 3, 4, 16))] and p["Dense_0"]["kernel"].shape == (8 * 8 * 16, 128)
+    nature = networks.NatureCNN()
+    p = nature.init(jax.random.PRNGKey(0), jnp.zeros((1, 64, 64, 3)))["params"]
+    assert [s for _, s in _convs(p)] == [(8, 8, 3, 32), (4, 4, 32, 64), (3, 3, 64, 64)]
+    assert p["Dense_0"]["kernel"].shape == (4 * 4 * 64, 512)  # 64 -> 15 -> 6 -> 4
+    assert networks.torso_for(None, (4,)) == "mlp"
+    assert networks.torso_for(None, (10, 10, 4)) == "small"
+    assert networks.torso_for(None, (64, 64, 3)) == "impala"
+    assert networks.torso_for("nature", (64, 64, 3)) == "nature"
+
+
+@pytest.mark.parametrize("padding, strides, kernel", [("SAME", (1, 1), (3, 3)), ("VALID", (4, 4), (8, 8)),
+                                                       ("VALID", (2, 2), (3, 3))])
+def test_conv_as_patches_equals_the_convolution(padding, strides, kernel):
+    """On CPU ``Conv`` multiplies image patches by the kernel matrix; the sums are a convolution's."""
+    x = jax.random.uniform(jax.random.PRNGKey(1), (3, 21, 17, 5))
+    conv = networks.Conv(7, kernel, strides, padding)
+    p = conv.init(jax.random.PRNGKey(0), x)
+    ref = jax.lax.conv_general_dilated(x, p["params"]["kernel"], strides, padding,
+                                       dimension_numbers=("NHWC", "HWIO", "NHWC")) + p["params"]["bias"]
+    got = conv.apply(p, x)
+    assert got.shape == ref.shape
+    np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-5, atol=1e-5)
+
+
+def test_torso_scales_frames_inside_and_keeps_leading_axes():
+    """uint8 frames [T, N, H, W, C] -> float features [T, N, F]; obs_scale applied in the torso."""
+    torso = networks.Torso("small", 3, 1.0 / 255.0)
+    frames = jax.random.randint(jax.random.PRNGKey(0), (5, 3, 10, 10, 4), 0, 256).astype(jnp.uint8)
+    p = torso.init(jax.random.PRNGKey(1), frames[0])
+    out = torso.apply(p, frames)
+    assert out.shape == (5, 3, 128) and out.dtype == jnp.float32
+    flat = torso.apply(p, frames.reshape((15, 10, 10, 4)))
+    np.testing.assert_allclose(np.asarray(out.reshape(15, 128)), np.asarray(flat), rtol=1e-6, atol=1e-6)
+    unscaled = networks.Torso("small", 3, 1.0).apply(p, frames.astype(jnp.float32) / 255.0)
+    np.testing.assert_allclose(np.asarray(out), np.asarray(unscaled), rtol=1e-5, atol=1e-6)
+
+
+def test_minatar_frames_stay_uint8_in_the_rollout_buffer():
+    """Breakout-MinAtar's 10x10x4 binary frames: uint8 in the env state, the trajectory and the
+    SGD batch; the small CNN; no normalisation; the planner counts 1 byte per pixel."""
+    cfg = load(*MINATAR)
+    tr = Trainer(cfg.static)
+    assert tr.spec.shape == (10, 10, 4) and tr.spec.obs_dtype == "uint8"
+    assert tr.torso == "small" and tr.normalize_obs is False
+    state = tr.init(jax.random.PRNGKey(0), cfg.hyper)
+    assert state.env_state.obs.dtype == jnp.uint8 and state.env_state.obs.shape == (2, 10, 10, 4)
+    _, traj, batch, _ = jax.jit(lambda st: tr.collect(st.params, st.obs_stats, st.env_state, st.key,
+                                                      cfg.hyper))(state)
+    assert traj.obs.dtype == jnp.uint8 and traj.obs.shape == (8, 2, 10, 10, 4)
+    assert traj.final_obs.dtype == jnp.uint8 and batch.obs.dtype == jnp.uint8
+    assert set(np.unique(np.asarray(traj.obs))) <= {0, 1}
+    tr_shapes = jax.eval_shape(lambda st: memory.transition_shapes(tr, st), state)
+    assert tr_shapes.obs.dtype == jnp.uint8
+    assert memory.tree_bytes(tr_shapes.obs) == 2 * 10 * 10 * 4  # num_envs x frame, 1 byte each
+    assert memory.cnn_bytes(tr) > 0
+
+
+def test_pixel_options_are_checked_before_anything_compiles():
+    with pytest.raises(ConfigError, match=r"^normalize_obs=true: gymnax:Breakout-MinAtar has image "
+                                          r"observations 10x10x4, scaled to \[0, 1\] inside the network"):
+        load(*MINATAR, "normalize_obs=true")
+    with pytest.raises(ConfigError, match=r"^network.torso=impala is a CNN for image observations; "
+                                          r"cartpole has vector observations"):
+        load("env=cartpole", "network.torso=impala")
+    with pytest.raises(ConfigError, match=r"^network.torso=nature needs frames of at least 36x36"):
+        load(*MINATAR, "network.torso=nature")
+    with pytest.raises(ConfigError, match="network.torso must be one of mlp, impala, nature, small"):
+        load(*MINATAR, "network.torso=resnet")
+    assert load(*MINATAR, "normalize_obs=false").static.normalize_obs is False
