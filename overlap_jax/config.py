@@ -185,6 +185,8 @@ def _check_procgen(cfg: Config) -> None:
            f"{s.env} is a {source} env: leave it null")
     require(source != "procgen" or s.env_workers == 0, f"env.workers does not apply to procgen envs (each "
            f"row's envs are one ProcgenGym3Env stepping on its own threads), got {s.env_workers}; leave it 0")
+    require(source != "procgen" or s.episode_length is None, f"env.episode_length does not apply to procgen "
+           f"envs (each game ends its episodes at its own time limit), got {s.episode_length}; leave it null")
 
 
 def _check_observations(cfg: Config) -> None:

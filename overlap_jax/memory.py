@@ -69,7 +69,8 @@ def transition_shapes(trainer: Any, state: Any) -> Transition:
     logp = dist.log_prob(raw)
     reward = jnp.zeros(vs.t.shape, jnp.float32)
     flag = jnp.zeros(vs.t.shape, bool)
-    return Transition(vs.obs, raw, logp, value, reward, flag, flag, vs.obs, dist_params, reward, vs.t)
+    final = vs.obs if trainer.spec.truncates else None  # as ``rollout`` stores it
+    return Transition(vs.obs, raw, logp, value, reward, flag, flag, final, dist_params, reward, vs.t)
 
 
 def compiled_bytes(compiled: Any) -> int | None:

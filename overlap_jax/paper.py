@@ -101,6 +101,11 @@ class Suite:
     # budget, or not); the "paper IQM" column is then labelled with what it is
     heading: str = "the paper's comparison, re-run"
     paper_column: str = "paper IQM"
+    # the paper's spread per env and method: its table is then mean ± std across seeds (Procgen),
+    # and each env's table adds our mean ± std beside our IQM [95% CI]
+    paper_std: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
+    score_eval: str = "det"  # the final evaluation that scores a seed: det (the mode) | stoch
+    mean_row: bool = True  # the "Mean IQM over envs" section (the paper's tables that have one)
 
 
 def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
@@ -265,7 +270,37 @@ MUJOCO_V5 = Suite(
     overrides=("env.workers=16",),
 )
 
-SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC, BOX2D, MUJOCO_V5)}
+_PROCGEN = (("coinrun", (8.13, 1.29), (9.20, 0.40), (4.87, 4.69), (8.53, 0.23)),
+            ("heist", (1.87, 1.40), (0.67, 0.46), (0.67, 0.46), (1.87, 1.40)),
+            ("jumper", (4.67, 0.23), (4.80, 1.06), (5.73, 0.31), (5.87, 1.80)),
+            ("ninja", (6.27, 1.40), (7.07, 1.01), (4.27, 0.50), (6.27, 2.20)))
+"""The paper's Procgen (easy) table: (env, then (mean, std across 3 seeds) of PPO, TRPO-KL,
+BTRPO-BC (our ``btrpo``: SPEC's table) and BPPO)."""
+
+PROCGEN = Suite(
+    name="procgen", title="Procgen (easy mode; gym3's batched C++ envs, stepped on the host)",
+    envs=tuple(e for e, *_ in _PROCGEN), algos=PAPER_ALGOS, seeds=3,
+    steps={e: 25_000_000 for e, *_ in _PROCGEN},
+    budget_note="25M env steps per seed, the paper's, with 3 seeds as the paper's table.",
+    source_note="procgen-mirror 0.10.7 (Procgen 0.10.7's C++ games), easy mode, 200 training levels "
+                "from level 0 (the paper says \"standard easy-mode configuration\": Cobbe et al.'s). "
+                "Training returns are on those 200 levels; the score is the final stochastic-policy "
+                "evaluation on the full level distribution (unseen levels), which the paper does not "
+                "say it used (its column may be training return). The layout is Cobbe et al. 2020's PPO "
+                "(64 envs x 256 steps, 3 epochs of 8 minibatches, lr 5e-4, gamma 0.999), with an IMPALA "
+                "CNN per network (actor and critic not shared) and no reward normalisation.",
+    paper={e: dict(zip(PAPER_ALGOS, (m for m, _ in vals))) for e, *vals in _PROCGEN},
+    paper_std={e: dict(zip(PAPER_ALGOS, (sd for _, sd in vals))) for e, *vals in _PROCGEN},
+    claims=(Claim("BPPO improves over PPO on coinrun (8.53 vs 8.13)", "gt", "bppo", "ppo", ("coinrun",)),
+            Claim("BPPO has the best return on jumper (5.87)", "best", "bppo", envs=("jumper",)),
+            Claim("TRPO-KL has the best return on coinrun (9.20)", "best", "trpo_kl", envs=("coinrun",)),
+            Claim("TRPO-KL has the best return on ninja (7.07)", "best", "trpo_kl", envs=("ninja",))),
+    overrides=("progress=true",), score_eval="stoch", mean_row=False,
+    heading="the paper's comparison at its budget (3 seeds)",
+    paper_column="paper mean ± std",
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (MUJOCO, DMC, CLASSIC, BOX2D, MUJOCO_V5, PROCGEN)}
 
 
 # ---- planning -------------------------------------------------------------------------------
@@ -568,7 +603,8 @@ def methods(suite: Suite, env: str) -> list[str]:
 
 def _paper_cell(suite: Suite, env: str, method: str) -> str:
     v = suite.paper.get(env, {}).get(method)
-    return "—" if v is None else f"{v:g}"
+    sd = suite.paper_std.get(env, {}).get(method)
+    return "—" if v is None else f"{v:g}" + ("" if sd is None else f" ± {sd:g}")
 
 
 def _digits(suite: Suite, env: str) -> int:
@@ -577,8 +613,9 @@ def _digits(suite: Suite, env: str) -> int:
 
 
 def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, Estimate],
-                not_run: str) -> list[str]:
-    """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's IQM."""
+                not_run: str, spread: dict[str, tuple[float, float]] | None = None) -> list[str]:
+    """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's number;
+    with ``suite.paper_std``, our mean ± std (``spread``) too."""
     lines = [f"### {env}", ""]
     done = [j for j in jobs if j.status == "finished"]
     if not done:
@@ -588,13 +625,30 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
         lines.append(f"- `{os.path.basename(j.run_dir)}`: {', '.join(j.algos)}; {j.steps:,} env steps per row, "
                      f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
-    lines += ["", f"| method | ours: IQM [95% CI] | n | {suite.paper_column} |", "|---|---|---|---|"]
     d = _digits(suite, env)
+    ours = "ours: mean ± std | " if suite.paper_std else ""
+    lines += ["", f"| method | {ours}ours: IQM [95% CI] | n | {suite.paper_column} |",
+              "|---|---|---|---|" + "---|" * bool(ours)]
     for m in methods(suite, env):
         e = est.get(m)
         cell = f"not run: {not_run}" if e is None else e.text(d)
-        lines.append(f"| {m} | {cell} | {0 if e is None else e.n} | {_paper_cell(suite, env, m)} |")
+        mean = ""
+        if ours:
+            mu, sd = (spread or {}).get(m, (math.nan, math.nan))
+            mean = ("—" if math.isnan(mu) else f"{mu:.{d}f} ± {sd:.{d}f}") + " | "
+        lines.append(f"| {m} | {mean}{cell} | {0 if e is None else e.n} | {_paper_cell(suite, env, m)} |")
     return lines + [""]
+
+
+def spreads(scores) -> dict[str, dict[str, tuple[float, float]]]:
+    """env -> method -> (mean, std across seeds, ddof 1) of the healthy rows' scores: the paper's
+    Procgen form."""
+    ok = scores[scores["status"] == "ok"]
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for (env, method), grp in ok.groupby(["env", "method"], sort=False):
+        x = grp["score"].to_numpy(np.float64)
+        out.setdefault(env, {})[method] = (float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else math.nan)
+    return out
 
 
 def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate]) -> list[str]:
@@ -660,6 +714,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
                   not_run: str, reps: int = 2000) -> str:
     """``out/RESULTS.md``; returns its path."""
     est = estimates(scores, reps) if len(scores) else {}
+    sp = spreads(scores) if len(scores) else {}
     done = [j.env for j in jobs if j.status == "finished"]
     means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: {suite.heading}", "",
@@ -672,17 +727,20 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              + "; every env is one compiled program. The paper swept hyperparameters per method; here each "
              "method runs at one setting: the env's YAML layout and shared values, and "
              + ("the beta each appendix table states." if suite.betas else "each algo's YAML beta."),
-             "- Scores: the final deterministic evaluation return of each seed; IQM with 95% stratified "
-             f"bootstrap CIs (rliable, {reps} resamples). Failed (NaN-guarded) rows are left out and counted."
+             f"- Scores: the final {'deterministic' if suite.score_eval == 'det' else 'stochastic-policy'} "
+             "evaluation return of each seed; IQM with 95% stratified "
+             f"bootstrap CIs (rliable, {reps} resamples)" + ("; and mean ± std across seeds (the "
+             "paper's form)" if suite.paper_std else "") + ". Failed (NaN-guarded) rows are left out and counted."
              + few_seeds_note(suite.seeds),
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
     lines += claims_section(suite, est, means, scores, reps)
-    if not suite.ent_coefs:  # the appendix tables have no mean over envs (their scales differ)
+    if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
         lines += mean_section(suite, jobs, means)
     lines += ["## Per env", ""]
     for env in suite.envs:
-        lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run)
+        lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,
+                             sp.get(env))
     path = os.path.join(out, "RESULTS.md")
     runs.write_text(path, "\n".join(lines))
     return path
@@ -752,7 +810,7 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
               log: Callable[[str], None] = print, reps: int = 2000) -> str:
     """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
     os.makedirs(out, exist_ok=True)
-    scores = collect_scores(jobs)
+    scores = collect_scores(jobs, suite.score_eval)
     write_scores(scores, os.path.join(out, "scores.csv"))
     done = [j.run_dir for j in jobs if j.status == "finished"]
     if done:

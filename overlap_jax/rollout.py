@@ -24,7 +24,8 @@ class Transition(NamedTuple):
     reward: Array  # raw env reward (scaling happens in the update)
     terminated: Array
     truncated: Array
-    final_obs: Array  # raw observation reached by the step, before any reset
+    final_obs: Array | None  # raw observation reached by the step, before any reset; None where
+    # the env never truncates (read only on truncation: frames are not stored twice for nothing)
     dist_params: Any  # pi_old's logits or (mean, std), for exact divergences and WPO
     ep_return: Array  # return of the episode that ended at this step (valid where done)
     ep_length: Array
@@ -54,8 +55,9 @@ def rollout(
         raw = dist.sample(seed=k)
         logp = dist.log_prob(raw)
         new_vs, out = env.step(vs, head.env_action(raw))
+        final = out.final_obs if env.spec.truncates else None
         tr = Transition(vs.obs, raw, logp, value, out.reward, out.terminated, out.truncated,
-                        out.final_obs, dist_params, out.ep_return, out.ep_length)
+                        final, dist_params, out.ep_return, out.ep_length)
         return (new_vs, key), tr
 
     (env_state, _), traj = jax.lax.scan(step, (env_state, key), None, length=num_steps)

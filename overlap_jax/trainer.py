@@ -187,8 +187,11 @@ class Trainer:
         env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
                                   self.normalize_obs, env_state, key, s.num_steps)
         last_value = self.value(params, self.normalize(stats, env_state.obs))
-        final_values = self.batched(lambda o: self.value(params, o),
-                                    self._flat(self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
+        if traj.final_obs is None:  # the env never truncates: V(final obs) is never read
+            final_values = traj.value
+        else:
+            final_values = self.batched(lambda o: self.value(params, o), self._flat(
+                self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
         cut = traj.terminated | traj.truncated
         terminated = self.terminal(traj)

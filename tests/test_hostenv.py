@@ -343,15 +343,13 @@ def test_playground_tasks_that_download_are_refused(name, monkeypatch, tmp_path,
     assert not d.exists()
 
 
-def test_image_observations_are_refused(tmp_path, capsys):
-    """CarRacing-v3's 96x96x3 pixels were accepted as a flat Box (~1.86 GiB per row estimated)."""
-    d = tmp_path / "run"
-    assert train.main(["env=gymnasium:CarRacing-v3", f"run_dir={d}"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.splitlines() == [
-        "overlap_jax: error: gymnasium:CarRacing-v3 has image observations (Box(0, 255, (96, 96, 3), "
-        "uint8)): not supported until a CNN torso exists; flat Box observations only (e.g. "
-        "LunarLander-v3, BipedalWalker-v3, the MuJoCo -v5 tasks)"]
-    assert not d.exists()
+def test_image_observations_are_frames_for_a_cnn():
+    """CarRacing-v3's 96x96x3 pixels (once refused: an MLP over them was ~1.86 GiB per row) are
+    uint8 frames for a CNN torso, scaled in the network and never normalised."""
+    spec = gym_source.probe("CarRacing-v3")[0]
+    assert spec.shape == (96, 96, 3) and spec.obs_dtype == "uint8" and spec.obs_scale == 1.0 / 255.0
+    with pytest.raises(ConfigError, match=r"^normalize_obs=true: gymnasium:CarRacing-v3 has image observations 96x96x3"):
+        load("env=gymnasium:CarRacing-v3", "normalize_obs=true")
+    assert load("env=gymnasium:CarRacing-v3").static.normalize_obs is None  # null: off for frames
     assert not gym_source.is_image(gym.spaces.Box(-1, 1, (8,))) and gym_source.is_image(
         gym.spaces.Box(0, 255, (84, 84), np.uint8))

@@ -63,6 +63,9 @@ ENVS: dict[str, EnvInfo] = {
     "humanoid_v5": EnvInfo("gymnasium", "Humanoid-v5", False, "Humanoid-v5"),
     "inverted_pendulum_v5": EnvInfo("gymnasium", "InvertedPendulum-v5", False, "InvertedPendulum-v5"),
     "walker2d_v5": EnvInfo("gymnasium", "Walker2d-v5", False, "Walker2d-v5"),
+    # the paper's Procgen games (easy mode by default; bridged, one ProcgenGym3Env per row)
+    **{g: EnvInfo("procgen", g, True, name, procgen.OBS_SHAPE) for g, name in (
+        ("coinrun", "CoinRun"), ("heist", "Heist"), ("jumper", "Jumper"), ("ninja", "Ninja"))},
 }
 
 # Source ids are accepted too ("CartPole-v1", "CheetahRun", "LunarLander-v3", "Ant-v5", ...);

@@ -31,6 +31,7 @@ class EnvSpec(NamedTuple):
     obs_shape: tuple[int, ...] = ()  # (): a vector [obs_dim]; frames: (H, W, C)
     obs_dtype: str = "float32"  # how the rollout stores observations (uint8 frames stay uint8)
     obs_scale: float = 1.0  # what the network's torso multiplies them by (1/255: uint8 pixels)
+    truncates: bool = True  # False: episodes never end by truncation (gym3's Procgen has no signal)
 
     @property
     def shape(self) -> tuple[int, ...]:

@@ -11,9 +11,11 @@ gym3's contract differs from Gymnasium's in two ways that matter for GAE: an env
 step its episode ends and the final observation is never returned, and there is no truncation
 signal (Procgen's own time limit, 1000 steps in most games, ends an episode like a
 termination). So every episode end is reported as ``terminated``, ``truncated`` is always
-false and ``final_obs`` holds the new episode's first frame (never read: it is read only where
-truncated). The return of an episode cut by the time limit is therefore not bootstrapped:
-V(s) is learnt as if the episode ended there, as the Procgen papers' PPO does.
+false (``EnvSpec.truncates`` is False: the rollout does not store ``final_obs``, which would be
+the new episode's first frame, and GAE never needs V(final obs)). The return of an episode cut
+by the time limit is therefore not bootstrapped: V(s) is learnt as if the episode ended there,
+as Cobbe et al.'s PPO (through gym3) does too; with gamma 0.999 that biases the values of states
+near a timeout towards 0. ``env.episode_length`` is refused (the games keep their own limits).
 
 Evaluation (the trainer's in-program episodes) runs on the full level distribution
 (``num_levels=0``), i.e. levels the training envs (``num_levels`` from ``start_level``) almost
@@ -104,7 +106,7 @@ def make(game: str, num_envs: int, name: str | None = None, distribution_mode: s
     levels = DEFAULTS["num_levels"] if num_levels is None else num_levels
     start = DEFAULTS["start_level"] if start_level is None else start_level
     spec = EnvSpec(name or f"procgen:{game}", int(np.prod(OBS_SHAPE)), True, NUM_ACTIONS, TIME_LIMIT,
-                   OBS_SHAPE, "uint8", 1.0 / 255.0)
+                   OBS_SHAPE, "uint8", 1.0 / 255.0, truncates=False)
 
     def batch(rows: int, per_row: int, limit: int):  # Procgen applies its own time limit
         return ProcgenBatch(game, rows, per_row, mode, levels, start)
