@@ -295,7 +295,9 @@ PROCGEN = Suite(
             Claim("BPPO has the best return on jumper (5.87)", "best", "bppo", envs=("jumper",)),
             Claim("TRPO-KL has the best return on coinrun (9.20)", "best", "trpo_kl", envs=("coinrun",)),
             Claim("TRPO-KL has the best return on ninja (7.07)", "best", "trpo_kl", envs=("ninja",))),
-    overrides=("progress=true",), score_eval="stoch", mean_row=False,
+    # 1525 updates in chunks of 25 (12 rows x 25 x 16,384 = 4.9M env steps between checkpoints
+    # and stop requests), so that a device call's SIGTERM is honoured well inside its 10 minutes
+    overrides=("progress=true", "updates_per_chunk=25"), score_eval="stoch", mean_row=False,
     heading="the paper's comparison at its budget (3 seeds)",
     paper_column="paper mean ± std",
 )

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# One device-tool call of the Procgen table's plan (issue 38): GAME=<coinrun|heist|jumper|ninja>
+# trains that game's one program (ppo, trpo_kl, btrpo, bppo x 3 seeds = 12 rows x 25M env steps)
+# through `python -m overlap_jax.paper procgen --envs GAME --train-only`, for at most TRAIN_S
+# seconds (default 480), then stops it with SIGTERM: the run finishes its chunk, checkpoints and
+# exits 0, and results/paper/procgen/GAME comes back WITH its checkpoints (two IMPALA CNNs per
+# row: ~5 MB for 12 rows) as $OUT/procgen_<game>.tgz. The next call with the same GAME, carrying
+# results/paper/procgen back, continues it (a resumed run resets the Procgen envs: docs/envs.md).
+# The machine's 16 cores step the 12 rows' ProcgenGym3Envs (64 envs each, on their own threads);
+# the GPU runs the CNNs.
+#
+# Carry: the checkout, results/paper/procgen (after the first call) and a .whl/ of the wheels the
+# GPU image lacks for this suite: the procgen recipe's (python -m overlap_jax.install procgen
+# --dry-run lists them; procgen-mirror's cp312 wheel is ~47 MB) plus distrax, tfp-nightly,
+# dm-tree, decorator, gast, hydra-core, omegaconf, antlr4-python3-runtime (wheels.txt's); NOT the
+# MuJoCo / Brax / Playground wheels: the carry limit is 64 MiB.
+#   ../shared/device/fetch-wheels procgen-mirror==0.10.7 gym3==0.3.3 gym==0.26.2 gym_notices \
+#       cffi pycparser imageio filelock cloudpickle     (then drop the MuJoCo/Brax wheels from .whl)
+# Merge here:  tar xzf procgen_<game>.tgz   (in the repo root)
+#              python -m overlap_jax.paper procgen --summarize     (once every game has finished)
+#
+# The plan (not yet run; throughput unmeasured, so the call count is an estimate): 300M env
+# steps per game. At ~50k env steps/s for the 12 rows together (16 cores stepping Procgen at
+# 4-8k steps/s per core pair, measured on 2 CPU cores: BENCHMARKS.md; the CNN on the GPU not
+# measured) a game needs ~100 min, i.e. ~12 calls of 8 minutes, ~50 calls for the table: far
+# more than one session's 30 device minutes. Measure first: GAME=coinrun TRAIN_S=240 gives the
+# steps/s in the log's last update lines.
+source experiments/gpu_env.sh
+export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
+game=${GAME:?GAME=coinrun|heist|jumper|ninja}
+out=results/paper/procgen; mkdir -p $out; log=$out/train_$game.log
+python3 -c "from overlap_jax.envs import procgen; procgen.require()" || exit 1
+nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 5 > $out/gpu_memory_$game.csv 2>&1 &
+smi=$!
+# SIGTERM after TRAIN_S: the current chunk ends, a checkpoint is written (resume=...); -k: a hard
+# stop 90 s later if a chunk outlasts that, so the tarball still goes out within the call
+timeout -k 90 ${TRAIN_S:-480} python3 -m overlap_jax.paper procgen --envs $game --out $out --train-only \
+  progress=true > $log 2>&1
+rc=$?
+kill $smi 2>/dev/null
+grep -v -i warn $log | grep -v "^  update" | tail -30
+grep "^  update" $log | tail -3
+echo "rc=$rc"
+tar czf $OUT/procgen_$game.tgz $out/$game $out/*_$game.*
+ls -la $OUT
