@@ -285,7 +285,7 @@ def peer_kwargs(cfg: Config) -> dict[str, Any]:
         "num_updates_per_batch": layout["num_updates_per_batch"],
         "episode_length": int(episode_length),
         "action_repeat": 1,
-        "normalize_observations": s.normalize_obs is not False,  # null: on (brax's are vectors)
+        "normalize_observations": bool(s.normalize_obs),
         "discounting": float(h.gamma),
         "gae_lambda": float(h.gae_lambda),
         "learning_rate": float(h.lr),

@@ -190,16 +190,13 @@ def _check_procgen(cfg: Config) -> None:
 
 
 def _check_observations(cfg: Config) -> None:
-    """Image observations: no running normalisation (scaled in the network), a CNN torso that
-    fits the frame; vector observations: no CNN."""
+    """Image observations: a CNN torso that fits the frame; vector observations: no CNN. (Frames
+    are never normalised: ``normalize_obs`` is about vectors, the trainer leaves frames alone.)"""
     s, info = cfg.static, checked_env_info(cfg.static.env)
     if not info.pixels:
         require(s.torso in (None, "mlp"), f"network.torso={s.torso} is a CNN for image observations; "
                f"{s.env} has vector observations: use mlp or null")
         return
-    require(s.normalize_obs is not True, f"normalize_obs=true: {s.env} has image observations "
-           f"{'x'.join(map(str, info.obs_shape))}, scaled to [0, 1] inside the network and never "
-           "normalised; leave normalize_obs null or false")
     require(s.torso != "nature" or min(info.obs_shape[:2]) >= NATURE_MIN_SIZE,
            f"network.torso=nature needs frames of at least {NATURE_MIN_SIZE}x{NATURE_MIN_SIZE} (its 8x8/4, "
            f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {'x'.join(map(str, info.obs_shape[:2]))}: use impala or small")

@@ -334,9 +334,8 @@ class Static:
                             "actor and critic each have their own; null: mlp for vectors, small for frames "
                             "under 32 pixels a side, impala for larger ones",
                             key="network.torso", sweep=True, allowed=TORSOS)
-    normalize_obs: bool | None = opt(None, "running mean/std observation normalisation; null: on for "
-                                     "vector observations, off for images (scaled in the network)",
-                                     sweep=True, compat=REQUIRED)
+    normalize_obs: bool = opt(True, "running mean/std normalisation of vector observations (image "
+                              "frames never: they are scaled in the network)", sweep=True, compat=REQUIRED)
     # "after": the update trains on the rollout's normalisation; "before": the statistics
     # absorb the batch first and the update re-normalises it (brax)
     obs_norm_update: str = opt("after", "after: train on the rollout's normalisation | before: absorb "

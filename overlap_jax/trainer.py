@@ -115,7 +115,7 @@ class Trainer:
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         # null options resolved by the observations: frames get a CNN and no normalisation
         self.torso = torso_for(static.torso, spec.shape)
-        self.normalize_obs = not spec.pixels if static.normalize_obs is None else static.normalize_obs
+        self.normalize_obs = static.normalize_obs and not spec.pixels  # frames: scaled in the torso
         self.head = ActionHead(spec.discrete, static.squash)
         frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale)
         self.actor = Actor(spec.action_dim, spec.discrete, static.policy_hidden, static.activation,

@@ -58,7 +58,8 @@ def test_old_run_directory_reads_back(case, tmp_path):
 # adaptive beta's range); an old run directory gets their defaults
 ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping",
                "env_workers",  # issue 24: the host-env bridge's worker processes
-               "truncation", "vf_clip"}  # issue 34: PureJaxRL's conventions as options
+               "truncation", "vf_clip",  # issue 34: PureJaxRL's conventions as options
+               "distribution_mode", "num_levels", "start_level", "torso"}  # issue 38: Procgen, CNNs
 
 
 # ---- the derived sets and listings -------------------------------------------------------
@@ -81,7 +82,9 @@ def test_sweepable_sets_equal_the_old_hand_written_ones():
     def own(owner: str, rule: str) -> list[str]:
         return [o.sweep_key for o in config.OPTIONS if o.owner == owner and o.rule == rule and o.sweep]
 
-    assert sorted(own("static", "")) == sorted(OLD_SWEEP_STATIC + ("truncation",))
+    assert sorted(own("static", "")) == sorted(OLD_SWEEP_STATIC + ("truncation", "env.distribution_mode",
+                                                                   "env.num_levels", "env.start_level",
+                                                                   "network.torso"))
     assert config.SWEEP_STATIC == tuple(own("static", "")) + tuple(
         k for r in registry.RULES for k in own("static", r))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config, resume, runs, train
+from overlap_jax import config, networks, resume, runs, train
 from overlap_jax.config import ConfigError
 from overlap_jax.envs import env_info, gymnasium as gym_source, host, make_vec_env, resolve
 from overlap_jax.trainer import make_train
@@ -345,11 +345,9 @@ def test_playground_tasks_that_download_are_refused(name, monkeypatch, tmp_path,
 
 def test_image_observations_are_frames_for_a_cnn():
     """CarRacing-v3's 96x96x3 pixels (once refused: an MLP over them was ~1.86 GiB per row) are
-    uint8 frames for a CNN torso, scaled in the network and never normalised."""
+    uint8 frames for a CNN torso (impala by default), scaled in the network, never normalised."""
     spec = gym_source.probe("CarRacing-v3")[0]
     assert spec.shape == (96, 96, 3) and spec.obs_dtype == "uint8" and spec.obs_scale == 1.0 / 255.0
-    with pytest.raises(ConfigError, match=r"^normalize_obs=true: gymnasium:CarRacing-v3 has image observations 96x96x3"):
-        load("env=gymnasium:CarRacing-v3", "normalize_obs=true")
-    assert load("env=gymnasium:CarRacing-v3").static.normalize_obs is None  # null: off for frames
+    assert networks.torso_for(load("env=gymnasium:CarRacing-v3").static.torso, spec.shape) == "impala"
     assert not gym_source.is_image(gym.spaces.Box(-1, 1, (8,))) and gym_source.is_image(
         gym.spaces.Box(0, 255, (84, 84), np.uint8))

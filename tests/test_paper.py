@@ -189,3 +189,28 @@ def test_pairwise_claims_carry_the_probability_of_improvement():
     lo, hi = (float(v) for v in text.split("[")[1].rstrip("]").split(", "))
     assert 0.0 <= lo <= 0.67 <= hi <= 1.0
     assert paper.claim_poi(paper.Claim("x is best", "best", "x", envs=("cartpole",)), scores, ("cartpole",)) == ""
+
+
+def test_procgen_table_is_the_papers_mean_and_std_beside_ours(capsys, tmp_path):
+    """The paper's Procgen table is mean ± std across 3 seeds; BTRPO-BC is our btrpo (SPEC)."""
+    s = paper.PROCGEN
+    assert s.envs == ("coinrun", "heist", "jumper", "ninja") and s.seeds == 3
+    assert s.algos == ("ppo", "trpo_kl", "btrpo", "bppo") and set(s.steps.values()) == {25_000_000}
+    assert paper._paper_cell(s, "coinrun", "btrpo") == "4.87 ± 4.69"
+    assert paper._paper_cell(s, "jumper", "bppo") == "5.87 ± 1.8"
+    df = pd.DataFrame({"env": ["coinrun"] * 4, "method": ["ppo"] * 3 + ["bppo"],
+                       "score": [1.0, 2.0, 3.0, 7.0], "status": ["ok", "ok", "ok", "ok"]})
+    sp = paper.spreads(df)
+    assert sp["coinrun"]["ppo"] == (2.0, 1.0) and math.isnan(sp["coinrun"]["bppo"][1])
+    lines = paper.env_section(s, "coinrun", [], {}, "later", sp["coinrun"])
+    assert lines[-2].startswith("not run: later")  # no finished job: no table yet
+    try:
+        from overlap_jax.envs import procgen
+        procgen.require()
+    except ValueError:
+        return  # the plan composes each program's config, which needs procgen importable
+    assert paper.main(["procgen", "--dry-run", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for env in s.envs:
+        assert f"  {env}: 4 algos x 3 seeds = 12 rows x 25,000,000 steps = 300,000,000 env steps [new]" in out
+    assert "updates_per_chunk=25" in out and not os.listdir(tmp_path)

@@ -1,5 +1,5 @@
 """Pixel observations: the CNN torsos, frames kept uint8 from the env to the rollout buffer,
-scaled inside the network, no observation normalisation, and the memory planner's count."""
+scaled inside the network, never normalised, and the memory planner's count."""
 
 from __future__ import annotations
 
@@ -96,7 +96,7 @@ def test_minatar_frames_stay_uint8_in_the_rollout_buffer():
     cfg = load(*MINATAR)
     tr = Trainer(cfg.static)
     assert tr.spec.shape == (10, 10, 4) and tr.spec.obs_dtype == "uint8"
-    assert tr.torso == "small" and tr.normalize_obs is False
+    assert cfg.static.normalize_obs and tr.torso == "small" and tr.normalize_obs is False
     state = tr.init(jax.random.PRNGKey(0), cfg.hyper)
     assert state.env_state.obs.dtype == jnp.uint8 and state.env_state.obs.shape == (2, 10, 10, 4)
     _, traj, batch, _ = jax.jit(lambda st: tr.collect(st.params, st.obs_stats, st.env_state, st.key,
@@ -111,9 +111,6 @@ def test_minatar_frames_stay_uint8_in_the_rollout_buffer():
 
 
 def test_pixel_options_are_checked_before_anything_compiles():
-    with pytest.raises(ConfigError, match=r"^normalize_obs=true: gymnax:Breakout-MinAtar has image "
-                                          r"observations 10x10x4, scaled to \[0, 1\] inside the network"):
-        load(*MINATAR, "normalize_obs=true")
     with pytest.raises(ConfigError, match=r"^network.torso=impala is a CNN for image observations; "
                                           r"cartpole has vector observations"):
         load("env=cartpole", "network.torso=impala")
@@ -121,4 +118,5 @@ def test_pixel_options_are_checked_before_anything_compiles():
         load(*MINATAR, "network.torso=nature")
     with pytest.raises(ConfigError, match="network.torso must be one of mlp, impala, nature, small"):
         load(*MINATAR, "network.torso=resnet")
-    assert load(*MINATAR, "normalize_obs=false").static.normalize_obs is False
+    # normalize_obs (true by default) is about vector observations: frames are never normalised
+    assert load(*MINATAR).static.normalize_obs is True

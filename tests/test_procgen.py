@@ -11,9 +11,10 @@ import jax
 import numpy as np
 import pytest
 
-from overlap_jax import install, runs, train
+from overlap_jax import install, memory, networks, runs, train
 from overlap_jax.config import ConfigError
 from overlap_jax.envs import make_vec_env, procgen
+from overlap_jax.trainer import Trainer
 
 from conftest import load
 
@@ -64,8 +65,6 @@ def test_procgen_options_are_checked():
         load("env=procgen:coinrun", "env.workers=2")
     with pytest.raises(ConfigError, match="^env.episode_length does not apply to procgen envs"):
         load("env=procgen:coinrun", "env.episode_length=100")
-    with pytest.raises(ConfigError, match="^normalize_obs=true: procgen:coinrun has image observations 64x64x3"):
-        load("env=procgen:coinrun", "normalize_obs=true")
     with pytest.raises(ConfigError, match="env.distribution_mode must be one of easy, hard"):
         load("env=procgen:coinrun", "env.distribution_mode=medium")
 
@@ -121,3 +120,16 @@ def test_coinrun_trains_with_the_impala_torso(tmp_path):
     assert runs.finished(str(d))
     summary = runs.read_summary(str(d))
     assert summary["updates_done"] == 2 and summary["env_steps_per_seed"] == 128, summary
+
+
+@needs_procgen
+def test_the_planner_counts_procgen_frames_at_one_byte_a_pixel():
+    """64x64x3 uint8 per env and step, once: gym3 has no final observation to store."""
+    cfg = load("env=coinrun", "num_envs=2", "num_steps=4", "minibatches=1")
+    tr = Trainer(cfg.static)
+    assert tr.torso == "impala" and tr.normalize_obs is False and cfg.static.normalize_obs
+    state = jax.eval_shape(tr.init, jax.random.PRNGKey(0), cfg.hyper)
+    step = jax.eval_shape(lambda st: memory.transition_shapes(tr, st), state)
+    assert step.obs.dtype == np.uint8 and step.final_obs is None
+    assert memory.tree_bytes(step.obs) == 2 * 64 * 64 * 3
+    assert memory.cnn_bytes(tr) == 4 * networks.torso_floats("impala", (64, 64, 3)) * 8 * 5

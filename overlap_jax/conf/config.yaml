@@ -38,7 +38,7 @@ network:
   init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
   torso: null         # mlp | impala | nature | small (CNNs: actor and critic each their own); null = mlp for vectors, small for frames < 32 a side, else impala
 
-normalize_obs: null   # running mean/std normalisation; null = on for vector observations, off for images
+normalize_obs: true   # running mean/std normalisation of vector observations (frames never: scaled in the network)
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)

@@ -14,4 +14,4 @@ gamma: 0.99
 gae_lambda: 0.95
 clip_eps: 0.2
 max_grad_norm: 0.5
-normalize_obs: null  # on for vector observations, off for frames
+normalize_obs: true
