@@ -133,7 +133,7 @@ LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total
 
 BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar", "algo=ppo", "num_envs=16",
                                                 "num_steps=64", "lr=1e-3", "total_steps=24576", "eval_every=0"),
-                         seeds=4, threshold=1.0, need=1)
+                         seeds=3, threshold=1.0, need=1)
 
 CHECKS = {c.name: c for c in (CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER,
                               BREAKOUT_MINATAR)}
