@@ -247,9 +247,12 @@ class HostVecEnv:
         flat = actions.reshape((pool.n,) + actions.shape[len(rows) + 1:])
         obs, reward, term, trunc, final = pool.step(flat)
         shape, frame, dtype = rows + (self.num_envs,), self.spec.shape, self.spec.obs_dtype
-        return (obs.reshape(shape + frame).astype(dtype), reward.reshape(shape).astype(np.float32),
-                term.reshape(shape).astype(bool), trunc.reshape(shape).astype(bool),
-                final.reshape(shape + frame).astype(dtype))
+        # copy=False: frames already of their dtype (Procgen's uint8) are not copied again here
+        out = (obs.reshape(shape + frame).astype(dtype, copy=False), reward.reshape(shape).astype(np.float32),
+               term.reshape(shape).astype(bool), trunc.reshape(shape).astype(bool))
+        if not self.spec.truncates:  # final_obs is never read: not sent back across the callback
+            return out
+        return out + (final.reshape(shape + frame).astype(dtype, copy=False),)
 
     # ---- device side (VecEnv's interface) ----------------------------------------------
 
@@ -267,11 +270,12 @@ class HostVecEnv:
         n = self.num_envs
         obs = jax.ShapeDtypeStruct((n,) + self.spec.shape, self.spec.obs_dtype)
         flag = jax.ShapeDtypeStruct((n,), bool)
-        shapes = (obs, jax.ShapeDtypeStruct((n,), jnp.float32), flag, flag, obs)
+        shapes = (obs, jax.ShapeDtypeStruct((n,), jnp.float32), flag, flag) + (obs,) * self.spec.truncates
         if self.spec.discrete:
             action = action.astype(jnp.int32)
-        obs, reward, terminated, truncated, final_obs = jax.pure_callback(
+        obs, reward, terminated, truncated, *final = jax.pure_callback(
             self._host_step, shapes, vs.env_state, action, vmap_method="expand_dims")
+        final_obs = final[0] if final else obs  # an env that never truncates: final_obs unused
         truncated = truncated & ~terminated
         done = terminated | truncated
         t, ep_return = vs.t + 1, vs.ep_return + reward

@@ -87,7 +87,7 @@ class ProcgenBatch:
         for env, a in zip(self.envs, acts):  # libenv's act starts the step; observe waits for it
             env.act(a)
         rew, obs, first = zip(*(env.observe() for env in self.envs))
-        obs = np.concatenate([o["rgb"] for o in obs])
+        obs = obs[0]["rgb"] if self.rows == 1 else np.concatenate([o["rgb"] for o in obs])
         done = np.concatenate(first).astype(bool)  # first: this frame starts a new episode
         return obs, np.concatenate(rew).astype(np.float32), done, np.zeros(self.n, bool), obs
 
