@@ -29,7 +29,7 @@ def test_impala_has_three_stacks_of_a_conv_a_pool_and_two_residual_blocks():
     and two residual blocks of two 3x3 convs; then ReLU and a 256-unit dense layer."""
     cnn = networks.ImpalaCNN()
     x = jnp.zeros((2, 64, 64, 3))
-    params = cnn.init(jax.random.PRNGKey(0), x)["params"]
+    params = jax.eval_shape(cnn.init, jax.random.PRNGKey(0), x)["params"]  # shapes, no compute
     convs = sorted(_convs(params), key=lambda kv: int(kv[0].split("_")[1]))
     assert len(convs) == 15  # 3 stacks x (1 + 2 blocks x 2)
     widths = [shape[-1] for _, shape in convs]
@@ -37,25 +37,28 @@ def test_impala_has_three_stacks_of_a_conv_a_pool_and_two_residual_blocks():
     assert all(shape[:2] == (3, 3) for _, shape in convs)
     assert [shape[2] for _, shape in convs][:6] == [3, 16, 16, 16, 16, 16]  # stack 2 reads 16
     assert params["Dense_0"]["kernel"].shape == (8 * 8 * 32, 256)  # 64 -> 32 -> 16 -> 8
-    out = cnn.apply({"params": params}, x)
-    assert out.shape == (2, 256) and bool(jnp.all(out >= 0))  # ReLU after the dense
+    out = jax.eval_shape(cnn.apply, {"params": params}, x)
+    assert out.shape == (2, 256)
     # residual blocks: with every block's second conv zeroed, each block is the identity, so the
     # output depends on the stacks' first convs alone
     blocks = {f"Conv_{i}" for s in (0, 5, 10) for i in (s + 2, s + 4)}
-    zeroed = {k: (jax.tree.map(jnp.zeros_like, v) if k in blocks else v) for k, v in params.items()}
     firsts = {f"Conv_{i}" for s in (0, 5, 10) for i in (s + 1, s + 3)}
+    # 16x16 frames: the same layers (the dense layer reads 2x2x32), a fraction of the compute
+    params = cnn.init(jax.random.PRNGKey(0), jnp.zeros((1, 16, 16, 3)))["params"]
+    zeroed = {k: (jax.tree.map(jnp.zeros_like, v) if k in blocks else v) for k, v in params.items()}
     other = {k: (jax.tree.map(lambda a: a + 1.0, v) if k in firsts else v) for k, v in zeroed.items()}
-    x = jax.random.uniform(jax.random.PRNGKey(2), (2, 64, 64, 3))
+    x = jax.random.uniform(jax.random.PRNGKey(2), (2, 16, 16, 3))
+    assert bool(jnp.all(cnn.apply({"params": params}, x) >= 0))  # ReLU after the dense
     np.testing.assert_allclose(np.asarray(cnn.apply({"params": zeroed}, x)),
                                np.asarray(cnn.apply({"params": other}, x)), rtol=1e-6, atol=1e-6)
 
 
 def test_small_and_nature_cnns_and_the_torso_for_each_shape():
     small = networks.SmallCNN()
-    p = small.init(jax.random.PRNGKey(0), jnp.zeros((1, 10, 10, 4)))["params"]
+    p = jax.eval_shape(small.init, jax.random.PRNGKey(0), jnp.zeros((1, 10, 10, 4)))["params"]
     assert _convs(p) == [("Conv_0", (3, 3, 4, 16))] and p["Dense_0"]["kernel"].shape == (8 * 8 * 16, 128)
     nature = networks.NatureCNN()
-    p = nature.init(jax.random.PRNGKey(0), jnp.zeros((1, 64, 64, 3)))["params"]
+    p = jax.eval_shape(nature.init, jax.random.PRNGKey(0), jnp.zeros((1, 64, 64, 3)))["params"]
     assert [s for _, s in _convs(p)] == [(8, 8, 3, 32), (4, 4, 32, 64), (3, 3, 64, 64)]
     assert p["Dense_0"]["kernel"].shape == (4 * 4 * 64, 512)  # 64 -> 15 -> 6 -> 4
     assert networks.torso_for(None, (4,)) == "mlp"
