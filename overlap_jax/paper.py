@@ -106,6 +106,7 @@ class Suite:
     paper_std: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
     score_eval: str = "det"  # the final evaluation that scores a seed: det (the mode) | stoch
     mean_row: bool = True  # the "Mean IQM over envs" section (the paper's tables that have one)
+    gpu_script: str = "experiments/gpu_paper.sh"  # the device calls that run a GPU suite
 
 
 def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, float]]:
@@ -298,7 +299,7 @@ PROCGEN = Suite(
     # 1525 updates in chunks of 25 (12 rows x 25 x 16,384 = 4.9M env steps between checkpoints
     # and stop requests), so that a device call's SIGTERM is honoured well inside its 10 minutes
     overrides=("progress=true", "updates_per_chunk=25"), score_eval="stoch", mean_row=False,
-    heading="the paper's comparison at its budget (3 seeds)",
+    heading="the paper's comparison at its budget (3 seeds)", gpu_script="experiments/gpu_procgen.sh",
     paper_column="paper mean ± std",
 )
 
@@ -721,7 +722,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
-             + ("; the GPU calls that ran it: `experiments/gpu_paper.sh`" if suite.platform == "gpu" else "; on CPU")
+             + (f"; the GPU calls that ran it: `{suite.gpu_script}`" if suite.platform == "gpu" else "; on CPU")
              + "). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
              "the versions and device of each run are in its `summary.json`.", "",
              f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
