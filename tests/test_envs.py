@@ -62,7 +62,8 @@ def test_env_registry_names():
     assert resolve("Ant-v5") == "ant_v5"  # the Gymnasium task itself; env=ant is Brax's port
     with pytest.raises(ValueError, match="allowed: cartpole.*or <source>:<id>"):
         resolve("Pong-v5")
-    assert len(ENVS) == 23
+    assert resolve("CoinRun") == "coinrun"  # the paper's Procgen name (no import of procgen)
+    assert len(ENVS) == 27
 
 
 def _smoke(env_name: str, algo: str, *extra: str):

@@ -130,3 +130,24 @@ envs:
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
     max: 2697.3
     max_source: "paper, MuJoCo IQM table: BPPO on Walker2d-v5"
+  # Procgen, easy mode, 200 training levels (the host bridge; procgen-mirror 0.10.7)
+  coinrun:
+    min: 2.7
+    min_source: "random policy, 100 episodes on the training levels (experiments/random_scores.py)"
+    max: 10
+    max_source: "largest return: 10 for reaching the coin, the game's only reward (Procgen; Cobbe et al. 2020's R_max)"
+  heist:
+    min: 3.2
+    min_source: "random policy, 100 episodes on the training levels (experiments/random_scores.py)"
+    max: 10
+    max_source: "largest return: 10 for reaching the gem, the game's only reward (Procgen; Cobbe et al. 2020's R_max)"
+  jumper:
+    min: 3.9
+    min_source: "random policy, 100 episodes on the training levels (experiments/random_scores.py)"
+    max: 10
+    max_source: "largest return: 10 for reaching the carrot, the game's only reward (Procgen; Cobbe et al. 2020's R_max)"
+  ninja:
+    min: 2.6
+    min_source: "random policy, 100 episodes on the training levels (experiments/random_scores.py)"
+    max: 10
+    max_source: "largest return: 10 for reaching the mushroom, the game's only reward (Procgen; Cobbe et al. 2020's R_max)"
