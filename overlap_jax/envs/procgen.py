@@ -11,8 +11,8 @@ gym3's contract differs from Gymnasium's in two ways that matter for GAE: an env
 step its episode ends and the final observation is never returned, and there is no truncation
 signal (Procgen's own time limit, 1000 steps in most games, ends an episode like a
 termination). So every episode end is reported as ``terminated``, ``truncated`` is always
-false (``EnvSpec.truncates`` is False: the rollout does not store ``final_obs``, which would be
-the new episode's first frame, and GAE never needs V(final obs)). The return of an episode cut
+false (``EnvSpec.truncates`` is False: neither the bridge's callback nor the rollout carries
+``final_obs``, which would be the new episode's first frame; GAE never needs V(final obs)). The return of an episode cut
 by the time limit is therefore not bootstrapped: V(s) is learnt as if the episode ended there,
 as Cobbe et al.'s PPO (through gym3) does too; with gamma 0.999 that biases the values of states
 near a timeout towards 0. ``env.episode_length`` is refused (the games keep their own limits).
