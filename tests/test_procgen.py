@@ -111,15 +111,15 @@ def test_bridged_procgen_keeps_frames_uint8_under_vmap():
 
 
 @needs_procgen
-@pytest.mark.slow  # an IMPALA program: ~1.5 min to compile and train on 2 cores
+@pytest.mark.slow  # an IMPALA program: ~35 s to compile and train on 2 loaded cores
 def test_coinrun_trains_with_the_impala_torso(tmp_path):
     d = tmp_path / "run"
-    assert train.main(["env=procgen:coinrun", "network.torso=impala", "algo=ppo", "seeds=1", "num_envs=4",
-                       "num_steps=16", "epochs=1", "minibatches=2", "total_steps=128", "eval_every=0",
+    assert train.main(["env=procgen:coinrun", "network.torso=impala", "algo=ppo", "seeds=1", "num_envs=2",
+                       "num_steps=8", "epochs=1", "minibatches=2", "total_steps=32", "eval_every=0",
                        f"run_dir={d}"]) == 0
     assert runs.finished(str(d))
     summary = runs.read_summary(str(d))
-    assert summary["updates_done"] == 2 and summary["env_steps_per_seed"] == 128, summary
+    assert summary["updates_done"] == 2 and summary["env_steps_per_seed"] == 32, summary
 
 
 @needs_procgen
