@@ -131,9 +131,9 @@ LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total
                                           "eval_every=0", "progress=false"),
                      seeds=4, threshold=-100, need=2, runner="cli")
 
-BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar", "algo=ppo", "num_envs=16",
-                                                "num_steps=64", "lr=1e-3", "total_steps=16384", "eval_every=0"),
-                         seeds=3, threshold=1.0, need=1)
+BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar", "algo=ppo", "num_envs=8",
+                                                "num_steps=64", "lr=1e-3", "total_steps=8192", "eval_every=0"),
+                         seeds=3, threshold=0.6, need=1)
 
 CHECKS = {c.name: c for c in (CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER,
                               BREAKOUT_MINATAR)}

@@ -128,13 +128,15 @@ def test_pixel_options_are_checked_before_anything_compiles():
 
 @pytest.mark.slow
 def test_ppo_learns_breakout_minatar_beyond_a_random_policy():
-    """ppo with the small CNN on Breakout-MinAtar's uint8 frames, 16 envs x 64 steps, lr 1e-3,
-    16,384 env steps = 16 updates (``learning.BREAKOUT_MINATAR``): at least 1 of 3 seeds scores
-    >= 1.0, where a random policy scores 0.34 (std 0.48 over 64 episodes,
-    experiments/random_scores.py).
+    """ppo with the small CNN on Breakout-MinAtar's uint8 frames, 8 envs x 64 steps, lr 1e-3,
+    8,192 env steps = 16 updates (``learning.BREAKOUT_MINATAR``): at least 1 of 3 seeds scores
+    >= 0.6, where a random policy scores 0.34 (std 0.48 over 64 episodes,
+    experiments/random_scores.py; a seed's score averages the episodes of 10 updates).
 
     Measured (2-core AMD EPYC under load, results/learning_tests/rates.csv, 2026-12-21): 32 of 32
-    seeds in [1.4, 2.4], median 1.9; 0 below 1.0 (95% upper bound of p 0.089): the test fails
-    with probability 0 at the measured rate, 7.1e-4 per run at that bound (at 24,576 steps: 32
-    of 32 in [2.6, 3.8]). With the advantages' sign flipped all 4 seeds score 0.0: the test fails."""
+    seeds in [0.7, 2.2], median 1.5; 0 below 0.6 (95% upper bound of p 0.089): the test fails
+    with probability 0 at the measured rate, 7.1e-4 per run at that bound. (Longer layouts, in
+    the CSV too: 16 envs x 16,384 steps, 32 of 32 in [1.4, 2.4]; x 24,576 steps, in [2.6, 3.8];
+    too slow for the suite.) With the advantages' sign flipped all 4 seeds score 0.0: the test
+    fails."""
     learning.BREAKOUT_MINATAR.assert_passes()
