@@ -16,6 +16,10 @@
 # MuJoCo / Brax / Playground wheels: the carry limit is 64 MiB.
 #   ../shared/device/fetch-wheels procgen-mirror==0.10.7 gym3==0.3.3 gym==0.26.2 gym_notices \
 #       cffi pycparser imageio filelock cloudpickle     (then drop the MuJoCo/Brax wheels from .whl)
+# Assembled here on 2026-12-21 (cp312): those 10 wheels (48 MB) + antlr4, decorator, distrax,
+# dm_tree, gast, gymnax, gymnasium, farama_notifications, hydra_core, omegaconf, tfp_nightly,
+# tensorboardx, rliable, arch, jaxopt = 58 MB; no GPU machine could be started that day, so this
+# script has not run yet. (Main's gpu_env.sh takes WHEELS=<dir>: keep this set in its own dir.)
 # Merge here:  tar xzf procgen_<game>.tgz   (in the repo root)
 #              python -m overlap_jax.paper procgen --summarize     (once every game has finished)
 #
