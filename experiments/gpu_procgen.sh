@@ -28,7 +28,11 @@
 # 4-8k steps/s per core pair, measured on 2 CPU cores: BENCHMARKS.md; the CNN on the GPU not
 # measured) a game needs ~100 min, i.e. ~12 calls of 8 minutes, ~50 calls for the table: far
 # more than one session's 30 device minutes. Measure first: GAME=coinrun TRAIN_S=240 gives the
-# steps/s in the log's last update lines.
+# steps/s in the log's last update lines. Memory: the planner estimates ~14 GiB per row (13.3 of
+# it the two IMPALA CNNs' activations over a 2,048-frame minibatch; the frames themselves 0.19
+# GiB), so the 12 rows run as ~3 sequential row chunks on an 80 GB H100 and ~2 on an H200, each
+# chunk its own pass over the budget (the log's "memory:" lines say which); the compiled
+# program's own figure is checked after compiling but only ever splits further.
 source experiments/gpu_env.sh
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 game=${GAME:?GAME=coinrun|heist|jumper|ninja}
