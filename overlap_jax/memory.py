@@ -36,8 +36,11 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
     rollout's transitions four times (the trajectory, the flattened batch, the permuted
     minibatch copy and GAE's temporaries; frames at their own dtype, uint8 for pixels), the
     networks' activations over the whole batch 1.25 times (the diagnostics' full-batch passes and
-    the minibatch backward passes), a CNN torso's (``cnn_bytes``), plus the metrics of one call. On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the
-    compiled program (MountainCar, CartPole; 8k-33k batches; 64- and 256-wide networks). Env
+    the minibatch backward passes), a CNN torso's (``cnn_bytes``), plus the metrics of one call.
+    On XLA:CPU this came out 1.1-1.8x above ``memory_analysis()`` of the compiled program
+    (MountainCar, CartPole; 8k-33k batches; 64- and 256-wide networks); for the IMPALA CNN on
+    CPU 0.57x (coinrun, 4 envs x 16 steps: 475 MiB against 828: the CPU's conv as patches holds
+    ~9x each conv's input, not counted), where the compiled figure's check replans. Env
     internals that never leave a step (MJX contact buffers) are not in it: the compiled
     program's own figure is checked after compiling (``compiled_bytes``).
     """
