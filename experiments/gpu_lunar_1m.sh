@@ -16,6 +16,9 @@
 # Once, here:   bash experiments/gpu_lunar_1m.sh --wheels      (fills .whl_lunar/, git-ignored)
 # Each call:    device run, command "bash experiments/gpu_lunar_1m.sh",
 #               carry [".whl_lunar", "results/appendix/box2d/lunar_lander_1m"]
+# On this CPU:  TIMEOUT=1200 bash experiments/gpu_lunar_1m.sh --cpu   (2 workers; as often as it
+#               takes, about 2 h in all; a run begun here may continue on the GPU machine and back,
+#               but its worker count stays the one it began with)
 # After:        python -m overlap_jax.report results/appendix/box2d/lunar_lander_1m \
 #                   --out results/appendix/box2d/lunar_lander_1m/report
 set -uo pipefail
@@ -27,8 +30,12 @@ if [ "${1:-}" = "--wheels" ]; then  # .whl without the MuJoCo/Playground wheels,
     --platform manylinux2014_x86_64 -d .whl_lunar box2d==2.3.10 pygame==2.6.1 && du -sh .whl_lunar
   exit $?
 fi
-WHEELS=.whl_lunar source experiments/gpu_env.sh
-export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
+if [ "${1:-}" = "--cpu" ]; then  # the same plan on this machine: fewer workers, the same run directory
+  workers=${WORKERS:-2}; OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+else
+  workers=16; WHEELS=.whl_lunar source experiments/gpu_env.sh
+  export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
+fi
 mkdir -p $rd
 finished=$(python3 -c "import json,sys; s=json.load(open('$rd/summary.json')); print(int(not s.get('interrupted')))" 2>/dev/null)
 if [ "$finished" = 1 ]; then
@@ -39,7 +46,7 @@ else
   timeout ${TIMEOUT:-540} python3 -m overlap_jax.train env=lunar_lander seeds=8 total_steps=1000000 \
     num_envs=8 num_steps=256 'sweep.algo=[ppo,bppo,btrpo,trpo_kl]' ent_coef=0 \
     algo_hyper.bppo.beta=0 algo_hyper.btrpo.beta=2 algo_hyper.trpo_kl.beta=0.1 \
-    eval_episodes=5 eval_every=25 env.workers=16 progress=true run_dir=$rd overwrite=true \
+    eval_episodes=5 eval_every=25 env.workers=$workers progress=true run_dir=$rd overwrite=true \
     > $rd/train_$(date +%s).log 2>&1; rc=$?
 fi
 tail -5 $rd/train_*.log 2>/dev/null | grep -v -i warn | tail -8
