@@ -5,8 +5,9 @@
 # 256 steps per row, 488 updates, and the appendix tables' betas), stepped by 16 host worker
 # processes (the GPU machine's 16 cores; the networks run on the GPU).
 #
-# Planned from this CPU's 4.4k env steps/s over 96 rows on 2 cores (about 2.2k per core): about
-# 35k env steps/s on 16 cores, 32M env steps in about 15 min of training, i.e. two or three calls.
+# Measured on this 2-core CPU (--cpu, 2 workers, 2026-12-21): about 22k env steps/s over the 32
+# rows, so the whole plan (32M env steps) takes about 25 minutes here; on the GPU machine's 16
+# workers it should fit in one or two calls.
 # Each call trains until TIMEOUT (default 540 s), then SIGTERM: the trainer writes a checkpoint and
 # exits 143; the run directory comes back WITH its checkpoints (64x64 networks: small) as
 # $OUT/lunar_1m.tgz. Merge here with `tar xzf lunar_1m.tgz` and call again with the same carry: a
@@ -16,8 +17,7 @@
 # Once, here:   bash experiments/gpu_lunar_1m.sh --wheels      (fills .whl_lunar/, git-ignored)
 # Each call:    device run, command "bash experiments/gpu_lunar_1m.sh",
 #               carry [".whl_lunar", "results/appendix/box2d/lunar_lander_1m"]
-# On this CPU:  TIMEOUT=1200 bash experiments/gpu_lunar_1m.sh --cpu   (2 workers; as often as it
-#               takes, about 2 h in all; a run begun here may continue on the GPU machine and back,
+# On this CPU:  TIMEOUT=1800 bash experiments/gpu_lunar_1m.sh --cpu   (2 workers; about 25 min; a run begun here may continue on the GPU machine and back,
 #               but its worker count stays the one it began with)
 # After:        python -m overlap_jax.report results/appendix/box2d/lunar_lander_1m \
 #                   --out results/appendix/box2d/lunar_lander_1m/report
@@ -36,20 +36,20 @@ else
   workers=16; WHEELS=.whl_lunar source experiments/gpu_env.sh
   export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 fi
-mkdir -p $rd
+log=${rd}_train_$(date +%s).log  # beside the run directory: train refuses a non-empty new one
 finished=$(python3 -c "import json,sys; s=json.load(open('$rd/summary.json')); print(int(not s.get('interrupted')))" 2>/dev/null)
 if [ "$finished" = 1 ]; then
   echo "finished already"; rc=0
 elif ls $rd/checkpoints >/dev/null 2>&1; then
-  timeout ${TIMEOUT:-540} python3 -m overlap_jax.train resume=$rd > $rd/train_$(date +%s).log 2>&1; rc=$?
+  timeout ${TIMEOUT:-540} python3 -m overlap_jax.train resume=$rd > $log 2>&1; rc=$?
 else
   timeout ${TIMEOUT:-540} python3 -m overlap_jax.train env=lunar_lander seeds=8 total_steps=1000000 \
     num_envs=8 num_steps=256 'sweep.algo=[ppo,bppo,btrpo,trpo_kl]' ent_coef=0 \
     algo_hyper.bppo.beta=0 algo_hyper.btrpo.beta=2 algo_hyper.trpo_kl.beta=0.1 \
     eval_episodes=5 eval_every=25 env.workers=$workers progress=true run_dir=$rd overwrite=true \
-    > $rd/train_$(date +%s).log 2>&1; rc=$?
+    > $log 2>&1; rc=$?
 fi
-tail -5 $rd/train_*.log 2>/dev/null | grep -v -i warn | tail -8
+grep -v -i warn $log 2>/dev/null | tail -8
 echo "rc=$rc"
-tar czf $OUT/lunar_1m.tgz $rd
+tar czf $OUT/lunar_1m.tgz $rd ${rd}_train_*.log
 ls -la $OUT
