@@ -12,7 +12,7 @@
 # exits 143; the run directory comes back WITH its checkpoints (64x64 networks: small) as
 # $OUT/lunar_1m.tgz. Merge here with `tar xzf lunar_1m.tgz` and call again with the same carry: a
 # run directory with a checkpoint resumes (the host envs restart: docs/envs.md); a finished one
-# only writes the report.
+# is left as it is.
 #
 # Once, here:   bash experiments/gpu_lunar_1m.sh --wheels      (fills .whl_lunar/, git-ignored)
 # Each call:    device run, command "bash experiments/gpu_lunar_1m.sh",
