@@ -39,7 +39,7 @@ import math
 import os
 import shlex
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Collection, Sequence
 
 import numpy as np
 import pandas as pd
@@ -514,17 +514,17 @@ def _check_same_program(job: EnvJob) -> None:
 # ---- scores and statistics ------------------------------------------------------------------
 
 
-def collect_scores(jobs: Sequence[EnvJob], eval: str = "det"):
+def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collection[str] = ()):
     """``report.load`` over the finished envs' run directories, with each row's ``status``
-    (ok / failed: the NaN guard froze it / interrupted) added. Empty without finished envs."""
+    (ok / failed: the NaN guard froze it / interrupted) added. Empty without finished envs.
+    ``aliases``: the suite keys that name an env again at another budget (``Suite.env_ids``)."""
     done = [j for j in jobs if j.status == "finished"]
     if not done:
         return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
                                      "final_return", "score", "status"])
     # an alias key (an env again at another budget) is loaded on its own: loaded together, the
     # runs of one env would be told apart by their differing settings in every method's label
-    alias = {j.env for j in done if f"env={j.env}" not in j.overrides}  # key != its env= name
-    groups = [[j for j in done if j.env not in alias]] + [[j for j in done if j.env == k] for k in sorted(alias)]
+    groups = [[j for j in done if j.env not in aliases]] + [[j for j in done if j.env == k] for k in sorted(aliases)]
     scores = pd.concat([report.load([j.run_dir for j in g], eval).scores for g in groups if g], ignore_index=True)
     scores["env"] = scores["run"].map({j.run_dir: j.env for j in done})  # the suite's key (aliases too)
     runs_of = scores.groupby(["env", "method"])["run"].nunique()
@@ -882,7 +882,7 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
               log: Callable[[str], None] = print, reps: int = 2000) -> str:
     """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
     os.makedirs(out, exist_ok=True)
-    scores = collect_scores(jobs, suite.score_eval)
+    scores = collect_scores(jobs, suite.score_eval, suite.env_ids)
     write_scores(scores, os.path.join(out, "scores.csv"))
     done = [j for j in jobs if j.status == "finished"]
     # one report per program set: an alias key's runs (another budget of an env) get their own
