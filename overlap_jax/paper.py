@@ -412,8 +412,24 @@ def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Seque
             raise ConfigError(f"the {suite.name} suite has no algo {a!r}; its algos: {', '.join(suite.algos)}")
     _check_number(scale, "--budget-scale")
     seeds = suite.seeds if seeds is None else seeds
-    return [_job(suite, out, env, env_algos(suite, env, algos), seeds, scale, extra)
-            for env in suite.envs if env in chosen]
+    jobs = []
+    for env in (e for e in suite.envs if e in chosen):
+        job = _job(suite, out, env, env_algos(suite, env, algos), seeds, scale, extra)
+        split = _split_runs(suite, out, env, job.algos, seeds, scale, extra) if job.status == "new" else None
+        jobs += split or [job]
+    return jobs
+
+
+def _split_runs(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
+                extra: Sequence[str]) -> list[EnvJob] | None:
+    """The programs of some algos each (``run-a+b``: an env split over several calls, e.g. by
+    ``--algos``) that together hold every algo of ``ids``; None if they do not, so the env's
+    whole program is planned instead (never a second copy of an algo already trained)."""
+    d = os.path.join(out, env)
+    names = sorted(x for x in os.listdir(d) if x.startswith("run-")) if os.path.isdir(d) else []
+    jobs = [_job(suite, out, env, n[len("run-"):].split("+"), seeds, scale, extra, os.path.join(d, n)) for n in names]
+    jobs = [j for j in jobs if set(j.algos) & set(ids)]
+    return jobs if set(ids) <= {a for j in jobs for a in j.algos} else None
 
 
 def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
@@ -582,7 +598,8 @@ def estimates(scores, reps: int = 2000, seed: int = 0) -> dict[str, dict[str, Es
 def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> dict[str, Estimate]:
     """method -> the mean over ``envs`` of the per-env IQMs (the paper's "Mean IQM" row), with a
     stratified-bootstrap CI from rliable (runs resampled within each env). A method needs the
-    same number of healthy rows on every env; else it gets no CI."""
+    same number of healthy rows on every env; else it gets no CI. ``n``: the fewest seeds on an env."""
+    envs = list(dict.fromkeys(envs))  # an env split over several programs is one env
     ok = scores[(scores["status"] == "ok") & scores["env"].isin(envs)]
     out = {}
     for method, grp in ok.groupby("method", sort=False):
@@ -599,13 +616,14 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
                 _, ci = rly.get_interval_estimates({method: np.stack(cols, axis=1)}, func, reps=reps)
             lo, hi = (float(v) for v in np.ravel(ci[method]))
         failed = int((scores[(scores["method"] == method) & scores["env"].isin(envs)]["status"] != "ok").sum())
-        out[method] = Estimate(point, lo, hi, sum(len(c) for c in cols), failed)
+        out[method] = Estimate(point, lo, hi, min(len(c) for c in cols), failed)  # n: seeds per env
     return out
 
 
 # ---- the paper's claims ---------------------------------------------------------------------
 
 HOLDS, FAILS, OPEN, NOT_RUN = "holds at our budget", "does not hold", "inconclusive (the CIs overlap)", "not run"
+PARTIAL = "not decided"  # a claim about the mean over the suite's envs, with some of them not run
 
 
 def _above(a: Estimate, b: Estimate) -> str:
@@ -630,6 +648,9 @@ def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, 
         parts = [_above(a, e) for e in rivals.values()]
         best = max(table, key=lambda m: table[m].iqm)
         why = f"ours: {claim.a} {a.text()}; best is {best} ({table[best].text()})"
+        ran = [e for e in suite_envs if e in est]
+        if env == "mean" and len(ran) < len(suite_envs):  # a mean over some envs is not the claim's
+            return f"{PARTIAL} ({len(ran)} of {len(suite_envs)} envs run)", f"over {', '.join(ran)} only: {why}"
         if FAILS in parts:
             return FAILS, why
         return (HOLDS if all(p == HOLDS for p in parts) else OPEN), why
@@ -710,7 +731,7 @@ def spreads(scores) -> dict[str, dict[str, tuple[float, float]]]:
 
 
 def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate]) -> list[str]:
-    done = [j.env for j in jobs if j.status == "finished"]
+    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # split envs once
     lines = ["## Mean IQM over envs", ""]
     if not done:
         return lines + ["not run: no env of this suite has finished.", ""]
@@ -766,7 +787,8 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000) -> l
         v, why = verdict(c, est, means, suite.envs)
         poi = claim_poi(c, scores, suite.envs, reps) if scores is not None else ""
         n = claim_seeds(c, est, means, suite.envs)
-        lines.append(f"| {c.text} | **{v}**{f' ({n} seeds)' if v != NOT_RUN and n else ''} | {why} | {poi} |")
+        seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
+        lines.append(f"| {c.text} | **{v}**{seeds} | {why} | {poi} |")
     return lines + [""]
 
 
@@ -786,7 +808,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     """``out/RESULTS.md``; returns its path."""
     est = estimates(scores, reps) if len(scores) else {}
     sp = spreads(scores) if len(scores) else {}
-    done = [j.env for j in jobs if j.status == "finished"]
+    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))
     means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"

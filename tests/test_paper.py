@@ -101,6 +101,9 @@ def test_verdicts_follow_the_confidence_intervals():
     means = {"ppo": _e(1000, 30), "bppo": _e(1300, 40)}
     v, why = paper.verdict(Claim("", "best", "bppo"), est, means, [])
     assert v == HOLDS and "bppo 1300.0 [1260.0, 1340.0]" in why
+    # ... but a mean over some of the suite's envs is not the claim's mean: not decided, and said
+    v, why = paper.verdict(Claim("", "best", "bppo"), est, means, ["hopper", "ant", "walker2d"])
+    assert v == "not decided (2 of 3 envs run)" and why.startswith("over hopper, ant only: ")
     # one seed: no CI, so nothing separates
     assert paper.verdict(best_hopper, {"hopper": {"bppo": Estimate(5, math.nan, math.nan, 1),
                                                   "ppo": Estimate(1, math.nan, math.nan, 1)}}, {}, [])[0] == OPEN
@@ -132,7 +135,27 @@ def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
         assert means[m].iqm == pytest.approx(want)
         assert means[m].lo < means[m].iqm < means[m].hi and means[m].hi - means[m].lo < 5
     assert means["bppo"].failed == 1 and means["ppo"].failed == 0
+    assert means["ppo"].n == 8  # seeds per env, not summed over envs
+    # an env split over two programs is listed twice by the jobs: it still counts once
+    assert paper.mean_iqm(scores, ["a", "a", "b"], reps=200)["ppo"] == means["ppo"]
     assert "(1 failed row left out)" in means["bppo"].text()
+
+
+def test_an_env_split_over_programs_is_planned_as_its_parts(tmp_path):
+    """`--algos` splits an env over calls (run-ppo+bppo, run-trpo_kl+btrpo); the whole suite's
+    command then reads those back instead of planning the env's whole program again."""
+    out = str(tmp_path)
+    one = paper.plan(paper.MUJOCO, out, ["humanoid"], ["ppo", "bppo"])
+    assert [os.path.basename(j.run_dir) for j in one] == ["run-ppo+bppo"]
+    for algos in ("ppo+bppo", "trpo_kl+btrpo"):
+        d = tmp_path / "humanoid" / f"run-{algos}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text('{"interrupted": false}')
+        whole = paper.plan(paper.MUJOCO, out, ["humanoid"])
+        if algos == "ppo+bppo":  # half of the algos trained: the whole program is still planned
+            assert [(os.path.basename(j.run_dir), j.status) for j in whole] == [("run", "new")]
+    assert [(os.path.basename(j.run_dir), j.algos, j.status) for j in whole] == [
+        ("run-ppo+bppo", ("ppo", "bppo"), "finished"), ("run-trpo_kl+btrpo", ("trpo_kl", "btrpo"), "finished")]
 
 
 # ---- tiny runs of each suite ------------------------------------------------------------------
