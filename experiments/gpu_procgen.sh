@@ -23,7 +23,19 @@
 # Merge here:  tar xzf procgen_<game>.tgz   (in the repo root)
 #              python -m overlap_jax.paper procgen --summarize     (once every game has finished)
 #
-# The plan (not yet run; throughput unmeasured, so the call count is an estimate): 300M env
+# Measured 2026-12-21 (H100, jax 0.11.2; GAME=coinrun TRAIN_S=240, WHEELS=.whl_procgen, carry
+# [".whl_procgen", ".syslibs"]): the envs load and the first 3-row chunk compiled (28.0 GiB), but its
+# first 25 updates (3 x 25 x 16,384 = 1.2M env steps) did not finish in ~250 s with the GPU at 100%:
+# under 5k env steps/s for the 3 rows, against ~15 s of the CNNs' FLOPs at H100 rates. So the
+# table below is not affordable as it stands (25M steps x 12 rows would be >17 h). Suspect: under
+# the vmap over rows each conv has per-row kernels and lowers to a grouped convolution; on this
+# CPU the same CNN's gradient costs 4.6x more at 2 rows than at 1 (experiments/conv_bench.py). Next
+# call, before any training: bash -c 'source experiments/gpu_env.sh && python3 experiments/conv_bench.py'
+# (carry [".whl"]; a minute or two): if `patches` beats `lax` there, Conv's GPU default changes.
+# Carry limit: the wheels (57 MB without arch) plus the checkout (the committed tree ~17 MB) is
+# over 64 MiB; that call ran from a checkout with results/ moved aside (nothing here reads it).
+#
+# The plan (throughput as above: the call count below is an estimate that did not hold): 300M env
 # steps per game. At ~50k env steps/s for the 12 rows together (16 cores stepping Procgen at
 # 4-8k steps/s per core pair, measured on 2 CPU cores: BENCHMARKS.md; the CNN on the GPU not
 # measured) a game needs ~100 min, i.e. ~12 calls of 8 minutes, ~50 calls for the table: far
@@ -34,6 +46,9 @@
 # chunk its own pass over the budget (the log's "memory:" lines say which); the compiled
 # program's own figure is checked after compiling but only ever splits further.
 source experiments/gpu_env.sh
+# the GPU image has no libGL / X11 client libraries, which procgen's libenv.so links (its bundled Qt
+# needs them to load, not to draw): carry this machine's copies in .syslibs/ (see below)
+[ -d .syslibs ] && export LD_LIBRARY_PATH=$PWD/.syslibs${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 game=${GAME:?GAME=coinrun|heist|jumper|ninja}
 out=results/paper/procgen; mkdir -p $out; log=$out/train_$game.log

@@ -66,13 +66,17 @@ class Conv(nn.Module):
     """A 2-D convolution, NHWC, its kernel [kh, kw, in, out] as ``nn.Conv``'s. On CPU it is computed
     as image patches times the kernel matrix: XLA:CPU runs a convolution inside a loop (the SGD
     epochs' scan) 5-7x slower than outside one, a matmul not (measured, jax 0.10, 10x10 frames);
-    elsewhere it is ``lax.conv_general_dilated`` (cuDNN on GPU). Both compute the same sums."""
+    elsewhere it is ``lax.conv_general_dilated`` (cuDNN on GPU). Both compute the same sums.
+    ``impl`` (``auto`` | ``lax`` | ``patches``) forces one of the two (experiments/conv_bench.py
+    times both: under the trainer's vmap over rows a conv with per-row kernels becomes a grouped
+    convolution, which need not be cuDNN's fast path)."""
 
     features: int
     kernel_size: tuple[int, int]
     strides: tuple[int, int] = (1, 1)
     padding: str = "SAME"
     kernel_init: Callable = nn.initializers.lecun_uniform()
+    impl: str = "auto"
 
     @nn.compact
     def __call__(self, x: Array) -> Array:
@@ -80,7 +84,8 @@ class Conv(nn.Module):
         kernel = self.param("kernel", self.kernel_init, (kh, kw, x.shape[-1], self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
         dims = ("NHWC", "HWIO", "NHWC")
-        if jax.default_backend() != "cpu":
+        impl = self.impl if self.impl != "auto" else ("patches" if jax.default_backend() == "cpu" else "lax")
+        if impl == "lax":
             y = jax.lax.conv_general_dilated(x, kernel, self.strides, self.padding, dimension_numbers=dims)
             return y + bias
         patches = jax.lax.conv_general_dilated_patches(x, (kh, kw), self.strides, self.padding,
@@ -139,11 +144,13 @@ class ImpalaCNN(nn.Module):
     """Espeholt et al. 2018's CNN (``TORSOS``); frames [..., H, W, C] -> 256 features."""
 
     weight_init: str = "orthogonal"
+    conv_impl: str = "auto"  # Conv.impl
 
     @nn.compact
     def __call__(self, x: Array) -> Array:
         def conv(c):
-            return Conv(c, (3, 3), padding="SAME", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))
+            return Conv(c, (3, 3), padding="SAME", kernel_init=_kernel(self.weight_init, np.sqrt(2.0)),
+                        impl=self.conv_impl)
 
         for c in (16, 32, 32):
             x = conv(c)(x)

@@ -76,9 +76,10 @@ def test_conv_as_patches_equals_the_convolution(padding, strides, kernel):
     p = conv.init(jax.random.PRNGKey(0), x)
     ref = jax.lax.conv_general_dilated(x, p["params"]["kernel"], strides, padding,
                                        dimension_numbers=("NHWC", "HWIO", "NHWC")) + p["params"]["bias"]
-    got = conv.apply(p, x)
-    assert got.shape == ref.shape
-    np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-5, atol=1e-5)
+    for impl in ("patches", "lax"):  # auto is patches on CPU; each forced one is the same conv
+        got = networks.Conv(7, kernel, strides, padding, impl=impl).apply(p, x)
+        assert got.shape == ref.shape
+        np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-5, atol=1e-5)
 
 
 def test_torso_scales_frames_inside_and_keeps_leading_axes():
