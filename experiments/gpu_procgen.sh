@@ -47,7 +47,7 @@
 # program's own figure is checked after compiling but only ever splits further.
 source experiments/gpu_env.sh
 # the GPU image has no libGL / X11 client libraries, which procgen's libenv.so links (its bundled Qt
-# needs them to load, not to draw): carry this machine's copies in .syslibs/ (see below)
+# needs them to load, not to draw): carry copies in .syslibs/, made by experiments/syslibs.sh
 [ -d .syslibs ] && export LD_LIBRARY_PATH=$PWD/.syslibs${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 game=${GAME:?GAME=coinrun|heist|jumper|ninja}
