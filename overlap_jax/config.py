@@ -35,7 +35,7 @@ from overlap_jax import surrogates
 from overlap_jax.envs import ALIASES, ENVS, SOURCES
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
-from overlap_jax.networks import NATURE_MIN_SIZE
+from overlap_jax.networks import NATURE_MIN_SIZE, pooled_shape, torso_for
 from overlap_jax.options import (AT_LEAST_1, HYPER_FIELDS, HYPER_OPTIONS, POSITIVE, REQUIRED,
                                  STATIC_OPTIONS, ConfigError, Hyper, Option, Range, Static, check_option,
                                  checked_env_info, convert_option, lookup, opt, options, put, read_options,
@@ -196,10 +196,20 @@ def _check_observations(cfg: Config) -> None:
     if not info.pixels:
         require(s.torso in (None, "mlp"), f"network.torso={s.torso} is a CNN for image observations; "
                f"{s.env} has vector observations: use mlp or null")
+        require(s.frame_pool == 1, f"network.frame_pool pools image frames; {s.env} has vector "
+               f"observations: leave it 1, got {s.frame_pool}")
         return
-    require(s.torso != "nature" or min(info.obs_shape[:2]) >= NATURE_MIN_SIZE,
+    side = "x".join(map(str, info.obs_shape[:2]))
+    require(all(n % s.frame_pool == 0 for n in info.obs_shape[:2]),
+           f"network.frame_pool must divide the frame's sides ({s.env}'s are {side}), got {s.frame_pool}")
+    frame = pooled_shape(info.obs_shape, s.frame_pool)
+    (h, w, _), torso = frame, torso_for(s.torso, frame)
+    shown = side if s.frame_pool == 1 else f"{h}x{w} after network.frame_pool={s.frame_pool}"
+    require(torso != "nature" or min(h, w) >= NATURE_MIN_SIZE,
            f"network.torso=nature needs frames of at least {NATURE_MIN_SIZE}x{NATURE_MIN_SIZE} (its 8x8/4, "
-           f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {'x'.join(map(str, info.obs_shape[:2]))}: use impala or small")
+           f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {shown}: use impala or small")
+    require(torso != "small" or min(h, w) >= 3,
+           f"network.torso=small needs frames of at least 3x3 (its 3x3 VALID conv); {s.env}'s are {shown}")
 
 
 def _check_clip(cfg: Config) -> None:

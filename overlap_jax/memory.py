@@ -57,7 +57,7 @@ def cnn_bytes(trainer: Any) -> int:
     actor and critic (each its own torso), twice for their gradients, plus one minibatch-sized
     chunk of a full-batch pass (``Trainer.batched``); 0 for an MLP. The frames themselves are in
     the trajectory at their own dtype (uint8 for pixels: ``transition_shapes``)."""
-    per_obs = torso_floats(trainer.torso, trainer.spec.shape)
+    per_obs = torso_floats(trainer.torso, trainer.frame_shape)
     return int(4 * per_obs * trainer.static.minibatch_size * (2 * 2 + 1))
 
 

@@ -108,6 +108,14 @@ NATURE_MIN_SIZE = 36  # the smallest frame side the nature CNN's VALID convs lea
 SMALL_FRAMES = 32  # null torso: frames with a side below this (MinAtar's 10x10) get ``small``
 
 
+def pooled_shape(shape: Sequence[int], frame_pool: int = 1) -> tuple[int, ...]:
+    """The frame shape the CNN sees after ``Torso``'s ``frame_pool`` x ``frame_pool`` mean pool
+    (vectors unchanged)."""
+    if len(shape) != 3 or frame_pool == 1:
+        return tuple(shape)
+    return (shape[0] // frame_pool, shape[1] // frame_pool, shape[2])
+
+
 def torso_for(torso: str | None, shape: Sequence[int]) -> str:
     """The torso in force for observations of ``shape``: ``torso``, or (null) ``mlp`` for vectors,
     ``small`` for frames with a side under ``SMALL_FRAMES`` (MinAtar), ``impala`` for larger ones."""
@@ -200,6 +208,7 @@ class Torso(nn.Module):
     obs_rank: int = 1
     obs_scale: float = 1.0
     weight_init: str = "orthogonal"
+    frame_pool: int = 1  # frames: the mean of each k x k block before the CNN (``pooled_shape``)
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
@@ -210,6 +219,9 @@ class Torso(nn.Module):
             return x if self.obs_rank == 1 else x.reshape(x.shape[:x.ndim - self.obs_rank] + (-1,))
         lead = x.shape[:-3]
         x = x.reshape((-1,) + x.shape[-3:])  # the convs and pools see one batch axis
+        if self.frame_pool > 1:
+            k = self.frame_pool
+            x = nn.avg_pool(x, (k, k), strides=(k, k), padding="VALID")
         x = CNNS[self.torso](self.weight_init)(x)
         return x.reshape(lead + x.shape[-1:])
 
@@ -247,10 +259,11 @@ class Actor(nn.Module):
     torso: str = "mlp"  # see TORSOS: this network's own
     obs_rank: int = 1  # 3 for frames [H, W, C]
     obs_scale: float = 1.0  # frames: multiplied by it in the torso (1/255 for uint8 pixels)
+    frame_pool: int = 1  # frames: Torso's mean pool
 
     @nn.compact
     def __call__(self, obs: Array):
-        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init)(obs)
+        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init, self.frame_pool)(obs)
         if self.discrete:
             return MLP(self.hidden, self.action_dim, self.activation, 0.01, self.weight_init)(obs)
         if self.std_type == "param":
@@ -274,10 +287,11 @@ class Critic(nn.Module):
     torso: str = "mlp"  # see TORSOS: the critic's own, not the actor's
     obs_rank: int = 1
     obs_scale: float = 1.0
+    frame_pool: int = 1
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
-        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init)(obs)
+        obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init, self.frame_pool)(obs)
         return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
 
 

@@ -334,6 +334,9 @@ class Static:
                             "actor and critic each have their own; null: mlp for vectors, small for frames "
                             "under 32 pixels a side, impala for larger ones",
                             key="network.torso", sweep=True, allowed=TORSOS)
+    frame_pool: int = opt(1, "image frames: the mean of each k x k block (stride k), in the network before "
+                          "the CNN, so 64x64 frames reach it as 64/k a side (1: as the env gives them)",
+                          key="network.frame_pool", sweep=True, allowed=AT_LEAST_1)
     normalize_obs: bool = opt(True, "running mean/std normalisation of vector observations (image "
                               "frames never: they are scaled in the network)", sweep=True, compat=REQUIRED)
     # "after": the update trains on the rollout's normalisation; "before": the statistics

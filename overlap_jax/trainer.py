@@ -32,7 +32,7 @@ from flax import struct
 from overlap_jax import divergences, gae, surrogates
 from overlap_jax.config import Config
 from overlap_jax.envs import VecState, make_vec_env
-from overlap_jax.networks import Actor, ActionHead, Critic, torso_for
+from overlap_jax.networks import Actor, ActionHead, Critic, pooled_shape, torso_for
 from overlap_jax.normalize import RunningStats
 from overlap_jax.options import Hyper, Static
 from overlap_jax.rollout import rollout
@@ -114,10 +114,12 @@ class Trainer:
         if spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")
         # null options resolved by the observations: frames get a CNN and no normalisation
-        self.torso = torso_for(static.torso, spec.shape)
+        self.frame_shape = pooled_shape(spec.shape, static.frame_pool)  # what the CNN sees
+        self.torso = torso_for(static.torso, self.frame_shape)
         self.normalize_obs = static.normalize_obs and not spec.pixels  # frames: scaled in the torso
         self.head = ActionHead(spec.discrete, static.squash)
-        frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale)
+        frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale,
+                      frame_pool=static.frame_pool)
         self.actor = Actor(spec.action_dim, spec.discrete, static.policy_hidden, static.activation,
                            static.std_type, static.init_std, weight_init=static.init, **frames)
         self.critic = Critic(static.value_hidden, static.activation, static.init, **frames)

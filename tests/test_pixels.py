@@ -127,6 +127,33 @@ def test_pixel_options_are_checked_before_anything_compiles():
     assert load(*MINATAR).static.normalize_obs is True
 
 
+def test_frame_pool_is_the_mean_of_each_block_before_the_cnn():
+    """``network.frame_pool=k``: the CNN sees each k x k block's mean (64x64 -> 64/k a side), so
+    the null torso and the planner follow the pooled size; a frame side it does not divide, or
+    vector observations, are refused in one line."""
+    frames = jax.random.randint(jax.random.PRNGKey(0), (3, 2, 12, 16, 3), 0, 256).astype(jnp.uint8)
+    torso = networks.Torso("small", 3, 1.0 / 255.0, frame_pool=4)
+    p = torso.init(jax.random.PRNGKey(1), frames[0])
+    assert p["params"]["SmallCNN_0"]["Dense_0"]["kernel"].shape == (1 * 2 * 16, 128)  # 12x16 -> 3x4 -> 1x2
+    mean = frames.astype(jnp.float32).reshape(3, 2, 3, 4, 4, 4, 3).mean(axis=(3, 5)) / 255.0
+    want = networks.Torso("small", 3, 1.0).apply(p, mean)
+    np.testing.assert_allclose(np.asarray(torso.apply(p, frames)), np.asarray(want), rtol=1e-5, atol=1e-6)
+    assert networks.pooled_shape((64, 64, 3), 4) == (16, 16, 3) and networks.pooled_shape((4,), 1) == (4,)
+    # 64x64 frames at k = 2: impala (32 a side); at k = 4: small (16 a side), and fewer activations
+    assert networks.torso_for(None, networks.pooled_shape((64, 64, 3), 2)) == "impala"
+    assert networks.torso_for(None, networks.pooled_shape((64, 64, 3), 4)) == "small"
+    tr = Trainer(load(*MINATAR, "network.frame_pool=2").static)
+    assert tr.frame_shape == (5, 5, 4) and memory.cnn_bytes(tr) < memory.cnn_bytes(Trainer(load(*MINATAR).static))
+    with pytest.raises(ConfigError, match=r"^network.frame_pool must divide the frame's sides "
+                                          r"\(gymnax:Breakout-MinAtar's are 10x10\), got 3$"):
+        load(*MINATAR, "network.frame_pool=3")
+    with pytest.raises(ConfigError, match=r"^network.frame_pool pools image frames; cartpole has vector"):
+        load("env=cartpole", "network.frame_pool=2")
+    with pytest.raises(ConfigError, match=r"^network.torso=small needs frames of at least 3x3 .* 2x2 after "
+                                          r"network.frame_pool=5$"):
+        load(*MINATAR, "network.frame_pool=5")
+
+
 @pytest.mark.slow
 def test_ppo_learns_breakout_minatar_beyond_a_random_policy():
     """ppo with the small CNN on Breakout-MinAtar's uint8 frames, 8 envs x 64 steps, lr 1e-3,

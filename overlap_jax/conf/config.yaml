@@ -36,6 +36,7 @@ network:
   init_std: 1.0
   squash: clip        # continuous actions: tanh (pre-squash sample stored) | clip
   init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
+  frame_pool: 1       # image frames: average-pool k x k blocks before the CNN (64x64 -> 64/k a side); 1: none
   torso: null         # mlp | impala | nature | small (CNNs: actor and critic each their own); null = mlp for vectors, small for frames < 32 a side, else impala
 
 normalize_obs: true   # running mean/std normalisation of vector observations (frames never: scaled in the network)
