@@ -135,5 +135,9 @@ BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar",
                                                 "num_steps=64", "lr=1e-3", "total_steps=8192", "eval_every=0"),
                          seeds=3, threshold=0.6, need=1)
 
+PROCGEN_COINRUN = Check("procgen-coinrun-ppo", ("env=procgen:coinrun", "algo=ppo", "network.frame_pool=8",
+                                                "num_envs=16", "num_steps=64", "total_steps=49152", "eval_every=0"),
+                        seeds=5, threshold=4.0, need=1)
+
 CHECKS = {c.name: c for c in (CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER,
-                              BREAKOUT_MINATAR)}
+                              BREAKOUT_MINATAR, PROCGEN_COINRUN)}

@@ -16,6 +16,7 @@ from overlap_jax.config import ConfigError
 from overlap_jax.envs import make_vec_env, procgen
 from overlap_jax.trainer import Trainer
 
+import learning
 from conftest import load
 
 
@@ -133,3 +134,22 @@ def test_the_planner_counts_procgen_frames_at_one_byte_a_pixel():
     assert step.obs.dtype == np.uint8 and step.final_obs is None
     assert memory.tree_bytes(step.obs) == 2 * 64 * 64 * 3
     assert memory.cnn_bytes(tr) == 4 * networks.torso_floats("impala", (64, 64, 3)) * 8 * 5
+
+
+@needs_procgen
+@pytest.mark.slow
+def test_ppo_learns_coinrun_beyond_a_random_policy():
+    """ppo on Procgen CoinRun (easy, 200 levels) with the frames pooled 8x8 before the small CNN
+    (``network.frame_pool=8``: 8x8x3, so the CNN fits a CPU), 16 envs x 64 steps, 49,152 env
+    steps = 48 updates (``learning.PROCGEN_COINRUN``): at least 1 of 5 seeds scores >= 4.0, where
+    a uniformly random policy scores 2.34 (std 4.24 over 64 episodes, experiments/random_scores.py;
+    a seed's score averages the training episodes of its last 10 updates).
+
+    Measured (2-core AMD EPYC under load, results/learning_tests/rates.csv, 2026-12-21): 56 of 64
+    seeds in [5.0, 7.0], median 6.0; 8 at 0.0 (seeds whose policy stops collecting the coin: the
+    failures are bimodal, not near misses). 32 of the seeds ran through the CLI's program, 32 as
+    the test runs them (5 and 3 at 0.0). p = 8/64 = 0.125 (95% upper bound 0.214): the test fails
+    with probability 3.1e-5 per run at p, 4.5e-4 at the bound (with 3 seeds: 2.0e-3 and 9.8e-3,
+    hence 5). With the advantages' sign flipped all 4 seeds score 0.0: the test fails. (At 16,384
+    steps with 4x4 pooling, 9 of 32 seeds scored below 4.0.)"""
+    learning.PROCGEN_COINRUN.assert_passes()
