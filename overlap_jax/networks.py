@@ -215,14 +215,14 @@ class Torso(nn.Module):
         x = obs.astype(jnp.float32)
         if self.obs_scale != 1.0:
             x = x * self.obs_scale
-        if self.torso == "mlp":
+        if self.obs_rank != 3:  # vectors (or other ranks, flattened)
             return x if self.obs_rank == 1 else x.reshape(x.shape[:x.ndim - self.obs_rank] + (-1,))
         lead = x.shape[:-3]
-        x = x.reshape((-1,) + x.shape[-3:])  # the convs and pools see one batch axis
-        if self.frame_pool > 1:
+        x = x.reshape((-1,) + x.shape[-3:])  # the pools and convs see one batch axis
+        if self.frame_pool > 1:  # before any torso, mlp too: the trainer's frame_shape is pooled
             k = self.frame_pool
             x = nn.avg_pool(x, (k, k), strides=(k, k), padding="VALID")
-        x = CNNS[self.torso](self.weight_init)(x)
+        x = x.reshape(x.shape[0], -1) if self.torso == "mlp" else CNNS[self.torso](self.weight_init)(x)
         return x.reshape(lead + x.shape[-1:])
 
 

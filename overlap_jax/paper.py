@@ -730,8 +730,8 @@ def spreads(scores) -> dict[str, dict[str, tuple[float, float]]]:
     return out
 
 
-def mean_section(suite: Suite, jobs: Sequence[EnvJob], means: dict[str, Estimate]) -> list[str]:
-    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # split envs once
+def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate]) -> list[str]:
+    """The Mean IQM table over the finished envs ``done`` (each once)."""
     lines = ["## Mean IQM over envs", ""]
     if not done:
         return lines + ["not run: no env of this suite has finished.", ""]
@@ -808,7 +808,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     """``out/RESULTS.md``; returns its path."""
     est = estimates(scores, reps) if len(scores) else {}
     sp = spreads(scores) if len(scores) else {}
-    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))
+    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # a split env once
     means = mean_iqm(scores, done, reps) if done else {}
     lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
@@ -830,7 +830,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
              "curves: `report/report.md`.", ""]
     lines += claims_section(suite, est, means, scores, reps)
     if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
-        lines += mean_section(suite, jobs, means)
+        lines += mean_section(suite, done, means)
     lines += ["## Per env", ""]
     for env in suite.envs:
         lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,

@@ -139,6 +139,9 @@ def test_frame_pool_is_the_mean_of_each_block_before_the_cnn():
     want = networks.Torso("small", 3, 1.0).apply(p, mean)
     np.testing.assert_allclose(np.asarray(torso.apply(p, frames)), np.asarray(want), rtol=1e-5, atol=1e-6)
     assert networks.pooled_shape((64, 64, 3), 4) == (16, 16, 3) and networks.pooled_shape((4,), 1) == (4,)
+    # an mlp torso on frames flattens the pooled frame, as the planner counts it
+    flat = networks.Torso("mlp", 3, 1.0 / 255.0, frame_pool=4).apply({}, frames)
+    np.testing.assert_allclose(np.asarray(flat), np.asarray(mean.reshape(3, 2, -1)), rtol=1e-6)
     # 64x64 frames at k = 2: impala (32 a side); at k = 4: small (16 a side), and fewer activations
     assert networks.torso_for(None, networks.pooled_shape((64, 64, 3), 2)) == "impala"
     assert networks.torso_for(None, networks.pooled_shape((64, 64, 3), 4)) == "small"
