@@ -38,7 +38,9 @@ import datetime as _dt
 import math
 import os
 import shlex
+import shutil
 import sys
+import tempfile
 from typing import Any, Callable, Collection, Sequence
 
 import numpy as np
@@ -536,12 +538,14 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collectio
     ``aliases``: the suite keys that name an env again at another budget (``Suite.env_ids``)."""
     done = [j for j in jobs if j.status == "finished"]
     if not done:
-        return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_stoch",
-                                     "final_return", "score", "status"])
+        return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_det_last5",
+                                     "eval_stoch", "final_return", "score", "status"])
     # an alias key (an env again at another budget) is loaded on its own: loaded together, the
     # runs of one env would be told apart by their differing settings in every method's label
     groups = [[j for j in done if j.env not in aliases]] + [[j for j in done if j.env == k] for k in sorted(aliases)]
-    scores = pd.concat([report.load([j.run_dir for j in g], eval).scores for g in groups if g], ignore_index=True)
+    loaded = [report.load([j.run_dir for j in g], eval) for g in groups if g]
+    scores = pd.concat([r.scores for r in loaded], ignore_index=True)
+    scores["eval_det_last5"] = _last_evals_mean(pd.concat([r.evals for r in loaded], ignore_index=True), scores)
     scores["env"] = scores["run"].map({j.run_dir: j.env for j in done})  # the suite's key (aliases too)
     runs_of = scores.groupby(["env", "method"])["run"].nunique()
     if (runs_of > 1).any():
@@ -552,11 +556,24 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collectio
     return scores
 
 
+LAST_EVALS = 5  # the evaluations a seed's "last 5" score averages (a check beside the final one)
+
+
+def _last_evals_mean(evals, scores) -> np.ndarray:
+    """Per scores row: the mean deterministic return of its run row's last ``LAST_EVALS``
+    evaluations (NaN without eval.csv): a score that one evaluation cannot flip."""
+    if not len(evals) or "return_det" not in evals.columns:
+        return np.full(len(scores), np.nan)
+    last = (evals.sort_values("update").groupby(["run", "row"])["return_det"]
+            .apply(lambda x: float(x.tail(LAST_EVALS).mean())))
+    return np.array([last.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
+
+
 def write_scores(scores, path: str) -> None:
     """The per-seed final returns as CSV (one line per row of every env's program)."""
     cols = ["env", "algo", "method", "row", "seed"] + [c for c in scores.columns if c.startswith("hp_")
                                                        and c != "hp_algo"]
-    cols += ["eval_det", "eval_stoch", "final_return", "score", "status"]
+    cols += ["eval_det", "eval_det_last5", "eval_stoch", "final_return", "score", "status"]
     scores[[c for c in cols if c in scores.columns]].to_csv(path, index=False, lineterminator="\n",
                                                             float_format="%.6g")
 
@@ -689,9 +706,12 @@ def _digits(suite: Suite, env: str) -> int:
 
 
 def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, Estimate],
-                not_run: str, spread: dict[str, tuple[float, float]] | None = None) -> list[str]:
+                not_run: str, spread: dict[str, tuple[float, float]] | None = None,
+                alts: dict[str, dict[str, Estimate]] | None = None) -> list[str]:
     """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's number;
-    with ``suite.paper_std``, our mean ± std (``spread``) too."""
+    with ``suite.paper_std``, our mean ± std (``spread``) too; ``alts``: the IQMs under the
+    other statistics (``alt_scores``), a column each after the declared one."""
+    alts = {k: v for k, v in (alts or {}).items() if v}
     lines = [f"### {env}", ""]
     done = [j for j in jobs if j.status == "finished"]
     if not done:
@@ -706,8 +726,9 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
     d = _digits(suite, env)
     ours = "ours: mean ± std | " if suite.paper_std else ""
-    lines += ["", f"| method | {ours}ours: IQM [95% CI] | n | {suite.paper_column} |",
-              "|---|---|---|---|" + "---|" * bool(ours)]
+    alt_head = "".join(f" {k}: IQM [95% CI] |" for k in alts)
+    lines += ["", f"| method | {ours}ours: IQM [95% CI] | n |{alt_head} {suite.paper_column} |",
+              "|---|---|---|---|" + "---|" * bool(ours) + "---|" * len(alts)]
     for m in methods(suite, env):
         e = est.get(m)
         cell = f"not run: {not_run}" if e is None else e.text(d)
@@ -715,7 +736,8 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
         if ours:
             mu, sd = (spread or {}).get(m, (math.nan, math.nan))
             mean = ("—" if math.isnan(mu) else f"{mu:.{d}f} ± {sd:.{d}f}") + " | "
-        lines.append(f"| {m} | {mean}{cell} | {0 if e is None else e.n} | {_paper_cell(suite, env, m)} |")
+        alt = "".join(f" {a[m].text(d) if m in a else '—'} |" for a in alts.values())
+        lines.append(f"| {m} | {mean}{cell} | {0 if e is None else e.n} |{alt} {_paper_cell(suite, env, m)} |")
     return lines + [""]
 
 
@@ -776,19 +798,42 @@ def claim_seeds(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[s
     return min(ns, default=0)
 
 
-def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000) -> list[str]:
+ALT_STATS = {"det": (("last 5 evals", "eval_det_last5"), ("stochastic eval", "eval_stoch")),
+             "stoch": (("deterministic eval", "eval_det"), ("last 5 evals (det)", "eval_det_last5"))}
+
+
+def alt_scores(suite: Suite, scores) -> dict[str, Any]:
+    """The scores again under the statistics beside the declared one (``suite.score_eval``): the
+    mean of each seed's last ``LAST_EVALS`` deterministic evaluations and the other evaluation
+    (stochastic or deterministic), where any row has them. name -> scores frame."""
+    out = {}
+    for name, col in ALT_STATS[suite.score_eval]:
+        if len(scores) and col in scores and np.isfinite(scores[col].to_numpy(np.float64)).any():
+            out[name] = scores.assign(score=scores[col])
+    return out
+
+
+def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
+                   alts: dict[str, tuple[dict, dict]] | None = None) -> list[str]:
     lines = ["## The paper's claims", "",
              "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
              "against it, and is inconclusive when they overlap. For a claim that one method beats "
              "another, P(a > b) is the probability that a run of a scores higher than a run of b "
-             "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie.", "",
+             "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie. The verdict reads "
+             "the declared score (the final evaluation); it is checked again under the mean of each "
+             f"seed's last {LAST_EVALS} evaluations and under the other evaluation policy, and a verdict "
+             "that changes between them says so.", "",
              "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
     for c in suite.claims:
         v, why = verdict(c, est, means, suite.envs)
         poi = claim_poi(c, scores, suite.envs, reps) if scores is not None else ""
         n = claim_seeds(c, est, means, suite.envs)
         seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
-        lines.append(f"| {c.text} | **{v}**{seeds} | {why} | {poi} |")
+        other = {name: verdict(c, a_est, a_means, suite.envs)[0] for name, (a_est, a_means) in (alts or {}).items()}
+        changed = {k: x for k, x in other.items() if x != v}
+        flip = ("; **changes with the statistic**: " + "; ".join(f"{k}: {x}" for k, x in changed.items())
+                if changed else ("; the same under " + " and ".join(other) if other else ""))
+        lines.append(f"| {c.text} | **{v}**{seeds}{flip} | {why} | {poi} |")
     return lines + [""]
 
 
@@ -804,12 +849,14 @@ def few_seeds_note(seeds: int) -> str:
 
 
 def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, command: str,
-                  not_run: str, reps: int = 2000) -> str:
-    """``out/RESULTS.md``; returns its path."""
+                  not_run: str, reps: int = 2000, figures: dict[str, list[str]] | None = None) -> str:
+    """``out/RESULTS.md``; returns its path. ``figures``: env -> figure files beside it."""
     est = estimates(scores, reps) if len(scores) else {}
     sp = spreads(scores) if len(scores) else {}
     done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # a split env once
     means = mean_iqm(scores, done, reps) if done else {}
+    alts = {name: (estimates(x, reps), mean_iqm(x, done, reps) if done else {})
+            for name, x in alt_scores(suite, scores).items()}
     lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
              + (f"; the GPU calls that ran it: `{suite.gpu_script}`" if suite.platform == "gpu" else "; on CPU")
@@ -828,44 +875,87 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
                                   or [suite.seeds])),
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
-    lines += claims_section(suite, est, means, scores, reps)
+    lines += claims_section(suite, est, means, scores, reps, alts)
     if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
         lines += mean_section(suite, done, means)
     lines += ["## Per env", ""]
     for env in suite.envs:
         lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,
-                             sp.get(env))
+                             sp.get(env), {name: a[0].get(env, {}) for name, a in alts.items()})
+        lines += [f"![{f}]({f})\n" for f in (figures or {}).get(env, [])]
     path = os.path.join(out, "RESULTS.md")
     runs.write_text(path, "\n".join(lines))
     return path
 
 
-# ---- the mechanistic figure -----------------------------------------------------------------
+# ---- the ratio figures ----------------------------------------------------------------------
 
 
-def ratio_figure(job: EnvJob, out_png: str, algos: Sequence[str] = ("ppo", "bppo")) -> str | None:
-    """The paper's Humanoid figure from our run: the episode return, the mean and the p99 of the
-    likelihood ratio r over training, for ``algos`` (median across seeds, interquartile band).
-    Returns the PNG's path, or None if the run has not finished or lacks those algos."""
-    if job.status != "finished":
+def _env_curves(jobs: Sequence[EnvJob], env: str):
+    """The per-update curves of ``env``'s finished programs (metrics.csv, else the committed
+    curves.csv.gz), or None where none has them."""
+    dirs = [j.run_dir for j in jobs if j.env == env and j.status == "finished"]
+    if not dirs:
         return None
-    df = runs.read_metrics(job.run_dir)
-    if "hp_algo" not in df.columns or not set(algos) <= set(df["hp_algo"]):
+    curves = report.load(dirs).curves
+    return curves if len(curves) else None
+
+
+def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
+    for algo in algos:
+        g = df[df["algo"] == algo].groupby("env_steps")[metric]
+        q = g.quantile([0.25, 0.5, 0.75]).unstack()
+        ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo))
+        ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25)
+
+
+def _seeds_text(df, algos: Sequence[str]) -> str:
+    n = sorted({int(df[df["algo"] == a]["seed"].nunique()) for a in algos})
+    return f"{n[0]} seeds per algo" if len(n) == 1 else f"{n[0]}-{n[-1]} seeds per algo"
+
+
+def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
+    """The paper's appendix ratio figure from our runs of ``env``: p99, max, mean and min of the
+    likelihood ratio r per update over training, one line per algo (median across seeds,
+    interquartile band). Returns the PNG's path, or None without the ratio columns."""
+    if curves is None or not set(report.RATIO_METRICS) <= set(curves.columns):
+        return None
+    algos = [a for a in suite.algos if a in set(curves["algo"])]
+    plt = report._plt()
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
+    for ax, metric in zip(axes, ("ratio_p99", "ratio_max", "ratio_mean", "ratio_min")):
+        _band(ax, curves, metric, algos)
+        ax.set_title(metric.replace("ratio_", "") + " of r over the update's samples")
+        ax.set_xlabel("env steps per seed")
+        if metric == "ratio_max":
+            ax.set_yscale("log")
+    axes[0].legend()
+    steps = int(curves["env_steps"].max())
+    fig.suptitle(f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
+                 "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+def mechanism_figure(suite: Suite, env: str, curves, out_png: str,
+                     algos: Sequence[str] = ("ppo", "bppo")) -> str | None:
+    """The paper's Humanoid figure from our run: the episode return, the mean and the p99 of r
+    over training for ``algos`` (median across seeds, interquartile band). None where the curves
+    lack those algos."""
+    if curves is None or not set(algos) <= set(curves["algo"]):
         return None
     plt = report._plt()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, (metric, title) in zip(axes, (("episode_return", "return (training episodes)"),
                                           ("ratio_mean", "mean r"), ("ratio_p99", "p99 of r"))):
-        for algo in algos:
-            g = df[df["hp_algo"] == algo].groupby("env_steps")[metric]
-            q = g.quantile([0.25, 0.5, 0.75]).unstack()
-            ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo))
-            ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25)
+        _band(ax, curves, metric, algos)
         ax.set_title(title)
         ax.set_xlabel("env steps per seed")
     axes[0].legend()
-    n = df["seed"].nunique()
-    fig.suptitle(f"{job.env}: {n} seeds, median and interquartile range across seeds")
+    fig.suptitle(f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
+                 f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
     fig.tight_layout()
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
@@ -902,23 +992,68 @@ def _split(x: str | None) -> list[str] | None:
 
 def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_run: str,
               log: Callable[[str], None] = print, reps: int = 2000) -> str:
-    """scores.csv, report/, the figure and RESULTS.md from the finished envs."""
+    """scores.csv, report/, the ratio figures and RESULTS.md from the finished envs, from the
+    committed files alone (summary.json, eval.csv, curves.csv.gz; a run's metrics.csv, where it is
+    here, first refreshes its curves.csv.gz). All or nothing: everything is built in a temporary
+    directory beside ``out`` and moved into place only once all of it is written."""
     os.makedirs(out, exist_ok=True)
-    scores = collect_scores(jobs, suite.score_eval, suite.env_ids)
-    write_scores(scores, os.path.join(out, "scores.csv"))
     done = [j for j in jobs if j.status == "finished"]
-    # one report per program set: an alias key's runs (another budget of an env) get their own
-    for key in [None] + [k for k in suite.env_ids if any(j.env == k for j in done)]:
-        dirs = [j.run_dir for j in done if (j.env == key if key else j.env not in suite.env_ids)]
-        if dirs:
-            report.write_report(dirs, os.path.join(out, "report", *([key] if key else [])), baseline="ppo", reps=reps)
-    if suite.name == "mujoco":
-        fig = next((f for f in (ratio_figure(j, os.path.join(out, "humanoid_ratios.png"))
-                                for j in jobs if j.env == "humanoid") if f), None)
-        log(f"figure: {fig}" if fig else "figure: humanoid (ppo, bppo) has not finished")
-    path = write_results(suite, jobs, out, scores, command, not_run, reps)
+    for j in done:
+        report.write_curves(j.run_dir)
+    scores = collect_scores(jobs, suite.score_eval, suite.env_ids)
+    tmp = tempfile.mkdtemp(prefix=".summarize-", dir=out)
+    try:
+        write_scores(scores, os.path.join(tmp, "scores.csv"))
+        # one report per program set: an alias key's runs (another budget of an env) get their own
+        for key in [None] + [k for k in suite.env_ids if any(j.env == k for j in done)]:
+            dirs = [j.run_dir for j in done if (j.env == key if key else j.env not in suite.env_ids)]
+            if dirs:
+                report.write_report(dirs, os.path.join(tmp, "report", *([key] if key else [])),
+                                    baseline="ppo", reps=reps, log=log)
+        figures = _ratio_figures(suite, done, tmp, out, log) if suite.name == "mujoco" else {}
+        write_results(suite, jobs, tmp, scores, command, not_run, reps, figures)
+        for name in sorted(os.listdir(tmp)):
+            _replace(os.path.join(tmp, name), os.path.join(out, name))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    path = os.path.join(out, "RESULTS.md")
     log(f"wrote {path}")
     return path
+
+
+def _ratio_figures(suite: Suite, done: Sequence[EnvJob], tmp: str, out: str,
+                   log: Callable[[str], None]) -> dict[str, list[str]]:
+    """env -> its figure files (names in ``out``): ``ratios_<env>.png`` for every env with
+    curves, and humanoid's mechanistic figure, kept as committed where its curves are not here."""
+    figures: dict[str, list[str]] = {}
+    for env in dict.fromkeys(j.env for j in done):
+        curves = _env_curves(done, env)
+        if ratio_figure(suite, env, curves, os.path.join(tmp, f"ratios_{env}.png")):
+            figures.setdefault(env, []).append(f"ratios_{env}.png")
+        elif os.path.isfile(os.path.join(out, f"ratios_{env}.png")):
+            figures.setdefault(env, []).append(f"ratios_{env}.png")
+        else:
+            log(f"figure: {env} has no per-update curves here (neither metrics.csv nor {report.CURVES_FILE})")
+        if env == "humanoid":
+            mech = "humanoid_ratios.png"
+            if mechanism_figure(suite, env, curves, os.path.join(tmp, mech)) or os.path.isfile(os.path.join(out, mech)):
+                figures.setdefault(env, []).insert(0, mech)
+    return figures
+
+
+def _replace(src: str, dst: str) -> None:
+    """Move ``src`` over ``dst`` (a file, or a directory replaced whole)."""
+    if os.path.isdir(src):
+        old = None
+        if os.path.exists(dst):
+            old = dst + ".old"
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(dst, old)
+        os.replace(src, dst)
+        if old:
+            shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(src, dst)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -45,6 +45,7 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import functools
+import gzip
 import io
 import json
 import math
@@ -69,6 +70,12 @@ REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
 RATIO_METRICS = ("ratio_mean", "ratio_p99", "ratio_max", "ratio_min")
 TRUST_METRICS = ("clip_frac", "kl", "bc", "h2")
 LOSS_METRICS = ("policy_loss", "value_loss", "entropy", "penalty")
+# curves.csv.gz: the committed form of a run's metrics.csv (results/ leaves metrics.csv out):
+# the columns every figure here draws, at most CURVE_POINTS updates per row
+CURVES_FILE = "curves.csv.gz"
+CURVE_COLUMNS = (("episode_return", "episode_length") + RATIO_METRICS + ("logr_max", "logr_min")
+                 + TRUST_METRICS + LOSS_METRICS + ("explained_var", "grad_norm", "nonfinite"))
+CURVE_POINTS = 200
 AGGREGATE_NAMES = ("Median", "IQM", "Mean", "Optimality Gap")
 # configuration values that never distinguish methods
 _NOT_METHOD_KEYS = {"env", "algo", "seed", "seeds", "run_dir", "runs_root", "updates_per_chunk",
@@ -155,6 +162,30 @@ def _read_csv(path: str, required: Sequence[str], cut: list[str] | None = None):
     return df
 
 
+def write_curves(run_dir: str, points: int = CURVE_POINTS) -> str | None:
+    """``run_dir/curves.csv.gz`` from its metrics.csv: every row's updates (evenly thinned to at
+    most ``points`` per row, the first and last kept), the id columns and ``CURVE_COLUMNS``, 5
+    significant digits. The report reads it where metrics.csv is absent (a fresh clone of
+    results/). Returns its path, or None without a metrics.csv. Written all or nothing."""
+    mpath = os.path.join(run_dir, "metrics.csv")
+    if not os.path.exists(runs.csv_path(mpath)):
+        return None
+    df = _read_csv(mpath, ("seed", "update", "env_steps"))
+    ids = [c for c in df.columns if c in ("row", "seed", "update", "env_steps") or c.startswith("hp_")]
+    df = df[ids + [c for c in CURVE_COLUMNS if c in df.columns]]
+    updates = np.sort(df["update"].unique())
+    if len(updates) > points:  # the same updates for every row: curves stay comparable
+        keep = updates[np.unique(np.round(np.linspace(0, len(updates) - 1, points)).astype(int))]
+        df = df[df["update"].isin(keep)]
+    path = os.path.join(run_dir, CURVES_FILE)
+    text = df.to_csv(index=False, lineterminator="\n", float_format="%.5g")
+    tmp = path + ".tmp"
+    with gzip.GzipFile(tmp, "wb", mtime=0) as f:  # mtime 0: the same data, the same bytes
+        f.write(text.encode())
+    os.replace(tmp, path)
+    return path
+
+
 def _row_table(summary: dict, path: str) -> list[dict]:
     """``summary['rows']`` (sweeps), else one row per seed with no swept hyperparameters."""
     if "rows" in summary:
@@ -223,7 +254,10 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
         cut: list[str] = []  # notes of CSVs cut off mid-line
         # a committed run may hold eval.csv and summary.json without its per-update metrics.csv
         # (docs/paper.md): its scores load; it has no training curves
+        # (docs/paper.md): its scores load; its curves come from curves.csv.gz where committed
         mpath = os.path.join(rd, "metrics.csv")
+        if not os.path.exists(runs.csv_path(mpath)) and os.path.isfile(os.path.join(rd, CURVES_FILE)):
+            mpath = os.path.join(rd, CURVES_FILE)
         metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
                    if os.path.exists(runs.csv_path(mpath)) or not os.path.isfile(os.path.join(rd, "eval.csv"))
                    else None)
@@ -575,7 +609,8 @@ def smoothed(df, metric: str, window: int, x: str = "env_steps"):
 
 
 def _env_title(env: str) -> str:
-    return ENVS[env].paper_name if env in ENVS else env
+    """The env that ran (``EnvInfo.label``: Brax's ``humanoid`` is not ``Humanoid-v5``)."""
+    return ENVS[env].label if env in ENVS else env
 
 
 BAND = "IQM across seeds; shaded: interquartile range (25th-75th percentile) across seeds"

@@ -30,6 +30,15 @@ class EnvInfo(NamedTuple):
     obs_shape: tuple[int, ...] = ()  # (): a vector; frames: (H, W, C)
 
     @property
+    def label(self) -> str:
+        """What ran, for figures and tables: the source's own id with the source named where it
+        is a port (Brax's humanoid is not Gymnasium's Humanoid-v5, whose name ``paper_name`` is)."""
+        port = {"brax": "Brax MJX", "playground": "Playground MJX", "gymnax": "gymnax"}.get(self.source)
+        if self.source == "procgen":
+            return f"Procgen {self.env_id}"
+        return f"{self.env_id} ({port})" if port else self.env_id
+
+    @property
     def pixels(self) -> bool:
         """Whether the observations are frames [H, W, C] (a CNN torso's input)."""
         return len(self.obs_shape) == 3
