@@ -722,7 +722,7 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
         s = runs.read_summary(j.run_dir)
         lines.append(f"- `{os.path.relpath(j.run_dir, os.path.dirname(os.path.dirname(j.run_dir)))}`: "
                      f"{', '.join(j.algos)}; {j.steps:,} env steps per row, "
-                     f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device', '?')}, "
+                     f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device_kind') or s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
     d = _digits(suite, env)
     ours = "ours: mean ± std | " if suite.paper_std else ""

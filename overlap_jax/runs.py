@@ -35,6 +35,7 @@ import json
 import logging
 import os
 import platform
+import subprocess
 import re
 import shutil
 import sys
@@ -408,6 +409,26 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             pass
     return out
+
+
+def source_commit() -> str | None:
+    """The overlap_jax commit that runs: ``$OVERLAP_JAX_COMMIT`` where set (a copy of the
+    checkout without .git, as on a device machine: the caller knows the commit it sent), else
+    ``git rev-parse HEAD`` beside the package, with ``+dirty`` for uncommitted changes to
+    tracked files; None where neither tells."""
+    if os.environ.get("OVERLAP_JAX_COMMIT"):
+        return os.environ["OVERLAP_JAX_COMMIT"]
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", root, "diff", "--quiet", "HEAD", "--"], capture_output=True,
+                               timeout=10).returncode != 0
+        return head.stdout.strip() + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
