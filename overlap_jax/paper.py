@@ -148,6 +148,16 @@ MUJOCO = Suite(
             Claim("BTRPO beats TRPO on Ant, HalfCheetah, Hopper and Walker2d", "gt", "btrpo", "trpo_kl",
                   ("ant", "halfcheetah", "hopper", "walker2d"))),
     throughput={"humanoid": (951_882.0, "H100, 9 rows, 2026-12-13 (BENCHMARKS.md)")},
+    env_notes={"ant": (
+        "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
+        "per step for staying healthy, so a deterministic policy that stands scores close to its "
+        "episode length: every method's first evaluation is a standing policy (the 'over training' "
+        "table below: first det eval ≈ its episode length). As the policies start to move, their "
+        "training and stochastic returns rise and their deterministic episodes shorten, so the final "
+        "deterministic score falls for every method; its ranking rests on that transition. Our PPO "
+        "also trails brax.training's PPO on ant: 639.2 ± 82.2 against 788.5 ± 77.9 (3 seeds each, "
+        "deterministic evaluation at 6M steps, H100, 2026-12-14, BENCHMARKS.md); brax's PPO has not "
+        "been run at this 10M layout.")},
 )
 
 DMC = Suite(
@@ -545,7 +555,10 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collectio
     groups = [[j for j in done if j.env not in aliases]] + [[j for j in done if j.env == k] for k in sorted(aliases)]
     loaded = [report.load([j.run_dir for j in g], eval) for g in groups if g]
     scores = pd.concat([r.scores for r in loaded], ignore_index=True)
-    scores["eval_det_last5"] = _last_evals_mean(pd.concat([r.evals for r in loaded], ignore_index=True), scores)
+    evals = pd.concat([r.evals for r in loaded], ignore_index=True)
+    scores["eval_det_last5"] = _last_evals_mean(evals, scores)
+    for col, v in _first_last(evals, scores).items():
+        scores[col] = v
     scores["env"] = scores["run"].map({j.run_dir: j.env for j in done})  # the suite's key (aliases too)
     runs_of = scores.groupby(["env", "method"])["run"].nunique()
     if (runs_of > 1).any():
@@ -567,6 +580,22 @@ def _last_evals_mean(evals, scores) -> np.ndarray:
     last = (evals.sort_values("update").groupby(["run", "row"])["return_det"]
             .apply(lambda x: float(x.tail(LAST_EVALS).mean())))
     return np.array([last.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
+
+
+def _first_last(evals, scores) -> dict[str, np.ndarray]:
+    """Per scores row: its first deterministic evaluation's return and episode length and its
+    last evaluation's episode length (``first_det``, ``first_len``, ``last_len``; NaN where
+    eval.csv lacks them): how far a seed's score moved over training."""
+    out = {}
+    for name, col, pick in (("first_det", "return_det", "head"), ("first_len", "length_det", "head"),
+                            ("last_len", "length_det", "tail")):
+        if not len(evals) or col not in evals.columns:
+            out[name] = np.full(len(scores), np.nan)
+            continue
+        g = evals.sort_values("update").groupby(["run", "row"])[col]
+        v = (g.first() if pick == "head" else g.last())
+        out[name] = np.array([v.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
+    return out
 
 
 def write_scores(scores, path: str) -> None:
@@ -707,7 +736,7 @@ def _digits(suite: Suite, env: str) -> int:
 
 def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, Estimate],
                 not_run: str, spread: dict[str, tuple[float, float]] | None = None,
-                alts: dict[str, dict[str, Estimate]] | None = None) -> list[str]:
+                alts: dict[str, dict[str, Estimate]] | None = None, scores=None) -> list[str]:
     """One env's table: every method's IQM [95% CI] (healthy rows) beside the paper's number;
     with ``suite.paper_std``, our mean ± std (``spread``) too; ``alts``: the IQMs under the
     other statistics (``alt_scores``), a column each after the declared one."""
@@ -738,6 +767,35 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
             mean = ("—" if math.isnan(mu) else f"{mu:.{d}f} ± {sd:.{d}f}") + " | "
         alt = "".join(f" {a[m].text(d) if m in a else '—'} |" for a in alts.values())
         lines.append(f"| {m} | {mean}{cell} | {0 if e is None else e.n} |{alt} {_paper_cell(suite, env, m)} |")
+    return lines + [""] + trajectory_table(scores, env, methods(suite, env), d)
+
+
+def trajectory_table(scores, env: str, ms: Sequence[str], d: int = 1) -> list[str]:
+    """How the scores moved over training, per method (medians across the healthy seeds): the
+    first and the final deterministic evaluation with their episode lengths, the final
+    stochastic evaluation and the final training-episode return. Empty without evaluations."""
+    if scores is None or "first_det" not in scores:
+        return []
+    ok = scores[(scores["status"] == "ok") & (scores["env"] == env)]
+    if not len(ok) or not np.isfinite(ok["first_det"].to_numpy(np.float64)).any():
+        return []
+
+    def med(g, c):
+        x = g[c].to_numpy(np.float64)
+        x = x[np.isfinite(x)]
+        return f"{np.median(x):.{d}f}" if len(x) else "—"
+
+    lines = ["Over training (medians across seeds): deterministic evaluation return (episode length) at "
+             "the first and the final evaluation, the final stochastic evaluation, and the final "
+             "training-episode return.", "",
+             "| method | first det eval | final det eval | final stoch eval | final training return |",
+             "|---|---|---|---|---|"]
+    for m in ms:
+        g = ok[ok["method"] == m]
+        if not len(g):
+            continue
+        lines.append(f"| {m} | {med(g, 'first_det')} ({med(g, 'first_len')} steps) | {med(g, 'eval_det')} "
+                     f"({med(g, 'last_len')} steps) | {med(g, 'eval_stoch')} | {med(g, 'final_return')} |")
     return lines + [""]
 
 
@@ -881,7 +939,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     lines += ["## Per env", ""]
     for env in suite.envs:
         lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,
-                             sp.get(env), {name: a[0].get(env, {}) for name, a in alts.items()})
+                             sp.get(env), {name: a[0].get(env, {}) for name, a in alts.items()}, scores)
         lines += [f"![{f}]({f})\n" for f in (figures or {}).get(env, [])]
     path = os.path.join(out, "RESULTS.md")
     runs.write_text(path, "\n".join(lines))

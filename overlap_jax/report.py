@@ -366,9 +366,13 @@ def _method_labels(scores) -> list[str]:
     return labels
 
 
+BEST_RUN = "best_run"  # a reference max: the best scored row of the env among the runs loaded
+
+
 def load_reference(path: str | None = None) -> dict[str, dict]:
     """Per-env ``{"min", "max", "min_source", "max_source"}`` from the reference-score YAML;
-    envs whose ``max`` is null are left out."""
+    envs whose ``max`` is null are left out; ``max: best_run`` stays a string until
+    ``resolve_reference`` sets it from the scores being normalised."""
     path = path or REFERENCE_FILE
     try:
         with open(path) as f:
@@ -386,10 +390,33 @@ def load_reference(path: str | None = None) -> dict[str, dict]:
         if ref["max"] is None or ref["min"] is None:
             continue
         lo, hi = ref["min"], ref["max"]
+        if hi == BEST_RUN:  # resolved against the loaded scores (resolve_reference)
+            if not isinstance(lo, (int, float)) or isinstance(lo, bool):
+                raise ConfigError(f"{path}: env {env!r} needs a number min, got {lo!r}")
+            out[env] = {"min": float(lo), "max": BEST_RUN, "min_source": ref.get("min_source", ""),
+                        "max_source": ref.get("max_source", "")}
+            continue
         if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi)) or not lo < hi:
             raise ConfigError(f"{path}: env {env!r} needs numbers min < max, got {lo!r}, {hi!r}")
         out[env] = {"min": float(lo), "max": float(hi), "min_source": ref.get("min_source", ""),
                     "max_source": ref.get("max_source", "")}
+    return out
+
+
+def resolve_reference(ref: Mapping[str, dict], scores) -> dict[str, dict]:
+    """``ref`` with every ``max: best_run`` replaced by the best scored row of that env in
+    ``scores`` (the env's own scale: a port such as Brax's humanoid has no published score of
+    its own task); an env whose best row does not beat its ``min`` is left out."""
+    out = {}
+    ok = scores[scored_mask(scores)] if len(scores) else scores
+    for env, r in ref.items():
+        if r["max"] != BEST_RUN:
+            out[env] = dict(r)
+            continue
+        x = ok[ok["env"] == env]["score"].to_numpy(np.float64) if len(ok) else np.array([])
+        if len(x) and float(x.max()) > r["min"]:
+            out[env] = {**r, "max": float(x.max()),
+                        "max_source": f"the best seed of any method in these runs ({r['max_source']})"}
     return out
 
 
@@ -516,6 +543,7 @@ def score_matrices(scores, reference: Mapping[str, dict], methods: Sequence[str]
     used. Returns ``(matrices, envs used, notes)``.
     """
     notes = []
+    reference = resolve_reference(reference, scores)  # max: best_run -> this frame's best row
     all_envs = list(dict.fromkeys(scores["env"]))
     envs = [e for e in (envs or all_envs) if e in all_envs]
     unref = [e for e in envs if e not in reference]
@@ -885,7 +913,7 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
     for t in (t for r in res.runs for t in r.get("truncated") or ()):
         print(f"overlap_jax.report: warning: {t}; reported without that line, and not as complete",
               file=sys.stderr)
-    ref = load_reference(reference)
+    ref = resolve_reference(load_reference(reference), res.scores)
     if not isinstance(reps, int) or reps < 10:
         raise ConfigError(f"--reps must be an integer >= 10, got {reps!r}")
     if not isinstance(smooth, int) or smooth < 1:

@@ -21,30 +21,30 @@ envs:
     min_source: "random policy, 1000 episodes (experiments/random_scores.py)"
     max: 1
     max_source: "largest return: reward 1 only on reaching the goal (Gymnasium FrozenLake-v1 docs)"
-  # MuJoCo on Brax (MJX). max: the best per-env IQM of the table "MuJoCo IQM scores" in the paper
-  # ("Trust Regions Sell, But Who's Buying? Overlap Geometry ...", Gymnasium -v5
-  # tasks, 9 seeds); Brax's tasks are close to but not the same as Gymnasium's, so a normalised
-  # score of 1 means "as good as the paper's best on the Gymnasium task", not an upper bound.
+  # MuJoCo on Brax (MJX). max: best_run, the best seed of any method in the runs being reported:
+  # Brax's tasks are not Gymnasium's -v5 tasks (other rewards, termination and episode lengths),
+  # so the paper's Gymnasium scores are no scale for them (normalised by those, our Brax returns
+  # came out above 1, meaninglessly); a normalised score of 1 is "as good as our best run".
   ant:
     min: -17.55
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
-    max: 1470.8
-    max_source: "paper, MuJoCo IQM table: PPO on Ant-v5"
+    max: best_run
+    max_source: "no published score of the Brax task"
   halfcheetah:
     min: -283.5
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
-    max: 3856.3
-    max_source: "paper, MuJoCo IQM table: BPPO on HalfCheetah-v5"
+    max: best_run
+    max_source: "no published score of the Brax task"
   hopper:
     min: 15.45
     min_source: "random policy, 32 episodes (experiments/random_scores.py)"
-    max: 1321.6
-    max_source: "paper, MuJoCo IQM table: BPPO on Hopper-v5"
+    max: best_run
+    max_source: "no published score of the Brax task"
   humanoid:
     min: 114.8
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
-    max: 1099.2
-    max_source: "paper, MuJoCo IQM table: BPPO on Humanoid-v5"
+    max: best_run
+    max_source: "no published score of the Brax task"
   inverted_pendulum:
     min: 6.0
     min_source: "random policy, 32 episodes (experiments/random_scores.py)"
@@ -53,8 +53,8 @@ envs:
   walker2d:
     min: 0.58
     min_source: "random policy, 16 episodes (experiments/random_scores.py)"
-    max: 2697.3
-    max_source: "paper, MuJoCo IQM table: BPPO on Walker2d-v5"
+    max: best_run
+    max_source: "no published score of the Brax task"
   # DM Control on MuJoCo Playground: every per-step reward lies in [0, 1] and episodes last
   # 1000 steps, so 1000 is the largest return (Tassa et al. 2018, DeepMind Control Suite).
   cartpole_swingup:
