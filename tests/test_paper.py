@@ -263,3 +263,58 @@ def test_procgen_table_is_the_papers_mean_and_std_beside_ours(capsys, tmp_path):
     for env in s.envs:
         assert f"  {env}: 4 algos x 3 seeds = 12 rows x 25,000,000 steps = 300,000,000 env steps [new]" in out
     assert "updates_per_chunk=25" in out and not os.listdir(tmp_path)
+
+
+def _committed_copy(suite: str, dst) -> str:
+    """The committed files of results/paper/<suite> (git ls-files: no metrics.csv, no
+    checkpoints), copied to ``dst``: what a fresh clone holds."""
+    import shutil
+    import subprocess
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    src = os.path.join("results", "paper", suite)
+    files = subprocess.run(["git", "-C", root, "ls-files", src], capture_output=True, text=True,
+                           check=True).stdout.split()
+    if not files:
+        pytest.skip(f"{src} is not in a git checkout here")
+    for f in files:
+        target = os.path.join(str(dst), os.path.relpath(f, src))
+        os.makedirs(os.path.dirname(target), exist_ok=True)
+        shutil.copy(os.path.join(root, f), target)
+    return str(dst)
+
+
+@pytest.mark.slow
+def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeypatch):
+    """A fresh clone's `paper mujoco --summarize`: from summary.json, eval.csv and curves.csv.gz
+    alone it writes every table and figure (the ratio figure of each env with curves, humanoid's
+    committed mechanistic figure kept); and a failure while writing leaves the outputs as they
+    were (everything is built aside, then moved into place)."""
+    out = _committed_copy("mujoco", tmp_path / "mujoco")
+    assert not any(f == "metrics.csv" for _, _, fs in os.walk(out) for f in fs)
+    assert paper.main(["mujoco", "--summarize", "--out", out, "--reps", "50"]) == 0
+    text = open(os.path.join(out, "RESULTS.md")).read()
+    scores = pd.read_csv(os.path.join(out, "scores.csv"))
+    finished = sorted(set(scores.env))
+    assert {"ant", "humanoid", "inverted_pendulum"} <= set(finished)
+    assert (scores.groupby(["env", "algo"]).size() == 9).all()  # 9 seeds of every cell
+    for env in finished:
+        sec = text[text.index(f"### {env}"):]
+        assert "| last 5 evals: IQM [95% CI] | stochastic eval: IQM [95% CI] |" in sec.split("###")[1]
+        if os.path.isfile(os.path.join(out, f"ratios_{env}.png")):
+            assert f"![ratios_{env}.png](ratios_{env}.png)" in text
+    assert os.path.isfile(os.path.join(out, "ratios_ant.png"))
+    assert "![humanoid_ratios.png](humanoid_ratios.png)" in text
+    report_md = open(os.path.join(out, "report", "report.md")).read()
+    assert "ratio_diagnostics.png" in report_md  # curves from curves.csv.gz, not dropped
+    for link in [x.split(")")[0] for x in report_md.split("](figures/")[1:]]:
+        assert os.path.isfile(os.path.join(out, "report", "figures", link)), link
+    before = {p: open(os.path.join(out, p), "rb").read() for p in ("RESULTS.md", "scores.csv", "report/report.md")}
+
+    def boom(*a, **k):
+        raise OSError("disk full (test)")
+
+    monkeypatch.setattr(paper, "write_results", boom)
+    with pytest.raises(OSError):
+        paper.summarize(paper.MUJOCO, paper.discover(paper.MUJOCO, out), out, "test", "not run")
+    assert {p: open(os.path.join(out, p), "rb").read() for p in before} == before
+    assert not [x for x in os.listdir(out) if x.startswith(".summarize-")]
