@@ -58,8 +58,9 @@ suite=${SUITE:?SUITE=mujoco|dmc}; envs=${ENVS:?ENVS=env,env}; out=results/paper/
 tag=${envs//,/_}${ARGS:+_${ARGS//[^a-z_,]/}}; log=$out/train_$tag.log
 nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 5 > $out/gpu_memory_$tag.csv 2>&1 &
 smi=$!
+# --call-limit: refused at once (exit 2) where the measured throughput says it cannot finish
 timeout ${TIMEOUT:-560} python3 -m overlap_jax.paper $suite --envs $envs --out $out --train-only \
-  ${ARGS:-} progress=true > $log 2>&1
+  --call-limit ${TIMEOUT:-560} ${ARGS:-} progress=true > $log 2>&1
 rc=$?
 kill $smi 2>/dev/null
 grep -v -i warn $log | grep -v "^  update" | tail -40

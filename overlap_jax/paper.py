@@ -147,7 +147,11 @@ MUJOCO = Suite(
             Claim("PPO has the best IQM on Ant (1470.8)", "best", "ppo", envs=("ant",)),
             Claim("BTRPO beats TRPO on Ant, HalfCheetah, Hopper and Walker2d", "gt", "btrpo", "trpo_kl",
                   ("ant", "halfcheetah", "hopper", "walker2d"))),
-    throughput={"humanoid": (951_882.0, "H100, 9 rows, 2026-12-13 (BENCHMARKS.md)")},
+    # measured at the rows the plan runs (an 18-row half of a 36-row env: --algos); a 36-row
+    # program was slower per step on ant (667k against 735k, 2026-12-24)
+    throughput={"humanoid": (540_503.0, "H100, 18 rows, 2026-12-21 (its summary.json)"),
+                "ant": (734_646.0, "H100, 18 rows, 2026-12-24 (its summary.json)"),
+                "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)")},
     env_notes={"ant": (
         "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
         "per step for staying healthy, so a deterministic policy that stands scores close to its "
@@ -481,6 +485,34 @@ def _check_number(x: float, name: str) -> None:
         raise ConfigError(f"{name} must be a positive number, got {x!r}")
 
 
+COMPILE_S = 60.0  # a paper program's compile on the H100 (31-66 s measured, 2026-12-21/24)
+
+
+def estimate_s(suite: Suite, job: EnvJob) -> float | None:
+    """The job's wall time in seconds (training at the measured throughput, plus ``COMPILE_S``),
+    or None where its env's throughput was not measured. A throughput is per program: a job of
+    another row count is scaled linearly by rows, which GPU programs beat (more rows fill the
+    card better) up to the memory limit, so the estimate errs long."""
+    if job.env not in suite.throughput:
+        return None
+    sps, _ = suite.throughput[job.env]
+    return job.rows * job.steps / sps + COMPILE_S
+
+
+def check_call_limit(suite: Suite, jobs: Sequence[EnvJob], limit_s: float, margin: float = 0.9) -> None:
+    """``ConfigError`` (one line) where the programs still to train cannot finish within
+    ``margin`` of ``limit_s`` (a device call's time): split the env with --algos, or give it a
+    call of its own. Jobs without a measured throughput pass, with no promise."""
+    todo = [j for j in jobs if j.status in ("new", "resume", "incomplete")]
+    est = [(j, estimate_s(suite, j)) for j in todo]
+    total = sum(e for _, e in est if e is not None)
+    if total > margin * limit_s:
+        parts = ", ".join(f"{j.env} {len(j.algos)} algos x {job_seeds(suite, j)} seeds ~{e:.0f} s"
+                          for j, e in est if e is not None)
+        raise ConfigError(f"the programs to train need ~{total:.0f} s ({parts}) against a call limit of "
+                          f"{limit_s:.0f} s (x{margin} margin); train fewer envs, or split an env with --algos")
+
+
 def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
     """The plan as text: per env its rows, steps and status, and the wall time estimated from
     a measured throughput where the suite has one."""
@@ -490,7 +522,8 @@ def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
         est = ""
         if j.env in suite.throughput:
             sps, where = suite.throughput[j.env]
-            est = f", ~{total / sps / 60:.1f} min of training at {sps:,.0f} steps/s ({where})"
+            est = (f", ~{total / sps / 60:.1f} min of training at {sps:,.0f} steps/s ({where}); "
+                   f"~{estimate_s(suite, j):.0f} s with compile")
         ent = f" x {len(suite.ent_coefs)} entropies" if suite.ent_coefs else ""
         seeds = job_seeds(suite, j)
         lines.append(f"  {j.env}: {len(j.algos)} algos{ent} x {seeds} seeds = {j.rows} rows x "
@@ -750,7 +783,8 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
     for j in done:
         s = runs.read_summary(j.run_dir)
         lines.append(f"- `{os.path.relpath(j.run_dir, os.path.dirname(os.path.dirname(j.run_dir)))}`: "
-                     f"{', '.join(j.algos)}; {j.steps:,} env steps per row, "
+                     f"{', '.join(j.algos)}; {int(s.get('env_steps_per_seed') or j.steps):,} env steps per row "
+                     f"(asked: {j.steps:,}), "
                      f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device_kind') or s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
     d = _digits(suite, env)
@@ -1036,6 +1070,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--train-only", action="store_true",
                    help="train, then stop without writing scores/report/RESULTS.md (GPU calls)")
     p.add_argument("--restart", action="store_true", help="retrain envs left without a checkpoint")
+    p.add_argument("--call-limit", type=float, metavar="S",
+                   help="refuse (exit 2) unless the programs to train fit in S seconds at their measured "
+                        "throughput (a device call's time; the dry run prints each estimate)")
     p.add_argument("--not-run-reason", default="no finished run under --out yet",
                    help="what RESULTS.md says for an env that has not been run")
     p.add_argument("--reps", type=int, default=2000,
@@ -1130,6 +1167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for j in jobs:  # every program composes and validates before anything trains
             config_lib.load(list(j.overrides))
         print(describe(suite, jobs))
+        if a.call_limit is not None and not a.summarize:
+            check_call_limit(suite, jobs, a.call_limit)
         if a.dry_run:
             return
         command = "python -m overlap_jax.paper " + shlex.join(argv if argv is not None else sys.argv[1:])

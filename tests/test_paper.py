@@ -318,3 +318,18 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
         paper.summarize(paper.MUJOCO, paper.discover(paper.MUJOCO, out), out, "test", "not run")
     assert {p: open(os.path.join(out, p), "rb").read() for p in before} == before
     assert not [x for x in os.listdir(out) if x.startswith(".summarize-")]
+
+
+def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
+    """--call-limit: ant's 36 rows x 10M at the measured 734,646 steps/s need ~550 s with compile,
+    over 0.9 of a 560 s call; one 18-row half (~305 s) fits; an env without a measured throughput
+    passes."""
+    out = str(tmp_path)
+    whole = paper.plan(paper.MUJOCO, out, ["ant"])
+    est = paper.estimate_s(paper.MUJOCO, whole[0])
+    assert est == pytest.approx(36 * 10_000_000 / 734_646 + paper.COMPILE_S)
+    with pytest.raises(paper.ConfigError, match=r"need ~550 s .* call limit of 560 s"):
+        paper.check_call_limit(paper.MUJOCO, whole, 560)
+    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["ant"], ["ppo", "bppo"]), 560)
+    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["walker2d"]), 560)
+    assert paper.main(["mujoco", "--envs", "ant", "--out", out, "--dry-run", "--call-limit", "560"]) == 2
