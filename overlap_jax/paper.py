@@ -702,21 +702,46 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
 # ---- the paper's claims ---------------------------------------------------------------------
 
 HOLDS, FAILS, OPEN, NOT_RUN = "holds at our budget", "does not hold", "inconclusive (the CIs overlap)", "not run"
+EQUAL = "equal in practice"  # the CIs separate against the claim by less than the env's margin
+# the practical margin: this fraction of an env's reference range (random policy to max,
+# conf/reference_scores.yaml; max: best_run is our best seed): a difference within it is none
+PRACTICAL_MARGIN = 0.01
 PARTIAL = "not decided"  # a claim about the mean over the suite's envs, with some of them not run
 
 
-def _above(a: Estimate, b: Estimate) -> str:
-    """HOLDS if a's CI lies wholly above b's, FAILS if b's lies wholly above a's, else OPEN."""
+def _above(a: Estimate, b: Estimate, margin: float = 0.0) -> str:
+    """HOLDS if a's CI lies wholly above b's, FAILS if b's lies wholly above a's (EQUAL where
+    b's IQM is within ``margin`` of a's), else OPEN."""
     if a.lo > b.hi:
         return HOLDS
     if b.lo > a.hi:
-        return FAILS
+        return EQUAL if b.iqm - a.iqm <= margin else FAILS
     return OPEN
 
 
+def margins(scores, frac: float = PRACTICAL_MARGIN) -> dict[str, float]:
+    """env -> ``frac`` of its reference range (``report.resolve_reference`` over ``scores``)."""
+    if not len(scores):
+        return {}
+    ref = report.resolve_reference(report.load_reference(), scores.assign(failed=scores["status"] != "ok"))
+    return {env: frac * (r["max"] - r["min"]) for env, r in ref.items()}
+
+
+def _combine(parts: Sequence[str]) -> str:
+    """One verdict from per-comparison ones: any FAILS fails; all HOLDS hold; EQUAL where every
+    part is EQUAL or HOLDS (at least one EQUAL); else OPEN."""
+    if FAILS in parts:
+        return FAILS
+    if all(p == HOLDS for p in parts):
+        return HOLDS
+    return EQUAL if all(p in (HOLDS, EQUAL) for p in parts) else OPEN
+
+
 def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
-            suite_envs: Sequence[str]) -> tuple[str, str]:
-    """(verdict, the numbers it rests on) for ``claim``."""
+            suite_envs: Sequence[str], margin: dict[str, float] | None = None) -> tuple[str, str]:
+    """(verdict, the numbers it rests on) for ``claim``; ``margin``: env -> the practical margin
+    (``margins``) under which a difference against the claim reads EQUAL (none: 0)."""
+    margin = margin or {}
     if claim.kind == "best":
         env = claim.envs[0]
         table = means if env == "mean" else est.get(env, {})
@@ -724,25 +749,26 @@ def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, 
             return NOT_RUN, f"{claim.a} or its rivals have no result on {env}"
         a = table[claim.a]
         rivals = {m: e for m, e in table.items() if m != claim.a}
-        parts = [_above(a, e) for e in rivals.values()]
+        parts = [_above(a, e, margin.get(env, 0.0)) for e in rivals.values()]
         best = max(table, key=lambda m: table[m].iqm)
         why = f"ours: {claim.a} {a.text()}; best is {best} ({table[best].text()})"
         ran = [e for e in suite_envs if e in est]
         if env == "mean" and len(ran) < len(suite_envs):  # a mean over some envs is not the claim's
             return f"{PARTIAL} ({len(ran)} of {len(suite_envs)} envs run)", f"over {', '.join(ran)} only: {why}"
-        if FAILS in parts:
-            return FAILS, why
-        return (HOLDS if all(p == HOLDS for p in parts) else OPEN), why
+        if EQUAL in parts:
+            why += f"; within the practical margin ({margin[env]:.3g}) of {claim.a}: " + ", ".join(
+                m for m, p in zip(rivals, parts) if p == EQUAL)
+        return _combine(parts), why
     envs = claim.envs or tuple(suite_envs)
     parts, why = [], []
     for env in envs:
         t = est.get(env, {})
         if claim.a not in t or claim.b not in t:
             return NOT_RUN, f"no result for {claim.a} and {claim.b} on {env}"
-        parts.append(_above(t[claim.a], t[claim.b]))
-        why.append(f"{env}: {claim.a} {t[claim.a].text()} vs {claim.b} {t[claim.b].text()}")
-    v = FAILS if FAILS in parts else HOLDS if all(p == HOLDS for p in parts) else OPEN
-    return v, "; ".join(why)
+        parts.append(_above(t[claim.a], t[claim.b], margin.get(env, 0.0)))
+        why.append(f"{env}: {claim.a} {t[claim.a].text()} vs {claim.b} {t[claim.b].text()}"
+                   + (f" (within the practical margin {margin[env]:.3g})" if parts[-1] == EQUAL else ""))
+    return _combine(parts), "; ".join(why)
 
 
 # ---- RESULTS.md -----------------------------------------------------------------------------
@@ -860,21 +886,37 @@ def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate]) 
     return lines + [""]
 
 
-def claim_poi(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000, seed: int = 0) -> str:
-    """For a pairwise claim ("a beats b"): P(a > b) per env with its 95% bootstrap CI (rliable's
-    probability of improvement over the healthy rows' scores); "" for other claims or no data."""
+def claim_poi_values(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000,
+                     seed: int = 0) -> list[tuple[str, float, float, float]]:
+    """For a pairwise claim ("a beats b"): per env (env, P(a > b), lo, hi): rliable's probability
+    of improvement over the healthy rows' scores with its 95% bootstrap CI; [] for other claims
+    or where an env lacks either method."""
     if claim.kind != "gt" or not len(scores):
-        return ""
-    ok, parts = scores[scores["status"] == "ok"], []
+        return []
+    ok, out = scores[scores["status"] == "ok"], []
     for env in claim.envs or tuple(suite_envs):
         cols = {m: ok[(ok["env"] == env) & (ok["method"] == m)]["score"].to_numpy(np.float64)[:, None]
                 for m in (claim.a, claim.b)}
         if min(len(v) for v in cols.values()) == 0:
-            return ""
+            return []
         point, interval = report.probability_of_improvement(cols, claim.b, reps, seed)
         key = f"{claim.a},{claim.b}"
         lo, hi = np.ravel(interval[key])
-        parts.append(f"{env}: {float(np.ravel(point[key])[0]):.2f} [{lo:.2f}, {hi:.2f}]")
+        out.append((env, float(np.ravel(point[key])[0]), float(lo), float(hi)))
+    return out
+
+
+def claim_poi(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000, seed: int = 0) -> str:
+    """``claim_poi_values`` as text: "env: P [lo, hi]; ..." ("" where there are none)."""
+    return "; ".join(f"{env}: {p:.2f} [{lo:.2f}, {hi:.2f}]"
+                     for env, p, lo, hi in claim_poi_values(claim, scores, suite_envs, reps, seed))
+
+
+def poi_reading(claim: Claim, values: Sequence[tuple[str, float, float, float]]) -> str:
+    """The second reading of a pairwise claim: where P(a > b)'s 95% CI excludes 0.5 on an env,
+    which method it favours there ("" where it excludes 0.5 nowhere)."""
+    parts = [f"{env}: P(a > b) favours {claim.a if lo > 0.5 else claim.b}"
+             for env, _, lo, hi in values if lo > 0.5 or hi < 0.5]
     return "; ".join(parts)
 
 
@@ -911,17 +953,25 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
              "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
              "against it, and is inconclusive when they overlap. For a claim that one method beats "
              "another, P(a > b) is the probability that a run of a scores higher than a run of b "
-             "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie. The verdict reads "
+             "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie; where its CI "
+             "excludes 0.5 the row says which method it favours, the second reading beside the verdict. "
+             f"Where the CIs separate against a claim by less than {PRACTICAL_MARGIN:.0%} of the env's "
+             "reference range (random policy to max, `conf/reference_scores.yaml`), the verdict is "
+             f"\"{EQUAL}\". The verdict reads "
              "the declared score (the final evaluation); it is checked again under the mean of each "
              f"seed's last {LAST_EVALS} evaluations and under the other evaluation policy, and a verdict "
              "that changes between them says so.", "",
              "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
     for c in suite.claims:
-        v, why = verdict(c, est, means, suite.envs)
-        poi = claim_poi(c, scores, suite.envs, reps) if scores is not None else ""
+        marg = margins(scores) if scores is not None else {}
+        v, why = verdict(c, est, means, suite.envs, marg)
+        pv = claim_poi_values(c, scores, suite.envs, reps) if scores is not None else []
+        poi = "; ".join(f"{env}: {p:.2f} [{lo:.2f}, {hi:.2f}]" for env, p, lo, hi in pv)
+        reading = poi_reading(c, pv)
+        poi += f" (**{reading}**)" if reading else ""
         n = claim_seeds(c, est, means, suite.envs)
         seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
-        other = {name: verdict(c, a_est, a_means, suite.envs)[0] for name, (a_est, a_means) in (alts or {}).items()}
+        other = {name: verdict(c, a_est, a_means, suite.envs, marg)[0] for name, (a_est, a_means) in (alts or {}).items()}
         changed = {k: x for k, x in other.items() if x != v}
         flip = ("; **changes with the statistic**: " + "; ".join(f"{k}: {x}" for k, x in changed.items())
                 if changed else ("; the same under " + " and ".join(other) if other else ""))

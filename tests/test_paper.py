@@ -333,3 +333,25 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["ant"], ["ppo", "bppo"]), 560)
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["walker2d"]), 560)
     assert paper.main(["mujoco", "--envs", "ant", "--out", out, "--dry-run", "--call-limit", "560"]) == 2
+
+
+def test_a_difference_within_the_practical_margin_is_equal_in_practice():
+    """MountainCarContinuous at its ceiling: bppo 93.4 against ppo 93.9 with separated CIs is
+    not "does not hold" but "equal in practice" where the margin (1% of the range: ~1.3) covers
+    it; a wider gap still fails; a margin of 0 keeps the plain rule."""
+    est = {"mcc": {"bppo": Estimate(93.4, 93.3, 93.5, 16), "ppo": Estimate(93.9, 93.8, 94.0, 16),
+                   "trpo_kl": Estimate(80.0, 79.0, 81.0, 16)}}
+    best = Claim("", "best", "bppo", envs=("mcc",))
+    v, why = paper.verdict(best, est, {}, ["mcc"], {"mcc": 1.33})
+    assert v == paper.EQUAL and "within the practical margin (1.33) of bppo: ppo" in why
+    assert paper.verdict(best, est, {}, ["mcc"], {"mcc": 0.3})[0] == FAILS
+    assert paper.verdict(best, est, {}, ["mcc"])[0] == FAILS
+    assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("mcc",)), est, {}, [], {"mcc": 1.33})[0] == paper.EQUAL
+    assert paper.verdict(Claim("", "gt", "bppo", "trpo_kl", ("mcc",)), est, {}, [], {"mcc": 1.33})[0] == HOLDS
+
+
+def test_the_probability_of_improvement_reading_says_which_method_it_favours():
+    c = Claim("", "gt", "bppo", "ppo", ("humanoid", "mcc"))
+    assert paper.poi_reading(c, [("humanoid", 0.78, 0.52, 0.98), ("mcc", 0.25, 0.09, 0.44)]) == (
+        "humanoid: P(a > b) favours bppo; mcc: P(a > b) favours ppo")
+    assert paper.poi_reading(c, [("humanoid", 0.6, 0.4, 0.8)]) == ""
