@@ -31,7 +31,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from overlap_jax import __version__
+from overlap_jax import __version__, runs
 from overlap_jax.config import Config, ConfigError, static_values, to_dict
 from overlap_jax.runs import StorageError
 
@@ -45,11 +45,14 @@ def directory(run_dir: str) -> str:
 
 def updates(run_dir: str) -> list[int]:
     """Updates of the complete checkpoints in ``run_dir``, ascending (temporary directories of
-    unfinished writes are not checkpoints)."""
+    unfinished writes, and run directories, are not checkpoints)."""
     d = directory(run_dir)
     if not os.path.isdir(d):
         return []
-    return sorted(int(n) for n in os.listdir(d) if n.isdigit() and os.path.isdir(os.path.join(d, n)))
+    # a run directory given a numbered folder here as its run_dir (before prepare refused that) is
+    # not a checkpoint: never loaded, never pruned
+    return sorted(int(n) for n in os.listdir(d) if n.isdigit() and os.path.isdir(os.path.join(d, n))
+                  and not runs.is_run_dir(os.path.join(d, n)))
 
 
 def latest(run_dir: str) -> int | None:

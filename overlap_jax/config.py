@@ -552,6 +552,16 @@ def check_override(o: str, previous: str | None = None) -> None:
                           f"true/false, null, a string or a list such as [64,64]{quote}") from None
 
 
+def override_value(o: str) -> Any:
+    """The value of override ``o`` as Hydra reads it (quotes removed: ``resume='my run (2)'``
+    -> ``my run (2)``; ``null`` -> None), after ``check_override``'s checks (one-line
+    ``ConfigError``): the rule every value follows, also those read outside Hydra's composition."""
+    check_override(o)
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    return OverridesParser.create().parse_override(o).value()
+
+
 def _hydra_quote(value: str) -> str:
     """``value`` as one quoted Hydra string."""
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"

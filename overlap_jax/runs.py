@@ -58,8 +58,8 @@ from overlap_jax.rows import as_rows, hp_text
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
              "tb", "wandb", "sweep.json", "error.log")
 CSV_FILES = ("metrics.csv", "eval.csv")  # per-update rows; a resume drops those after its checkpoint
-RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp",
-                     "p[0-9][0-9]-*")  # the last: the program directories of a static sweep
+PROGRAM_DIRS = "p[0-9][0-9]-*"  # the program directories of a static sweep
+RUN_FILE_PATTERNS = ("eval_*.json", "render_*.gif", "render_*.mp4", "render_*.html", "*.tmp", PROGRAM_DIRS)
 
 
 class StorageError(RuntimeError):
@@ -169,21 +169,86 @@ def unlock_all() -> None:
         unlock_run_dir(real)
 
 
+def _is_run_entry(name: str) -> bool:
+    return name in RUN_FILES or any(fnmatch.fnmatch(name, p) for p in RUN_FILE_PATTERNS)
+
+
 def _run_entries(path: str) -> list[str]:
-    return sorted(n for n in os.listdir(path)
-                  if n in RUN_FILES or any(fnmatch.fnmatch(n, p) for p in RUN_FILE_PATTERNS))
+    return sorted(n for n in os.listdir(path) if _is_run_entry(n))
+
+
+# The folders of a run directory whose contents a resume prunes (checkpoints/) or overwrite=true
+# removes: a run directory inside one of them would be deleted with them.
+MANAGED_DIRS = ("checkpoints", "tb", "wandb")
+
+
+def is_run_dir(path: str) -> bool:
+    """Whether ``path`` holds an overlap_jax run: its config.yaml and config.json, a static
+    sweep's sweep.json, or the lock of a process training there (W&B's own files/ folders
+    hold a config.yaml too, never a config.json)."""
+    def has(name: str) -> bool:
+        return os.path.exists(os.path.join(path, name))
+
+    return (has("config.yaml") and has("config.json")) or has("sweep.json") or has(LOCK_FILE)
+
+
+def enclosing_run(path: str, entries: Callable[[str], bool] = _is_run_entry) -> tuple[str, str] | None:
+    """``(run directory, entry)`` when ``path`` lies inside (or is) an ``entries`` entry of an
+    enclosing run directory (default: anything the run owns, ``RUN_FILES`` and the program
+    folders of a static sweep); None otherwise."""
+    child = os.path.realpath(path)
+    parent = os.path.dirname(child)
+    while parent != child:
+        if entries(os.path.basename(child)) and is_run_dir(parent):
+            return parent, os.path.basename(child)
+        child, parent = parent, os.path.dirname(parent)
+    return None
+
+
+def nested_runs(path: str, folders: Sequence[str] = MANAGED_DIRS) -> list[str]:
+    """Run directories inside the ``folders`` of run directory ``path`` and of its static
+    sweep's programs (what a resume's pruning or ``overwrite=true`` would delete with them)."""
+    out: list[str] = []
+    for name in _run_entries(path) if os.path.isdir(path) else ():
+        p = os.path.join(path, name)
+        if name in folders and os.path.isdir(p):
+            for root, dirs, _ in os.walk(p):
+                if root != p and is_run_dir(root):
+                    out.append(root)
+                    dirs[:] = []  # its own folders are its business
+        elif fnmatch.fnmatch(name, PROGRAM_DIRS) and os.path.isdir(p):  # a program of a static sweep
+            out += nested_runs(p, folders)
+    return out
+
+
+def check_not_nested(path: str, action: str, folders: Sequence[str] = MANAGED_DIRS) -> None:
+    """``ConfigError`` (one line) when a run directory lies inside ``path``'s ``folders``:
+    ``action`` (a resume's pruning of checkpoints/, ``overwrite=true``) would delete it."""
+    found = nested_runs(path, folders)
+    if found:
+        folder = os.path.relpath(found[0], path).split(os.sep)
+        folder = os.path.join(*folder[:2]) if fnmatch.fnmatch(folder[0], PROGRAM_DIRS) else folder[0]
+        raise ConfigError(f"{found[0]} is a run directory inside {path}'s {folder}/ folder, which "
+                          f"{action} would delete; move it out of {path} first")
 
 
 def prepare(cfg: Config) -> str:
     """Create the run directory and lock it for this process (``lock_run_dir``; call it after
     the config validated, before any compilation; ``train.run`` releases the lock at its end).
 
-    Refuses, with a one-line ``ConfigError``: a run directory another process holds; a
-    non-empty existing directory unless ``cfg.overwrite``, and then one that is not an
-    overlap_jax run directory (no config.yaml); only the files a run writes (``RUN_FILES``) are
-    removed. Unwritable locations are refused too.
+    Refuses, with a one-line ``ConfigError``: a path inside what another run directory owns
+    (``enclosing_run``: its checkpoints/, tb/, ..., which its resume or overwrite deletes); a
+    run directory another process holds; a non-empty existing directory unless
+    ``cfg.overwrite``, and then one that is not an overlap_jax run directory (no config.yaml)
+    or that holds another run in its managed folders (``nested_runs``); only the files a run
+    writes (``RUN_FILES``) are removed. Unwritable locations are refused too.
     """
     path = cfg.run_dir or default_run_dir(cfg)
+    inside = enclosing_run(path)
+    if inside:  # a resume or overwrite of that run would delete this one (or mix it into its own)
+        raise ConfigError(f"run_dir {path!r} is within {os.path.join(*inside)}, which the run directory "
+                          f"{inside[0]} manages (its resume prunes checkpoints/, overwrite=true removes "
+                          "what it owns): choose a run_dir outside it")
     if os.path.exists(path) and not os.path.isdir(path):
         raise ConfigError(f"run_dir {path!r} exists and is not a directory")
     check_writable(path)  # creates it
@@ -208,6 +273,7 @@ def _clear(cfg: Config, path: str) -> None:
     if not any(os.path.exists(os.path.join(path, f)) for f in ("config.yaml", "sweep.json")):
         raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml "
                           "or sweep.json); refusing to overwrite it")
+    check_not_nested(path, "overwrite=true")
     for name in _run_entries(path):
         p = os.path.join(path, name)
         shutil.rmtree(p) if os.path.isdir(p) else os.remove(p)

@@ -23,7 +23,7 @@ import sys
 from typing import Any, Sequence
 
 from overlap_jax import config as config_lib, envs, runs, sweep
-from overlap_jax.config import Config
+from overlap_jax.config import Config, ConfigError
 from overlap_jax.hostloop import StopRequest, train_program
 from overlap_jax.resume import finished_note, read_run_config, resume_config
 
@@ -100,8 +100,9 @@ def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[st
     """The command line's run: a new one (``runs.prepare`` locks its directory) or a resume
     (its directory locked before anything in it is read); None when there is nothing to do."""
     config_lib.check_unique(argv)  # Hydra would silently take the last of a repeated key
-    resume = next((a.partition("=")[2] for a in argv if a.startswith("resume=")), None)
-    if resume not in (None, "", "null"):
+    given = next((a for a in argv if a.startswith("resume=")), None)
+    resume = _resume_dir(given) if given else None
+    if resume is not None:
         rest = [a for a in argv if not a.startswith("resume=")]
         if os.path.isdir(resume):
             runs.lock_run_dir(resume)
@@ -109,6 +110,7 @@ def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[st
         if note:
             print(note)
             return None
+        runs.check_not_nested(resume, "resuming it (old checkpoints are pruned)", ("checkpoints",))
         cfg = resume_config(resume, rest)
         stop.check("while checking the checkpoint", resume, True)
         edge.run_dir = resume
@@ -119,6 +121,25 @@ def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[st
     stop.check("while reading the configuration")  # before prepare: nothing created yet
     edge.run_dir = runs.prepare(cfg)
     return run(cfg, edge.run_dir, programs=programs)
+
+
+def _resume_dir(override: str) -> str | None:
+    """The run directory of a ``resume=`` override, read by Hydra's rules as ``run_dir``'s value
+    is (a value with spaces or parentheses quoted for Hydra too: ``"resume='my run (2)'"``);
+    None for ``resume=null``. ``ConfigError`` (one line) for an empty value, or a directory
+    inside another run's checkpoints/, tb/ or wandb/ (that run's resume or overwrite deletes it)."""
+    value = config_lib.override_value(override)
+    if value is None:
+        return None
+    path = str(value)
+    if not path.strip():
+        raise ConfigError("resume= is empty; give the run directory to continue, e.g. resume=runs/cartpole-bppo-..., "
+                          "or leave resume out to start a new run")
+    inside = runs.enclosing_run(path, lambda name: name in runs.MANAGED_DIRS)
+    if inside:
+        raise ConfigError(f"resume={path}: it lies inside {os.path.join(*inside)}, which resuming or "
+                          f"overwriting the run directory {inside[0]} deletes; move it out of {inside[0]} first")
+    return path
 
 
 if __name__ == "__main__":
