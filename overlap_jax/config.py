@@ -32,7 +32,7 @@ from typing import Any, Callable, Sequence
 import yaml
 
 from overlap_jax import surrogates
-from overlap_jax.envs import ALIASES, ENVS, SOURCES
+from overlap_jax.envs import ALIASES, ENVS, SOURCES, procgen
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
 from overlap_jax.networks import NATURE_MIN_SIZE, pooled_shape, torso_for
@@ -187,6 +187,10 @@ def _check_procgen(cfg: Config) -> None:
            f"row's envs are one ProcgenGym3Env stepping on its own threads), got {s.env_workers}; leave it 0")
     require(source != "procgen" or s.episode_length is None, f"env.episode_length does not apply to procgen "
            f"envs (each game ends its episodes at its own time limit), got {s.episode_length}; leave it null")
+    if source == "procgen":  # a mode the game lacks would fail inside the first env step
+        problem = procgen.mode_problem(checked_env_info(s.env).env_id, s.distribution_mode, s.num_levels,
+                                       s.start_level)
+        require(problem is None, problem or "")
 
 
 def _check_observations(cfg: Config) -> None:

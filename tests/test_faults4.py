@@ -10,6 +10,7 @@ import contextlib
 import io
 import os
 
+import numpy as np
 import pytest
 
 from overlap_jax import checkpoint, config, hostloop, runs, train
@@ -137,3 +138,156 @@ def test_resume_takes_hydra_quoting_as_run_dir_does(tmp_path, monkeypatch, _no_t
     assert rc == 2 and "no checkpoint in" in _one_line(err) and "my run (2)/checkpoints" in err
     rc, _, err = _main(["resume=null", "total_steps=10"])  # null: no resume, a new run's checks
     assert rc == 2 and "smaller than one batch" in err
+
+
+# ---- 2. Procgen modes a game lacks; env failures inside the host callback ------------------
+
+
+class _FakeProcgen:
+    """``ProcgenGym3Env`` as far as procgen 0.10.7's constructor checks its arguments
+    (procgen/env.py: an exploration level exists for some games only, and sets the levels)."""
+
+    def __init__(self, num, env_name, distribution_mode="hard", rand_seed=None, num_threads=4, **levels):
+        if distribution_mode == "exploration":
+            assert env_name in ("coinrun", "caveflyer", "leaper", "jumper", "maze", "heist", "climber", "ninja"), \
+                f"{env_name} does not support exploration mode"
+            assert "num_levels" not in levels, "exploration mode overrides num_levels"
+        self.num = num
+
+    def observe(self):
+        return (np.zeros(self.num, np.float32), {"rgb": np.zeros((self.num, 64, 64, 3), np.uint8)},
+                np.zeros(self.num, bool))
+
+    def act(self, actions) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture
+def fake_procgen(monkeypatch):
+    from overlap_jax.envs import procgen
+
+    monkeypatch.setattr(procgen, "_env_class", lambda: _FakeProcgen)
+    return procgen
+
+
+@pytest.mark.parametrize("game,mode,modes", [
+    ("bigfish", "memory", "easy, hard"),  # was: compiled, then procgen's fassert exited the process (1)
+    ("starpilot", "exploration", "easy, hard, extreme"),  # was: a CpuCallback error after compiling
+    ("coinrun", "extreme", "easy, hard, exploration"),
+    ("miner", "exploration", "easy, hard, memory"),
+])
+def test_a_procgen_mode_the_game_lacks_is_refused_before_compiling(game, mode, modes, fake_procgen, tmp_path,
+                                                                   _no_training):
+    d = tmp_path / "run"
+    rc, _, err = _main([f"env=procgen:{game}", f"env.distribution_mode={mode}", f"run_dir={d}"])
+    assert rc == 2 and err == (f"overlap_jax: error: env.distribution_mode={mode}: procgen's {game} has no "
+                               f"{mode} mode; its modes: {modes}\n")
+    assert not d.exists()
+
+
+def test_procgen_exploration_mode_sets_its_own_level(fake_procgen, tmp_path, _no_training):
+    """Exploration mode is one level procgen picks: its envs get no num_levels / start_level
+    (procgen asserts that: the mode failed in every game), and giving them is refused."""
+    batch = fake_procgen.ProcgenBatch("coinrun", 2, 3, "exploration", 200, 0)
+    assert batch.reset(np.arange(6)).shape == (6, 64, 64, 3)
+    assert "num_levels" not in batch._kwargs and "start_level" not in batch._kwargs
+    assert fake_procgen.ProcgenBatch("coinrun", 1, 2, "hard", 200, 5)._kwargs["start_level"] == 5
+    rc, _, err = _main(["env=procgen:coinrun", "env.distribution_mode=exploration", "env.start_level=3",
+                        f"run_dir={tmp_path / 'run'}"])
+    assert rc == 2 and "exploration plays the one level procgen fixes for coinrun" in _one_line(err)
+
+
+def test_the_procgen_modes_table_matches_the_installed_procgen():
+    """Where procgen is installed: the games with an exploration level are procgen's own list
+    (extreme / memory are checked in its C++, by an fassert that ends the process)."""
+    from overlap_jax.envs import procgen
+
+    try:
+        procgen.require()
+    except ValueError:
+        pytest.skip("procgen is not installed here: python -m overlap_jax.install procgen")
+    from procgen import env as procgen_env
+
+    assert sorted(g for g, m in procgen.GAME_MODES.items() if "exploration" in m) == \
+        sorted(procgen_env.EXPLORATION_LEVEL_SEEDS)
+    assert set(procgen.GAMES) == set(procgen_env.ENV_NAMES)
+
+
+class _Failing:
+    """A ``HostBatch`` whose ``fail`` call raises, as an env's own error would."""
+
+    def __init__(self, n: int, fail: str = "reset"):
+        self.n, self.fail = n, fail
+
+    def reset(self, seeds):
+        if self.fail == "reset":
+            raise AssertionError("starpilot does not support exploration mode")
+        return np.zeros((self.n, 4), np.float32)
+
+    def step(self, actions):
+        raise RuntimeError("the simulator exploded\nsecond line")
+
+    def close(self) -> None:
+        pass
+
+
+def _failing(n: int) -> _Failing:  # picklable for a spawned worker
+    return _Failing(n, "step")
+
+
+def test_an_env_error_inside_the_host_callback_is_recorded_with_its_cause():
+    """What reaches the training loop is JAX's "CpuCallback error"; the recorded failure says
+    what the envs raised, in one phrase (``take_failure``, as for a dead worker)."""
+    from overlap_jax.envs import host
+    from overlap_jax.envs.base import EnvSpec
+
+    spec = EnvSpec("fake", 4, True, 2, 10)
+    env = host.HostVecEnv(spec, 2, lambda rows, n, limit: _Failing(rows * n), "fake")
+    host.take_failure()
+    with pytest.raises(AssertionError):
+        env._host_reset(np.zeros((1, 2), np.uint32), np.zeros(1, np.int32))
+    assert host.take_failure() == ("the envs failed in reset: AssertionError (starpilot does not support "
+                                   "exploration mode)")
+    pool = host.ProcessBatch(_failing, 2, 1)  # a worker's error: answered, not printed by the worker
+    try:
+        with pytest.raises(host.EnvFailed, match=r"^env worker 1 of 1: RuntimeError \(the simulator exploded\)$"):
+            pool.step(np.zeros(2, np.int32))
+        assert pool._procs[0].is_alive()
+    finally:
+        pool.close()
+    host.close_all()
+
+
+def test_an_env_error_while_training_is_one_line_with_its_cause(tmp_path, monkeypatch):
+    """An env that raises inside the callback, after the first checkpoint: exit 1 with the
+    cause in the one stderr line (was: "unexpected JaxRuntimeError: INTERNAL: CpuCallback
+    error", the cause only in error.log), the lock released, the traceback in error.log, the
+    run's metrics and checkpoint kept. (A small LunarLander program: ~5 s on 2 cores.)"""
+    from overlap_jax.envs import gymnasium as gym_source
+
+    from conftest import TINY_NET
+
+    step, calls = gym_source.GymnasiumBatch.step, []
+
+    def step_then_fail(self, actions):
+        calls.append(1)
+        if len(calls) > 40:  # after the first chunk (2 updates x 16 steps) and its checkpoint
+            raise RuntimeError("the simulator exploded\nsecond line")
+        return step(self, actions)
+
+    monkeypatch.setattr(gym_source.GymnasiumBatch, "step", step_then_fail)
+    d = tmp_path / "run"
+    rc, _, err = _main(["env=lunar_lander", "num_envs=2", "num_steps=16", "epochs=1", "minibatches=1",
+                        "total_steps=256", "seeds=1", "updates_per_chunk=2", "checkpoint_every=2", "eval_every=0",
+                        "progress=false", *TINY_NET, f"run_dir={d}"])
+    assert rc == 1 and err == (
+        "overlap_jax: error: the envs failed in step: RuntimeError (the simulator exploded) while training "
+        f"lunar_lander; checkpoint 2 is intact; resume with: python -m overlap_jax.train resume={d}; "
+        f"full traceback in {d}/error.log\n")
+    assert not (d / runs.LOCK_FILE).exists() and not runs._HELD
+    assert "the simulator exploded" in (d / "error.log").read_text()
+    assert checkpoint.updates(str(d)) == [2] and len(runs.read_metrics(str(d))) == 2
+

@@ -24,11 +24,12 @@ next step, so XLA neither drops nor merges the calls of one rollout.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import multiprocessing
 import signal
 import threading
-from typing import Callable, Protocol
+from typing import Callable, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -56,16 +57,31 @@ class HostBatch(Protocol):
         """Release the envs."""
 
 
+class _Raised(NamedTuple):
+    """A worker's answer when its envs raised: the error in one phrase (its traceback would go to
+    the worker's stderr, the cause lost to the caller)."""
+
+    text: str
+
+
 def _serve(conn, make: Callable[[], HostBatch]) -> None:
-    """A worker process: build its slice of envs, then answer (method, argument) requests."""
-    batch = make()
+    """A worker process: build its slice of envs, then answer (method, argument) requests; an
+    error of the envs is answered as ``_Raised`` (the worker stays up until closed)."""
+    try:
+        batch, failed = make(), None
+    except Exception as e:  # noqa: BLE001 - reported to the caller at its first request
+        batch, failed = None, _Raised(f"{describe_error(e)} while making its envs")
     while True:
         method, arg = conn.recv()
         if method == "close":
-            batch.close()
+            if batch is not None:
+                batch.close()
             conn.close()
             return
-        conn.send(getattr(batch, method)(arg))
+        try:
+            conn.send(failed or getattr(batch, method)(arg))
+        except Exception as e:  # noqa: BLE001 - the env's own error, for the caller's one line
+            conn.send(_Raised(describe_error(e)))
 
 
 class ProcessBatch:
@@ -94,9 +110,13 @@ class ProcessBatch:
         try:
             for c, a, b in zip(self._conns, self._bounds[:-1], self._bounds[1:]):
                 c.send((method, arrays[a:b]))
-            return [c.recv() for c in self._conns]
+            out = [c.recv() for c in self._conns]
         except (OSError, EOFError) as e:  # a worker died (its pipe broke or closed)
             raise WorkerDied(self._death()) from e
+        for i, r in enumerate(out):
+            if isinstance(r, _Raised):
+                raise EnvFailed(f"env worker {i + 1} of {len(out)}: {r.text}")
+        return out
 
     def _death(self) -> str:
         """Which worker died and how (recorded for ``take_failure``: the error reaches the
@@ -109,8 +129,7 @@ class ProcessBatch:
                 how = signal.Signals(-code).name if code < 0 else f"exit code {code}"
                 text = f"env worker {i + 1} of {len(self._procs)} (pid {p.pid}) died ({how})"
                 break
-        with _LOCK:
-            _FAILURES.append(text)
+        _record(text)
         return text
 
     def reset(self, seeds: np.ndarray) -> np.ndarray:
@@ -133,7 +152,23 @@ class WorkerDied(RuntimeError):
     """An env worker process ended while its envs were in use; the message says which and how."""
 
 
+class EnvFailed(RuntimeError):
+    """Host envs raised inside a callback (in this process or a worker); the message is the
+    error in one phrase."""
+
+
 _FAILURES: list[str] = []  # what ended host envs, newest last (``take_failure``)
+
+
+def describe_error(e: BaseException) -> str:
+    """``e`` in one phrase: its type and the first line of its message."""
+    text = str(e).strip()
+    return type(e).__name__ + (f" ({text.splitlines()[0]})" if text else "")
+
+
+def _record(text: str) -> None:
+    with _LOCK:
+        _FAILURES.append(text)
 
 
 def take_failure() -> str | None:
@@ -227,11 +262,25 @@ class HostVecEnv:
                 self._pools[at] = pid
             return self._pools[at]
 
+    @contextlib.contextmanager
+    def _recording(self, call: str):
+        """Record why the envs failed in ``call`` (``take_failure``): the error reaches the
+        training loop only as JAX's callback error, whose text names no cause."""
+        try:
+            yield
+        except WorkerDied:  # recorded with how the worker died
+            raise
+        except Exception as e:
+            what = str(e) if isinstance(e, EnvFailed) else describe_error(e)
+            _record(f"the envs failed in {call}: {what}")
+            raise
+
     def _host_reset(self, keys: np.ndarray, shard: np.ndarray):
         keys = np.asarray(keys)
         rows = keys.shape[:-1]
-        pid = self._pool(rows, int(np.asarray(shard).reshape(-1)[0]))
-        obs = _POOLS[pid].reset(env_seeds(keys, self.num_envs).reshape(-1))
+        with self._recording("reset"):
+            pid = self._pool(rows, int(np.asarray(shard).reshape(-1)[0]))
+            obs = _POOLS[pid].reset(env_seeds(keys, self.num_envs).reshape(-1))
         return (np.full(rows, pid, np.int32),
                 obs.reshape(rows + (self.num_envs,) + self.spec.shape).astype(self.spec.obs_dtype))
 
@@ -245,7 +294,8 @@ class HostVecEnv:
             raise RuntimeError(f"host env pool {pid} is not in this process (a state from another "
                                "process or an earlier reset): reset the envs")
         flat = actions.reshape((pool.n,) + actions.shape[len(rows) + 1:])
-        obs, reward, term, trunc, final = pool.step(flat)
+        with self._recording("step"):
+            obs, reward, term, trunc, final = pool.step(flat)
         shape, frame, dtype = rows + (self.num_envs,), self.spec.shape, self.spec.obs_dtype
         # copy=False: frames already of their dtype (Procgen's uint8) are not copied again here
         out = (obs.reshape(shape + frame).astype(dtype, copy=False), reward.reshape(shape).astype(np.float32),
@@ -299,5 +349,5 @@ def rescale(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
     return np.where(finite, scaled, action).astype(np.float32)
 
 
-__all__ = ["HostBatch", "HostVecEnv", "ProcessBatch", "WorkerDied", "close_all", "env_seeds", "rescale",
-           "take_failure"]
+__all__ = ["EnvFailed", "HostBatch", "HostVecEnv", "ProcessBatch", "WorkerDied", "close_all", "describe_error",
+           "env_seeds", "rescale", "take_failure"]

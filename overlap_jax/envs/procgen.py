@@ -19,7 +19,9 @@ near a timeout towards 0. ``env.episode_length`` is refused (the games keep thei
 
 Evaluation (the trainer's in-program episodes) runs on the full level distribution
 (``num_levels=0``), i.e. levels the training envs (``num_levels`` from ``start_level``) almost
-surely never saw: Cobbe et al.'s test protocol.
+surely never saw: Cobbe et al.'s test protocol. Exploration mode is one level (procgen's own
+choice per game), trained and evaluated on. Not every game has every ``distribution_mode``
+(``GAME_MODES``): the configuration refuses a mode its game lacks (``mode_problem``).
 """
 
 from __future__ import annotations
@@ -35,6 +37,15 @@ from overlap_jax.envs.host import HostVecEnv
 GAMES = ("bigfish", "bossfight", "caveflyer", "chaser", "climber", "coinrun", "dodgeball", "fruitbot",
          "heist", "jumper", "leaper", "maze", "miner", "ninja", "plunder", "starpilot")
 MODES = ("easy", "hard", "extreme", "memory", "exploration")
+# The modes each game has, as Procgen 0.10.7 checks them (github.com/openai/procgen): every game
+# has easy and hard; extreme and memory only the games procgen/src/game.cpp's
+# Game::parse_options lets through (any other game fails an fassert: the process exits, from
+# inside the first env step of a compiled program); exploration only the games with a level
+# in procgen/env.py's EXPLORATION_LEVEL_SEEDS (else an AssertionError).
+_ONLY = {"extreme": ("chaser", "dodgeball", "leaper", "starpilot"),
+         "memory": ("caveflyer", "dodgeball", "heist", "jumper", "maze", "miner"),
+         "exploration": ("caveflyer", "climber", "coinrun", "heist", "jumper", "leaper", "maze", "ninja")}
+GAME_MODES = {g: tuple(m for m in MODES if g in _ONLY.get(m, GAMES)) for g in GAMES}
 OBS_SHAPE = (64, 64, 3)
 NUM_ACTIONS = 15  # every game: the full 15-button action set
 TIME_LIMIT = 1000  # Procgen's own episode limit in most games (its episodes end there by themselves)
@@ -55,6 +66,20 @@ def _env_class():
     return ProcgenGym3Env
 
 
+def mode_problem(game: str, mode: str | None, num_levels: int | None, start_level: int | None) -> str | None:
+    """Why ``game`` cannot be played in distribution ``mode`` (null: easy) with these level
+    options, in one line; None if it can (``GAME_MODES``). Exploration mode is one level procgen
+    fixes per game (num_levels=1 and its own start_level): level options are refused with it."""
+    mode = mode or DEFAULTS["distribution_mode"]
+    if game in GAME_MODES and mode not in GAME_MODES[game]:
+        return (f"env.distribution_mode={mode}: procgen's {game} has no {mode} mode; its modes: "
+                f"{', '.join(GAME_MODES[game])}")
+    if mode == "exploration" and (num_levels is not None or start_level is not None):
+        return (f"env.distribution_mode=exploration plays the one level procgen fixes for {game} "
+                "(num_levels=1 and its own start_level): leave env.num_levels and env.start_level null")
+    return None
+
+
 def require() -> None:
     """ValueError (one line, naming the install) unless Procgen can be imported here."""
     try:
@@ -70,8 +95,9 @@ class ProcgenBatch:
     def __init__(self, game: str, rows: int, num_envs: int, distribution_mode: str, num_levels: int,
                  start_level: int, num_threads: int = 4):
         self.n, self.rows, self.num_envs = rows * num_envs, rows, num_envs
-        self._kwargs = dict(env_name=game, distribution_mode=distribution_mode, num_levels=num_levels,
-                            start_level=start_level, num_threads=num_threads)
+        # exploration mode sets its own level (procgen asserts that neither option is passed)
+        levels = {} if distribution_mode == "exploration" else dict(num_levels=num_levels, start_level=start_level)
+        self._kwargs = dict(env_name=game, distribution_mode=distribution_mode, num_threads=num_threads, **levels)
         self.envs: list = []
 
     def reset(self, seeds: np.ndarray) -> np.ndarray:
