@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
 import math
 import os
 import shlex
@@ -231,6 +230,14 @@ def _rows(summary: dict) -> list[dict]:
     return [{"row": i, "seed": s, "hyper": {}} for i, s in enumerate(summary["seeds"])]
 
 
+def ran_steps(q: Program) -> int:
+    """The env steps per row the program ran (summary.json: whole updates, so CartPole's
+    100,000 asked are 99,840), the asked ones where it has not finished."""
+    if q.job.status != "finished":
+        return q.job.steps
+    return int(runs.read_summary(q.job.run_dir).get("env_steps_per_seed") or q.job.steps)
+
+
 def records_of(q: Program, root: str) -> list[dict[str, Any]]:
     """One record per row of a finished program (CSV_COLUMNS); the lr program's rows at
     FIXED_LR with the YAML epochs (its first ``also_epochs`` seeds, the epochs axis' seed count)
@@ -250,7 +257,7 @@ def records_of(q: Program, root: str) -> list[dict[str, Any]]:
         score = float(det[i]) if det else math.nan
         rec = {"env": q.plan.key, "env_id": q.plan.title, "axis": q.axis, "algo": hyper.get("algo", cfg.static.algo),
                "lr": float(hyper.get("lr", cfg.hyper.lr)), "epochs": cfg.static.epochs, "seed": int(r["seed"]),
-               "row": row, "program": os.path.relpath(rd, root), "steps": q.job.steps, "score": score,
+               "row": row, "program": os.path.relpath(rd, root), "steps": ran_steps(q), "score": score,
                "score_stoch": float(stoch[i]) if stoch else math.nan,
                "final_return": float(s["final_return"][i]), "peak_score": float(peak.get(row, math.nan)),
                "status": "failed" if row in failed else "ok", "failed_update": failed.get(row, ""),
@@ -273,9 +280,10 @@ def collect(progs: Sequence[Program], root: str, old: pd.DataFrame | None = None
     for q in (q for q in progs if q.job.status == "finished"):
         if os.path.exists(runs.csv_path(os.path.join(q.job.run_dir, "metrics.csv"))):
             recs += records_of(q, root)
-        elif old is not None:
-            kept.append(old[old["program"] == os.path.relpath(q.job.run_dir, root)])
-    return pd.concat([pd.DataFrame(recs, columns=CSV_COLUMNS)] + kept, ignore_index=True)
+        elif old is not None:  # what ran, also where an older scores.csv wrote the asked steps
+            kept.append(old[old["program"] == os.path.relpath(q.job.run_dir, root)].assign(steps=ran_steps(q)))
+    frames = [f for f in [pd.DataFrame(recs, columns=CSV_COLUMNS)] + kept if len(f)]  # pandas: no empty frames
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=CSV_COLUMNS)
 
 
 def write_csv(df: pd.DataFrame, path: str) -> None:
@@ -384,9 +392,21 @@ def _values(cells: pd.DataFrame, axis: str) -> list[float]:
     return sorted(cells.loc[cells["axis"] == axis, "value"].unique())
 
 
-def _title(plan: EnvPlan, cells: pd.DataFrame) -> str:
-    n = int(cells["rows"].max()) if len(cells) else 0
-    return f"{plan.title}\n{int(cells['steps'].max()):,} steps, {n} seeds"
+def shown(cells: pd.DataFrame, env: str, axis: str) -> pd.DataFrame:
+    """The cells a panel of ``axis`` draws for ``env``: the axis' own and trpo's reference."""
+    return cells[(cells["env"] == env) & cells["axis"].isin([axis, "reference"])]
+
+
+def panel_title(plan: EnvPlan, cells: pd.DataFrame) -> str:
+    """The env, the env steps per seed and the seeds of ``cells`` (``report.seeds_text``: the
+    range where the cells differ), TRPO's reference line apart where its count differs."""
+    steps = sorted({int(v) for v in cells["steps"]})
+    text = f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}-{steps[-1]:,}"
+    ref = cells["axis"] == "reference"
+    seeds = report.seeds_text(cells.loc[~ref, "rows"])
+    if ref.any() and set(cells.loc[ref, "rows"]) != set(cells.loc[~ref, "rows"]):
+        seeds += f" a cell, TRPO {report.seeds_text(cells.loc[ref, 'rows'])}"
+    return f"{plan.title}\n{text} env steps, {seeds}"
 
 
 def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) -> str:
@@ -405,7 +425,7 @@ def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
         _reference(ax, c[c["axis"] == "reference"], "iqm", "lo", "hi")
         ax.axhline(ENVS[env].threshold, color="grey", lw=0.8, ls=":", label="collapse threshold")
         _xaxis(ax, axis, _values(cells, axis))
-        ax.set_title(_title(ENVS[env], c), fontsize=9)
+        ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)), fontsize=9)
         ax.set_xlabel(XLABEL[axis], fontsize=8)
     axes[0, 0].set_ylabel("final eval return (det.): IQM [95% CI]", fontsize=8)
     _legend(fig, axes)
@@ -437,7 +457,7 @@ def plot_collapse(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str
         _reference(ax, c[c["axis"] == "reference"], "frac")
         _xaxis(ax, axis, _values(cells, axis))
         ax.set_ylim(-0.03, 1.03)
-        ax.set_title(_title(ENVS[env], c) + f"; threshold {ENVS[env].threshold:g}", fontsize=9)
+        ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)) + f"\nthreshold {ENVS[env].threshold:g}", fontsize=9)
         ax.set_xlabel(XLABEL[axis], fontsize=8)
     axes[0, 0].set_ylabel("fraction of seeds collapsed [95% Wilson CI]", fontsize=8)
     _legend(fig, axes)
@@ -467,7 +487,7 @@ def plot_ratios(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
             ax.set_yscale("log")
             _xaxis(ax, axis, _values(cells, axis))
             if i == 0:
-                ax.set_title(_title(ENVS[env], c), fontsize=9)
+                ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)), fontsize=9)
             if i == len(RATIO_PANELS) - 1:
                 ax.set_xlabel(XLABEL[axis], fontsize=8)
         axes[i, 0].set_ylabel(label, fontsize=8)
@@ -533,12 +553,21 @@ def cells_markdown(cells: pd.DataFrame, env: str) -> list[str]:
     return lines
 
 
+def seeds_line(cells: pd.DataFrame) -> str:
+    """The seeds per cell of one env's table, axis by axis (``report.seeds_text``)."""
+    names = {"lr": "the lr axis", "epochs": "the epochs axis", "reference": "TRPO"}
+    parts = [f"{names[a]} {report.seeds_text(cells.loc[cells['axis'] == a, 'rows'])}"
+             for a in ("lr", "epochs", "reference") if (cells["axis"] == a).any()]
+    return "Seeds per cell: " + ", ".join(parts) + "."
+
+
 def programs_markdown(progs: Sequence[Program], root: str) -> list[str]:
-    head = ["program", "rows", "env steps per row", "status", "device", "compile s", "train s", "env steps/s"]
+    head = ["program", "rows", "env steps per row (asked)", "status", "device", "compile s", "train s",
+            "env steps/s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for q in progs:
         j = q.job
-        cells = [f"`{os.path.relpath(j.run_dir, root)}`", str(j.rows), f"{j.steps:,}", j.status]
+        cells = [f"`{os.path.relpath(j.run_dir, root)}`", str(j.rows), f"{ran_steps(q):,} ({j.steps:,})", j.status]
         if j.status == "finished":
             s = runs.read_summary(j.run_dir)
             cells += [str(s.get("device", "?")), f"{s.get('compile_time_s', 0):.0f}",
@@ -552,8 +581,7 @@ def programs_markdown(progs: Sequence[Program], root: str) -> list[str]:
 def write_summary(path: str, cells: pd.DataFrame, progs: Sequence[Program], envs: Sequence[str], root: str,
                   command: str, reps: int) -> None:
     lines = ["# Robustness to the learning rate and the inner loop: every plotted number", "",
-             f"Written by `{command}` ({_dt.date.today().isoformat()}) from `scores.csv` alone; what they "
-             "show: [notes.md](notes.md).", "",
+             f"Written by `{command}` from `scores.csv` alone; what they show: [notes.md](notes.md).", "",
              "- final return: the last deterministic evaluation of each seed (10 episodes); IQM with a 95% "
              f"stratified-bootstrap CI (rliable, {reps} resamples) over the healthy rows. † k: k rows stopped "
              "by the NaN/Inf guard, left out of the IQM and of every ratio statistic.",
@@ -566,7 +594,8 @@ def write_summary(path: str, cells: pd.DataFrame, progs: Sequence[Program], envs
              "(max_kl 0.01) with the YAML epochs for its critic.", ""]
     for env in envs:
         p = ENVS[env]
-        lines += [f"## {p.title} (`{p.env}`)", "", f"Collapse threshold {p.threshold:g}: {p.threshold_source}.", ""]
+        lines += [f"## {p.title} (`{p.env}`)", "", f"Collapse threshold {p.threshold:g}: {p.threshold_source}.",
+                  "", seeds_line(cells[cells["env"] == env]), ""]
         lines += cells_markdown(cells, env) + [""]
     lines += ["## Programs", ""] + programs_markdown(progs, root) + [""]
     runs.write_text(path, "\n".join(lines))

@@ -620,6 +620,21 @@ def method_styles(methods: Sequence[str]) -> dict[str, str]:
     return {m: ("-", "--", ":")[min(i // 5, 2)] for i, m in enumerate(methods)}
 
 
+def seeds_text(counts: Sequence[int]) -> str:
+    """The seeds a figure or table shows, from its cells' seed counts: ``"16 seeds"``, or the
+    range where the cells differ (``"8-16 seeds"``), never the largest count alone."""
+    n = sorted({int(c) for c in counts})
+    if not n:
+        return "no seeds"
+    text = str(n[0]) if len(n) == 1 else f"{n[0]}-{n[-1]}"
+    return f"{text} seed{'' if n == [1] else 's'}"
+
+
+def _seed_counts(df, method: str = "method") -> list[int]:
+    """The number of rows (run, row: one seed each) of every method in ``df``."""
+    return df.drop_duplicates(["run", "row", method]).groupby(method).size().tolist()
+
+
 SMOOTH = 10
 """Updates in the trailing mean that smooths each seed's per-update curve before the band across
 seeds is taken (``smooth=1``: raw); metrics.csv keeps the raw values."""
@@ -660,7 +675,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     """One panel per (env, metric), one line per method: the IQM across rows (seeds) at each
     x, shaded between the 25th and 75th percentiles (``curve_band``), each row's curve first
     smoothed over ``smooth`` points (``smoothed``). Several metrics: a row of panels per env;
-    one metric: the envs wrapped into ``ncols`` columns. The legend sits below the panels, in
+    one metric: the envs wrapped into ``ncols`` columns. Each panel's title says how many seeds
+    it draws (the range where methods differ). The legend sits below the panels, in
     as many rows as it needs, clear of the x-axis labels."""
     plt = _plt()
     envs = _order_envs(df["env"])
@@ -678,8 +694,9 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
         ax.set_visible(False)
     for ax, (env, metric) in zip(flat, panels):
         sub = df[df["env"] == env]
-        ax.set_title(f"{_env_title(env)}: {metric}" if len(metrics) > 1 else _env_title(env),
-                     fontsize=10)
+        seeds = seeds_text(_seed_counts(sub))
+        ax.set_title(f"{_env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
+                     else f"{_env_title(env)}, {seeds}", fontsize=10)
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue

@@ -63,3 +63,22 @@ def test_end_to_end_tiny(tmp_path):
     # finished programs are read back, not trained again; --summarize rewrites the same CSV
     assert rob.main(argv) == 0 and rob.main(argv + ["--summarize"]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(os.path.join(out, "scores.csv")), df)
+
+
+def test_titles_state_the_seeds_of_the_cells_shown():
+    """A panel states the seeds of what it draws: the range where cells differ, never the
+    largest count alone; TRPO's reference line apart where its count is another."""
+    def cell(axis, rows):
+        return {"env": "cartpole", "axis": axis, "algo": "ppo", "rows": rows, "steps": 99_840}
+
+    plan = rob.ENVS["cartpole"]
+    mixed = pd.DataFrame([cell("lr", 8), cell("lr", 16)])
+    assert rob.panel_title(plan, mixed) == "CartPole-v1\n99,840 env steps, 8-16 seeds"
+    epochs = pd.DataFrame([cell("epochs", 8), cell("epochs", 8), cell("reference", 16)])
+    assert rob.panel_title(plan, epochs).endswith("8 seeds a cell, TRPO 16 seeds")
+    # the epochs figure's panels read only the epochs cells and the reference, not the lr axis'
+    both = pd.concat([epochs, pd.DataFrame([cell("lr", 16)])], ignore_index=True)
+    assert set(rob.shown(both, "cartpole", "epochs")["axis"]) == {"epochs", "reference"}
+    assert "Seeds per cell: the lr axis 16 seeds, the epochs axis 8 seeds, TRPO 16 seeds." == rob.seeds_line(both)
+    assert [rob.report.seeds_text(c) for c in ([16, 16], [8, 16, 8], [1], [])] == [
+        "16 seeds", "8-16 seeds", "1 seed", "no seeds"]
