@@ -135,8 +135,17 @@ def _check_actions(cfg: Config) -> None:
            f"discrete; continuous envs: {', '.join(k for k, v in ENVS.items() if not v.discrete)}")
 
 
+INT32_MAX = 2**31 - 1  # the compiled program indexes a batch's steps and counts updates in int32
+
+
 def _check_batch(cfg: Config) -> None:
     s = cfg.static
+    require(s.batch_size <= INT32_MAX, f"num_envs*num_steps={s.num_envs}*{s.num_steps}={s.batch_size:,} steps "
+           f"per batch is more than the compiled program's int32 indices reach ({INT32_MAX:,}); lower "
+           "num_envs or num_steps")
+    require(s.num_updates <= INT32_MAX, f"total_steps={s.total_steps} is {s.num_updates:,} updates of "
+           f"{s.batch_size} steps, more than the program's int32 update counter reaches ({INT32_MAX:,}); "
+           "lower total_steps or raise num_envs*num_steps")
     require(s.batch_size % s.minibatches == 0,
            f"minibatches={s.minibatches} does not divide the batch num_envs*num_steps="
            f"{s.num_envs}*{s.num_steps}={s.batch_size}")

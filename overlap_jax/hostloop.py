@@ -285,6 +285,8 @@ class Job:
         if new is not None:
             record.plan = new
             self.log(memory.describe(new, self.num_rows, self.prog.devices))
+        if not resume:  # before anything runs: one row that cannot fit would fail as it allocates
+            memory.check_fits(record.plan, self.prog.devices, None if new else used)
         self.compile_time += time.perf_counter() - t0
 
     def save(self, run_dir: str, record: Record, state: Any, span: int, done: int) -> str:
@@ -452,6 +454,8 @@ def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_afte
     stop.check("while building the program", run_dir, resume)  # a signal before training: stop now
     record = job.restore(run_dir) if resume else job.fresh()
     log(memory.describe(record.plan, job.num_rows, job.prog.devices))
+    if not resume:  # a resumed run keeps its checkpoint's plan
+        memory.check_fits(record.plan, job.prog.devices)  # before compiling
     stop.check("after planning memory", run_dir, resume)
     with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
         job.compile(record, resume)

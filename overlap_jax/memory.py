@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from overlap_jax.config import Config
+from overlap_jax.config import Config, ConfigError
 from overlap_jax.networks import torso_floats
 from overlap_jax.options import Hyper
 from overlap_jax.rollout import Transition
@@ -143,13 +143,32 @@ def plan(n_rows: int, per_row_bytes: int, budget_bytes: int, n_devices: int,
          budget_source: str = "") -> Plan:
     """Split ``n_rows`` into the fewest equal chunks whose rows fit ``budget_bytes`` per device.
     All chunks have one padded shape, so they share one compiled program. When even one row
-    per device does not fit, that is what runs (and the caller warns)."""
+    per device does not fit, that is the plan (and ``check_fits`` refuses it)."""
     fit = max(1, budget_bytes // max(per_row_bytes, 1))  # rows per device
     per_dev = math.ceil(n_rows / n_devices)
     chunks = math.ceil(per_dev / fit)
     size = math.ceil(per_dev / chunks) * n_devices  # rows per chunk, padded
     spans = [(a, min(a + size, n_rows)) for a in range(0, n_rows, size)]
     return Plan(per_row_bytes, budget_bytes, budget_source, size, spans)
+
+
+def check_fits(p: Plan, n_devices: int, used: int | None = None) -> None:
+    """``ConfigError`` (one line, with the numbers) when one row per device exceeds the budget:
+    by the plan's figure (the estimate, or a replan's measured one), or by ``used``, the
+    compiled program's bytes per device, where its chunk holds one row per device already (no
+    smaller plan exists). Such a run fails when it allocates (RESOURCE_EXHAUSTED on a GPU,
+    the OOM killer on a CPU), after compiling."""
+    mib, per_dev = 2**20, p.rows_per_chunk // n_devices
+    if p.per_row_bytes > p.budget_bytes:
+        need, basis = p.per_row_bytes, p.basis
+    elif used is not None and used > p.budget_bytes and per_dev <= 1:
+        need, basis = used, "measured on the compiled program"
+    else:
+        return
+    raise ConfigError(f"one row needs ~{need / mib:,.0f} MiB per device ({basis}) but the budget is "
+                      f"{p.budget_bytes / mib:,.0f} MiB per device ({p.budget_source}), and a row cannot be "
+                      "split: lower num_envs, num_steps or the network sizes (or set memory_limit_mb= where "
+                      "the budget is wrong)")
 
 
 def describe(p: Plan, n_rows: int, n_devices: int) -> str:
@@ -160,8 +179,6 @@ def describe(p: Plan, n_rows: int, n_devices: int) -> str:
             f"per device; budget {p.budget_bytes / mib:.0f} MiB per device ({p.budget_source})")
     if p.chunks > 1:
         text += f" -> {p.chunks} sequential chunks of {p.rows_per_chunk} rows"
-    if p.per_row_bytes > p.budget_bytes:
-        text += " (warning: one row per device already exceeds the budget; trying anyway)"
     return text
 
 

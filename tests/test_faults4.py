@@ -291,3 +291,45 @@ def test_an_env_error_while_training_is_one_line_with_its_cause(tmp_path, monkey
     assert "the simulator exploded" in (d / "error.log").read_text()
     assert checkpoint.updates(str(d)) == [2] and len(runs.read_metrics(str(d))) == 2
 
+
+# ---- 4. runs that cannot fit ------------------------------------------------------------------
+
+
+def test_a_batch_beyond_the_programs_int32_indices_is_refused(tmp_path, _no_training):
+    """num_envs=100000000: the planner said "trying anyway", then "unexpected OverflowError:
+    Python integer 3200000000 out of bounds for int32" while tracing."""
+    rc, _, err = _main(["num_envs=100000000", "total_steps=4000000000", f"runs_root={tmp_path}"])
+    assert rc == 2 and err == ("overlap_jax: error: num_envs*num_steps=100000000*32=3,200,000,000 steps per "
+                               "batch is more than the compiled program's int32 indices reach (2,147,483,647); "
+                               "lower num_envs or num_steps\n")
+    rc, _, err = _main(["num_envs=1", "num_steps=1", "minibatches=1", "total_steps=3000000000",
+                        f"runs_root={tmp_path}"])
+    assert rc == 2 and "3,000,000,000 updates of 1 steps, more than the program's int32 update counter" in err
+    assert not os.listdir(tmp_path)
+
+
+def test_a_row_that_cannot_fit_is_refused_before_compiling(tmp_path):
+    """num_envs=2000000, one row: estimated 94,490 MiB against an 18,708 MiB budget, it
+    compiled (87,814 MiB) and failed with RESOURCE_EXHAUSTED; now refused with both numbers
+    before the compile (here: a budget smaller than one tiny row)."""
+    d = tmp_path / "run"
+    rc, out, err = _main(TINY + ["memory_limit_mb=0.01", f"run_dir={d}"])
+    assert rc == 2 and "compiling" not in out and "trying anyway" not in out
+    assert "overlap_jax: error: one row needs ~" in _one_line(err)
+    assert "MiB per device (estimated from shapes) but the budget is 0 MiB per device (memory_limit_mb), " \
+           "and a row cannot be split: lower num_envs, num_steps or the network sizes" in err
+    assert not os.path.exists(d) or os.listdir(d) == []
+
+
+def test_a_compiled_row_over_the_budget_is_refused_before_it_runs():
+    """The estimate can be short (the CPU's conv as patches, MJX's contact buffers): the
+    compiled figure of a one-row-per-device chunk over the budget is refused too."""
+    from overlap_jax import memory
+
+    fits = memory.plan(1, 100 * 2**20, 200 * 2**20, 1, "memory_limit_mb")
+    memory.check_fits(fits, 1, used=150 * 2**20)
+    with pytest.raises(config.ConfigError, match=r"^one row needs ~300 MiB per device \(measured on the "
+                       r"compiled program\) but the budget is 200 MiB per device \(memory_limit_mb\)"):
+        memory.check_fits(fits, 1, used=300 * 2**20)
+    two = memory.plan(2, 100 * 2**20, 250 * 2**20, 1, "memory_limit_mb")  # 2 rows per device: replanned instead
+    memory.check_fits(two, 1, used=300 * 2**20)
