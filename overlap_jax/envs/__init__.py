@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 from typing import Callable, NamedTuple
 
-from overlap_jax.envs import gymnasium, procgen
+from overlap_jax.envs import envpool, gymnasium, procgen
 from overlap_jax.envs.base import Env, EnvSpec, StepOut, VecEnv, VecState
 from overlap_jax.envs.brax import BraxEnv
 from overlap_jax.envs.host import HostVecEnv
@@ -33,7 +33,8 @@ class EnvInfo(NamedTuple):
     def label(self) -> str:
         """What ran, for figures and tables: the source's own id with the source named where it
         is a port (Brax's humanoid is not Gymnasium's Humanoid-v5, whose name ``paper_name`` is)."""
-        port = {"brax": "Brax MJX", "playground": "Playground MJX", "gymnax": "gymnax"}.get(self.source)
+        port = {"brax": "Brax MJX", "playground": "Playground MJX", "gymnax": "gymnax",
+                "envpool": "envpool"}.get(self.source)
         if self.source == "procgen":
             return f"Procgen {self.env_id}"
         return f"{self.env_id} ({port})" if port else self.env_id
@@ -138,6 +139,8 @@ SOURCES: dict[str, Source] = {
     "gymnasium": Source(_gymnasium_ids, "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)", True),
     "procgen": Source(procgen.ids, "Procgen's 16 games, 64x64x3 frames, batched C++ envs (host, bridged; "
                       "python -m overlap_jax.install procgen)", True),
+    "envpool": Source(envpool.ids, "envpool's C++ ports of Gymnasium's MuJoCo -v5, Box2D and classic control "
+                      f"(host, bridged, C++ threads; {envpool.INSTALL})", True, envpool.check_supported),
 }
 
 
@@ -190,6 +193,8 @@ def env_info(name: str) -> EnvInfo:
         discrete, shape = spec.discrete, spec.obs_shape
     elif source == "procgen":
         discrete, shape = True, procgen.OBS_SHAPE
+    elif source == "envpool":
+        discrete = envpool.probe(env_id)[0].discrete
     else:  # brax and playground tasks are continuous control, vector observations
         discrete = False
     return EnvInfo(source, env_id, discrete, env_id, tuple(shape))
@@ -214,6 +219,8 @@ def check_available(name: str) -> None:
         gymnasium.probe(info.env_id)
     if info.source == "procgen":
         procgen.require()
+    if info.source == "envpool":
+        envpool.probe(info.env_id)
 
 
 def is_host(name: str) -> bool:
@@ -253,6 +260,8 @@ def make_vec_env(name: str, num_envs: int, backend: str | None = None,
     info = env_info(short)
     if info.source == "gymnasium":
         return gymnasium.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
+    if info.source == "envpool":
+        return envpool.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
     if info.source == "procgen":
         return procgen.make(info.env_id, num_envs, name=short, **(procgen_options or {}))
     return VecEnv(make_env(short, backend, episode_length), num_envs, reset_mode, episode_length)

@@ -1,0 +1,7 @@
+# @package _global_
+# Defaults of every envpool env (env=envpool:<id>, e.g. envpool:Hopper-v5: envpool's C++ ports of
+# Gymnasium's tasks, stepped on the host through the bridge: docs/envs.md). The Gymnasium
+# source's layout (SB3's PPO defaults), so env=envpool:Hopper-v5 and env=hopper_v5 train alike.
+defaults:
+  - source/gymnasium
+  - _self_
