@@ -27,12 +27,15 @@ command continues it. Then it writes ``--out`` (default ``results/robustness``):
 * ``<env>/<program>/``: the run directories (``metrics.csv`` and ``checkpoints/`` stay out of git);
 * ``scores.csv``: one line per env x axis x algo x lr/epochs x seed: the final deterministic
   evaluation return, the best evaluation during the run, the row's status (ok / failed: the
-  NaN/Inf guard froze it), ``collapsed`` (failed, or a final return below the env's threshold:
-  a uniformly random policy's mean return) and the row's ratio statistics averaged over its
+  NaN/Inf guard froze it), ``collapsed`` (failed, or a final return below the env's threshold,
+  halfway from a uniformly random policy's mean return to the best final return of any seed on
+  the env: ``collapse_thresholds``) and the row's ratio statistics averaged over its
   updates (p99 and max of r, KL and H^2 sample estimates and closed forms, clip fraction);
 * figures (``lr_scores.png``, ``lr_collapse.png``, ``lr_ratios.png`` and the same for
   ``epochs``) and ``summary.md`` (every plotted number as a table), all computed from
-  ``scores.csv`` alone.
+  ``scores.csv`` alone;
+* ``notes.md`` (what the study shows), where the four CPU envs ran on both axes: every number in
+  it looked up and every comparison computed or checked (``robustness_notes.py``).
 """
 
 from __future__ import annotations
@@ -68,15 +71,16 @@ AXES = ("lr", "epochs")
 
 @dataclasses.dataclass(frozen=True)
 class EnvPlan:
-    """One env of the study: how ``train`` names it, its budget and its collapse threshold."""
+    """One env of the study: how ``train`` names it, its budget and its random policy's return
+    (the low end of the env's scale: ``collapse_thresholds``)."""
 
     key: str  # folder name under --out
     env: str  # env=... for overlap_jax.train
     title: str
     steps: int  # env steps per row
     seeds: int  # the lr axis (and trpo)
-    threshold: float  # a final return below it counts as collapsed
-    threshold_source: str
+    random_score: float  # a uniformly random policy's mean return
+    random_source: str
     platform: str = "cpu"
     throughput: tuple[float, str] = (0.0, "")  # measured env steps/s of the lr program (all rows)
     trpo_overrides: tuple[str, ...] = ()  # where the natural step cannot take the YAML layout
@@ -261,13 +265,36 @@ def records_of(q: Program, root: str) -> list[dict[str, Any]]:
                "score_stoch": float(stoch[i]) if stoch else math.nan,
                "final_return": float(s["final_return"][i]), "peak_score": float(peak.get(row, math.nan)),
                "status": "failed" if row in failed else "ok", "failed_update": failed.get(row, ""),
-               "collapsed": row in failed or not score >= q.plan.threshold, "threshold": q.plan.threshold}
+               "collapsed": math.nan, "threshold": math.nan}  # with_collapse: from every row of the env
         if row in stats.index:
             rec.update({k: float(stats.loc[row, k]) for k in (*RATIO_STATS, "ratio_max_peak", "healthy_updates")})
         out.append(rec)
         if rec["seed"] in first and math.isclose(rec["lr"], FIXED_LR):  # the epochs axis' point at the YAML epochs
             out.append({**rec, "axis": "epochs"})
     return out
+
+
+COLLAPSE_FRACTION = 0.5
+
+
+def collapse_thresholds(df: pd.DataFrame) -> dict[str, float]:
+    """Per env, from its own scale: its random policy's mean return plus ``COLLAPSE_FRACTION``
+    of the way from there to the best final return of any healthy row on the env. The random
+    policy's return alone is no threshold where doing nothing beats acting at random
+    (MountainCarContinuous: 0 against -33)."""
+    out = {}
+    for env, g in df.groupby("env", sort=False):
+        lo = ENVS[env].random_score
+        best = g.loc[(g["status"] == "ok") & np.isfinite(g["score"]), "score"].max()
+        out[env] = lo + COLLAPSE_FRACTION * (best - lo) if np.isfinite(best) else lo
+    return out
+
+
+def with_collapse(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with ``threshold`` (``collapse_thresholds``) and ``collapsed``: stopped by the
+    NaN/Inf guard, or a final return below the threshold."""
+    thr = df["env"].map(collapse_thresholds(df)).astype(float)
+    return df.assign(threshold=thr, collapsed=(df["status"] == "failed") | ~(df["score"] >= thr))
 
 
 def collect(progs: Sequence[Program], root: str, old: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -313,6 +340,7 @@ def cell_table(df: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFram
         coll = grp["collapsed"].astype(bool)
         rec = {"env": env, "axis": grp["axis"].iloc[0], "algo": grp["algo"].iloc[0],
                "value": float(grp["value"].iloc[0]), "steps": int(grp["steps"].iloc[0]), "rows": len(grp),
+               "threshold": float(grp["threshold"].iloc[0]),
                "failed": int(grp["failed"].sum()), "collapsed": int(coll.sum()),
                "lost": int((coll & (grp["peak_score"] >= grp["threshold"])).sum()),
                "iqm": t["IQM"], "lo": t["IQM lo"], "hi": t["IQM hi"], "n": int(t["n"])}
@@ -339,6 +367,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 # ---- figures ----------------------------------------------------------------------------------
 
 COLORS = {"ppo": "C0", "bppo": "C1", "btrpo": "C2", "trpo_kl": "C3", "trpo": "black"}
+MARKERS = {"ppo": "o", "bppo": "s", "btrpo": "^", "trpo_kl": "D"}  # a second cue beside the colour
 LABELS = {"ppo": "PPO", "bppo": "BPPO", "btrpo": "BTRPO", "trpo_kl": "TRPO-KL (penalty)",
           "trpo": "TRPO (natural step)"}
 # (statistic, label, offset): r's statistics are shown as r - 1, its distance from 1, on a log axis
@@ -366,6 +395,23 @@ def _xaxis(ax, axis: str, values: Sequence[float]) -> None:
     ax.set_xscale("log")
     ax.set_xticks(list(values), [f"{v:g}" for v in values], fontsize=7)
     ax.minorticks_off()
+
+
+def _log_yticks(ax) -> None:
+    """Labelled ticks on a log y axis of any span: matplotlib labels only powers of ten, so a
+    panel within one decade had no y tick label; there, 1-2-5 ticks (or, within a factor of
+    about 2, four linear ones) labelled as plain numbers."""
+    from matplotlib import ticker
+
+    lo, hi = ax.get_ylim()
+    if not (lo > 0 and hi > lo) or math.log10(hi / lo) >= 2:
+        return
+    if math.log10(hi / lo) >= 0.6:
+        ax.yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    else:
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(4))
+    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
+    ax.yaxis.set_minor_formatter(ticker.NullFormatter())
 
 
 def _reference(ax, ref: pd.DataFrame, mid: str, lo: str | None = None, hi: str | None = None) -> None:
@@ -419,11 +465,11 @@ def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
             a = c[(c["axis"] == axis) & (c["algo"] == algo)].sort_values("value")
             if a.empty:
                 continue
-            ax.plot(a["value"], a["iqm"], "o-", color=COLORS[algo], label=LABELS[algo], ms=4)
+            ax.plot(a["value"], a["iqm"], "-", marker=MARKERS[algo], color=COLORS[algo], label=LABELS[algo], ms=4)
             ax.fill_between(a["value"], a["lo"], a["hi"], color=COLORS[algo], alpha=0.15)
             _mark_failed(ax, a, "iqm", COLORS[algo])
         _reference(ax, c[c["axis"] == "reference"], "iqm", "lo", "hi")
-        ax.axhline(ENVS[env].threshold, color="grey", lw=0.8, ls=":", label="collapse threshold")
+        ax.axhline(c["threshold"].iloc[0], color="grey", lw=0.8, ls=":", label="collapse threshold")
         _xaxis(ax, axis, _values(cells, axis))
         ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)), fontsize=9)
         ax.set_xlabel(XLABEL[axis], fontsize=8)
@@ -435,34 +481,60 @@ def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
     return _save(fig, plt, path)
 
 
-def plot_collapse(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) -> str:
-    """The fraction of rows that collapsed (failed, or below the threshold), 95% Wilson band."""
-    plt = _plt()
-    fig, axes = _axes(plt, 1, envs)
-    for ax, env in zip(axes[0], envs):
-        c = cells[cells["env"] == env].copy()
-        c["frac"] = c["collapsed"] / c["rows"]
-        band = [wilson(int(k), int(n)) for k, n in zip(c["collapsed"], c["rows"])]
-        c["flo"], c["fhi"] = [b[0] for b in band], [b[1] for b in band]
-        for i, algo in enumerate(SGD_ALGOS):
-            a = c[(c["axis"] == axis) & (c["algo"] == algo)].sort_values("value")
-            if a.empty:
-                continue
-            x = a["value"] * 1.06 ** (i - 1.5)  # dodged, so that equal fractions stay visible
-            ax.errorbar(x, a["frac"], yerr=[a["frac"] - a["flo"], a["fhi"] - a["frac"]], fmt="o-", ms=4,
-                        color=COLORS[algo], label=LABELS[algo], capsize=2, lw=1.2, elinewidth=0.8)
+def threshold_text(env: str, threshold: float) -> str:
+    """How ``collapse_thresholds`` set ``env``'s threshold, with its numbers."""
+    lo = ENVS[env].random_score
+    best = lo + (threshold - lo) / COLLAPSE_FRACTION
+    return f"threshold {_num(threshold)}: random {_num(lo)}, best {_num(best)}"
+
+
+COLLAPSE_ROWS = (("collapsed", "ended below the threshold"), ("lost", "reached it, then ended below"))
+
+
+def _fraction_panel(ax, c: pd.DataFrame, axis: str, column: str) -> None:
+    """The fraction ``column / rows`` of each algo's cells against the axis, 95% Wilson band,
+    the algos dodged so that equal fractions stay visible; trpo's as a dashed line."""
+    c = c.assign(frac=c[column] / c["rows"])
+    band = [wilson(int(k), int(n)) for k, n in zip(c[column], c["rows"])]
+    c["flo"], c["fhi"] = [b[0] for b in band], [b[1] for b in band]
+    for i, algo in enumerate(SGD_ALGOS):
+        a = c[(c["axis"] == axis) & (c["algo"] == algo)].sort_values("value")
+        if a.empty:
+            continue
+        x = a["value"] * 1.06 ** (i - 1.5)
+        ax.errorbar(x, a["frac"], yerr=[a["frac"] - a["flo"], a["fhi"] - a["frac"]], fmt="-", ms=4,
+                    marker=MARKERS[algo], color=COLORS[algo], label=LABELS[algo], capsize=2, lw=1.2,
+                    elinewidth=0.8)
+        if column == "collapsed":
             for xi, (_, r) in zip(x[a["failed"] > 0], a[a["failed"] > 0].iterrows()):
                 ax.annotate(f"†{int(r['failed'])}", (xi, r["frac"]), textcoords="offset points",
                             xytext=(3, 4), fontsize=7, color=COLORS[algo])
-        _reference(ax, c[c["axis"] == "reference"], "frac")
-        _xaxis(ax, axis, _values(cells, axis))
-        ax.set_ylim(-0.03, 1.03)
-        ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)) + f"\nthreshold {ENVS[env].threshold:g}", fontsize=9)
-        ax.set_xlabel(XLABEL[axis], fontsize=8)
-    axes[0, 0].set_ylabel("fraction of seeds collapsed [95% Wilson CI]", fontsize=8)
+    _reference(ax, c[c["axis"] == "reference"], "frac")
+    ax.set_ylim(-0.03, 1.03)
+
+
+def plot_collapse(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) -> str:
+    """Per env, from its own scale (``collapse_thresholds``): the fraction of rows that ended
+    below the threshold (or were stopped by the NaN/Inf guard), and below it the fraction that
+    had reached it at an earlier evaluation and ended below (collapsed from a learned policy)."""
+    plt = _plt()
+    fig, axes = _axes(plt, len(COLLAPSE_ROWS), envs, height=2.6)
+    for i, (column, label) in enumerate(COLLAPSE_ROWS):
+        for ax, env in zip(axes[i], envs):
+            c = cells[cells["env"] == env]
+            _fraction_panel(ax, c, axis, column)
+            _xaxis(ax, axis, _values(cells, axis))
+            if i == 0:
+                ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)) + "\n"
+                             + threshold_text(env, c["threshold"].iloc[0]), fontsize=9)
+            if i == len(COLLAPSE_ROWS) - 1:
+                ax.set_xlabel(XLABEL[axis], fontsize=8)
+        axes[i, 0].set_ylabel(f"fraction of seeds {label}\n[95% Wilson CI]", fontsize=8)
     _legend(fig, axes)
-    _suptitle(fig, envs, "Collapsed: stopped by the NaN/Inf guard (†k of them) or a final return below a "
-              "uniformly random policy's mean return; dashed: TRPO")
+    _suptitle(fig, envs, "Collapse per env, from its own scale: the threshold is a uniformly random policy's "
+              f"mean return plus {COLLAPSE_FRACTION:g} of the way to the best final return of any seed on the env. "
+              "Top: seeds whose final return is below it, or stopped by the NaN/Inf guard (†k); bottom: of those, "
+              "the seeds that had scored at or above it at an earlier evaluation. Dashed: TRPO")
     return _save(fig, plt, path)
 
 
@@ -480,11 +552,13 @@ def plot_ratios(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
                 a = c[(c["axis"] == axis) & (c["algo"] == algo)].sort_values("value")
                 if a.empty:
                     continue
-                ax.plot(a["value"], a[f"{k}_med"], "o-", color=COLORS[algo], label=LABELS[algo], ms=3)
+                ax.plot(a["value"], a[f"{k}_med"], "-", marker=MARKERS[algo], color=COLORS[algo],
+                        label=LABELS[algo], ms=3)
                 ax.fill_between(a["value"], a[f"{k}_q25"], a[f"{k}_q75"], color=COLORS[algo], alpha=0.15)
                 _mark_failed(ax, a.assign(n=a["n"]), f"{k}_med", COLORS[algo])
             _reference(ax, c[c["axis"] == "reference"], f"{k}_med", f"{k}_q25", f"{k}_q75")
             ax.set_yscale("log")
+            _log_yticks(ax)
             _xaxis(ax, axis, _values(cells, axis))
             if i == 0:
                 ax.set_title(panel_title(ENVS[env], shown(cells, env, axis)), fontsize=9)
@@ -585,8 +659,10 @@ def write_summary(path: str, cells: pd.DataFrame, progs: Sequence[Program], envs
              "- final return: the last deterministic evaluation of each seed (10 episodes); IQM with a 95% "
              f"stratified-bootstrap CI (rliable, {reps} resamples) over the healthy rows. † k: k rows stopped "
              "by the NaN/Inf guard, left out of the IQM and of every ratio statistic.",
-             "- collapsed: NaN-guarded, or a final return below the env's threshold (a uniformly random "
-             "policy's mean return); (lost): of those, the rows with an earlier evaluation at or above it.",
+             "- collapsed: NaN-guarded, or a final return below the env's threshold, set from the env's own "
+             f"scale: a uniformly random policy's mean return plus {COLLAPSE_FRACTION:g} of the way to the best "
+             "final return of any healthy seed on the env; (lost): of those, the rows with an earlier "
+             "evaluation at or above it.",
              "- p99 r, max r, KL (closed form, KL(π_old‖π_new)), H² (1 − closed-form BC), clip frac: each row's "
              "mean over its healthy updates, median across the healthy rows; peak r: the largest r of the "
              "row's run, median across rows.",
@@ -594,8 +670,10 @@ def write_summary(path: str, cells: pd.DataFrame, progs: Sequence[Program], envs
              "(max_kl 0.01) with the YAML epochs for its critic.", ""]
     for env in envs:
         p = ENVS[env]
-        lines += [f"## {p.title} (`{p.env}`)", "", f"Collapse threshold {p.threshold:g}: {p.threshold_source}.",
-                  "", seeds_line(cells[cells["env"] == env]), ""]
+        c = cells[cells["env"] == env]
+        lines += [f"## {p.title} (`{p.env}`)", "", f"Collapse {threshold_text(env, c['threshold'].iloc[0])} "
+                  f"(random: {p.random_source}; best: the best final return of any healthy seed here).", "",
+                  seeds_line(c), ""]
         lines += cells_markdown(cells, env) + [""]
     lines += ["## Programs", ""] + programs_markdown(progs, root) + [""]
     runs.write_text(path, "\n".join(lines))
@@ -650,10 +728,11 @@ def default_envs(out: str) -> list[str]:
 
 def summarize(progs: Sequence[Program], envs: Sequence[str], out: str, command: str, reps: int,
               log: Callable[[str], None] = print) -> pd.DataFrame:
-    """scores.csv (from the finished programs), the six figures and summary.md (from scores.csv)."""
+    """scores.csv (from the finished programs), the six figures, summary.md and, for the full CPU
+    study, notes.md (from scores.csv and the programs' summary.json)."""
     path = os.path.join(out, "scores.csv")
     old = read_csv(path) if os.path.exists(path) else None
-    df = collect(progs, out, old)
+    df = with_collapse(collect(progs, out, old))
     write_csv(df, path)
     df = read_csv(path)  # what the figures show is what the CSV holds
     envs = [e for e in envs if e in set(df["env"])]
@@ -667,6 +746,13 @@ def summarize(progs: Sequence[Program], envs: Sequence[str], out: str, command: 
                 log(f"figure: {fn(cells, axis, envs, os.path.join(out, f'{axis}_{kind}.png'))}")
     write_summary(os.path.join(out, "summary.md"), cells, progs, envs, out, command, reps)
     log(f"wrote {path} ({len(df)} lines) and {os.path.join(out, 'summary.md')}")
+    import robustness_notes as notes  # it imports this module: here, not at the top
+
+    if notes.covers(df):
+        notes.write(os.path.join(out, "notes.md"), cells, df, progs)
+        log(f"wrote {os.path.join(out, 'notes.md')}")
+    else:
+        log("notes.md: not written (it reads the four CPU envs on both axes, with trpo)")
     return df
 
 

@@ -7,10 +7,12 @@ import os
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from conftest import experiment
 
 rob = experiment("robustness")
+notes = experiment("robustness_notes")
 
 
 def test_plan_programs_and_reuse(tmp_path):
@@ -60,6 +62,7 @@ def test_end_to_end_tiny(tmp_path):
         for kind in ("scores", "collapse", "ratios"):
             assert os.path.getsize(os.path.join(out, f"{axis}_{kind}.png")) > 10_000
     assert "| lr | ppo | 0.03 |" in open(os.path.join(out, "summary.md")).read()
+    assert not os.path.exists(os.path.join(out, "notes.md"))  # it reads the four CPU envs, both axes
     # finished programs are read back, not trained again; --summarize rewrites the same CSV
     assert rob.main(argv) == 0 and rob.main(argv + ["--summarize"]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(os.path.join(out, "scores.csv")), df)
@@ -82,3 +85,51 @@ def test_titles_state_the_seeds_of_the_cells_shown():
     assert "Seeds per cell: the lr axis 16 seeds, the epochs axis 8 seeds, TRPO 16 seeds." == rob.seeds_line(both)
     assert [rob.report.seeds_text(c) for c in ([16, 16], [8, 16, 8], [1], [])] == [
         "16 seeds", "8-16 seeds", "1 seed", "no seeds"]
+
+
+def test_collapse_threshold_from_each_envs_own_scale():
+    """Halfway from the random policy's return to the env's best final return: MountainCarContinuous'
+    do-nothing seeds (0, above its random policy's -33) count as collapsed."""
+    rows = pd.DataFrame({"env": "mountain_car_continuous", "score": [0.0, -0.0003, 94.0, 97.0, 99.0],
+                         "status": ["ok", "ok", "ok", "ok", "failed"]})
+    out = rob.with_collapse(rows)
+    lo = rob.ENVS["mountain_car_continuous"].random_score
+    assert np.allclose(out["threshold"], lo + 0.5 * (97.0 - lo))  # the failed row's 99 is no best
+    assert out["collapsed"].tolist() == [True, True, False, False, True]
+    assert rob.threshold_text("mountain_car_continuous", out["threshold"].iloc[0]) == \
+        "threshold 31.9: random -33.1, best 97"
+
+
+@pytest.fixture(scope="module")
+def committed():
+    """The committed study: scores.csv, its cells (as --summarize computes them) and programs."""
+    out = os.path.join(os.path.dirname(os.path.dirname(__file__)), "results", "robustness")
+    df = rob.read_csv(os.path.join(out, "scores.csv"))
+    progs = rob.plan(list(rob.CPU_ENVS), rob.Settings(), out)
+    return out, df, rob.cell_table(df, 2000), progs
+
+
+def test_notes_are_written_from_the_committed_data(committed):
+    out, df, cells, progs = committed
+    assert notes.covers(df)
+    with open(os.path.join(out, "notes.md")) as f:
+        assert notes.markdown(cells, df, progs) == f.read()
+
+
+def test_notes_words_follow_the_data(committed):
+    """A comparison's words come from the numbers (or the claim is refused), so changed data
+    cannot leave a false sentence behind."""
+    out, df, cells, progs = committed
+    text = " ".join(notes.markdown(cells, df, progs).split())  # the sentences, not notes.md's line breaks
+    assert "15 of 16 PPO seeds end below the threshold (the other at 94.1)" in text
+    assert "BPPO's and PPO's CIs overlap by 41.7" in text and "in 21 of 24 lr-axis cells" in text
+    pend = (cells["env"] == "pendulum") & (cells["axis"] == "lr") & np.isclose(cells["value"], 1e-2)
+    moved = cells.copy()
+    moved.loc[pend & (moved["algo"] == "ppo"), "hi"] = -230.0  # now wholly below BPPO's [-224, -140]
+    text2 = " ".join(notes.markdown(moved, df, progs).split())
+    assert "BPPO's and PPO's CIs overlap" not in text2 and "BPPO's CI lies wholly above PPO's" in text2
+    mcc = (cells["env"] == "mountain_car_continuous") & (cells["axis"] == "lr") & np.isclose(cells["value"], 1e-2)
+    moved = cells.copy()
+    moved.loc[mcc & (moved["algo"] == "btrpo"), "kl_exact_med"] = 1e-4  # a smaller step than PPO's
+    with pytest.raises(notes.NotesError, match="moves \\*more\\* per update"):
+        notes.markdown(moved, df, progs)
