@@ -223,6 +223,9 @@ def _check_observations(cfg: Config) -> None:
            f"4x4/2, 3x3/1 VALID convs); {s.env}'s are {shown}: use impala or small")
     require(torso != "small" or min(h, w) >= 3,
            f"network.torso=small needs frames of at least 3x3 (its 3x3 VALID conv); {s.env}'s are {shown}")
+    require(torso != "impala" or min(h, w) >= 3,  # smaller, its first 3x3 conv sees padding around a pixel
+           f"network.torso=impala needs frames of at least 3x3 (its 3x3 convs); {s.env}'s are {shown}: "
+           "use a smaller network.frame_pool")
 
 
 def _check_clip(cfg: Config) -> None:
@@ -457,6 +460,21 @@ def _algo_rows(per_algo: dict[str, dict], ids: Sequence[str]) -> dict:
     return out
 
 
+def unknown_saved_keys(d: dict) -> list[str]:
+    """The keys of a run's config.yaml ``d`` that are no option (added by hand?): every leaf
+    must be a key an override may set, a recorded sweep (``sweep.<key>``, checked by its
+    parser), a static sweep's ``overrides`` list or ``algo_hyper.<algo>.<traced key>``."""
+    known = set(known_keys()) | {"overrides"}
+    traced = set(TRACED_NAMES)
+
+    def allowed(k: str) -> bool:
+        parts = k.split(".")
+        return (k in known or parts[0] == "sweep"
+                or (parts[0] == "algo_hyper" and len(parts) == 3 and parts[2] in traced))
+
+    return [k for k in _leaves(d) if not allowed(k)]
+
+
 def from_saved(d: dict, program: dict | None = None) -> Config:
     """The ``Config`` of a run directory's config.yaml ``d`` (``from_dict`` plus the sweeps it
     recorded under ``sweep``, the plain ``overrides`` of a static sweep, and ``program``: the
@@ -573,6 +591,19 @@ def override_value(o: str) -> Any:
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     return OverridesParser.create().parse_override(o).value()
+
+
+def override_text(key: str, value: str) -> str:
+    """``key=value`` as one shell word that ``override_value`` reads back as ``value``: quoted
+    for Hydra where its grammar needs it (spaces, parentheses, ...), then for the shell where
+    the shell would split or expand it (what a printed hint such as "resume with: ..." gives)."""
+    o = f"{key}={value}"
+    try:
+        plain = override_value(o) == value
+    except ConfigError:
+        plain = False
+    o = o if plain else f"{key}={_hydra_quote(value)}"
+    return o if re.fullmatch(r"[A-Za-z0-9_./:=+,@%-]+", o) else _shell_quote(o)
 
 
 def _hydra_quote(value: str) -> str:

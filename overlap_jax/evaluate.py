@@ -37,7 +37,8 @@ from PIL import Image, ImageDraw
 
 from overlap_jax import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
 from overlap_jax.config import Config, ConfigError, check_unique, close_keys
-from overlap_jax.envs import env_info
+from overlap_jax.envs import env_info, is_host
+from overlap_jax.envs import host as envs_host
 from overlap_jax.stats import iqm
 from overlap_jax.trainer import Trainer
 
@@ -118,6 +119,25 @@ def episode(trainer, params, obs_stats, key, limit: int | None = None):
     (_, _, _, n), (states, rewards) = jax.lax.scan(step, carry, jnp.arange(limit))
     states = jax.tree.map(lambda a, b: jnp.concatenate([jnp.asarray(a, b.dtype)[None], b]), s0, states)
     return states, rewards, n
+
+
+DRAWN = ("cartpole", "mountain_car_continuous", "frozen_lake")  # the gymnax envs ``_draw_classic`` draws
+
+
+def check_render(cfg: Config, row: int) -> None:
+    """``ConfigError`` (one line) before anything is evaluated when ``render=true`` cannot
+    render ``cfg``'s env (host envs; gymnax envs other than ``DRAWN``) or ``row`` is no seed row
+    (before, the evaluation ran first and its result was not written)."""
+    env, source = cfg.static.env, env_info(cfg.static.env).source
+    if is_host(env):
+        raise ConfigError(f"render=true: rendering is not implemented for host envs (env={env}); "
+                          "evaluate without render")
+    if source == "gymnax" and env not in DRAWN:
+        raise ConfigError(f"render=true: rendering is not implemented for env={env} (gymnax envs drawn: "
+                          f"{', '.join(DRAWN)}); evaluate without render")
+    rows = len(rows_lib.rows(cfg))
+    if not 0 <= row < rows:
+        raise ConfigError(f"render_seed={row} is not a seed row of this run (rows 0..{rows - 1})")
 
 
 def _draw_classic(env_name: str, states, n: int, rewards) -> list:
@@ -247,12 +267,17 @@ def _log_table(res: dict[str, np.ndarray], rows, hp: Sequence[str], trained, fai
 def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any]:
     """Evaluate (and render) one run directory's checkpoint: the per-row table on ``log`` and
     ``RUN_DIR/eval_<update>.json``; returns what was written."""
+    if opts["render"]:
+        check_render(resume.read_run_config(run_dir, allowed=()), opts["render_seed"])
     cfg, trainer, state, meta, rows = load(run_dir, opts["checkpoint"])
-    if opts["render"] and trainer.env.host:
-        raise ConfigError(f"render=true: rendering is not implemented for host envs (env={cfg.static.env}); "
-                          "evaluate without render")
     update = meta["update"]
-    res = evaluate(trainer, state, opts["episodes"], opts["key"])
+    try:
+        res = evaluate(trainer, state, opts["episodes"], opts["key"])
+    except Exception as e:
+        failure = envs_host.take_failure() if trainer.env.host else None  # JAX's error names no cause
+        if failure is None:
+            raise
+        raise runs.RunError(f"{failure} while evaluating {cfg.static.env}; nothing was written") from e
     trained = meta["host"].get("row_updates")  # per row; rows of a later memory span may have 0
     # rows the NaN/Inf guard stopped: evaluated at their frozen state, marked, left out of IQMs
     failed = {int(k): f for k, f in meta["host"].get("failures", {}).items()}
@@ -273,15 +298,16 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
     }
     if cfg.sweep or cfg.program:
         out["grid"] = rows_lib.grid_summary(rows, res["return_det"].mean(axis=1), failed=set(failed))
+    path = os.path.join(run_dir, f"eval_{update}.json")
+    runs._write_atomic(path, json.dumps(out, indent=2))  # before rendering: a render failure keeps it
+    log(f"wrote {path}")
     if opts["render"]:
         out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
         log(f"rendered row {opts['render_seed']}: {out['render']['path']} "
             f"({out['render']['frames']} frames, return {out['render']['return']:.1f})")
         if "note" in out["render"]:
             log(out["render"]["note"])
-    path = os.path.join(run_dir, f"eval_{update}.json")
-    runs._write_atomic(path, json.dumps(out, indent=2))
-    log(f"wrote {path}")
+        runs._write_atomic(path, json.dumps(out, indent=2))
     return out
 
 

@@ -58,7 +58,7 @@ class StopRequest:
         here: ``runs.Interrupted`` (one line, exit code 128 + the signal's number). ``stage``
         says where, e.g. "while planning memory"."""
         if self.signal is not None and not self.training:
-            again = f"; the run is as it was: resume with: python -m overlap_jax.train resume={run_dir}" \
+            again = f"; the run is as it was: resume with: {runs.resume_command(run_dir)}" \
                 if resume and run_dir else ""
             raise runs.Interrupted(self.signal, f"{stage}, before training started: nothing was "
                                                 f"trained{again}")
@@ -157,6 +157,7 @@ class Record:
     plan: memory.Plan
     failures: dict[str, dict] = dataclasses.field(default_factory=dict)
     last_eval: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    csv_gaps: dict[str, int] = dataclasses.field(default_factory=dict)  # CSV -> checkpoint it lacks lines up to
     # where this session starts
     start_span: int = 0  # the span of rows (a memory-plan chunk) trained first
     start_update: int = 0  # updates that span has done already
@@ -170,7 +171,17 @@ class Record:
         return {"returns": self.returns.tolist(), "row_updates": self.row_updates.tolist(),
                 "failures": self.failures,
                 "last_eval": {name: np.asarray(v).tolist() for name, v in self.last_eval.items()},
-                "plan": memory.plan_record(self.plan), "span": span, "span_update": done}
+                "plan": memory.plan_record(self.plan), "span": span, "span_update": done,
+                "csv_gaps": self.csv_gaps}
+
+
+def missing_csvs(run_dir: str, record: Record, eval_interval: int) -> list[str]:
+    """The run CSVs absent from ``run_dir`` that held lines before ``record``'s checkpoint
+    (metrics.csv: any update; eval.csv: an evaluation was due)."""
+    done = record.start_span > 0 or record.start_update > 0
+    evaluated = eval_interval > 0 and (record.start_span > 0 or record.start_update >= eval_interval)
+    return [name for name, had in (("metrics.csv", done), ("eval.csv", evaluated))
+            if had and not os.path.exists(os.path.join(run_dir, name))]
 
 
 def _concat_rows(parts: list) -> Any:
@@ -238,13 +249,18 @@ class Job:
                     np.asarray(host["row_updates"], np.int64), memory.plan_from_record(host["plan"]),
                     dict(host.get("failures", {})),
                     {name: np.asarray(v, np.float32) for name, v in host.get("last_eval", {}).items()},
-                    int(host["span"]), int(host["span_update"]), restored)
+                    dict(host.get("csv_gaps", {})), int(host["span"]), int(host["span_update"]), restored)
         if record.start_update % k:
             raise ConfigError(f"checkpoint {meta['path']} is at update {record.start_update}, not at a chunk "
                               f"end of {k} updates (was updates_per_chunk changed?)")
         record.row_updates_before = int(record.row_updates.sum())
         record.updates_done = record.start_span * self.num_updates + record.start_update
         span = record.plan.spans[record.start_span]
+        for name in missing_csvs(run_dir, record, self.cfg.static.eval_interval):
+            record.csv_gaps[name] = meta["update"]
+            self.log(f"overlap_jax: warning: {os.path.join(run_dir, name)} is missing (deleted?): its lines up "
+                     f"to checkpoint {meta['update']} are lost; the resumed run writes the later ones "
+                     "(summary.json's csv_gaps records the gap)")
         dropped = sum(runs.truncate_csv(os.path.join(run_dir, f), record.start_update, *span)
                       for f in runs.CSV_FILES)
         self.log(f"resuming {run_dir} from checkpoint {meta['update']} ({dropped} later csv lines dropped)")
@@ -348,22 +364,24 @@ class Job:
         k, bs = self.prog.k, self.cfg.static.batch_size
         total, stopped = self.num_updates * record.plan.chunks, None
         t1 = time.perf_counter()
-        for c in range(first, self.num_updates // k):
-            state, metrics = self.prog.chunk(compiled, state, hyper, c)
-            text = self.record(record, out, i, c, metrics)
-            done = (c + 1) * k
-            record.updates_done = progress = i * self.num_updates + done
-            sps = (done - first * k) * bs * (b - a) / (time.perf_counter() - t1)
-            bar.update(k, f"{text} | {sps:,.0f} steps/s")
-            if stop.signal is None and stop_after is not None and progress >= stop_after:
-                stop.signal = "stop_after"
-            last = progress == total
-            if run_dir and (done in ckpt_at or (stop.signal and not last)):
-                self.save(run_dir, record, state, i, done)
-            if stop.signal and not last:
-                stopped = stop.signal
-                break
-        self.train_time += time.perf_counter() - t1
+        try:  # the time counts also when a second Ctrl-C ends the loop
+            for c in range(first, self.num_updates // k):
+                state, metrics = self.prog.chunk(compiled, state, hyper, c)
+                text = self.record(record, out, i, c, metrics)
+                done = (c + 1) * k
+                record.updates_done = progress = i * self.num_updates + done
+                sps = (done - first * k) * bs * (b - a) / (time.perf_counter() - t1)
+                bar.update(k, f"{text} | {sps:,.0f} steps/s")
+                if stop.signal is None and stop_after is not None and progress >= stop_after:
+                    stop.signal = "stop_after"
+                last = progress == total
+                if run_dir and (done in ckpt_at or (stop.signal and not last)):
+                    self.save(run_dir, record, state, i, done)
+                if stop.signal and not last:
+                    stopped = stop.signal
+                    break
+        finally:
+            self.train_time += time.perf_counter() - t1
         record.span_states.append(devices.unpad(state, b - a))
         return stopped
 
@@ -419,6 +437,7 @@ class Job:
             **eval_summary(record.last_eval, healthy),
             "num_updates": updates, "updates_done": record.updates_done, "interrupted": stopped is not None,
             "failed": sorted(record.failures.values(), key=lambda f: f["row"]),
+            "csv_gaps": record.csv_gaps,  # a CSV found missing by a resume: lines up to that checkpoint lost
             "resumed_from": (record.start_span * updates + record.start_update) if resume else None,
             "checkpoint": (checkpoint.latest(run_dir) if run_dir else None),
             "env_steps_per_seed": env_steps, "env_steps_total": env_steps * rows,
@@ -459,7 +478,13 @@ def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_afte
     stop.check("after planning memory", run_dir, resume)
     with job.outputs(run_dir, resume, loggers) as out:  # closed (W&B runs finished) on any exit
         job.compile(record, resume)
-        stopped = job.train(record, out, stop, stop_after, run_dir)
+        before = record.updates_done
+        try:
+            stopped = job.train(record, out, stop, stop_after, run_dir)
+        except KeyboardInterrupt:  # a second Ctrl-C: the run directory says where it stands
+            if run_dir and record.updates_done > before:
+                runs.write_summary(run_dir, job.summary(record, "SIGINT", resume, run_dir))
+            raise
     summary = job.summary(record, stopped, resume, run_dir)
     if run_dir:
         runs.write_summary(run_dir, summary)
@@ -471,7 +496,7 @@ def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_afte
         log(f"stopped by {stopped} after update {record.updates_done}/{total}; checkpoint "
             f"{summary['checkpoint']} written")
         if run_dir:
-            log(f"resume with: python -m overlap_jax.train resume={run_dir}")
+            log(f"resume with: {runs.resume_command(run_dir)}")
     summary["_state"] = job.final_state(record)  # for in-process callers; not written to disk
     return summary
 
@@ -525,7 +550,7 @@ def _resume_hint(run_dir: str | None, intact: bool = False) -> str:
     if have is None:
         return "; no checkpoint was written yet: train again" if intact and run_dir else ""
     return (f"; checkpoint {have} is intact" if intact else "") + \
-        f"; resume with: python -m overlap_jax.train resume={run_dir}"
+        f"; resume with: {runs.resume_command(run_dir)}"
 
 
 def eval_summary(last_eval: dict[str, np.ndarray], use: np.ndarray | None = None) -> dict[str, Any]:

@@ -39,6 +39,13 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
         raise ConfigError(f"{path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
     except (OSError, ValueError, yaml.YAMLError) as e:
         raise ConfigError(f"{path} is not a readable config: {config_lib._first_line(e)}") from None
+    unknown = config_lib.unknown_saved_keys(d)
+    if unknown:  # as a hand-edited value is refused (checkpoint.check_same_inputs): the run as it was
+        near = config_lib.close_keys(unknown[0], config_lib.known_keys())
+        hint = f" (did you mean {' or '.join(near)}?)" if near else ""
+        raise ConfigError(f"{path} has the unknown key {unknown[0]!r}{hint}, which no run writes (added by "
+                          "hand?); a resume continues the run as it was: remove it, or train a new run_dir "
+                          "with the option you meant")
     program = None
     try:
         with open(os.path.join(run_dir, "config.json")) as f:
@@ -80,7 +87,12 @@ def resume_config(run_dir: str, overrides: Sequence[str] = ()) -> Config:
 
 def _check_checkpoint(run_dir: str, cfg: Config) -> None:
     """The latest checkpoint of ``run_dir`` was written by ``cfg``'s program, for its rows, with
-    its traced values (``ConfigError``, one line, otherwise)."""
+    its traced values (``ConfigError``, one line, otherwise; without one: what can be done)."""
+    if checkpoint.latest(run_dir) is None:
+        again = config_lib.override_text("run_dir", run_dir)
+        raise ConfigError(f"no checkpoint in {checkpoint.directory(run_dir)}: the run stopped before its "
+                          f"first checkpoint was complete, so there is nothing to resume; train it again "
+                          f"with: python -m overlap_jax.train {again} overwrite=true (and its other options)")
     meta = checkpoint.read_meta(run_dir)
     checkpoint.check_compatible(meta, cfg, len(rows_lib.local_rows(cfg)))
     checkpoint.check_same_inputs(meta, cfg)

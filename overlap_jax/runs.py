@@ -51,6 +51,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 import yaml
 
+from overlap_jax import config as config_lib
 from overlap_jax.config import Config, ConfigError, to_dict
 from overlap_jax.rows import as_rows, hp_text
 
@@ -93,6 +94,12 @@ def default_run_dir(cfg: Config) -> str:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     env = re.sub(r"[^A-Za-z0-9_.-]", "_", cfg.static.env)  # gymnasium:ALE/Pong-v5 -> one folder
     return os.path.join(cfg.runs_root, f"{env}-{cfg.static.algo}-{stamp}")
+
+
+def resume_command(run_dir: str) -> str:
+    """The command that resumes ``run_dir``, as one pasteable shell line (``resume=`` is read by
+    Hydra's rules, so a directory with spaces or parentheses is quoted twice)."""
+    return f"python -m overlap_jax.train {config_lib.override_text('resume', run_dir)}"
 
 
 def check_writable(path: str) -> None:
@@ -251,7 +258,10 @@ def prepare(cfg: Config) -> str:
                           "what it owns): choose a run_dir outside it")
     if os.path.exists(path) and not os.path.isdir(path):
         raise ConfigError(f"run_dir {path!r} exists and is not a directory")
+    made = not os.path.exists(path)
     check_writable(path)  # creates it
+    if made:
+        _CREATED.add(os.path.realpath(path))
     held = os.path.realpath(path) in _HELD
     lock_run_dir(path)  # before looking inside: a second process on it is refused here
     try:
@@ -263,13 +273,45 @@ def prepare(cfg: Config) -> str:
     return path
 
 
+_CREATED: set[str] = set()  # realpaths of the run directories ``prepare`` made in this process
+UNTRAINED = ("config.yaml", "config.json")  # what a new run has written before its first chunk
+
+
+def discard_untrained(path: str) -> bool:
+    """Undo a new run that ended before anything trained (a stop request, a second Ctrl-C or a
+    refusal while its program was built, planned or compiled): its lock and config files go,
+    and the directory too where ``prepare`` made it, so nothing is left that looks like a run.
+    A directory holding anything else (metrics, a checkpoint, tb/, wandb/, other files) is
+    left as it is. Returns whether the run was undone."""
+    try:
+        names = set(os.listdir(path)) - {LOCK_FILE}
+    except OSError:
+        return False
+    if not names <= set(UNTRAINED):
+        return False
+    unlock_run_dir(path)
+    for name in names:
+        os.remove(os.path.join(path, name))
+    if os.path.realpath(path) in _CREATED:
+        _CREATED.discard(os.path.realpath(path))
+        try:
+            os.rmdir(path)
+        except OSError:  # something appeared meanwhile: keep it
+            pass
+    return True
+
+
 def _clear(cfg: Config, path: str) -> None:
     """``prepare``'s check of a run directory's contents, and ``overwrite``'s removal."""
     if not [n for n in os.listdir(path) if n != LOCK_FILE]:
         return
     if not cfg.overwrite:
-        raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another "
-                          f"run_dir, resume it with resume={path}, or pass overwrite=true")
+        if _has_checkpoint(path):
+            raise ConfigError(f"run_dir {path!r} already exists and is not empty; choose another "
+                              f"run_dir, resume it with: {resume_command(path)}, or pass overwrite=true")
+        raise ConfigError(f"run_dir {path!r} already exists and is not empty, with no checkpoint to resume "
+                          "from (a run stopped before its first checkpoint was complete, or other files); "
+                          "choose another run_dir, or pass overwrite=true to train there again")
     if not any(os.path.exists(os.path.join(path, f)) for f in ("config.yaml", "sweep.json")):
         raise ConfigError(f"run_dir {path!r} is not an overlap_jax run directory (no config.yaml "
                           "or sweep.json); refusing to overwrite it")
@@ -277,6 +319,14 @@ def _clear(cfg: Config, path: str) -> None:
     for name in _run_entries(path):
         p = os.path.join(path, name)
         shutil.rmtree(p) if os.path.isdir(p) else os.remove(p)
+
+
+def _has_checkpoint(path: str) -> bool:
+    """Whether ``path`` (or a program of its static sweep) holds a checkpoint to resume from."""
+    from overlap_jax import checkpoint  # it imports this module
+
+    subs = [os.path.join(path, n) for n in os.listdir(path) if fnmatch.fnmatch(n, PROGRAM_DIRS)]
+    return any(checkpoint.latest(d) is not None for d in [path] + subs)
 
 
 def _write_atomic(path: str, text: str) -> None:

@@ -89,7 +89,7 @@ def run(cfg: Config, run_dir: str | None, log, resume: bool, stop: StopRequest,
         runs.write_json(os.path.join(run_dir, "sweep.json"), out)
     out["summaries"] = summaries
     if stop.signal and run_dir:
-        log(f"stopped by {stop.signal}; resume with: python -m overlap_jax.train resume={run_dir}")
+        log(f"stopped by {stop.signal}; resume with: {runs.resume_command(run_dir)}")
     return out
 
 

@@ -120,7 +120,15 @@ def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[st
     programs = sweep.programs(cfg) if cfg.static_sweep else None
     stop.check("while reading the configuration")  # before prepare: nothing created yet
     edge.run_dir = runs.prepare(cfg)
-    return run(cfg, edge.run_dir, programs=programs)
+    try:
+        return run(cfg, edge.run_dir, programs=programs)
+    except (KeyboardInterrupt, runs.Interrupted, ConfigError) as e:
+        if not runs.discard_untrained(edge.run_dir):  # it trained: what it wrote stays
+            raise
+        edge.run_dir = None  # nothing of the run is left (an error.log goes to a temporary file)
+        if isinstance(e, KeyboardInterrupt):  # a second Ctrl-C while building or compiling
+            raise runs.Interrupted("SIGINT", "at once, before training started: nothing was trained") from None
+        raise
 
 
 def _resume_dir(override: str) -> str | None:

@@ -521,7 +521,8 @@ def test_report_over_a_cut_csv_says_so_and_not_complete(cartpole_run, tmp_path, 
 def test_a_stop_request_before_training_ends_at_once(tmp_path, monkeypatch):
     """SIGTERM while the program is built (here: sent by the stage itself): exit 128 + 15 with
     one line, nothing trained or written, the lock released; before, the run compiled and
-    trained a first chunk."""
+    trained a first chunk. The run directory this run made goes too (issue 47: it was left
+    empty)."""
     import signal
 
     start = hostloop.Job.start.__func__
@@ -537,4 +538,4 @@ def test_a_stop_request_before_training_ends_at_once(tmp_path, monkeypatch):
     assert rc == 128 + signal.SIGTERM, err
     assert err.splitlines() == ["overlap_jax: stopped by SIGTERM while building the program, before "
                                 "training started: nothing was trained"]
-    assert os.listdir(d) == []
+    assert not d.exists()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 
 import numpy as np
 import pytest
@@ -333,3 +334,170 @@ def test_a_compiled_row_over_the_budget_is_refused_before_it_runs():
         memory.check_fits(fits, 1, used=300 * 2**20)
     two = memory.plan(2, 100 * 2**20, 250 * 2**20, 1, "memory_limit_mb")  # 2 rows per device: replanned instead
     memory.check_fits(two, 1, used=300 * 2**20)
+
+
+# ---- 5. the small ones -------------------------------------------------------------------------
+
+
+def test_evaluate_refuses_a_render_it_cannot_do_before_evaluating(tmp_path, capsys):
+    """evaluate RUN render=true on Breakout-MinAtar evaluated, then exited 2 "rendering is not
+    implemented" without writing its eval json: refused first (here before the checkpoint is
+    even looked for: the directory has none)."""
+    from overlap_jax import evaluate
+
+    d = _run_dir(tmp_path / "breakout", "env=gymnax:Breakout-MinAtar")
+    assert evaluate.main([d, "render=true"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("overlap_jax: error: render=true: rendering is not implemented for env=gymnax:Breakout-MinAtar "
+                   "(gymnax envs drawn: cartpole, mountain_car_continuous, frozen_lake); evaluate without render\n")
+    d = _run_dir(tmp_path / "cartpole")
+    assert evaluate.main([d, "render=true", "render_seed=2"]) == 2
+    assert "render_seed=2 is not a seed row of this run (rows 0..1)" in _one_line(capsys.readouterr().err)
+
+
+def test_a_failed_render_keeps_the_evaluation(cartpole_run, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    from overlap_jax import evaluate
+
+    d = str(tmp_path / "run")
+    shutil.copytree(cartpole_run[0], d)
+
+    def no_gl(*a, **k):
+        raise config.ConfigError("MuJoCo rendering failed (no GL)")
+
+    monkeypatch.setattr(evaluate, "render", no_gl)
+    assert evaluate.main([d, "episodes=1", "render=true"], log=lambda *_: None) == 2
+    assert "rendering failed" in _one_line(capsys.readouterr().err)
+    assert os.path.isfile(os.path.join(d, "eval_32.json"))  # the evaluation's result stays
+
+
+@pytest.mark.parametrize("name", ["my run (3)", "it's here", "plain-dir"])
+def test_resume_hints_paste_into_a_shell(name, tmp_path):
+    """The interrupt hint printed "resume=my run (3)", a shell syntax error when pasted."""
+    import shlex
+
+    d = str(tmp_path / name)
+    cmd = runs.resume_command(d)
+    words = shlex.split(cmd)
+    assert words[:3] == ["python", "-m", "overlap_jax.train"] and len(words) == 4
+    assert config.override_value(words[3]) == d  # what the shell passes, Hydra's rules read back
+    if name == "my run (3)":
+        assert cmd.endswith(f"\"resume='{d}'\"")
+    stop = hostloop.StopRequest()
+    stop.signal = "SIGTERM"
+    with pytest.raises(runs.Interrupted, match="resume with: " + re.escape(cmd) + "$"):
+        stop.check("while compiling", d, resume=True)
+
+
+def test_a_missing_metrics_csv_on_resume_is_one_warning_and_recorded(cartpole_run, tmp_path):
+    """metrics.csv deleted before a resume: exit 0, no notice, the new file began at update 25;
+    now one warning line per missing CSV, and summary.json's csv_gaps records the gap."""
+    import shutil
+
+    from overlap_jax import resume
+
+    d = str(tmp_path / "run")
+    shutil.copytree(cartpole_run[0], d)
+    for gone in ("summary.json", "metrics.csv", "eval.csv"):
+        os.remove(os.path.join(d, gone))
+    shutil.rmtree(os.path.join(d, "checkpoints", "32"))  # unfinished: latest checkpoint 24
+    lines: list[str] = []
+    summary = train.run(resume.resume_config(d), d, log=lines.append, resume=True)
+    warned = [ln for ln in lines if "warning" in ln]
+    assert warned == [f"overlap_jax: warning: {d}/{f} is missing (deleted?): its lines up to checkpoint 24 are "
+                      "lost; the resumed run writes the later ones (summary.json's csv_gaps records the gap)"
+                      for f in ("metrics.csv", "eval.csv")]
+    assert summary["csv_gaps"] == {"metrics.csv": 24, "eval.csv": 24}
+    assert runs.read_summary(d)["csv_gaps"] == {"metrics.csv": 24, "eval.csv": 24}
+    assert runs.read_metrics(d)["update"].min() == 25
+
+
+def test_a_second_ctrl_c_while_compiling_leaves_no_run_dir(tmp_path, monkeypatch):
+    """A second Ctrl-C during compile: exit 130 and a directory with config.yaml but no
+    summary.json, not marked interrupted; now nothing is left, and the line says so."""
+    def second_ctrl_c(self, record, resume):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hostloop.Job, "compile", second_ctrl_c)
+    d = tmp_path / "run"
+    rc, _, err = _main(TINY + [f"run_dir={d}"])
+    assert rc == 130 and err == "overlap_jax: stopped by SIGINT at once, before training started: nothing was trained\n"
+    assert not d.exists()
+    d.mkdir()  # a directory the user made: kept, as it was
+    rc, _, err = _main(TINY + [f"run_dir={d}"])
+    assert rc == 130 and os.listdir(d) == []
+
+
+def test_a_second_ctrl_c_while_training_marks_the_run_interrupted(cartpole_run, tmp_path, monkeypatch):
+    """After training started, a second Ctrl-C leaves summary.json marked interrupted where the
+    run stands (its checkpoint named), and the run resumes to the end."""
+    from overlap_jax import program
+
+    from conftest import CARTPOLE_TINY
+
+    chunk, calls = program.Program.chunk, []
+
+    def ctrl_c_at_the_third(self, *a):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return chunk(self, *a)
+
+    monkeypatch.setattr(program.Program, "chunk", ctrl_c_at_the_third)
+    d = str(tmp_path / "run")
+    rc, _, err = _main(CARTPOLE_TINY + [f"run_dir={d}"])
+    assert rc == 130 and err == f"overlap_jax: stopped by SIGINT at once; what was written is in {d}\n"
+    s = runs.read_summary(d)
+    assert s["interrupted"] is True and s["updates_done"] == 8 and s["checkpoint"] == 8
+    assert 0 < s["env_steps_per_sec"] < 1e9 and not runs.finished(d)
+    monkeypatch.setattr(program.Program, "chunk", chunk)
+    rc, _, err = _main([f"resume={d}"])
+    assert rc == 0 and runs.finished(d), err
+
+
+def test_a_run_killed_in_its_first_checkpoint_says_what_can_be_done(tmp_path):
+    """After a SIGKILL during the first checkpoint write, a new run was refused with "resume it
+    with resume=ck" while the resume said "no checkpoint"."""
+    d = _run_dir(tmp_path / "ck")
+    (tmp_path / "ck" / "metrics.csv").write_text("row,seed,update,env_steps,x\n0,0,1,64,1.0\n")
+    os.makedirs(tmp_path / "ck" / "checkpoints" / "8.orbax-checkpoint-tmp-1700000000")
+    before = _files(d)
+    rc, _, err = _main(TINY + [f"run_dir={d}"])
+    assert rc == 2 and "resume it with" not in err and "with no checkpoint to resume from" in _one_line(err)
+    assert "pass overwrite=true to train there again" in err
+    rc, _, err = _main([f"resume={d}"])
+    assert rc == 2 and err == (f"overlap_jax: error: no checkpoint in {d}/checkpoints: the run stopped before its "
+                               "first checkpoint was complete, so there is nothing to resume; train it again with: "
+                               f"python -m overlap_jax.train run_dir={d} overwrite=true (and its other options)\n")
+    assert _files(d) == before
+
+
+@pytest.mark.parametrize("pool,ok", [(64, False), (32, False), (16, True), (8, True)])
+def test_a_frame_pool_that_leaves_the_impala_torso_nothing_is_refused(pool, ok, fake_procgen):
+    """network.torso=impala network.frame_pool=64 on 64x64 frames (1x1: its 3x3 convs see one
+    pixel in padding) was accepted (a null torso picks the small CNN there, refused already)."""
+    overrides = ["env=procgen:coinrun", "network.torso=impala", f"network.frame_pool={pool}"]
+    if ok:
+        assert config.load(overrides).static.frame_pool == pool
+        return
+    side = 64 // pool
+    with pytest.raises(config.ConfigError, match=f"^network.torso=impala needs frames of at least 3x3 .its 3x3 "
+                       f"convs.; procgen:coinrun's are {side}x{side} after network.frame_pool={pool}: use a "
+                       "smaller network.frame_pool$"):
+        config.load(overrides)
+
+
+def test_an_unknown_key_in_a_runs_config_is_refused_on_resume(tmp_path, capsys):
+    """A key added by hand to config.yaml was accepted (and ignored) on resume; refused as a
+    hand-edited value is, by evaluate too."""
+    from overlap_jax import evaluate
+
+    d = _run_dir(tmp_path / "run")
+    with open(os.path.join(d, "config.yaml"), "a") as f:
+        f.write("learning_rat: 0.1\n")
+    rc, _, err = _main([f"resume={d}"])
+    assert rc == 2 and err == (f"overlap_jax: error: {d}/config.yaml has the unknown key 'learning_rat' (did you "
+                               "mean lr?), which no run writes (added by hand?); a resume continues the run as it "
+                               "was: remove it, or train a new run_dir with the option you meant\n")
+    assert evaluate.main([d]) == 2 and "unknown key 'learning_rat'" in capsys.readouterr().err
