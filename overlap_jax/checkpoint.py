@@ -46,13 +46,7 @@ def directory(run_dir: str) -> str:
 def updates(run_dir: str) -> list[int]:
     """Updates of the complete checkpoints in ``run_dir``, ascending (temporary directories of
     unfinished writes, and run directories, are not checkpoints)."""
-    d = directory(run_dir)
-    if not os.path.isdir(d):
-        return []
-    # a run directory given a numbered folder here as its run_dir (before prepare refused that) is
-    # not a checkpoint: never loaded, never pruned
-    return sorted(int(n) for n in os.listdir(d) if n.isdigit() and os.path.isdir(os.path.join(d, n))
-                  and not runs.is_run_dir(os.path.join(d, n)))
+    return runs.checkpoint_updates(os.path.abspath(run_dir))
 
 
 def latest(run_dir: str) -> int | None:

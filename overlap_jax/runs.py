@@ -321,12 +321,22 @@ def _clear(cfg: Config, path: str) -> None:
         shutil.rmtree(p) if os.path.isdir(p) else os.remove(p)
 
 
+def checkpoint_updates(run_dir: str) -> list[int]:
+    """The updates of the complete checkpoints in ``run_dir/checkpoints/``, ascending: folders
+    named by a number (orbax renames a finished write to one; its temporary folders are not),
+    unless a run directory (given one as its run_dir before ``prepare`` refused that: never
+    loaded, never pruned). ``overlap_jax.checkpoint`` writes and reads them."""
+    d = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(d):
+        return []
+    return sorted(int(n) for n in os.listdir(d)
+                  if n.isdigit() and os.path.isdir(os.path.join(d, n)) and not is_run_dir(os.path.join(d, n)))
+
+
 def _has_checkpoint(path: str) -> bool:
     """Whether ``path`` (or a program of its static sweep) holds a checkpoint to resume from."""
-    from overlap_jax import checkpoint  # it imports this module
-
     subs = [os.path.join(path, n) for n in os.listdir(path) if fnmatch.fnmatch(n, PROGRAM_DIRS)]
-    return any(checkpoint.latest(d) is not None for d in [path] + subs)
+    return any(checkpoint_updates(d) for d in [path] + subs)
 
 
 def _write_atomic(path: str, text: str) -> None:

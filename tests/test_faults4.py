@@ -1,8 +1,9 @@
 """Faults, round four (issue 47): a run inside another run's folders, Procgen modes a game lacks
 and env failures inside the host callback, runs that cannot fit, and the small ones. Each case
-ends in one line on stderr with the right exit code and loses nothing; none of these tests
-compiles a training program (a case that would train before its fix fails at once instead:
-``_no_training``)."""
+ends in one line on stderr with the right exit code and loses nothing. Most tests compile
+nothing (a case that would have trained before its fix fails at once instead: ``_no_training``);
+the few that train reuse the session's CartPole program (``cartpole_run``) or a small
+LunarLander one."""
 
 from __future__ import annotations
 
