@@ -50,6 +50,7 @@ different initial states (tests/test_envpool.py says what is compared instead).
 from __future__ import annotations
 
 import functools
+import warnings
 
 import numpy as np
 
@@ -80,7 +81,9 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     import gymnasium as gym
 
     spec = _envpool().make_spec(env_id)
-    obs, act = spec.gymnasium_observation_space, spec.gymnasium_action_space
+    with warnings.catch_warnings():  # Gymnasium's Box warns that envpool's float64 bounds are cast
+        warnings.simplefilter("ignore")
+        obs, act = spec.gymnasium_observation_space, spec.gymnasium_action_space
     limit = int(spec.config.max_episode_steps)
     if not isinstance(obs, gym.spaces.Box) or len(obs.shape) != 1:
         raise ValueError(f"envpool:{env_id}: only vector (1-d Box) observations are supported, got {obs} "
