@@ -604,20 +604,39 @@ def _plt():
     return _figure_modules()[0]
 
 
+PALETTE = "tab10"  # ten hues that stay apart (tab20's light/dark pairs and seaborn's two oranges do not)
+LINESTYLES = ("-", "--", ":", "-.")
+MARKERS = ("o", "s", "^", "D", "v", "P", "X")  # 7, coprime with the palette's 10: see method_styles
+
+
+def _method_group(method: str) -> str:
+    """The algo a method label starts with: ``"bppo (ent_coef=0) †"`` -> ``"bppo"``."""
+    return method.split(" ")[0]
+
+
+def method_styles(methods: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``{method: {"color", "ls", "marker"}}``, no two methods alike. The variants of one algo
+    (``bppo (ent_coef=0)``, ``bppo (ent_coef=0.01)``) share a colour and a marker and differ by
+    line style; algos take the next slot ``g``, colour ``g % 10`` and marker ``g % 7``, so the
+    (colour, marker) pair repeats only after 70 slots; an algo with more variants than line
+    styles continues in a new slot."""
+    cmap = _plt().get_cmap(PALETTE)
+    groups: dict[str, list[str]] = {}
+    for m in dict.fromkeys(methods):
+        groups.setdefault(_method_group(m), []).append(m)
+    out, slot = {}, -1
+    for members in groups.values():
+        for j, m in enumerate(members):
+            slot += j % len(LINESTYLES) == 0
+            out[m] = {"color": cmap(slot % cmap.N), "ls": LINESTYLES[j % len(LINESTYLES)],
+                      "marker": MARKERS[slot % len(MARKERS)]}
+    return out
+
+
 def method_colors(methods: Sequence[str]) -> dict[str, Any]:
-    """One colour per method: matplotlib's tab10 (ten hues that stay apart; seaborn's
-    colourblind palette has two oranges and two pinks among eight), tab20 beyond ten."""
-    plt = _plt()
-    methods = list(dict.fromkeys(methods))
-    cmap = plt.get_cmap("tab10" if len(methods) <= 10 else "tab20")
-    return {m: cmap(i % cmap.N) for i, m in enumerate(methods)}
-
-
-def method_styles(methods: Sequence[str]) -> dict[str, str]:
-    """A line style per method, solid for the first five and dashed for the next five (then
-    dotted), so that the curves of many methods stay apart where two colours are close."""
-    methods = list(dict.fromkeys(methods))
-    return {m: ("-", "--", ":")[min(i // 5, 2)] for i, m in enumerate(methods)}
+    """Each method's colour in ``method_styles`` (for the figures that draw bars, not lines:
+    their rows are labelled, so a colour shared by two algos is never the only cue)."""
+    return {m: s["color"] for m, s in method_styles(methods).items()}
 
 
 def seeds_text(counts: Sequence[int]) -> str:
@@ -633,6 +652,25 @@ def seeds_text(counts: Sequence[int]) -> str:
 def _seed_counts(df, method: str = "method") -> list[int]:
     """The number of rows (run, row: one seed each) of every method in ``df``."""
     return df.drop_duplicates(["run", "row", method]).groupby(method).size().tolist()
+
+
+def _legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: float = 9) -> None:
+    """Lay the panels out and put the legend in a block of its own below them: the figure grows
+    by the block's height (the panels keep theirs), in as many columns as fit its width, widened
+    to three columns where more than eight entries would stack in fewer, so the legend covers no
+    curve, title or tick label."""
+    if not entries:
+        fig.tight_layout()
+        return
+    entry = 0.75 + 0.07 * max(len(str(k)) for k in entries)  # inches: the line sample, then the label
+    w, h = fig.get_size_inches()
+    w = max(w, min(len(entries), 3 if len(entries) > 8 else 1, max_cols) * entry + 0.3)
+    ncol = max(1, min(len(entries), max_cols, int((w - 0.3) // entry)))
+    block = 0.21 * -(-len(entries) // ncol) + 0.25
+    fig.set_size_inches(w, h + block)
+    fig.tight_layout(rect=(0, block / (h + block), 1, 1))
+    fig.legend(list(entries.values()), list(entries), loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncol=ncol, frameon=False, fontsize=fontsize)
 
 
 SMOOTH = 10
@@ -671,24 +709,25 @@ def curve_band(g, x: str, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
-                logy: Sequence[str] = (), ncols: int = 3, smooth: int = 1):
+                logy: Sequence[str] = (), ncols: int = 3, smooth: int = 1, ylabel: str | None = None):
     """One panel per (env, metric), one line per method: the IQM across rows (seeds) at each
     x, shaded between the 25th and 75th percentiles (``curve_band``), each row's curve first
     smoothed over ``smooth`` points (``smoothed``). Several metrics: a row of panels per env;
-    one metric: the envs wrapped into ``ncols`` columns. Each panel's title says how many seeds
-    it draws (the range where methods differ). The legend sits below the panels, in
-    as many rows as it needs, clear of the x-axis labels."""
+    one metric: the envs wrapped into ``ncols`` columns. Each method has its own colour x line
+    style x marker (``method_styles``); each panel's title says how many seeds it draws; the
+    legend sits in a block below the panels (``_legend_below``)."""
     plt = _plt()
     envs = _order_envs(df["env"])
-    colors = colors or method_colors(df["method"])
-    styles = method_styles(colors)
+    styles = method_styles(list(colors or {}) + list(df["method"]))
+    for m, c in (colors or {}).items():
+        styles[m] = {**styles[m], "color": c}
     panels = [(e, m) for e in envs for m in metrics]
     if len(metrics) > 1:
         nrows, ncol = len(envs), len(metrics)
     else:
         ncol = min(ncols, len(envs))
         nrows = -(-len(envs) // ncol)
-    fig, axes = plt.subplots(nrows, ncol, squeeze=False, figsize=(3.8 * ncol + 0.4, 2.9 * nrows + 0.7))
+    fig, axes = plt.subplots(nrows, ncol, squeeze=False, figsize=(3.8 * ncol + 0.4, 2.9 * nrows + 0.5))
     flat = list(axes.ravel())
     for ax in flat[len(panels):]:
         ax.set_visible(False)
@@ -700,15 +739,23 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
-        for method, g in smoothed(sub.copy(), metric, smooth, x).groupby("method", sort=False):
+        order = {m: i for i, m in enumerate(styles)}
+        groups = sorted(smoothed(sub.copy(), metric, smooth, x).groupby("method", sort=False),
+                        key=lambda kv: order[kv[0]])
+        for k, (method, g) in enumerate(groups):
             xs, mid, lo, hi = curve_band(g, x, metric)
             if metric in logy:  # a log axis cannot show values <= 0: floor the band at the data
                 lo = np.maximum(lo, np.nanmin(g[metric].to_numpy()[g[metric].to_numpy() > 0], initial=np.inf))
-            ax.plot(xs, mid, color=colors.get(method), ls=styles.get(method, "-"), label=method, lw=1.5)
-            ax.fill_between(xs, lo, hi, color=colors.get(method), alpha=0.2, lw=0)
+            st = styles[method]
+            every = max(1, len(xs) // 6)  # 6 markers a line, staggered so that lines' markers do not coincide
+            ax.plot(xs, mid, color=st["color"], ls=st["ls"], marker=st["marker"], ms=4,
+                    markevery=(k * every // max(1, len(groups)), every), label=method, lw=1.4)
+            ax.fill_between(xs, lo, hi, color=st["color"], alpha=0.15, lw=0)
         if metric in logy:
             ax.set_yscale("log")
         ax.set_xlabel("env steps" if x == "env_steps" else x)
+        if ylabel:
+            ax.set_ylabel(ylabel)
         ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 50k, 1M: no overlapping labels
         ax.grid(alpha=0.3)
@@ -716,35 +763,21 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax in flat:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             labels.setdefault(lab, h)
-    # as many legend columns as fit the figure's width (an entry: a line sample plus its label)
-    entry = 0.45 + 0.075 * max((len(str(k)) for k in labels), default=0)
-    ncol_legend = max(1, min(len(labels), 4, int(fig.get_figwidth() // entry)))
-    legend_rows = -(-len(labels) // ncol_legend) if labels else 0
-    # the legend's height (about 0.25 inch a row) as a fraction of the figure's, reserved below
-    bottom = (0.25 * legend_rows + 0.1) / fig.get_figheight() if labels else 0
-    fig.tight_layout(rect=(0, bottom, 1, 1))
-    if labels:
-        fig.legend(list(labels.values()), list(labels), loc="lower center", frameon=False,
-                   ncol=ncol_legend, bbox_to_anchor=(0.5, 0.0))
+    _legend_below(fig, {m: labels[m] for m in styles if m in labels})  # in the methods' order
     return fig
 
 
 def plot_learning_curves(curves, metric: str = "episode_return", colors=None, smooth: int = SMOOTH):
     """Training-episode return (or ``metric``) vs env steps, IQM and interquartile range across
     seeds, one panel per env."""
-    fig = _curve_grid(curves, [metric], colors, smooth=smooth)
-    for ax in fig.axes:
-        ax.set_ylabel(metric.replace("_", " "))
-    return fig
+    return _curve_grid(curves, [metric], colors, smooth=smooth, ylabel=metric.replace("_", " "))
 
 
 def plot_eval_curves(evals, kind: str = "det", colors=None):
     """Evaluation return (``return_det``/``return_stoch``) vs env steps, IQM and interquartile
     range across seeds."""
-    fig = _curve_grid(evals, [f"return_{kind}"], colors)
-    for ax in fig.axes:
-        ax.set_ylabel(f"eval return ({'deterministic' if kind == 'det' else 'stochastic'})")
-    return fig
+    return _curve_grid(evals, [f"return_{kind}"], colors,
+                       ylabel=f"eval return ({'deterministic' if kind == 'det' else 'stochastic'})")
 
 
 def plot_ratio_diagnostics(curves, colors=None, smooth: int = SMOOTH):
@@ -762,50 +795,91 @@ def plot_losses(curves, colors=None, smooth: int = SMOOTH):
     return _curve_grid(curves, LOSS_METRICS, colors, smooth=smooth)
 
 
-def plot_aggregates(point, interval, colors=None):
-    """rliable's interval-estimate plot of Median / IQM / Mean / Optimality Gap."""
-    plot_utils = _figure_modules()[2]
+def plot_aggregates(point, interval, colors=None, seeds: str | None = None):
+    """Median / IQM / Mean / Optimality Gap with their 95% CIs, one panel per statistic, one
+    row per method (a bar from the CI's low to its high end, a dot and tick at the estimate);
+    four x ticks a panel and room between panels, so tick labels never meet. ``seeds``
+    (``seeds_text``) goes into the title."""
+    plt = _plt()
     methods = list(point)
-    fig, _ = plot_utils.plot_interval_estimates(
-        point, interval, metric_names=list(AGGREGATE_NAMES), algorithms=methods,
-        colors=colors or method_colors(methods), xlabel="Normalized score",
-        subfigure_width=3.4, row_height=max(0.5, 0.45), xlabel_y_coordinate=-0.3)
-    fig.set_size_inches(3.4 * len(AGGREGATE_NAMES), 0.55 * len(methods) + 1.2)
+    colors = colors or method_colors(methods)
+    label_w = 0.09 * max(len(m) for m in methods) + 0.3  # inches: the method names on the left
+    fig, axes = plt.subplots(1, len(AGGREGATE_NAMES), sharey=True, squeeze=False,
+                             figsize=(2.4 * len(AGGREGATE_NAMES) + label_w, 0.3 * len(methods) + 1.3))
+    for j, (ax, name) in enumerate(zip(axes[0], AGGREGATE_NAMES)):
+        for i, m in enumerate(methods):
+            lo, hi = (float(v) for v in np.asarray(interval[m])[:, j])
+            ax.barh(i, hi - lo, left=lo, height=0.6, color=colors.get(m), alpha=0.75)
+            # a dot as well as the tick: a CI of width 0 (every seed at the same score) has no bar
+            ax.plot(float(np.ravel(point[m])[j]), i, "o", ms=4.5, color=colors.get(m), mec="black", mew=0.6)
+            ax.vlines(float(np.ravel(point[m])[j]), i - 0.3, i + 0.3, color="black", lw=1.2)
+        ax.use_sticky_edges = False  # bars' edges would hold the limits there, margins or not
+        ax.margins(x=0.06)  # estimates at a limit (IQM 1, gap 0) stay inside the panel
+        ax.set_title(name, fontsize=10)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.tick_params(axis="x", labelsize=8)
+        ax.grid(axis="x", alpha=0.3)
+        ax.set_xlabel("normalised score", fontsize=9)
+    axes[0, 0].set_yticks(range(len(methods)), methods, fontsize=9)
+    axes[0, 0].set_ylim(len(methods) - 0.5, -0.5)  # the first method on top
+    if seeds:
+        fig.suptitle(f"95% stratified-bootstrap CIs; {seeds}", fontsize=10)
+    fig.tight_layout(w_pad=1.5)
     return fig
 
 
-def plot_profiles(taus, profiles, cis, colors=None):
-    """rliable's performance-profile plot (fraction of runs above each normalised score)."""
-    plt, _, plot_utils = _figure_modules()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis,
-                                         colors=colors or method_colors(list(profiles)), ax=ax,
-                                         xlabel=r"Normalized score ($\tau$)", legend=True,
-                                         legendsize="medium", labelsize="medium",
-                                         ticklabelsize="medium")
-    fig.tight_layout()
+def plot_profiles(taus, profiles, cis, colors=None, seeds: str | None = None):
+    """Performance profiles (the fraction of runs with a normalised score above tau) with their
+    95% bootstrap bands, one line per method in its own ``method_styles`` style, the legend in a
+    block below the axes. ``seeds`` (``seeds_text``) goes into the title."""
+    plt = _plt()
+    methods = list(profiles)
+    styles = method_styles(list(colors or {}) + methods)
+    for m, c in (colors or {}).items():
+        styles[m] = {**styles[m], "color": c}
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    every = max(1, len(taus) // 6)
+    for k, m in enumerate(methods):
+        st = styles[m]
+        ax.plot(taus, profiles[m], color=st["color"], ls=st["ls"], marker=st["marker"], ms=4, lw=1.4,
+                markevery=(k * every // len(methods), every), label=m)
+        if cis is not None and m in cis:
+            lo, hi = cis[m]
+            ax.fill_between(taus, lo, hi, color=st["color"], alpha=0.1, lw=0)
+    ax.set_xlabel(r"normalised score $\tau$")
+    ax.set_ylabel(r"fraction of runs with score $> \tau$")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    if seeds:
+        ax.set_title(seeds, fontsize=10)
+    handles, labels = ax.get_legend_handles_labels()
+    _legend_below(fig, dict(zip(labels, handles)))
     return fig
 
 
-def plot_improvement(point, interval):
-    """rliable's probability-of-improvement plot, P(X > Y) with CIs."""
+def plot_improvement(point, interval, seeds: str | None = None):
+    """rliable's probability-of-improvement plot, P(X > Y) with CIs; ``seeds`` (``seeds_text``)
+    goes into the title."""
     plt, _, plot_utils = _figure_modules()
     fig, ax = plt.subplots(figsize=(5, 0.6 * len(point) + 1.5))
     plot_utils.plot_probability_of_improvement(
         {k: np.ravel(v)[0] for k, v in point.items()},
         {k: np.ravel(v) for k, v in interval.items()}, ax=ax, figsize=(5, 3))
+    if seeds:
+        fig.suptitle(seeds, fontsize=10)
     fig.tight_layout()
     return fig
 
 
 def save_figure(fig, out_dir: str, name: str) -> list[str]:
-    """Write ``name.png`` and ``name.svg`` under ``out_dir``; close the figure."""
+    """Write ``name.png`` and ``name.svg`` under ``out_dir``; close the figure. No date in the
+    SVG's metadata, so that the same data write the same files."""
     plt = _plt()
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     for ext in ("png", "svg"):
         p = os.path.join(out_dir, f"{name}.{ext}")
-        fig.savefig(p, dpi=120, bbox_inches="tight")
+        fig.savefig(p, dpi=120, bbox_inches="tight", metadata={"Date": None} if ext == "svg" else None)
         paths.append(p)
     plt.close(fig)
     return paths

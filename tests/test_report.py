@@ -238,8 +238,9 @@ def test_curve_figures_draw_every_method(tiny_runs):
         line = [ln for ln in f.axes[1].get_lines() if ln.get_label() == "bppo"][0]
         want = np.mean([[x[max(0, i - smooth + 1):i + 1].mean() for i in range(len(x))] for x in seeds], axis=0)
         np.testing.assert_allclose(line.get_ydata(), want, rtol=1e-6)
-    assert report.method_styles(["a", "b", "c", "d", "e", "f"]) == {
-        "a": "-", "b": "-", "c": "-", "d": "-", "e": "-", "f": "--"}
+    st = report.method_styles(["a", "b (k=1)", "b (k=2)"])  # colour and marker per algo, line style per variant
+    assert [s["ls"] for s in st.values()] == ["-", "-", "--"]
+    assert st["b (k=1)"]["color"] == st["b (k=2)"]["color"] != st["a"]["color"]
 
 
 def _copy_run(src: str, dst: str, eval: bool = True) -> str:

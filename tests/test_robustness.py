@@ -133,3 +133,19 @@ def test_notes_words_follow_the_data(committed):
     moved.loc[mcc & (moved["algo"] == "btrpo"), "kl_exact_med"] = 1e-4  # a smaller step than PPO's
     with pytest.raises(notes.NotesError, match="moves \\*more\\* per update"):
         notes.markdown(moved, df, progs)
+
+
+def test_log_panels_keep_y_tick_labels():
+    """A log axis within one decade gets labelled ticks (matplotlib labels only powers of ten)."""
+    import matplotlib.pyplot as plt
+
+    for lo, hi in ((0.12, 0.9), (0.25, 0.34), (2e-3, 0.05)):
+        fig, ax = plt.subplots()
+        ax.plot([1, 2], [lo, hi])
+        ax.set_yscale("log")
+        rob._log_yticks(ax)
+        fig.canvas.draw()
+        y0, y1 = ax.get_ylim()
+        shown = [t for t in ax.get_yticklabels() if t.get_text() and y0 <= t.get_position()[1] <= y1]
+        assert len(shown) >= 2, (lo, hi, [t.get_text() for t in ax.get_yticklabels()])
+        plt.close(fig)
