@@ -55,7 +55,7 @@ import warnings
 import numpy as np
 
 from overlap_jax.envs.base import EnvSpec
-from overlap_jax.envs.host import HostVecEnv, rescale
+from overlap_jax.envs.host import HostVecEnv, describe_error, rescale
 
 INSTALL = "pip install 'overlap_jax[envpool]'"
 
@@ -80,7 +80,11 @@ def probe(env_id: str) -> tuple[EnvSpec, np.ndarray | None, np.ndarray | None]:
     ValueError (one line) for spaces the trainer cannot use (frames, multi-dim actions)."""
     import gymnasium as gym
 
-    spec = _envpool().make_spec(env_id)
+    envpool = _envpool()
+    try:
+        spec = envpool.make_spec(env_id)
+    except Exception as e:  # noqa: BLE001 - envpool's own error (e.g. a missing asset), in one line
+        raise ValueError(f"envpool:{env_id}: envpool cannot make its spec: {describe_error(e)}") from None
     with warnings.catch_warnings():  # Gymnasium's Box warns that envpool's float64 bounds are cast
         warnings.simplefilter("ignore")
         obs, act = spec.gymnasium_observation_space, spec.gymnasium_action_space
