@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
 import math
 import os
 import shlex
@@ -1002,7 +1001,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     lines = [f"# {suite.title}: {suite.heading}", "",
              f"Reproduce: `python -m overlap_jax.paper {suite.name}` (resumable"
              + (f"; the GPU calls that ran it: `{suite.gpu_script}`" if suite.platform == "gpu" else "; on CPU")
-             + "). This file: `" + command + f"`, {_dt.date.today().isoformat()}; "
+             + "). This file: `" + command + "` (no date: the same runs give the same file; git has it); "
              "the versions and device of each run are in its `summary.json`.", "",
              f"- Budget: {suite.budget_note}", f"- Environments: {suite.source_note}",
              f"- Rows: {', '.join(suite.algos)}" + (f" x entropy {suite.ent_coefs}" if suite.ent_coefs else "")

@@ -1059,8 +1059,7 @@ def _intro_md(res: Results, envs, methods, marks: Marks, eval: str, reps: int, s
     md = ["# overlap_jax report\n"]
     md.append(f"{len(res.runs)} run directories, {len(scores)} rows (seeds x grid points); "
               f"envs: {', '.join(envs)}; methods: {', '.join(marks.label(m) for m in methods)}. "
-              f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by "
-              f"`python -m overlap_jax.report`.\n")
+              "Written by `overlap_jax.report` (no date: the same runs give the same file).\n")
     n_failed = int(scores["failed"].sum())
     if n_failed or marks.interrupted:
         md.append((f"**{n_failed} of {len(scores)} rows failed** (stopped by the NaN/Inf guard, "
@@ -1164,20 +1163,22 @@ def _aggregates_md(scores, ref, envs, methods, marks: Marks, baseline: str, reps
     md.append(_md_table(["Method", "runs x envs"] + list(AGGREGATE_NAMES), table) + "\n")
     md += [f"{n}\n" for n in marks.footnotes()]
     labelled = {marks.label(m): v for m, v in point.items()}
-    figures.append(("aggregates", "Aggregate metrics with 95% CIs." + marks.caption(False),
+    # what the aggregate figures show: seeds per method on each env, over these envs
+    shown = f"{seeds_text([x.shape[0] for x in mats.values()])} x {len(ref_envs)} env(s) ({', '.join(ref_envs)})"
+    figures.append(("aggregates", f"Aggregate metrics with 95% CIs, {shown}." + marks.caption(False),
                     save_figure(plot_aggregates(labelled, {marks.label(m): v for m, v in interval.items()},
-                                                colors), fig_dir, "aggregates")[0]))
-    md += _improvement_md(mats, marks, baseline, dead, reps, seed, fig_dir, figures)
+                                                colors, seeds=shown), fig_dir, "aggregates")[0]))
+    md += _improvement_md(mats, marks, baseline, dead, reps, seed, fig_dir, figures, shown)
     taus, prof, pcis = performance_profiles(mats, reps=min(reps, 2000), seed=seed)
-    figures.append(("performance_profiles", "Performance profiles." + marks.caption(False),
+    figures.append(("performance_profiles", f"Performance profiles, {shown}." + marks.caption(False),
                     save_figure(plot_profiles(taus, {marks.label(m): v for m, v in prof.items()},
-                                              {marks.label(m): v for m, v in pcis.items()}, colors),
-                                fig_dir, "performance_profiles")[0]))
+                                              {marks.label(m): v for m, v in pcis.items()}, colors,
+                                              seeds=shown), fig_dir, "performance_profiles")[0]))
     return md
 
 
 def _improvement_md(mats, marks: Marks, baseline: str, dead: Sequence[str], reps: int, seed: int,
-                    fig_dir: str, figures: list) -> list[str]:
+                    fig_dir: str, figures: list, shown: str | None = None) -> list[str]:
     md = [f"### Probability of improvement over {baseline}\n"]
     if baseline in dead:
         return md + [f"Every row of the baseline `{baseline}` failed {FAILED_MARK}: nothing to "
@@ -1197,9 +1198,10 @@ def _improvement_md(mats, marks: Marks, baseline: str, dead: Sequence[str], reps
               "run of Y (Mann-Whitney U statistic), averaged over tasks; failed rows are left "
               "out of both.\n")
     relabel = {k: f"{marks.label(k.split(',')[0])},{marks.label(baseline)}" for k in pp}
-    figures.append(("probability_of_improvement", f"P(X > {baseline})." + marks.caption(False),
+    what = f", {shown}" if shown else ""
+    figures.append(("probability_of_improvement", f"P(X > {baseline}){what}." + marks.caption(False),
                     save_figure(plot_improvement({relabel[k]: v for k, v in pp.items()},
-                                                 {relabel[k]: v for k, v in pi.items()}), fig_dir,
+                                                 {relabel[k]: v for k, v in pi.items()}, seeds=shown), fig_dir,
                                 "probability_of_improvement")[0]))
     return md
 

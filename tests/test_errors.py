@@ -116,7 +116,7 @@ def test_report_marks_an_all_failed_method_and_scores_nothing(trio, built):
     table = md.split("## Final return per environment")[1].split("## Aggregates")[0]
     row = next(ln for ln in table.splitlines() if ln.startswith("| CartPole-v1"))
     assert "failed (2/2 rows) †" in row
-    assert f"† {dead} on CartPole-v1: every row failed: not scored" in table
+    assert f"† {dead} on CartPole-v1 (gymnax): every row failed: not scored" in table
     mean_row = next(ln for ln in table.splitlines() if ln.startswith("| **Mean IQM**"))
     assert "failed †" in mean_row
     agg = md.split("## Aggregates")[1].split("### Probability")[0]
@@ -172,7 +172,7 @@ def test_report_marks_interrupted_run(trio, built):
     table = md.split("## Final return per environment")[1].split("## Aggregates")[0]
     row = next(ln for ln in table.splitlines() if ln.startswith("| CartPole-v1"))
     assert "(2) ‡" in row
-    assert f"‡ {stopped} on CartPole-v1: interrupted run, scored where it stopped (`{trio['stopped']}`: 8/32 updates)" in table
+    assert f"‡ {stopped} on CartPole-v1 (gymnax): interrupted run, scored where it stopped (`{trio['stopped']}`: 8/32 updates)" in table
     assert f"| {stopped} ‡ |" in md  # aggregates table
     assert "interrupted at 8/32 updates ‡" in md.split("## Run directories")[1]
     assert f"‡ interrupted run(s): {stopped} `{trio['stopped']}`: 8/32 updates" in md

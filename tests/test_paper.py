@@ -188,8 +188,12 @@ def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
     text = _check_outputs(out, paper.CLASSIC, "cartpole")
     s = runs.read_summary(os.path.join(out, "cartpole", "run-bppo+ppo"))
     row = next(line for line in text.splitlines() if line.startswith("| bppo (ent_coef=0.01) |"))
-    assert row.endswith("| 2 | 448.21 |")  # ours beside the paper's number
-    assert f"{np.mean(s['final_eval_return_det'][2:4]):.1f}" in row  # rows 2, 3: bppo at ent 0.01
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2] == "2" and cells[-1] == "448.21"  # ours (2 seeds) beside the paper's number
+    assert cells[1].startswith(f"{np.mean(s['final_eval_return_det'][2:4]):.1f}")  # rows 2, 3: bppo at ent 0.01
+    # the last-5-evaluations and stochastic columns beside the declared one
+    assert "| last 5 evals: IQM [95% CI] | stochastic eval: IQM [95% CI] |" in text
+    assert cells[4].startswith(f"{np.mean(s['final_eval_return_stoch'][2:4]):.1f}")
     capsys.readouterr()
     # again: the finished env is read back, nothing trains
     assert _tiny("classic", "cartpole", 0.005, out) == 0

@@ -148,8 +148,27 @@ def test_reference_file_covers_every_env_with_sources():
     assert set(raw) == set(ENVS)
     ref = report.load_reference()
     for env, r in ref.items():
-        assert r["min"] < r["max"] and r["min_source"] and r["max_source"], env
+        assert (r["max"] == report.BEST_RUN or r["min"] < r["max"]) and r["min_source"] and r["max_source"], env
     assert ref["cartpole"]["max"] == 500
+    # a port (Brax's MuJoCo tasks) is never scaled by another env's published score
+    ports = [e for e, info in ENVS.items() if info.source == "brax" and e != "inverted_pendulum"]
+    assert ports and all(ref[e]["max"] == report.BEST_RUN for e in ports)
+
+
+def test_best_run_reference_is_the_envs_own_best_scored_row():
+    """max: best_run resolves to the best healthy row of that env in the scores (a failed row's
+    score does not count), so a port's normalised scores lie in [.., 1] on its own scale; an env
+    whose best row does not beat its min is left out."""
+    ref = {"ant": {"min": 0.0, "max": report.BEST_RUN, "min_source": "r", "max_source": "none"},
+           "hopper": {"min": 100.0, "max": report.BEST_RUN, "min_source": "r", "max_source": "none"},
+           "cartpole": {"min": 20.0, "max": 500.0, "min_source": "r", "max_source": "m"}}
+    scores = pd.DataFrame({"env": ["ant"] * 3 + ["hopper"], "score": [200.0, 800.0, 5000.0, 50.0],
+                           "failed": [False, False, True, False]})
+    out = report.resolve_reference(ref, scores)
+    assert out["ant"]["max"] == 800.0 and "best seed" in out["ant"]["max_source"]
+    assert "hopper" not in out and out["cartpole"]["max"] == 500.0
+    mats, envs, _ = report.score_matrices(scores.assign(method="ppo", seed=[0, 1, 2, 0], run="r"), ref, envs=["ant"])
+    assert envs == ["ant"] and mats["ppo"].max() == 1.0
 
 
 def test_reference_file_errors(tmp_path):
