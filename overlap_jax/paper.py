@@ -1043,11 +1043,27 @@ def _env_curves(jobs: Sequence[EnvJob], env: str):
 
 
 def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
+    """Median and interquartile band across seeds per algo, in the report's style for each
+    (``report.method_styles`` over the report's method order: one algo, one look everywhere)."""
+    styles = report.method_styles(report._order_methods(sorted(set(df["algo"])), "ppo"))
     for algo in algos:
         g = df[df["algo"] == algo].groupby("env_steps")[metric]
         q = g.quantile([0.25, 0.5, 0.75]).unstack()
-        ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo))
-        ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25)
+        st = styles[algo]
+        ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo), color=st["color"], ls=st["ls"],
+                marker=st["marker"], markevery=max(1, len(q) // 6), ms=4)
+        ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25, color=st["color"])
+
+
+def _legend_below(fig, ax) -> None:
+    """Lay the panels out, then one legend row below them, clear of every curve and title."""
+    from matplotlib.ticker import EngFormatter
+
+    for a in fig.axes:  # 2.5M, 5M: no 1e7 offset
+        a.xaxis.set_major_formatter(EngFormatter(sep=""))
+    handles, labels = ax.get_legend_handles_labels()
+    fig.tight_layout(rect=(0, 0.1, 1, 0.9))  # room for the suptitle above, the legend below
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
 
 
 def _seeds_text(df, algos: Sequence[str]) -> str:
@@ -1070,11 +1086,10 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
         ax.set_xlabel("env steps per seed")
         if metric == "ratio_max":
             ax.set_yscale("log")
-    axes[0].legend()
+    _legend_below(fig, axes[0])
     steps = int(curves["env_steps"].max())
     fig.suptitle(f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
                  "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
-    fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return out_png
@@ -1094,10 +1109,9 @@ def mechanism_figure(suite: Suite, env: str, curves, out_png: str,
         _band(ax, curves, metric, algos)
         ax.set_title(title)
         ax.set_xlabel("env steps per seed")
-    axes[0].legend()
+    _legend_below(fig, axes[0])
     fig.suptitle(f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
                  f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
-    fig.tight_layout()
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
     return out_png
