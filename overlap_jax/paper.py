@@ -709,13 +709,14 @@ PARTIAL = "not decided"  # a claim about the mean over the suite's envs, with so
 
 
 def _above(a: Estimate, b: Estimate, margin: float = 0.0) -> str:
-    """HOLDS if a's CI lies wholly above b's, FAILS if b's lies wholly above a's (EQUAL where
-    b's IQM is within ``margin`` of a's), else OPEN."""
+    """HOLDS if a's CI lies wholly above b's; otherwise EQUAL where both CIs together span at
+    most ``margin`` (every difference they admit is within it), else FAILS if b's CI lies wholly
+    above a's and OPEN where they overlap."""
     if a.lo > b.hi:
         return HOLDS
-    if b.lo > a.hi:
-        return EQUAL if b.iqm - a.iqm <= margin else FAILS
-    return OPEN
+    if margin > 0 and max(a.hi, b.hi) - min(a.lo, b.lo) <= margin:
+        return EQUAL
+    return FAILS if b.lo > a.hi else OPEN
 
 
 def margins(scores, frac: float = PRACTICAL_MARGIN) -> dict[str, float]:
@@ -954,9 +955,9 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
              "another, P(a > b) is the probability that a run of a scores higher than a run of b "
              "(rliable's probability of improvement, 95% bootstrap CI): 0.5 is a tie; where its CI "
              "excludes 0.5 the row says which method it favours, the second reading beside the verdict. "
-             f"Where the CIs separate against a claim by less than {PRACTICAL_MARGIN:.0%} of the env's "
-             "reference range (random policy to max, `conf/reference_scores.yaml`), the verdict is "
-             f"\"{EQUAL}\". The verdict reads "
+             f"Where a rival's and the claimed method's CIs together span less than {PRACTICAL_MARGIN:.0%} "
+             "of the env's reference range (random policy to max, `conf/reference_scores.yaml`), every "
+             f"difference they admit is negligible and that comparison reads \"{EQUAL}\". The verdict reads "
              "the declared score (the final evaluation); it is checked again under the mean of each "
              f"seed's last {LAST_EVALS} evaluations and under the other evaluation policy, and a verdict "
              "that changes between them says so.", "",

@@ -342,7 +342,7 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
 def test_a_difference_within_the_practical_margin_is_equal_in_practice():
     """MountainCarContinuous at its ceiling: bppo 93.4 against ppo 93.9 with separated CIs is
     not "does not hold" but "equal in practice" where the margin (1% of the range: ~1.3) covers
-    it; a wider gap still fails; a margin of 0 keeps the plain rule."""
+    both CIs; a narrower margin still fails; a margin of 0 keeps the plain rule."""
     est = {"mcc": {"bppo": Estimate(93.4, 93.3, 93.5, 16), "ppo": Estimate(93.9, 93.8, 94.0, 16),
                    "trpo_kl": Estimate(80.0, 79.0, 81.0, 16)}}
     best = Claim("", "best", "bppo", envs=("mcc",))
@@ -352,6 +352,11 @@ def test_a_difference_within_the_practical_margin_is_equal_in_practice():
     assert paper.verdict(best, est, {}, ["mcc"])[0] == FAILS
     assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("mcc",)), est, {}, [], {"mcc": 1.33})[0] == paper.EQUAL
     assert paper.verdict(Claim("", "gt", "bppo", "trpo_kl", ("mcc",)), est, {}, [], {"mcc": 1.33})[0] == HOLDS
+    # overlapping CIs: equal in practice only where both are narrow enough, else inconclusive
+    near = {"mcc": {"bppo": Estimate(93.4, 93.0, 93.8, 16), "ppo": Estimate(93.5, 93.1, 94.0, 16)}}
+    assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("mcc",)), near, {}, [], {"mcc": 1.33})[0] == paper.EQUAL
+    wide = {"mcc": {"bppo": Estimate(93.4, 60.0, 99.0, 16), "ppo": Estimate(93.5, 61.0, 99.5, 16)}}
+    assert paper.verdict(Claim("", "gt", "bppo", "ppo", ("mcc",)), wide, {}, [], {"mcc": 1.33})[0] == OPEN
 
 
 def test_the_probability_of_improvement_reading_says_which_method_it_favours():
