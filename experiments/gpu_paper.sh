@@ -9,15 +9,27 @@
 #              (metrics.csv stays local, not committed: docs/paper.md)
 #              python -m overlap_jax.paper <suite> --summarize
 #
-# The plan, one call each (well inside 10 minutes; the humanoid estimate is from 9-row throughput):
-#   1  mujoco humanoid, ppo + bppo              18 rows x 10M steps, ~3.2 min at 0.95M steps/s
+# The plan (issue 44), each call well inside 10 minutes. A 36-row env at 10M steps needs ~580 s on
+# an H100 (ant: 667k env steps/s, 2026-12-24), so every 36-row env is two 18-row programs
+# (--algos ppo,bppo / --algos trpo_kl,btrpo), two of them per call through experiments/gpu_chain.sh
+# (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
+# inverted_pendulum (2026-12-24). Left, one call each (ppo,bppo then trpo_kl,btrpo of one env):
+#   JOBS="mujoco:hopper:ppo,bppo mujoco:hopper:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+#   JOBS="mujoco:walker2d:ppo,bppo mujoco:walker2d:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+#   JOBS="mujoco:halfcheetah:ppo,bppo mujoco:halfcheetah:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+#   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]), one env per call:
+#   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
+#   walker_walk, cheetah_run, hopper_hop, humanoid_walk (humanoid_walk: one half per call until
+#   its throughput is measured)
+# Throughputs not yet measured for hopper, walker2d, halfcheetah and dmc: `paper --call-limit`
+# (passed TIMEOUT below) refuses only what a measured throughput says cannot fit; an unmeasured
+# program that runs past TIMEOUT gives nothing back but its log. Run the chain from a snapshot of a
+# commit when other work is uncommitted (git archive HEAD overlap_jax experiments pyproject.toml
+# into .snap/, `cd .snap`, WHEELS=../.whl) and pass OVERLAP_JAX_COMMIT=<sha> for summary.json.
+# The older per-call list (CALL=n) stays for the calls that ran:
+#   1  mujoco humanoid, ppo + bppo              18 rows x 10M steps
 #   2  mujoco humanoid, trpo_kl + btrpo         18 rows x 10M
-#   3  mujoco hopper, inverted_pendulum         36 rows x 10M each (throughput not yet measured)
-#   4  mujoco walker2d, halfcheetah             36 rows x 10M each
-#   5  mujoco ant                               36 rows x 10M
-#   6  dmc cartpole_swingup, walker_walk        36 rows x 10M each
-#   7  dmc cheetah_run, hopper_hop              36 rows x 10M each
-#   8  dmc humanoid_walk                        36 rows x 10M
+#   3-8 (two 36-row envs per call) cannot fit a call: superseded by the chains above
 #   9  mujoco_v5 ENV (default humanoid_v5): Gymnasium's -v5 task through the host-env bridge on the
 #      machine's 16 cores (env.workers=16), 36 rows x 1M steps, about 36M host MuJoCo steps: more
 #      than one call. This call's checkpoints come back too (networks of 64x64: small), so run it
