@@ -298,7 +298,8 @@ class Static:
                                      hint="steps per episode")
     reset_mode: str | None = opt(None, "fresh|cached episode resets; null: the source's default",
                                  key="env.reset_mode", sweep=True, allowed=("fresh", "cached"))
-    env_workers: int = opt(0, "host (gymnasium) envs: worker processes that step them; 0: this process",
+    env_workers: int = opt(0, "host envs: gymnasium/procgen worker processes that step them, envpool its C++ "
+                           "threads; 0: this process (envpool: its default, a thread per core)",
                            key="env.workers", allowed=Range(0), hint="0 or more")
     distribution_mode: str | None = opt(None, "procgen: the level distribution; null: easy",
                                         key="env.distribution_mode", sweep=True, allowed=PROCGEN_MODES)

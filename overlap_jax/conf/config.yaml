@@ -16,7 +16,7 @@ env:
   backend: null       # brax: mjx|generalized|positional|spring; playground impl: jax|warp
   episode_length: null  # time limit (truncation); null = the env's own
   reset_mode: null    # fresh|cached; null = the source's default
-  workers: 0          # gymnasium (host) envs: worker processes stepping them; 0 = this process
+  workers: 0          # host envs: worker processes stepping them (envpool: its threads, 0 = its default)
   distribution_mode: null  # procgen: easy|hard|extreme|memory|exploration; null = easy
   num_levels: null    # procgen: training levels (0 = unlimited); null = 200
   start_level: null   # procgen: the first training level; null = 0
