@@ -642,6 +642,12 @@ def load(overrides: Sequence[str] = ()) -> Config:
             per_algo.append(o)
             continue
         group = key
+        if (group == "env" and value.startswith("source/") and value[len("source/"):] in SOURCES
+                and any(x.partition("=")[0] == "env.name" for x in overrides)):
+            # <source>:<id> as load() records it (Config.overrides): composed again by a static
+            # sweep's programs (sweep.programs), so it is taken as it is
+            checked.append(o)
+            continue
         if group == "env" and ":" in value:
             # <source>:<id>: the source's default layout, with the id as env.name
             source = value.partition(":")[0]

@@ -360,3 +360,14 @@ def test_100000_rows_plan_in_seconds():
     line = memory.describe(job.fresh().plan, job.num_rows, job.prog.devices)
     assert time.perf_counter() - t < 10
     assert job.keys.shape == (100000, 2) and "100000 rows on 1 device(s)" in line
+
+
+def test_a_static_sweep_over_a_source_id_env_composes_its_programs():
+    """env=<source>:<id> with a shape-changing sweep: each program is composed again from the
+    recorded overrides (env=source/<source>, env.name=...), which load() takes as they are."""
+    from overlap_jax import config, sweep
+
+    cfg = config.load(["env=gymnax:Pendulum-v1", "sweep.num_envs=[4,8]", "num_steps=8"])
+    progs = sweep.programs(cfg)
+    assert [p.program for p in progs] == [(("num_envs", 4),), (("num_envs", 8),)]
+    assert {p.static.env for p in progs} == {"gymnax:Pendulum-v1"}
