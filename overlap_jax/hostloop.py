@@ -435,7 +435,10 @@ class Job:
             "all_failed": len(record.failures) == rows,
             "final_window_updates": window,
             **eval_summary(record.last_eval, healthy),
-            "num_updates": updates, "updates_done": record.updates_done, "interrupted": stopped is not None,
+            # num_updates: per row; updates_done of updates_total: over the row spans trained one
+            # after another (the memory plan's chunks), so both count the same unit
+            "num_updates": updates, "updates_done": record.updates_done,
+            "updates_total": updates * plan.chunks, "interrupted": stopped is not None,
             "failed": sorted(record.failures.values(), key=lambda f: f["row"]),
             "csv_gaps": record.csv_gaps,  # a CSV found missing by a resume: lines up to that checkpoint lost
             "resumed_from": (record.start_span * updates + record.start_update) if resume else None,

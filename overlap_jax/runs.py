@@ -576,8 +576,8 @@ def finished(run_dir: str) -> bool:
         s = read_summary(run_dir)
     except (OSError, ValueError):
         return False
-    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == (
-        s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1))
+    total = s.get("updates_total") or s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1)
+    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == total
 
 
 def csv_path(path: str) -> str:
