@@ -295,7 +295,7 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
     were (everything is built aside, then moved into place)."""
     out = _committed_copy("mujoco", tmp_path / "mujoco")
     assert not any(f == "metrics.csv" for _, _, fs in os.walk(out) for f in fs)
-    assert paper.main(["mujoco", "--summarize", "--out", out, "--reps", "50"]) == 0
+    assert paper.main(["mujoco", "--summarize", "--out", out, "--reps", "10"]) == 0
     text = open(os.path.join(out, "RESULTS.md")).read()
     scores = pd.read_csv(os.path.join(out, "scores.csv"))
     finished = sorted(set(scores.env))

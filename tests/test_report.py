@@ -460,8 +460,11 @@ def test_notebook_executes(tiny_runs, tmp_path):
     env = {"OVERLAP_NB_TOTAL_STEPS": "2048", "OVERLAP_NB_SEEDS": "3", "OVERLAP_NB_REPS": "50",
            "OVERLAP_NB_OVERRIDES": " ".join(NOTEBOOK_OVERRIDES),
            "OVERLAP_RUN_DIRS": os.pathsep.join([tiny_runs["ppo"], tiny_runs["bppo"]])}
-    old = {k: os.environ.get(k) for k in list(env) + ["PYTHONPATH"]}
+    # MPLBACKEND: the kernel picks the inline backend only where it is unset (envpool's import,
+    # for one, sets it to Agg in the process that imports it)
+    old = {k: os.environ.get(k) for k in list(env) + ["PYTHONPATH", "MPLBACKEND"]}
     os.environ.update(env, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    os.environ.pop("MPLBACKEND", None)
     try:
         NotebookClient(nb, timeout=300, kernel_name="python3",
                        resources={"metadata": {"path": str(tmp_path)}}).execute()

@@ -50,6 +50,7 @@ different initial states (tests/test_envpool.py says what is compared instead).
 from __future__ import annotations
 
 import functools
+import os
 import warnings
 
 import numpy as np
@@ -61,11 +62,18 @@ INSTALL = "pip install 'overlap_jax[envpool]'"
 
 
 def _envpool():
-    # envpool: ~1.3 s to import; only when an envpool env is named
+    # envpool: ~1.3 s to import; only when an envpool env is named. Its import sets
+    # MPLBACKEND=Agg in os.environ where unset (a vendored viewer's setting), which every child
+    # process then inherits: a Jupyter kernel started from this process would draw no inline
+    # figures. Undone here; matplotlib in this process is unaffected either way.
+    had = "MPLBACKEND" in os.environ
     try:
         import envpool
     except ImportError as e:
         raise ValueError(f"env source envpool is not installed ({e.name or e}): {INSTALL}") from None
+    finally:
+        if not had:
+            os.environ.pop("MPLBACKEND", None)
     return envpool
 
 
