@@ -303,7 +303,7 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
                           "curves": metrics is not None,
                           "eval": ev is not None or "final_eval_return_det" in summary,
                           "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
-                          "truncated": cut})
+                          "truncated": cut, "csv_gaps": dict(summary.get("csv_gaps") or {})})
     scores = pd.DataFrame(score_rows)
     scores["method"] = _method_labels(scores)
     scores = scores.drop(columns="_config")
@@ -991,6 +991,9 @@ def _run_status_text(r: dict) -> str:
     if r.get("interrupted"):
         parts.append(f"interrupted at {r['updates_done']}/{r['num_updates']} updates {INTERRUPTED_MARK}")
     parts += [f"not complete: {t}" for t in r.get("truncated") or ()]
+    # a CSV deleted before a resume: its lines up to that checkpoint are gone (summary's csv_gaps)
+    parts += [f"{name} lacks updates 1-{upto} (missing when resumed)" for name, upto in
+              sorted((r.get("csv_gaps") or {}).items())]
     return "; ".join(parts) or "complete"
 
 

@@ -412,6 +412,12 @@ def test_a_missing_metrics_csv_on_resume_is_one_warning_and_recorded(cartpole_ru
     assert summary["csv_gaps"] == {"metrics.csv": 24, "eval.csv": 24}
     assert runs.read_summary(d)["csv_gaps"] == {"metrics.csv": 24, "eval.csv": 24}
     assert runs.read_metrics(d)["update"].min() == 25
+    # the report marks the gap where it lists the run
+    from overlap_jax import report
+
+    md = open(report.write_report([d], str(tmp_path / "rep"), reps=10, log=lambda *_: None)).read()
+    row = next(ln for ln in md.splitlines() if ln.startswith(f"| `{d}`"))
+    assert "eval.csv lacks updates 1-24 (missing when resumed); metrics.csv lacks updates 1-24" in row
 
 
 def test_a_second_ctrl_c_while_compiling_leaves_no_run_dir(tmp_path, monkeypatch):
