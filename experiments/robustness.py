@@ -353,6 +353,17 @@ def cell_table(df: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFram
     return pd.DataFrame(recs)
 
 
+def write_cells(cells: pd.DataFrame, path: str) -> None:
+    """``cells.csv``: the cell table every figure, summary.md and notes.md are drawn from, its
+    floats written to round-trip exactly (``read_cells`` gives back the same numbers), so the
+    notes can be checked against it without the bootstrap's minutes."""
+    runs.write_text(path, cells.to_csv(index=False, lineterminator="\n", float_format="%.17g"))
+
+
+def read_cells(path: str) -> pd.DataFrame:
+    return pd.read_csv(path, float_precision="round_trip")
+
+
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """The 95% Wilson interval of a binomial fraction k / n."""
     if n == 0:
@@ -740,6 +751,7 @@ def summarize(progs: Sequence[Program], envs: Sequence[str], out: str, command: 
         log("no finished program: nothing to plot")
         return df
     cells = cell_table(df, reps)
+    write_cells(cells, os.path.join(out, "cells.csv"))
     for axis in AXES:
         if (cells["axis"] == axis).any():
             for kind, fn in (("scores", plot_scores), ("collapse", plot_collapse), ("ratios", plot_ratios)):

@@ -269,9 +269,10 @@ def test_procgen_table_is_the_papers_mean_and_std_beside_ours(capsys, tmp_path):
     assert "updates_per_chunk=25" in out and not os.listdir(tmp_path)
 
 
-def _committed_copy(suite: str, dst) -> str:
+def _committed_copy(suite: str, dst, envs: tuple[str, ...] | None = None) -> str:
     """The committed files of results/paper/<suite> (git ls-files: no metrics.csv, no
-    checkpoints), copied to ``dst``: what a fresh clone holds."""
+    checkpoints), copied to ``dst``: what a fresh clone holds (``envs``: only their run
+    directories, the rest of the suite's files all)."""
     import shutil
     import subprocess
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -281,7 +282,10 @@ def _committed_copy(suite: str, dst) -> str:
     if not files:
         pytest.skip(f"{src} is not in a git checkout here")
     for f in files:
-        target = os.path.join(str(dst), os.path.relpath(f, src))
+        rel = os.path.relpath(f, src)
+        if envs is not None and os.sep in rel and rel.split(os.sep)[0] not in envs + ("report",):
+            continue
+        target = os.path.join(str(dst), rel)
         os.makedirs(os.path.dirname(target), exist_ok=True)
         shutil.copy(os.path.join(root, f), target)
     return str(dst)
@@ -293,13 +297,15 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
     alone it writes every table and figure (the ratio figure of each env with curves, humanoid's
     committed mechanistic figure kept); and a failure while writing leaves the outputs as they
     were (everything is built aside, then moved into place)."""
-    out = _committed_copy("mujoco", tmp_path / "mujoco")
+    # ant (curves.csv.gz committed) and humanoid (merged before it: its figure kept), not the
+    # rest: the same paths at half the time
+    out = _committed_copy("mujoco", tmp_path / "mujoco", ("ant", "humanoid"))
     assert not any(f == "metrics.csv" for _, _, fs in os.walk(out) for f in fs)
     assert paper.main(["mujoco", "--summarize", "--out", out, "--reps", "10"]) == 0
     text = open(os.path.join(out, "RESULTS.md")).read()
     scores = pd.read_csv(os.path.join(out, "scores.csv"))
     finished = sorted(set(scores.env))
-    assert {"ant", "humanoid", "inverted_pendulum"} <= set(finished)
+    assert finished == ["ant", "humanoid"]
     assert (scores.groupby(["env", "algo"]).size() == 9).all()  # 9 seeds of every cell
     for env in finished:
         sec = text[text.index(f"### {env}"):]

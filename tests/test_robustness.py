@@ -102,11 +102,33 @@ def test_collapse_threshold_from_each_envs_own_scale():
 
 @pytest.fixture(scope="module")
 def committed():
-    """The committed study: scores.csv, its cells (as --summarize computes them) and programs."""
+    """The committed study: scores.csv, its cell table (cells.csv, as --summarize computed it:
+    test_committed_cells_are_the_scores_cells checks it against scores.csv) and programs."""
     out = os.path.join(os.path.dirname(os.path.dirname(__file__)), "results", "robustness")
     df = rob.read_csv(os.path.join(out, "scores.csv"))
     progs = rob.plan(list(rob.CPU_ENVS), rob.Settings(), out)
-    return out, df, rob.cell_table(df, 2000), progs
+    return out, df, rob.read_cells(os.path.join(out, "cells.csv")), progs
+
+
+def test_committed_cells_are_the_scores_cells(committed):
+    """cells.csv holds what cell_table computes from scores.csv (2000 resamples, seed 0): checked
+    exactly on a spread of cells (each cell's bootstrap is seeded alone, so a subset's cells are
+    the whole table's), every cell's counts and medians in full."""
+    out, df, cells, _ = committed
+    pick = cells.groupby(["env", "axis"]).head(2)[["env", "axis", "algo", "value"]]
+    value = np.where(df["axis"] == "epochs", df["epochs"], df["lr"])
+    sub = df[[any(e == r.env and a == r.axis and g == r.algo and np.isclose(v, r.value) for r in pick.itertuples())
+              for e, a, g, v in zip(df["env"], df["axis"], df["algo"], value)]]
+    again = rob.cell_table(sub, 2000)
+    key = ["env", "axis", "algo", "value"]
+    pd.testing.assert_frame_equal(again.sort_values(key).reset_index(drop=True),
+                                  cells.merge(pick, on=key).sort_values(key).reset_index(drop=True)[again.columns],
+                                  check_dtype=False, rtol=0, atol=0)
+    nb = rob.cell_table(df, 10)  # counts and quantiles do not depend on the bootstrap
+    cols = [c for c in cells.columns if c not in ("iqm", "lo", "hi")]
+    pd.testing.assert_frame_equal(nb[cols].sort_values(key).reset_index(drop=True),
+                                  cells[cols].sort_values(key).reset_index(drop=True), check_dtype=False,
+                                  rtol=1e-12)
 
 
 def test_notes_are_written_from_the_committed_data(committed):
