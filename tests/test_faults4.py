@@ -7,8 +7,6 @@ LunarLander one."""
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import re
 
@@ -17,17 +15,8 @@ import pytest
 
 from overlap_jax import checkpoint, config, hostloop, runs, train
 
-# test_errors.py's layout (one compiled program, should a case reach it)
-TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
-        "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
-        "progress=false"]
-
-
-def _main(argv) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = train.main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
+# test_errors.py's layout and CLI runner (one compiled program, should a case reach it)
+from test_errors import TINY, _main  # noqa: E402
 
 
 @pytest.fixture
