@@ -44,6 +44,7 @@ from typing import Any, Callable, Collection, Sequence
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import EngFormatter
 from rliable import library as rly
 
 from overlap_jax import checkpoint, report, resume, runs, surrogates, train
@@ -574,23 +575,33 @@ def _check_same_program(job: EnvJob) -> None:
 # ---- scores and statistics ------------------------------------------------------------------
 
 
-def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collection[str] = ()):
+def load_finished(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collection[str] = ()) -> list:
+    """``report.load`` of the finished envs' run directories, one ``Results`` per program set: an
+    alias key (an env again at another budget) is loaded on its own, since loaded together the
+    runs of one env would be told apart by their differing settings in every method's label."""
+    done = [j for j in jobs if j.status == "finished"]
+    groups = [[j for j in done if j.env not in aliases]] + [[j for j in done if j.env == k] for k in sorted(aliases)]
+    return [report.load([j.run_dir for j in g], eval) for g in groups if g]
+
+
+def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collection[str] = (),
+                   loaded: Sequence | None = None):
     """``report.load`` over the finished envs' run directories, with each row's ``status``
     (ok / failed: the NaN guard froze it / interrupted) added. Empty without finished envs.
-    ``aliases``: the suite keys that name an env again at another budget (``Suite.env_ids``)."""
+    ``aliases``: the suite keys that name an env again at another budget (``Suite.env_ids``);
+    ``loaded``: ``load_finished``'s results where the caller has them already."""
     done = [j for j in jobs if j.status == "finished"]
     if not done:
         return pd.DataFrame(columns=["env", "algo", "method", "row", "seed", "eval_det", "eval_det_last5",
                                      "eval_stoch", "final_return", "score", "status"])
-    # an alias key (an env again at another budget) is loaded on its own: loaded together, the
-    # runs of one env would be told apart by their differing settings in every method's label
-    groups = [[j for j in done if j.env not in aliases]] + [[j for j in done if j.env == k] for k in sorted(aliases)]
-    loaded = [report.load([j.run_dir for j in g], eval) for g in groups if g]
+    loaded = load_finished(jobs, eval, aliases) if loaded is None else loaded
     scores = pd.concat([r.scores for r in loaded], ignore_index=True)
     evals = pd.concat([r.evals for r in loaded], ignore_index=True)
-    scores["eval_det_last5"] = _last_evals_mean(evals, scores)
-    for col, v in _first_last(evals, scores).items():
-        scores[col] = v
+    # a score one evaluation cannot flip, and how far each seed's evaluations moved
+    scores["eval_det_last5"] = _per_row(evals, scores, "return_det", lambda x: float(x.tail(LAST_EVALS).mean()))
+    scores["first_det"] = _per_row(evals, scores, "return_det", "first")
+    scores["first_len"] = _per_row(evals, scores, "length_det", "first")
+    scores["last_len"] = _per_row(evals, scores, "length_det", "last")
     scores["env"] = scores["run"].map({j.run_dir: j.env for j in done})  # the suite's key (aliases too)
     runs_of = scores.groupby(["env", "method"])["run"].nunique()
     if (runs_of > 1).any():
@@ -604,30 +615,13 @@ def collect_scores(jobs: Sequence[EnvJob], eval: str = "det", aliases: Collectio
 LAST_EVALS = 5  # the evaluations a seed's "last 5" score averages (a check beside the final one)
 
 
-def _last_evals_mean(evals, scores) -> np.ndarray:
-    """Per scores row: the mean deterministic return of its run row's last ``LAST_EVALS``
-    evaluations (NaN without eval.csv): a score that one evaluation cannot flip."""
-    if not len(evals) or "return_det" not in evals.columns:
+def _per_row(evals, scores, col: str, agg) -> np.ndarray:
+    """Per scores row: ``agg`` (a pandas aggregation: "first", "last" or a function) of its run
+    row's ``col`` over its evaluations in update order; NaN where eval.csv lacks them."""
+    if not len(evals) or col not in evals.columns:
         return np.full(len(scores), np.nan)
-    last = (evals.sort_values("update").groupby(["run", "row"])["return_det"]
-            .apply(lambda x: float(x.tail(LAST_EVALS).mean())))
-    return np.array([last.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
-
-
-def _first_last(evals, scores) -> dict[str, np.ndarray]:
-    """Per scores row: its first deterministic evaluation's return and episode length and its
-    last evaluation's episode length (``first_det``, ``first_len``, ``last_len``; NaN where
-    eval.csv lacks them): how far a seed's score moved over training."""
-    out = {}
-    for name, col, pick in (("first_det", "return_det", "head"), ("first_len", "length_det", "head"),
-                            ("last_len", "length_det", "tail")):
-        if not len(evals) or col not in evals.columns:
-            out[name] = np.full(len(scores), np.nan)
-            continue
-        g = evals.sort_values("update").groupby(["run", "row"])[col]
-        v = (g.first() if pick == "head" else g.last())
-        out[name] = np.array([v.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
-    return out
+    v = evals.sort_values("update").groupby(["run", "row"])[col].agg(agg)
+    return np.array([v.get((r, w), np.nan) for r, w in zip(scores["run"], scores["row"])], np.float64)
 
 
 def write_scores(scores, path: str) -> None:
@@ -701,7 +695,7 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
 # ---- the paper's claims ---------------------------------------------------------------------
 
 HOLDS, FAILS, OPEN, NOT_RUN = "holds at our budget", "does not hold", "inconclusive (the CIs overlap)", "not run"
-EQUAL = "equal in practice"  # the CIs separate against the claim by less than the env's margin
+EQUAL = "equal in practice"  # both CIs together span at most the env's practical margin
 # the practical margin: this fraction of an env's reference range (random policy to max,
 # conf/reference_scores.yaml; max: best_run is our best seed): a difference within it is none
 PRACTICAL_MARGIN = 0.01
@@ -906,10 +900,13 @@ def claim_poi_values(claim: Claim, scores, suite_envs: Sequence[str], reps: int 
     return out
 
 
+def _poi_text(values: Sequence[tuple[str, float, float, float]]) -> str:
+    return "; ".join(f"{env}: {p:.2f} [{lo:.2f}, {hi:.2f}]" for env, p, lo, hi in values)
+
+
 def claim_poi(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000, seed: int = 0) -> str:
     """``claim_poi_values`` as text: "env: P [lo, hi]; ..." ("" where there are none)."""
-    return "; ".join(f"{env}: {p:.2f} [{lo:.2f}, {hi:.2f}]"
-                     for env, p, lo, hi in claim_poi_values(claim, scores, suite_envs, reps, seed))
+    return _poi_text(claim_poi_values(claim, scores, suite_envs, reps, seed))
 
 
 def poi_reading(claim: Claim, values: Sequence[tuple[str, float, float, float]]) -> str:
@@ -962,11 +959,11 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
              f"seed's last {LAST_EVALS} evaluations and under the other evaluation policy, and a verdict "
              "that changes between them says so.", "",
              "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
+    marg = margins(scores) if scores is not None else {}
     for c in suite.claims:
-        marg = margins(scores) if scores is not None else {}
         v, why = verdict(c, est, means, suite.envs, marg)
         pv = claim_poi_values(c, scores, suite.envs, reps) if scores is not None else []
-        poi = "; ".join(f"{env}: {p:.2f} [{lo:.2f}, {hi:.2f}]" for env, p, lo, hi in pv)
+        poi = _poi_text(pv)
         reading = poi_reading(c, pv)
         poi += f" (**{reading}**)" if reading else ""
         n = claim_seeds(c, est, means, suite.envs)
@@ -1033,14 +1030,12 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
 # ---- the ratio figures ----------------------------------------------------------------------
 
 
-def _env_curves(jobs: Sequence[EnvJob], env: str):
-    """The per-update curves of ``env``'s finished programs (metrics.csv, else the committed
-    curves.csv.gz), or None where none has them."""
-    dirs = [j.run_dir for j in jobs if j.env == env and j.status == "finished"]
-    if not dirs:
-        return None
-    curves = report.load(dirs).curves
-    return curves if len(curves) else None
+def _env_curves(curves, jobs: Sequence[EnvJob], env: str):
+    """The per-update curves (``report.Results.curves``: metrics.csv, else the committed
+    curves.csv.gz) of ``env``'s finished programs, or None where none has them."""
+    dirs = {j.run_dir for j in jobs if j.env == env and j.status == "finished"}
+    sub = curves[curves["run"].isin(dirs)] if len(curves) else curves
+    return sub if len(sub) else None
 
 
 def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
@@ -1054,22 +1049,19 @@ def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
         ax.plot(q.index, q[0.5], label=LABELS.get(algo, algo), color=st["color"], ls=st["ls"],
                 marker=st["marker"], markevery=max(1, len(q) // 6), ms=4)
         ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25, color=st["color"])
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 2.5M, 5M: no 1e7 offset
+    ax.set_xlabel("env steps per seed")
 
 
-def _legend_below(fig, ax) -> None:
-    """Lay the panels out, then one legend row below them, clear of every curve and title."""
-    from matplotlib.ticker import EngFormatter
-
-    for a in fig.axes:  # 2.5M, 5M: no 1e7 offset
-        a.xaxis.set_major_formatter(EngFormatter(sep=""))
+def _finish(fig, ax, title: str) -> None:
+    """The suptitle, then the report's legend block below the panels (``ax``'s lines)."""
+    fig.suptitle(title)
     handles, labels = ax.get_legend_handles_labels()
-    fig.tight_layout(rect=(0, 0.1, 1, 0.9))  # room for the suptitle above, the legend below
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
+    report._legend_below(fig, dict(zip(labels, handles)), max_cols=len(labels))
 
 
 def _seeds_text(df, algos: Sequence[str]) -> str:
-    n = sorted({int(df[df["algo"] == a]["seed"].nunique()) for a in algos})
-    return f"{n[0]} seeds per algo" if len(n) == 1 else f"{n[0]}-{n[-1]} seeds per algo"
+    return report.seeds_text([df[df["algo"] == a]["seed"].nunique() for a in algos]) + " per algo"
 
 
 def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
@@ -1084,13 +1076,11 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
     for ax, metric in zip(axes, ("ratio_p99", "ratio_max", "ratio_mean", "ratio_min")):
         _band(ax, curves, metric, algos)
         ax.set_title(metric.replace("ratio_", "") + " of r over the update's samples")
-        ax.set_xlabel("env steps per seed")
         if metric == "ratio_max":
             ax.set_yscale("log")
-    _legend_below(fig, axes[0])
     steps = int(curves["env_steps"].max())
-    fig.suptitle(f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
-                 "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
+    _finish(fig, axes[0], f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
+            "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return out_png
@@ -1109,10 +1099,8 @@ def mechanism_figure(suite: Suite, env: str, curves, out_png: str,
                                           ("ratio_mean", "mean r"), ("ratio_p99", "p99 of r"))):
         _band(ax, curves, metric, algos)
         ax.set_title(title)
-        ax.set_xlabel("env steps per seed")
-    _legend_below(fig, axes[0])
-    fig.suptitle(f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
-                 f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
+    _finish(fig, axes[0], f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
+            f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
     return out_png
@@ -1159,7 +1147,8 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
     done = [j for j in jobs if j.status == "finished"]
     for j in done:
         report.write_curves(j.run_dir)
-    scores = collect_scores(jobs, suite.score_eval, suite.env_ids)
+    loaded = load_finished(jobs, suite.score_eval, suite.env_ids)
+    scores = collect_scores(jobs, suite.score_eval, suite.env_ids, loaded)
     tmp = tempfile.mkdtemp(prefix=".summarize-", dir=out)
     try:
         write_scores(scores, os.path.join(tmp, "scores.csv"))
@@ -1169,7 +1158,8 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
             if dirs:
                 report.write_report(dirs, os.path.join(tmp, "report", *([key] if key else [])),
                                     baseline="ppo", reps=reps, log=log)
-        figures = _ratio_figures(suite, done, tmp, out, log) if suite.name == "mujoco" else {}
+        curves = pd.concat([r.curves for r in loaded], ignore_index=True) if loaded else pd.DataFrame()
+        figures = _ratio_figures(suite, done, curves, tmp, out, log) if suite.name == "mujoco" else {}
         write_results(suite, jobs, tmp, scores, command, not_run, reps, figures)
         for name in sorted(os.listdir(tmp)):
             _replace(os.path.join(tmp, name), os.path.join(out, name))
@@ -1180,14 +1170,14 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
     return path
 
 
-def _ratio_figures(suite: Suite, done: Sequence[EnvJob], tmp: str, out: str,
+def _ratio_figures(suite: Suite, done: Sequence[EnvJob], curves, tmp: str, out: str,
                    log: Callable[[str], None]) -> dict[str, list[str]]:
     """env -> its figure files (names in ``out``): ``ratios_<env>.png`` for every env with
     curves, and humanoid's mechanistic figure, kept as committed where its curves are not here."""
     figures: dict[str, list[str]] = {}
     for env in dict.fromkeys(j.env for j in done):
-        curves = _env_curves(done, env)
-        if ratio_figure(suite, env, curves, os.path.join(tmp, f"ratios_{env}.png")):
+        env_curves = _env_curves(curves, done, env)
+        if ratio_figure(suite, env, env_curves, os.path.join(tmp, f"ratios_{env}.png")):
             figures.setdefault(env, []).append(f"ratios_{env}.png")
         elif os.path.isfile(os.path.join(out, f"ratios_{env}.png")):
             figures.setdefault(env, []).append(f"ratios_{env}.png")
@@ -1195,7 +1185,7 @@ def _ratio_figures(suite: Suite, done: Sequence[EnvJob], tmp: str, out: str,
             log(f"figure: {env} has no per-update curves here (neither metrics.csv nor {report.CURVES_FILE})")
         if env == "humanoid":
             mech = "humanoid_ratios.png"
-            if mechanism_figure(suite, env, curves, os.path.join(tmp, mech)) or os.path.isfile(os.path.join(out, mech)):
+            if mechanism_figure(suite, env, env_curves, os.path.join(tmp, mech)) or os.path.isfile(os.path.join(out, mech)):
                 figures.setdefault(env, []).insert(0, mech)
     return figures
 

@@ -659,8 +659,10 @@ def _legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: 
     by the block's height (the panels keep theirs), in as many columns as fit its width, widened
     to three columns where more than eight entries would stack in fewer, so the legend covers no
     curve, title or tick label."""
+    # tight_layout leaves a suptitle out of its reckoning: keep a line of room for one above
+    title = fig.get_suptitle()  # matplotlib >= 3.8 (pyproject)
     if not entries:
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_size_inches()[1] if title else 1))
         return
     entry = 0.75 + 0.07 * max(len(str(k)) for k in entries)  # inches: the line sample, then the label
     w, h = fig.get_size_inches()
@@ -668,7 +670,7 @@ def _legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: 
     ncol = max(1, min(len(entries), max_cols, int((w - 0.3) // entry)))
     block = 0.21 * -(-len(entries) // ncol) + 0.25
     fig.set_size_inches(w, h + block)
-    fig.tight_layout(rect=(0, block / (h + block), 1, 1))
+    fig.tight_layout(rect=(0, block / (h + block), 1, 1 - 0.45 / (h + block) if title else 1))
     fig.legend(list(entries.values()), list(entries), loc="lower center", bbox_to_anchor=(0.5, 0.0),
                ncol=ncol, frameon=False, fontsize=fontsize)
 
