@@ -179,10 +179,7 @@ def write_curves(run_dir: str, points: int = CURVE_POINTS) -> str | None:
         df = df[df["update"].isin(keep)]
     path = os.path.join(run_dir, CURVES_FILE)
     text = df.to_csv(index=False, lineterminator="\n", float_format="%.5g")
-    tmp = path + ".tmp"
-    with gzip.GzipFile(tmp, "wb", mtime=0) as f:  # mtime 0: the same data, the same bytes
-        f.write(text.encode())
-    os.replace(tmp, path)
+    runs.write_text(path, gzip.compress(text.encode(), mtime=0))  # mtime 0: the same data, the same bytes
     return path
 
 

@@ -339,14 +339,14 @@ def _has_checkpoint(path: str) -> bool:
     return any(checkpoint_updates(d) for d in [path] + subs)
 
 
-def _write_atomic(path: str, text: str) -> None:
-    """Write ``path`` through a temporary file and a rename: the old content survives a failure
-    (``StorageError``)."""
+def _write_atomic(path: str, data: str | bytes) -> None:
+    """Write ``path`` (text, or bytes) through a temporary file and a rename: the old content
+    survives a failure (``StorageError``)."""
     tmp = path + ".tmp"
     existed = os.path.exists(path)
     try:
-        with open(tmp, "w") as f:
-            f.write(text)
+        with open(tmp, "wb" if isinstance(data, bytes) else "w") as f:
+            f.write(data)
         os.replace(tmp, path)
     except OSError as e:
         try:
@@ -357,8 +357,8 @@ def _write_atomic(path: str, text: str) -> None:
         raise StorageError(f"could not write {path}: {e.strerror or e}; {kept}") from None
 
 
-def write_text(path: str, text: str) -> None:
-    """Write ``path`` all or nothing (a temporary file renamed into place)."""
+def write_text(path: str, text: str | bytes) -> None:
+    """Write ``path`` all or nothing (a temporary file renamed into place); bytes as they are."""
     _write_atomic(path, text)
 
 
