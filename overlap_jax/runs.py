@@ -545,6 +545,8 @@ def source_commit() -> str | None:
     if os.environ.get("OVERLAP_JAX_COMMIT"):
         return os.environ["OVERLAP_JAX_COMMIT"]
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if not os.path.isfile(os.path.join(root, "pyproject.toml")):  # installed, not a checkout: a
+        return None  # git repository around site-packages would be some other project's
     try:
         head = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True,
                               timeout=10)
