@@ -311,18 +311,20 @@ BOX2D = Suite(
 _V5 = {e: f"{e}_v5" for e in MUJOCO.envs}
 
 MUJOCO_V5 = Suite(
-    name="mujoco_v5", title="MuJoCo -v5 (Gymnasium, stepped on the host)",
+    name="mujoco_v5", title="MuJoCo -v5 (Gymnasium's tasks, envpool's C++ ports, stepped on the host)",
     envs=tuple(_V5.values()), algos=PAPER_ALGOS, seeds=9, steps={e: 1_000_000 for e in _V5.values()},
-    budget_note="1M env steps per seed (the paper's Humanoid figure states 10M): Gymnasium's MuJoCo "
-                "steps in Python on the host, about 1-2k steps/s per core, so 36 rows x 1M steps per "
-                "task is what the GPU machine's 16 cores (env.workers=16) can step in a few device calls.",
-    source_note="Gymnasium's own -v5 MuJoCo tasks, the paper's: the numbers are on its scale "
-                "(at a tenth of its budget). The layout is the Gymnasium source's (SB3's PPO "
-                "defaults: 8 envs x 256 steps, 10 epochs of 32 minibatches), not the paper's, which "
-                "it does not state.",
+    budget_note="1M env steps per seed, the usual budget of Gymnasium's MuJoCo benchmarks (the paper's "
+                "table states none; its Humanoid figure runs 10M): each env's 36 rows step on the "
+                "host, so a program is hours of CPU (the plan's estimates: --dry-run).",
+    source_note="Gymnasium's own -v5 MuJoCo tasks, the paper's, stepped by envpool 1.2.5's C++ "
+                "ports of them (the same models and rules: their transitions equal Gymnasium's, "
+                "tests/test_envpool.py); the numbers are on the paper's scale. The layout is the "
+                "Gymnasium source's (SB3's PPO defaults: 8 envs x 256 steps, 10 epochs of 32 "
+                "minibatches), not the paper's, which it does not state.",
     paper={_V5[e]: v for e, v in MUJOCO.paper.items()},
     claims=tuple(dataclasses.replace(c, envs=tuple(_V5.get(e, e) for e in c.envs)) for c in MUJOCO.claims),
-    overrides=("env.workers=16",),
+    platform="cpu",
+    heading="at 1M env steps per seed (the paper's table states no budget)",
 )
 
 _PROCGEN = (("coinrun", (8.13, 1.29), (9.20, 0.40), (4.87, 4.69), (8.53, 0.23)),

@@ -11,6 +11,7 @@ rules, which tie each reward to the observations before and after it and the act
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ pytest.importorskip("envpool", reason="envpool is not installed (pip install 'ov
                     "the envpool source's tests need it")
 
 from overlap_jax import train  # noqa: E402
-from overlap_jax.envs import env_info, envpool as ep, gymnasium as gym_source, host, make_vec_env, source_ids  # noqa: E402
+from overlap_jax.envs import env_info, envpool as ep, gymnasium as gym_source, host, make_vec_env, resolve, source_ids  # noqa: E402
 
 from conftest import TINY_NET, load  # noqa: E402
 
@@ -189,10 +190,11 @@ def test_threads_do_not_change_the_transitions():
     assert load("env=envpool:Hopper-v5", "env.workers=2").static.env_workers == 2
 
 
-@pytest.mark.parametrize("name", ["envpool:Hopper-v5", "envpool:LunarLander-v3"])
+@pytest.mark.parametrize("name", ["envpool:Hopper-v5", "envpool:LunarLander-v3", "walker2d_v5"])
 def test_envpool_env_trains(name):
-    """A few updates of 2 seeds (continuous Hopper, discrete LunarLander) with an evaluation;
-    an envpool env takes the Gymnasium source's layout."""
+    """A few updates of 2 seeds (continuous Hopper and Walker2d, discrete LunarLander) with an
+    evaluation; an envpool env takes the Gymnasium source's layout, and the paper's named -v5
+    tasks (``walker2d_v5``) train on this path."""
     assert load(f"env={name}").static.num_steps == load("env=gymnasium:LunarLander-v3").static.num_steps
     cfg = load(f"env={name}", "algo=ppo", "total_steps=192", "num_envs=2", "num_steps=32", "minibatches=2",
                "epochs=1", *TINY_NET, "seeds=2", "eval_every=2", "eval_episodes=1", "env.episode_length=50",
@@ -200,6 +202,18 @@ def test_envpool_env_trains(name):
     s = train.run(cfg, None, log=lambda *_: None)
     assert s["updates_done"] == cfg.static.num_updates == 3 and np.all(np.isfinite(s["final_return"]))
     assert env_info(name).label.endswith("(envpool)")
+
+
+def test_the_papers_v5_names_step_envpool_and_gymnasium_stays_one_prefix_away():
+    """``env=hopper_v5`` (and the paper's id ``Hopper-v5``) is envpool's port with the Gymnasium
+    layout; ``gymnasium:Hopper-v5`` still names Gymnasium's own Python env."""
+    for short, gid in (("ant_v5", "Ant-v5"), ("halfcheetah_v5", "HalfCheetah-v5"), ("hopper_v5", "Hopper-v5"),
+                       ("humanoid_v5", "Humanoid-v5"), ("inverted_pendulum_v5", "InvertedPendulum-v5"),
+                       ("walker2d_v5", "Walker2d-v5")):
+        assert env_info(short)[:2] == ("envpool", gid) and env_info(resolve(gid)).source == "envpool"
+        assert env_info(f"gymnasium:{gid}").source == "gymnasium"
+        a, b = load(f"env={short}"), load(f"env=envpool:{gid}")
+        assert dataclasses.replace(b.static, env=short) == a.static and a.hyper == b.hyper
 
 
 @pytest.mark.parametrize("name, msg", [

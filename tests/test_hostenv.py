@@ -22,7 +22,7 @@ import learning
 from conftest import TINY_NET, load
 from helpers import SHARDED_TOL, assert_close
 
-BRIDGED = ["lunar_lander", "lunar_lander_continuous", "bipedal_walker", "hopper_v5"]
+BRIDGED = ["lunar_lander", "lunar_lander_continuous", "bipedal_walker", "gymnasium:Hopper-v5"]
 
 
 def _actions(env, rows: tuple, key) -> jax.Array:
@@ -210,7 +210,7 @@ def test_bad_env_names_are_one_line(name, msg, capsys):
 @pytest.mark.parametrize("env, raised, extra", [
     ("bipedal_walker", gym.error.DependencyNotInstalled('pygame is not installed, run `pip install "gymnasium[box2d]"`'),
      "pip install 'overlap_jax[box2d]'"),
-    ("hopper_v5", ModuleNotFoundError("No module named 'imageio'"), "pip install 'overlap_jax[mujoco]'"),
+    ("gymnasium:Hopper-v5", ModuleNotFoundError("No module named 'imageio'"), "pip install 'overlap_jax[mujoco]'"),
 ])
 def test_missing_optional_package_is_one_line_with_the_extra(env, raised, extra, monkeypatch, capsys):
     """Without Box2D / pygame (Box2D envs) or imageio (MuJoCo -v5) the env's error names the

@@ -67,12 +67,14 @@ ENVS: dict[str, EnvInfo] = {
     "lunar_lander_continuous": EnvInfo("gymnasium", "LunarLanderContinuous-v3", False,
                                        "LunarLanderContinuous-v3"),
     "bipedal_walker": EnvInfo("gymnasium", "BipedalWalker-v3", False, "BipedalWalker-v3"),
-    "ant_v5": EnvInfo("gymnasium", "Ant-v5", False, "Ant-v5"),
-    "halfcheetah_v5": EnvInfo("gymnasium", "HalfCheetah-v5", False, "HalfCheetah-v5"),
-    "hopper_v5": EnvInfo("gymnasium", "Hopper-v5", False, "Hopper-v5"),
-    "humanoid_v5": EnvInfo("gymnasium", "Humanoid-v5", False, "Humanoid-v5"),
-    "inverted_pendulum_v5": EnvInfo("gymnasium", "InvertedPendulum-v5", False, "InvertedPendulum-v5"),
-    "walker2d_v5": EnvInfo("gymnasium", "Walker2d-v5", False, "Walker2d-v5"),
+    # the paper's own Gymnasium -v5 MuJoCo tasks, stepped by envpool's C++ ports of them (the same
+    # models and rules: tests/test_envpool.py; env=gymnasium:Hopper-v5 steps Gymnasium's Python)
+    "ant_v5": EnvInfo("envpool", "Ant-v5", False, "Ant-v5"),
+    "halfcheetah_v5": EnvInfo("envpool", "HalfCheetah-v5", False, "HalfCheetah-v5"),
+    "hopper_v5": EnvInfo("envpool", "Hopper-v5", False, "Hopper-v5"),
+    "humanoid_v5": EnvInfo("envpool", "Humanoid-v5", False, "Humanoid-v5"),
+    "inverted_pendulum_v5": EnvInfo("envpool", "InvertedPendulum-v5", False, "InvertedPendulum-v5"),
+    "walker2d_v5": EnvInfo("envpool", "Walker2d-v5", False, "Walker2d-v5"),
     # the paper's Procgen games (easy mode by default; bridged, one ProcgenGym3Env per row)
     **{g: EnvInfo("procgen", g, True, name, procgen.OBS_SHAPE) for g, name in (
         ("coinrun", "CoinRun"), ("heist", "Heist"), ("jumper", "Jumper"), ("ninja", "Ninja"))},

@@ -1,8 +1,9 @@
 # @package _global_
-# Gymnasium Ant-v5 (MuJoCo, stepped on the host: docs/envs.md): the task of the paper's MuJoCo
-# table itself, where env=ant is Brax's MJX port. The Gymnasium source's layout (SB3's PPO
-# defaults), 1M steps per seed.
+# Gymnasium's Ant-v5 (MuJoCo), the task of the paper's MuJoCo table itself (env=ant is Brax's
+# MJX port), stepped on the host by envpool's C++ port of it (pip install 'overlap_jax[envpool]';
+# docs/envs.md); env=gymnasium:Ant-v5 steps Gymnasium's own Python instead. The Gymnasium
+# source's layout (SB3's PPO defaults), 1M steps per seed.
 defaults:
-  - source/gymnasium
+  - source/envpool
   - _self_
 env: {name: ant_v5}
