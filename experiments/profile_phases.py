@@ -62,7 +62,8 @@ def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[d
         # collect, then the SGD's and the diagnostics' inputs as Trainer.update prepares them
         # (Segments when recompute_adv), so "sgd" and "diag" time those phases alone
         def prepared_of(st, h):
-            env_state, traj, batch, next_values = tr.collect(st.params, st.obs_stats, st.env_state, st.key, h)
+            env_state, traj, batch, next_values, _ = tr.collect(st.params, st.obs_stats, st.env_state, st.key, h,
+                                                                st.core)
             return tr.prepare(st.obs_stats, env_state, traj, batch, next_values, h)[:2]
 
         return jax.vmap(prepared_of, in_axes=(0, None))

@@ -31,7 +31,7 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
-from overlap_jax import surrogates
+from overlap_jax import cores, surrogates
 from overlap_jax.envs import ALIASES, ENVS, SOURCES, procgen
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
@@ -162,6 +162,22 @@ def _check_segments(cfg: Config) -> None:
            f"{s.num_segments} segments (num_envs*num_steps/unroll_length)")
 
 
+def _check_core(cfg: Config) -> None:
+    """A recurrent core trains on whole sequences of the rollout (docs/recurrent.md)."""
+    s = cfg.static
+    if not cores.recurrent(s.core):
+        require(s.sequence_length == 0, f"sequence_length applies to recurrent cores (network.core=gru or "
+               f"lstm); with network.core=none leave it 0, got {s.sequence_length}")
+        return
+    require(s.num_steps % s.sequence_steps == 0, f"sequence_length must be 0 (the whole rollout) or divide "
+           f"num_steps={s.num_steps}, got {s.sequence_length}")
+    require(s.num_sequences % s.minibatches == 0, f"network.core={s.core} trains on whole sequences: "
+           f"minibatches={s.minibatches} must divide the {s.num_sequences} sequences "
+           f"(num_envs*num_steps/sequence_length)")
+    require(not s.recompute_adv, f"recompute_adv=true is not implemented for network.core={s.core} (GAE per "
+           "minibatch would need the critic core's state after every segment); use recompute_adv=false")
+
+
 def _check_entropy(cfg: Config) -> None:
     s = cfg.static
     require(s.entropy != "tanh_sample" or s.squash == "tanh",
@@ -246,7 +262,7 @@ def _check_rule(cfg: Config) -> None:
 
 
 CROSS_CHECKS: tuple[Callable[[Config], None], ...] = (
-    _check_actions, _check_batch, _check_segments, _check_entropy, _check_backend, _check_procgen,
+    _check_actions, _check_batch, _check_segments, _check_core, _check_entropy, _check_backend, _check_procgen,
     _check_observations, _check_clip, _check_beta, _check_rule)
 """The checks that relate several options, run in this order after every option's own."""
 

@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from overlap_jax import cores
+
 Array = jax.Array
 
 ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "silu": nn.silu, "elu": nn.elu}
@@ -245,6 +247,34 @@ class MLP(nn.Module):
         return nn.Dense(self.out, kernel_init=kernel(self.out_scale))(x)
 
 
+class Core(nn.Module):
+    """The recurrent core between a torso and a head (``cores.CORES``): a dense layer of ``size``
+    units with the network's activation, then the cell, over sequences [B, L, F] whose state
+    restarts after each step marked ``done`` (``cores.unroll``). Returns (state after the last
+    step, outputs [B, L, size]). The input weights follow ``weight_init``; the recurrent ones are
+    orthogonal per gate block (our QR-free ``orthogonal``), biases zero."""
+
+    kind: str = "gru"
+    size: int = 128
+    activation: str = "tanh"
+    weight_init: str = "orthogonal"
+
+    @nn.compact
+    def __call__(self, state, x: Array, done: Array):
+        k, h = cores.GATES[self.kind], self.size
+        x = ACTIVATIONS[self.activation](nn.Dense(h, kernel_init=_kernel(self.weight_init, np.sqrt(2.0)))(x))
+
+        def blocks(key, shape, dtype=jnp.float32):  # [H, k H]: k orthogonal [H, H] blocks
+            keys = jax.random.split(key, k)
+            return jnp.concatenate([orthogonal(1.0)(q, (h, h), dtype) for q in keys], axis=-1)
+
+        w = cores.CellWeights(self.param("wi", _kernel(self.weight_init, 1.0), (h, k * h)),
+                              self.param("bi", nn.initializers.zeros, (k * h,)),
+                              self.param("wh", blocks, (h, k * h)),
+                              self.param("bh", nn.initializers.zeros, (k * h,)))
+        return cores.unroll(self.kind, w, state, x, done)
+
+
 class Actor(nn.Module):
     """Outputs distribution parameters: logits (discrete) or (mean, std) (continuous)."""
 
@@ -260,10 +290,21 @@ class Actor(nn.Module):
     obs_rank: int = 1  # 3 for frames [H, W, C]
     obs_scale: float = 1.0  # frames: multiplied by it in the torso (1/255 for uint8 pixels)
     frame_pool: int = 1  # frames: Torso's mean pool
+    core: str = "none"  # cores.CORES: this network's own (recurrent: __call__ takes sequences)
+    core_size: int = 128
 
     @nn.compact
-    def __call__(self, obs: Array):
+    def __call__(self, obs: Array, state=None, done: Array | None = None):
+        """Feed-forward (``core="none"``): obs [..., *obs_shape] -> distribution parameters.
+        Recurrent: sequences obs [B, L, ...], the core's ``state`` at their start and ``done``
+        [B, L] -> (state after them, distribution parameters [B, L, ...])."""
         obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init, self.frame_pool)(obs)
+        if not cores.recurrent(self.core):
+            return self.head(obs)
+        state, obs = Core(self.core, self.core_size, self.activation, self.weight_init)(state, obs, done)
+        return state, self.head(obs)
+
+    def head(self, obs: Array):
         if self.discrete:
             return MLP(self.hidden, self.action_dim, self.activation, 0.01, self.weight_init)(obs)
         if self.std_type == "param":
@@ -288,11 +329,17 @@ class Critic(nn.Module):
     obs_rank: int = 1
     obs_scale: float = 1.0
     frame_pool: int = 1
+    core: str = "none"  # cores.CORES: the critic's own, not the actor's
+    core_size: int = 128
 
     @nn.compact
-    def __call__(self, obs: Array) -> Array:
+    def __call__(self, obs: Array, state=None, done: Array | None = None):
+        """V(s), feed-forward or over sequences as ``Actor.__call__``."""
         obs = Torso(self.torso, self.obs_rank, self.obs_scale, self.weight_init, self.frame_pool)(obs)
-        return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
+        if not cores.recurrent(self.core):
+            return MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
+        state, obs = Core(self.core, self.core_size, self.activation, self.weight_init)(state, obs, done)
+        return state, MLP(self.hidden, 1, self.activation, 1.0, self.weight_init)(obs)[..., 0]
 
 
 ENTROPY_ESTIMATES = ("gaussian", "tanh_sample")

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from overlap_jax import surrogates
+from overlap_jax.cores import CORES
 from overlap_jax.envs import SOURCES, check_available, env_info, resolve
 from overlap_jax.envs.procgen import MODES as PROCGEN_MODES
 from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS, TORSOS
@@ -338,6 +339,15 @@ class Static:
     frame_pool: int = opt(1, "image frames: the mean of each k x k block (stride k), in the network before "
                           "the CNN, so 64x64 frames reach it as 64/k a side (1: as the env gives them)",
                           key="network.frame_pool", sweep=True, allowed=AT_LEAST_1)
+    core: str = opt("none", "recurrent core between the torso and the heads: none (feed-forward) | gru | "
+                    "lstm (a dense layer of core_size units, then the cell); actor and critic each have "
+                    "their own; the update re-runs it over whole sequences (docs/recurrent.md)",
+                    key="network.core", sweep=True, allowed=CORES)
+    core_size: int = opt(128, "recurrent core: units of its dense layer and of its state",
+                         key="network.core_size", sweep=True, allowed=AT_LEAST_1)
+    sequence_length: int = opt(0, "recurrent core: steps per training sequence (divides num_steps), each "
+                               "re-run from the core's state stored at its start; minibatches are whole "
+                               "sequences", sweep=True, allowed=Range(0), hint="0: the whole rollout")
     normalize_obs: bool = opt(True, "running mean/std normalisation of vector observations (image "
                               "frames never: they are scaled in the network)", sweep=True, compat=REQUIRED)
     # "after": the update trains on the rollout's normalisation; "before": the statistics
@@ -389,6 +399,15 @@ class Static:
     @property
     def num_segments(self) -> int:
         return self.batch_size // self.segment_length
+
+    @property
+    def sequence_steps(self) -> int:
+        """Steps per training sequence of a recurrent core (``sequence_length``, or the rollout)."""
+        return self.sequence_length or self.num_steps
+
+    @property
+    def num_sequences(self) -> int:
+        return self.batch_size // self.sequence_steps
 
     @property
     def num_updates(self) -> int:

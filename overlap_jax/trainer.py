@@ -29,13 +29,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from overlap_jax import divergences, gae, surrogates
+from overlap_jax import cores, divergences, gae, surrogates
 from overlap_jax.config import Config
 from overlap_jax.envs import VecState, make_vec_env
 from overlap_jax.networks import Actor, ActionHead, Critic, pooled_shape, torso_for
 from overlap_jax.normalize import RunningStats
 from overlap_jax.options import Hyper, Static
-from overlap_jax.rollout import rollout
+from overlap_jax.rollout import recurrent_rollout, rollout
 from overlap_jax.rules import registry
 from overlap_jax.rules.base import Batch, Model, Segments
 from overlap_jax.rules.losses import normalize_advantages
@@ -56,6 +56,7 @@ class TrainState:
     beta: Array  # penalty weight in force (adapted if static.adaptive_beta)
     last_return: Array  # mean return of the most recent batch that finished an episode
     last_length: Array
+    core: Any = None  # recurrent cores: {"actor": ..., "critic": ...}, each env's state before its next step
 
 
 METRIC_NAMES = (
@@ -120,6 +121,9 @@ class Trainer:
         self.head = ActionHead(spec.discrete, static.squash)
         frames = dict(torso=self.torso, obs_rank=len(spec.shape), obs_scale=spec.obs_scale,
                       frame_pool=static.frame_pool)
+        self.recurrent = cores.recurrent(static.core)
+        if self.recurrent:  # each network its own core (docs/recurrent.md says why)
+            frames.update(core=static.core, core_size=static.core_size)
         self.actor = Actor(spec.action_dim, spec.discrete, static.policy_hidden, static.activation,
                            static.std_type, static.init_std, weight_init=static.init, **frames)
         self.critic = Critic(static.value_hidden, static.activation, static.init, **frames)
@@ -148,17 +152,45 @@ class Trainer:
         return jax.lax.map(fn, x, batch_size=self.static.minibatch_size)
 
     def act(self, params, stats: RunningStats, obs: Array, key: Array | None = None) -> Array:
-        """Env action for raw observations: sampled if ``key`` is given, else the mode."""
+        """Env action for raw observations: sampled if ``key`` is given, else the mode
+        (feed-forward policies; ``act_step`` carries a recurrent core's state)."""
+        if self.recurrent:
+            raise ValueError("Trainer.act: a recurrent policy acts with act_step (its core's state)")
         dist_params = self.actor.apply(params["actor"], self.normalize(stats, obs))
         raw = self.head.mode(dist_params) if key is None else self.head.dist(dist_params).sample(seed=key)
         return self.head.env_action(raw)
+
+    def act_step(self, params, stats: RunningStats, obs: Array, state: Any,
+                 key: Array | None = None) -> tuple[Array, Any]:
+        """``act`` for any policy: ``(action, the actor core's state after the step)``, from its
+        ``state`` before it (``actor_state``; None and unchanged for a feed-forward one)."""
+        if not self.recurrent:
+            return self.act(params, stats, obs, key), state
+        dist_params, state = self.model.actor_step(params["actor"], self.normalize(stats, obs), state)
+        raw = self.head.mode(dist_params) if key is None else self.head.dist(dist_params).sample(seed=key)
+        return self.head.env_action(raw), state
+
+    def actor_state(self, batch: int) -> Any:
+        """The actor core's state for ``batch`` fresh episodes (None: feed-forward)."""
+        return cores.initial_state(self.static.core, self.static.core_size, batch) if self.recurrent else None
+
+    def core_state(self, batch: int) -> Any:
+        """Both networks' core states for ``batch`` fresh episodes (None: feed-forward)."""
+        if not self.recurrent:
+            return None
+        return {"actor": self.actor_state(batch), "critic": self.actor_state(batch)}
 
     # ---- program -------------------------------------------------------------------------
 
     def init(self, key: Array, hyper: Hyper) -> TrainState:
         k_actor, k_critic, k_env, key = jax.random.split(key, 4)
         dummy = jnp.zeros((1,) + self.spec.shape, self.spec.obs_dtype)
-        params = {"actor": self.actor.init(k_actor, dummy), "critic": self.critic.init(k_critic, dummy)}
+        if self.recurrent:  # one sequence of one step
+            one, done = self.core_state(1), jnp.zeros((1, 1), bool)
+            params = {"actor": self.actor.init(k_actor, dummy[:, None], one["actor"], done),
+                      "critic": self.critic.init(k_critic, dummy[:, None], one["critic"], done)}
+        else:
+            params = {"actor": self.actor.init(k_actor, dummy), "critic": self.critic.init(k_critic, dummy)}
         env_state = self.env.reset(k_env)
         stats = RunningStats.create(self.spec.shape)
         if self.normalize_obs:
@@ -173,27 +205,48 @@ class Trainer:
             beta=jnp.asarray(hyper.beta, jnp.float32),
             last_return=jnp.zeros(()),
             last_length=jnp.zeros(()),
+            core=self.core_state(self.static.num_envs),
         )
 
     def _flat(self, x: Array) -> Array:
         """[num_steps, num_envs, ...] -> [batch_size, ...]."""
         return x.reshape((self.static.batch_size,) + x.shape[2:])
 
-    def collect(self, params, stats: RunningStats, env_state: VecState, key: Array,
-                hyper: Hyper) -> tuple[VecState, Any, Batch, Array]:
-        """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch,
-        next_values)`` with ``batch`` flattened to [batch_size, ...] and ``next_values`` [T, N]
-        the values bootstrapped after each step: V(s_{t+1}), or V(final obs) on truncation
-        (never used on termination)."""
+    def _sequences(self, x: Array) -> Array:
+        """[num_steps, num_envs, ...] -> [num_sequences, sequence_steps, ...], env-major (each
+        env's rollout cut into consecutive sequences)."""
         s = self.static
-        env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
-                                  self.normalize_obs, env_state, key, s.num_steps)
-        last_value = self.value(params, self.normalize(stats, env_state.obs))
-        if traj.final_obs is None:  # the env never truncates: V(final obs) is never read
-            final_values = traj.value
+        x = jnp.swapaxes(x, 0, 1)
+        return x.reshape((s.num_sequences, s.sequence_steps) + x.shape[2:])
+
+    def layout(self, x: Array) -> Array:
+        """[num_steps, num_envs, ...] -> the batch's layout: flat [batch_size, ...] (feed-forward)
+        or sequences [num_sequences, sequence_steps, ...] (recurrent)."""
+        return self._sequences(x) if self.recurrent else self._flat(x)
+
+    def collect(self, params, stats: RunningStats, env_state: VecState, key: Array,
+                hyper: Hyper, core: Any = None) -> tuple[VecState, Any, Batch, Array, Any]:
+        """Rollout of ``num_steps`` steps, then GAE once over it: ``(env_state, traj, batch,
+        next_values, core)`` with ``batch`` in ``layout`` and ``next_values`` [T, N] the values
+        bootstrapped after each step: V(s_{t+1}), or V(final obs) on truncation (never used on
+        termination). Recurrent: the rollout starts from the cores' state ``core``, ``batch``
+        holds the state at each sequence's start, ``core`` is the state after the rollout
+        (None for feed-forward)."""
+        s = self.static
+        if self.recurrent:
+            env_state, core, traj, starts = self._recurrent_rollout(params, stats, env_state, core, key)
+            last_value = self.model.value_at(params["critic"], self.normalize(stats, env_state.obs),
+                                             core["critic"])
+            final_values = traj.value if traj.final_value is None else traj.final_value
         else:
-            final_values = self.batched(lambda o: self.value(params, o), self._flat(
-                self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
+            env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
+                                      self.normalize_obs, env_state, key, s.num_steps)
+            last_value = self.value(params, self.normalize(stats, env_state.obs))
+            if traj.final_obs is None:  # the env never truncates: V(final obs) is never read
+                final_values = traj.value
+            else:
+                final_values = self.batched(lambda o: self.value(params, o), self._flat(
+                    self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
         cut = traj.terminated | traj.truncated
         terminated = self.terminal(traj)
@@ -202,10 +255,22 @@ class Trainer:
             cut = cut | seg_end.reshape((-1,) + (1,) * (cut.ndim - 1))
         adv, target = gae.gae(traj.reward * hyper.reward_scale, traj.value, next_values,
                               terminated, cut, hyper.gamma, hyper.gae_lambda)
-        flat = self._flat
+        flat = self.layout
         batch = Batch(flat(self.normalize(stats, traj.obs)), flat(traj.action), flat(traj.logp),
                       flat(adv), flat(target), jax.tree.map(flat, traj.dist_params), flat(traj.value))
-        return env_state, traj, batch, next_values
+        if self.recurrent:  # starts [T/L, N, ...] -> [N * T/L, ...], the sequences' order
+            starts = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1).reshape((-1,) + x.shape[2:]), starts)
+            batch = batch._replace(core=starts, done=flat(traj.terminated | traj.truncated))
+        return env_state, traj, batch, next_values, core
+
+    def _recurrent_rollout(self, params, stats: RunningStats, env_state: VecState, core: Any, key: Array):
+        """``rollout.recurrent_rollout`` with this program's networks: V(final obs) is computed
+        in the step from the critic core's state where truncations are bootstrapped."""
+        s = self.static
+        bootstrap = self.spec.truncates and s.truncation == "bootstrap"
+        return recurrent_rollout(self.model.step, self.model.value_at, self.head, self.env, params, stats,
+                                 self.normalize_obs, env_state, core, key, s.num_steps, s.sequence_steps,
+                                 bootstrap)
 
     def terminal(self, traj) -> Array:
         """Where GAE's return ends with no bootstrap: terminations, and truncations too with
@@ -236,7 +301,8 @@ class Trainer:
     def diagnose(self, params, batch: Batch, hyper: Hyper) -> dict[str, Array]:
         """Ratio statistics, sample and closed-form divergences and the penalty between the
         rollout policy (``batch``) and ``params``, over the whole batch (SPEC section 5)."""
-        new_dist = self.batched(lambda o: self.actor.apply(params["actor"], o), batch.obs)
+        new_dist = self.batch_policy(params["actor"], batch)
+        batch = batch.steps()  # recurrent: the sequences' steps, flat as new_dist
         logp_new = self.head.dist(new_dist).log_prob(batch.action)
         out = surrogates.ratio_diagnostics(self.algos, logp_new, batch.logp,
                                            normalize_advantages(batch.adv), hyper.clip_eps,
@@ -249,6 +315,18 @@ class Trainer:
         out["kl_exact"], out["bc_exact"] = jnp.mean(kl_exact), jnp.mean(bc_exact)
         return out
 
+    def batch_policy(self, actor_params, batch: Batch) -> Any:
+        """The actor's distribution parameters at every step of ``batch`` (flat [batch_size, ...]),
+        a CNN's in minibatch-sized chunks (``batched``); a recurrent actor re-runs its core over
+        each sequence from the state stored at its start."""
+        if not self.recurrent:
+            return self.batched(lambda o: self.actor.apply(actor_params, o), batch.obs)
+        if self.torso == "mlp":
+            return self.model.policy(actor_params, batch)
+        one = lambda b: self.model.policy(actor_params, jax.tree.map(lambda x: x[None], b))  # noqa: E731
+        out = jax.lax.map(one, batch, batch_size=self.static.num_sequences // self.static.minibatches)
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), out)
+
     def prepare(self, stats: RunningStats, env_state: VecState, traj, batch: Batch,
                 next_values: Array, hyper: Hyper) -> tuple[Batch | Segments, Batch, RunningStats]:
         """From ``collect``'s outputs (rolled out under ``stats``) to the SGD's input:
@@ -260,7 +338,7 @@ class Trainer:
         if self.normalize_obs and s.obs_norm_update == "before":
             # brax's order: the update sees the batch normalised by statistics that include it
             # (pi_old's log-probabilities stay those of the rollout)
-            batch = batch._replace(obs=self._flat(new_stats.normalize(traj.obs)))
+            batch = batch._replace(obs=self.layout(new_stats.normalize(traj.obs)))
             train_stats = new_stats
         else:
             train_stats = stats
@@ -279,8 +357,8 @@ class Trainer:
         key, k_roll, k_rule = jax.random.split(state.key, 3)
         stats = state.obs_stats
         with jax.named_scope("collect"):  # names the phases in profiles
-            env_state, traj, batch, next_values = self.collect(state.params, stats, state.env_state,
-                                                               k_roll, hyper)
+            env_state, traj, batch, next_values, core = self.collect(state.params, stats, state.env_state,
+                                                                     k_roll, hyper, state.core)
 
         with jax.named_scope("prepare"):
             data, batch, new_stats = self.prepare(stats, env_state, traj, batch, next_values, hyper)
@@ -297,14 +375,14 @@ class Trainer:
             beta = self.rule.next_beta(state.beta, diag["penalty"], hyper)
             episodes = self._episode_stats(traj, state)
             new_state = TrainState(params, opt_state, new_stats, env_state, key, state.update + 1,
-                                   beta, episodes["episode_return"], episodes["episode_length"])
+                                   beta, episodes["episode_return"], episodes["episode_length"], core)
             # NaN/Inf guard: a failed update leaves the whole state at its last good value (the seed
             # is then frozen: the same inputs fail again); the host reports and checkpoints it.
             r = rule_metrics
             nonfinite = nonfinite_mask((r.policy_loss, r.value_loss, r.entropy), r.grad_norm, params)
             new_state = jax.tree.map(lambda new, old: jnp.where(nonfinite > 0, old, new), new_state, state)
             var_t = jnp.var(batch.target)
-            explained = 1.0 - jnp.var(batch.target - self._flat(traj.value)) / jnp.maximum(var_t, 1e-8)
+            explained = 1.0 - jnp.var(batch.target - batch.value) / jnp.maximum(var_t, 1e-8)
             metrics = {**diag, **rule_metrics.as_dict(), **episodes, "explained_var": explained,
                        "lr": lr, "beta": state.beta, "nonfinite": nonfinite}
         return new_state, self._in_order(metrics)
@@ -340,25 +418,29 @@ class Trainer:
         det = jnp.arange(2 * n) < n
 
         def cond(carry):
-            t, _, _, _, alive, _ = carry
+            t, alive = carry[0], carry[4]
             return (t < limit) & jnp.any(alive)
 
         def body(carry):
-            t, vs, ret, length, alive, key = carry
+            t, vs, ret, length, alive, key, core = carry
             key, k = jax.random.split(key)
-            dist_params = self.actor.apply(params["actor"], self.normalize(obs_stats, vs.obs))
+            if self.recurrent:  # the actor's core from a fresh state: each env plays one episode
+                dist_params, core = self.model.actor_step(params["actor"], self.normalize(obs_stats, vs.obs),
+                                                          core)
+            else:
+                dist_params = self.actor.apply(params["actor"], self.normalize(obs_stats, vs.obs))
             mode, sample = self.head.mode(dist_params), self.head.dist(dist_params).sample(seed=k)
             raw = jnp.where(det.reshape((-1,) + (1,) * (mode.ndim - 1)), mode, sample)
             vs, out = env.step(vs, self.head.env_action(raw))
             ret = ret + jnp.where(alive, out.reward, 0.0)
             length = length + alive.astype(jnp.int32)
             alive = alive & ~(out.terminated | out.truncated)
-            return t + 1, vs, ret, length, alive, key
+            return t + 1, vs, ret, length, alive, key, core
 
         zeros = jnp.zeros(2 * n)
         init = (jnp.zeros((), jnp.int32), env.reset(k_env), zeros, jnp.zeros(2 * n, jnp.int32),
-                jnp.ones(2 * n, bool), k_act)
-        _, _, ret, length, _, _ = jax.lax.while_loop(cond, body, init)
+                jnp.ones(2 * n, bool), k_act, self.actor_state(2 * n))
+        _, _, ret, length, _, _, _ = jax.lax.while_loop(cond, body, init)
         length = length.astype(jnp.float32)
         return EvalResult(ret[:n], ret[n:], length[:n], length[n:])
 

@@ -115,7 +115,7 @@ def test_a_registered_rule_with_its_own_options_trains_through_the_trainer(toy_r
 
     def by_hand(st):
         _, k_roll, _ = jax.random.split(st.key, 3)
-        env_state, traj, batch, nv = tr.collect(st.params, st.obs_stats, st.env_state, k_roll, hyper)
+        env_state, traj, batch, nv, _ = tr.collect(st.params, st.obs_stats, st.env_state, k_roll, hyper)
         data, _, _ = tr.prepare(st.obs_stats, env_state, traj, batch, nv, hyper)
         params = st.params
         for _ in range(2):

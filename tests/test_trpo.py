@@ -30,8 +30,8 @@ def fixed_batch(cfg: config.Config):
 
     @jax.jit
     def batch_of(state):
-        env_state, traj, batch, next_values = tr.collect(state.params, state.obs_stats, state.env_state,
-                                                         jax.random.PRNGKey(2), hyper)
+        env_state, traj, batch, next_values, _ = tr.collect(state.params, state.obs_stats, state.env_state,
+                                                            jax.random.PRNGKey(2), hyper)
         return tr.prepare(state.obs_stats, env_state, traj, batch, next_values, hyper)[0]
     return tr, hyper, state, batch_of(state)
 

@@ -38,11 +38,14 @@ network:
   init: orthogonal    # orthogonal | lecun_uniform (every layer, as brax.training)
   frame_pool: 1       # image frames: average-pool k x k blocks before the CNN (64x64 -> 64/k a side); 1: none
   torso: null         # mlp | impala | nature | small (CNNs: actor and critic each their own); null = mlp for vectors, small for frames < 32 a side, else impala
+  core: none          # none | gru | lstm: a recurrent core between the torso and the heads (actor and critic each their own; docs/recurrent.md)
+  core_size: 128      # recurrent core: units of its dense layer and of its state
 
 normalize_obs: true   # running mean/std normalisation of vector observations (frames never: scaled in the network)
 obs_norm_update: after  # after: train on the rollout's normalisation | before: absorb the batch first (brax)
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)
+sequence_length: 0    # recurrent core: steps per training sequence (divides num_steps; 0 = the whole rollout)
 truncation: bootstrap # truncated episodes in GAE: bootstrap from V(final obs) | terminate (as PureJaxRL)
 entropy: gaussian     # entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of tanh(u), one sample: brax)
 anneal_lr: true       # linear decay of lr to 0 over the run

@@ -73,15 +73,67 @@ class Model:
     critic: Critic
 
     def apply(self, params, obs: Array) -> tuple[Any, Array]:
-        """``(dist_params, value)`` of both networks at ``obs``."""
+        """``(dist_params, value)`` of both (feed-forward) networks at ``obs``."""
         return self.actor.apply(params["actor"], obs), self.critic.apply(params["critic"], obs)
 
     def value(self, params, obs: Array) -> Array:
         return self.critic.apply(params["critic"], obs)
 
+    # ---- any policy, on a rule's data: a Batch's steps, flat ------------------------------------
+
+    def policy(self, actor_params, data: "Batch") -> Any:
+        """The actor's distribution parameters at each step of ``data`` (a ``Batch``), in the
+        order of ``data.steps()``: at ``data.obs`` for a feed-forward actor; a recurrent one re-runs
+        its core over each sequence from its stored state ``data.core["actor"]``."""
+        if data.done is None:
+            return self.actor.apply(actor_params, data.obs)
+        _, out = self.actor.apply(actor_params, data.obs, data.core["actor"], data.done)
+        return jax.tree.map(flat_steps, out)
+
+    def values(self, critic_params, data: "Batch") -> Array:
+        """V at each step of ``data``, as ``policy``."""
+        if data.done is None:
+            return self.critic.apply(critic_params, data.obs)
+        return flat_steps(self.critic.apply(critic_params, data.obs, data.core["critic"], data.done)[1])
+
+    def forward(self, params, data: "Batch") -> tuple[Any, Array]:
+        """``(policy, values)`` of both networks at each step of ``data``."""
+        return self.policy(params["actor"], data), self.values(params["critic"], data)
+
+    # ---- recurrent networks, one step of N envs -------------------------------------------------
+
+    def actor_step(self, actor_params, obs: Array, state: Any) -> tuple[Any, Any]:
+        """``(dist_params, state after the step)`` of the recurrent actor at ``obs`` [N, ...] from
+        its core's ``state`` (reset by the caller where the step ends an episode)."""
+        state, out = self.actor.apply(actor_params, obs[:, None], state, _no_done(obs))
+        return jax.tree.map(lambda x: x[:, 0], out), state
+
+    def value_at(self, critic_params, obs: Array, state: Any) -> Array:
+        """The recurrent critic's V at ``obs`` [N, ...] from its core's ``state`` (kept)."""
+        return self.critic.apply(critic_params, obs[:, None], state, _no_done(obs))[1][:, 0]
+
+    def step(self, params, obs: Array, state: dict) -> tuple[Any, Array, dict]:
+        """``(dist_params, value, state after)`` of both recurrent networks at ``obs`` [N, ...]."""
+        dist_params, actor = self.actor_step(params["actor"], obs, state["actor"])
+        critic, value = self.critic.apply(params["critic"], obs[:, None], state["critic"], _no_done(obs))
+        return dist_params, value[:, 0], {"actor": actor, "critic": critic}
+
+
+def _no_done(obs: Array) -> Array:
+    """One step's ``done`` [N, 1] (false: the rollout resets the state after the env's step)."""
+    return jnp.zeros(obs.shape[:1] + (1,), bool)
+
+
+def flat_steps(x: Array) -> Array:
+    """[sequences, L, ...] -> [sequences * L, ...]."""
+    return x.reshape((-1,) + x.shape[2:])
+
 
 class Batch(NamedTuple):
-    """A rule's input: the rollout flattened to [batch_size, ...]."""
+    """A rule's input: the rollout flattened to [batch_size, ...]; for recurrent networks its
+    sequences [num_sequences, sequence_steps, ...] with ``core`` and ``done`` (a rule reads the
+    networks' outputs through ``Model.policy`` / ``values`` / ``forward`` and the per-step
+    fields through ``steps()``, so it serves both; its minibatches are whole sequences)."""
 
     obs: Array  # normalised (the rollout's statistics, or the updated ones: obs_norm_update)
     action: Array
@@ -90,6 +142,15 @@ class Batch(NamedTuple):
     target: Array
     dist_params: Any
     value: Array  # the rollout critic's V(s) (value clipping: vf_clip)
+    core: Any = None  # recurrent: {"actor": ..., "critic": ...} the cores' state at each sequence's start
+    done: Array | None = None  # recurrent [n, L]: the episode ended at the step (the core restarts after)
+
+    def steps(self) -> "Batch":
+        """The per-step fields flat [steps, ...] (``Model.policy``'s order), without ``core`` and
+        ``done``; a feed-forward batch is already that."""
+        if self.done is None:
+            return self
+        return Batch(*(jax.tree.map(flat_steps, x) for x in self[:7]))
 
 
 class Segments(NamedTuple):

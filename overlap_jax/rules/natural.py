@@ -191,12 +191,13 @@ class NaturalStep(Rule):
         """The actor's natural step: new parameters and (policy loss, entropy, |g|, extra metrics)."""
         model, opts = self.model, self.traced(hyper)
         x0, unravel = ravel_pytree(actor_params)
-        dist_of = lambda x: model.actor.apply(unravel(x), batch.obs)  # noqa: E731
+        dist_of = lambda x: model.policy(unravel(x), batch)  # noqa: E731  (recurrent: over the sequences)
         old = jax.lax.stop_gradient(dist_of(x0))  # the policy before the step, on this batch
+        steps = batch.steps()
 
         def objective(x):  # maximised; the entropy is reported with it
-            pl, ent = policy_terms(model, dist_of(x), batch.action, batch.logp, batch.dist_params,
-                                   batch.adv, hyper, beta)
+            pl, ent = policy_terms(model, dist_of(x), steps.action, steps.logp, steps.dist_params,
+                                   steps.adv, hyper, beta)
             return -pl + hyper.ent_coef * ent, (pl, ent)
 
         def measured(x):  # the constraint the line search checks
@@ -223,7 +224,8 @@ class NaturalStep(Rule):
     def critic_steps(self, critic_params, opt_state, batch: Batch, hyper: Hyper, lr: Array, key: Array):
         """``epochs`` passes of shuffled minibatches of the value loss, the critic's own Adam."""
         def loss(p, mb):
-            vl = value_loss(self.model.critic.apply(p, mb.obs), mb.target, mb.value, hyper.vf_clip)
+            s = mb.steps()
+            vl = value_loss(self.model.values(p, mb), s.target, s.value, hyper.vf_clip)
             return vl, (vl,)
 
         critic_params, opt_state, (vl, _) = adam_steps(self.static, loss, critic_params, opt_state,

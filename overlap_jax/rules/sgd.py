@@ -61,7 +61,8 @@ class MinibatchSGD(Rule):
     def loss(self, params, mb: Batch | Segments, hyper: Hyper, beta: Array):
         if isinstance(mb, Segments):
             return self._segment_loss(params, mb, hyper, beta)
-        dist_params, value = self.model.apply(params, mb.obs)
+        dist_params, value = self.model.forward(params, mb)  # a recurrent core re-run over mb's sequences
+        mb = mb.steps()
         return self._loss_terms(dist_params, value, mb.action, mb.logp, mb.dist_params, mb.adv,
                                 mb.target, mb.value, hyper, beta)
 
@@ -91,7 +92,7 @@ class MinibatchSGD(Rule):
     def step(self, params, opt_state, batch: Batch | Segments, hyper: Hyper, beta: Array, lr: Array,
              key: Array) -> tuple[Any, Any, RuleMetrics]:
         """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
-        or whole segments for ``Segments``)."""
+        whole sequences for a recurrent core's batch, whole segments for ``Segments``)."""
         params, opt_state, aux = adam_steps(self.static, lambda p, mb: self.loss(p, mb, hyper, beta),
                                             params, opt_state, batch, hyper, lr, key)
         return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
