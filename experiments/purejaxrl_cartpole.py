@@ -92,18 +92,30 @@ def _gymnax_0_api():
     return types.SimpleNamespace(make=make)
 
 
-def purejaxrl_scores(path: str, seeds: int, total_steps: int) -> np.ndarray:
-    """Per-seed scores of PureJaxRL's ppo.py (imported from the checkout at ``path``)."""
-    sys.path.insert(0, os.path.join(path, "purejaxrl"))
+def purejaxrl_module(path: str, name: str):
+    """PureJaxRL's ``purejaxrl/<name>.py`` from the checkout at ``path``, imported with the two
+    adapters of the module docstring (an empty ``navix`` where it is not installed; gymnax 0.0.x's
+    one ``done`` from ``step``)."""
+    where = os.path.join(path, "purejaxrl")
+    if where not in sys.path:
+        sys.path.insert(0, where)
     try:
         importlib.import_module("navix")
     except ImportError:
         sys.modules["navix"] = types.ModuleType("navix")
-    ppo = importlib.import_module("ppo")
-    ppo.gymnax = _gymnax_0_api()
-    cfg = dict(PJRL_CONFIG, TOTAL_TIMESTEPS=float(total_steps))
-    out = jax.jit(jax.vmap(ppo.make_train(cfg)))(jax.vmap(jax.random.PRNGKey)(np.arange(seeds)))
-    info = jax.device_get(out["metrics"])  # [seeds, updates, steps, envs]
+    module = importlib.import_module(name)
+    module.gymnax = _gymnax_0_api()
+    return module
+
+
+def purejaxrl_scores(path: str, seeds: int, total_steps: int, name: str = "ppo",
+                     settings: dict | None = None) -> np.ndarray:
+    """Per-seed scores of PureJaxRL's ``<name>.py`` (ppo.py; ppo_rnn.py: experiments/purejaxrl_rnn.py)
+    at ``settings`` (default ``PJRL_CONFIG``), imported from the checkout at ``path``."""
+    module = purejaxrl_module(path, name)
+    cfg = dict(settings or PJRL_CONFIG, TOTAL_TIMESTEPS=float(total_steps))
+    out = jax.jit(jax.vmap(module.make_train(cfg)))(jax.vmap(jax.random.PRNGKey)(np.arange(seeds)))
+    info = jax.device_get(out["metrics"] if "metrics" in out else out["metric"])  # [seeds, updates, steps, envs]
     done = info["returned_episode"][:, -WINDOW:].reshape(seeds, -1)
     ret = info["returned_episode_returns"][:, -WINDOW:].reshape(seeds, -1)
     if (done.sum(1) == 0).any():

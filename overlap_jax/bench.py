@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from overlap_jax import config as config_lib
-from overlap_jax import devices, program, rows as rows_lib, runs
+from overlap_jax import cores, devices, program, rows as rows_lib, runs
 from overlap_jax.config import Config, ConfigError
 from overlap_jax.options import Static
 from overlap_jax.envs import env_info, make_env
@@ -171,18 +171,20 @@ def prepare_ceiling(cfg: Config, seed: int | None = None) -> dict[str, Any]:
 
     def scan_steps(carry, params, stats):
         def step(c, _):
-            vs, k = c
+            vs, k, core = c  # core: a recurrent actor's state (None: feed-forward)
             k, k_a = jax.random.split(k)
-            action = trainer.act(params, stats, vs.obs, k_a)
+            action, core = trainer.act_step(params, stats, vs.obs, core, k_a)
             vs, out = trainer.env.step(vs, action)
-            return (vs, k), jnp.sum(out.reward)
+            if core is not None:
+                core = cores.reset(core, out.terminated | out.truncated)
+            return (vs, k, core), jnp.sum(out.reward)
 
         carry, rewards = jax.lax.scan(step, carry, None, length=s.num_steps)
         return carry, jnp.sum(rewards)
 
     t0 = time.perf_counter()
     state = jax.jit(trainer.init)(k_init, hyper)
-    carry = (state.env_state, k_act)
+    carry = (state.env_state, k_act, trainer.actor_state(s.num_envs))
     jax.block_until_ready(carry)
     lowered = jax.jit(scan_steps, donate_argnums=0).lower(carry, state.params, state.obs_stats)
     return {"cfg": cfg, "lowered": (lowered,), "inputs": (carry, state.params, state.obs_stats),

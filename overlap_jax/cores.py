@@ -99,6 +99,9 @@ def unroll(core: str, w: CellWeights, state: Any, x: Array, done: Array) -> tupl
     at that step), ``state`` [B, ...] at the first step. Returns the state after the last step
     (reset where it ended an episode) and the outputs [B, L, H]."""
     cell = lstm_cell if core == "lstm" else gru_cell
+    if x.shape[1] == 1:  # one step (the rollout's, the evaluation's): no loop in the program
+        s = cell(x[:, 0] @ w.wi + w.bi, state, w)
+        return reset(s, done[:, 0]), output(core, s)[:, None]
     gi = jnp.swapaxes(x @ w.wi + w.bi, 0, 1)  # every step's input projection at once, time-major
 
     def step(s, inputs):

@@ -110,18 +110,19 @@ def episode(trainer, params, obs_stats, key, limit: int | None = None):
     s0, obs0 = env.reset(k_reset)
 
     def step(carry, t):
-        s, obs, alive, n = carry
-        action = trainer.act(params, obs_stats, obs[None].astype(jnp.float32))[0]
-        s2, obs2, r, term = env.step(jax.random.fold_in(k_step, t), s, action)
-        return (s2, obs2.astype(jnp.float32), alive & ~term, n + alive.astype(jnp.int32)), (s2, r * alive)
+        s, obs, alive, n, core = carry  # core: a recurrent actor's state (None: feed-forward)
+        action, core = trainer.act_step(params, obs_stats, obs[None].astype(jnp.float32), core)
+        s2, obs2, r, term = env.step(jax.random.fold_in(k_step, t), s, action[0])
+        return (s2, obs2.astype(jnp.float32), alive & ~term, n + alive.astype(jnp.int32), core), (s2, r * alive)
 
-    carry = (s0, obs0.astype(jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.int32))
-    (_, _, _, n), (states, rewards) = jax.lax.scan(step, carry, jnp.arange(limit))
+    carry = (s0, obs0.astype(jnp.float32), jnp.ones((), bool), jnp.zeros((), jnp.int32), trainer.actor_state(1))
+    (_, _, _, n, _), (states, rewards) = jax.lax.scan(step, carry, jnp.arange(limit))
     states = jax.tree.map(lambda a, b: jnp.concatenate([jnp.asarray(a, b.dtype)[None], b]), s0, states)
     return states, rewards, n
 
 
-DRAWN = ("cartpole", "mountain_car_continuous", "frozen_lake")  # the gymnax envs ``_draw_classic`` draws
+# the gymnax envs ``_draw_classic`` draws
+DRAWN = ("cartpole", "mountain_car_continuous", "frozen_lake", "memory_chain")
 
 
 def check_render(cfg: Config, row: int) -> None:
@@ -172,6 +173,14 @@ def _draw_classic(env_name: str, states, n: int, rewards) -> list:
                     d.rectangle([j * cell + 10, i * cell + 10, (j + 1) * cell + 10, (i + 1) * cell + 10],
                                 outline="black", fill=(200, 225, 255))
             d.ellipse([c * cell + 20, r * cell + 20, c * cell + 50, r * cell + 50], fill=(200, 60, 60))
+        elif env_name == "memory_chain":  # the chain's steps, the agent at its step; the bit it must recall
+            cell, pos = 50, int(s["time"])
+            for j in range(max(n, 1)):
+                d.rectangle([j * cell + 20, 100, (j + 1) * cell + 20, 150], outline="black",
+                            fill=(255, 230, 180) if j == pos else (235, 235, 235))
+            bit = int(np.asarray(s["context"]).reshape(-1)[0])
+            d.text((20, 170), f"context bit {bit} (seen at step 0 only); "
+                   f"correct so far {int(s['total_perfect'])}", fill="black")
         else:
             raise ConfigError(f"rendering is not implemented for env={env_name}")
         d.text((8, 8), f"{env_name}  t={t}  return={float(np.sum(rewards[:t])):.1f}", fill="black")

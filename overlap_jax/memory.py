@@ -20,6 +20,7 @@ import numpy as np
 from jax.sharding import Mesh
 
 from overlap_jax.config import Config, ConfigError
+from overlap_jax import cores
 from overlap_jax.networks import torso_floats
 from overlap_jax.options import Hyper
 from overlap_jax.rollout import Transition
@@ -42,14 +43,24 @@ def estimate_row_bytes(trainer: Any, hyper: Hyper, updates_per_call: int, n_metr
     CPU 0.57x (coinrun, 4 envs x 16 steps: 475 MiB against 828: the CPU's conv as patches holds
     ~9x each conv's input, not counted), where the compiled figure's check replans. Env
     internals that never leave a step (MJX contact buffers) are not in it: the compiled
-    program's own figure is checked after compiling (``compiled_bytes``).
+    program's own figure is checked after compiling (``compiled_bytes``). A recurrent core adds
+    its per-step activations to the networks' and its states (``core_bytes``; the state per env
+    the rollout carries is in the train state).
     """
     s = trainer.static
     state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), hyper)
     traj = s.num_steps * tree_bytes(jax.eval_shape(lambda st: transition_shapes(trainer, st), state))
-    activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden)) * 4
+    core = 2 * cores.activation_floats(s.core, s.core_size)  # actor and critic, per step
+    activations = s.batch_size * (sum(s.policy_hidden) + sum(s.value_hidden) + core) * 4
     return int(3 * tree_bytes(state) + 4 * traj + 1.25 * activations + cnn_bytes(trainer)
-               + 4 * updates_per_call * n_metrics)
+               + core_bytes(trainer) + 4 * updates_per_call * n_metrics)
+
+
+def core_bytes(trainer: Any) -> int:
+    """A recurrent core's states at the sequences' starts (float32, actor and critic), in the
+    batch and in its permuted minibatch copy; 0 for a feed-forward policy."""
+    s = trainer.static
+    return int(2 * 4 * 2 * cores.state_floats(s.core, s.core_size) * s.num_sequences)
 
 
 def cnn_bytes(trainer: Any) -> int:
@@ -66,14 +77,21 @@ def transition_shapes(trainer: Any, state: Any) -> Transition:
     is not traced, which on MJX costs seconds; what it returns has the observation's shape and
     the dtypes that ``VecEnv.step`` gives (float32 rewards and returns, bool flags, int32 steps)."""
     vs = state.env_state
-    dist_params, value = trainer.apply(state.params, vs.obs)
+    if trainer.recurrent:  # as ``recurrent_rollout`` stores it: V(final obs), not the observation
+        dist_params, value, _ = trainer.model.step(state.params, vs.obs, state.core)
+        final = None
+        final_value = value if trainer.spec.truncates and trainer.static.truncation == "bootstrap" else None
+    else:
+        dist_params, value = trainer.apply(state.params, vs.obs)
+        final = vs.obs if trainer.spec.truncates else None  # as ``rollout`` stores it
+        final_value = None
     dist = trainer.head.dist(dist_params)
     raw = dist.sample(seed=state.key)
     logp = dist.log_prob(raw)
     reward = jnp.zeros(vs.t.shape, jnp.float32)
     flag = jnp.zeros(vs.t.shape, bool)
-    final = vs.obs if trainer.spec.truncates else None  # as ``rollout`` stores it
-    return Transition(vs.obs, raw, logp, value, reward, flag, flag, final, dist_params, reward, vs.t)
+    return Transition(vs.obs, raw, logp, value, reward, flag, flag, final, dist_params, reward, vs.t,
+                      final_value)
 
 
 def compiled_bytes(compiled: Any) -> int | None:

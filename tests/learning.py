@@ -40,7 +40,10 @@ the jitted learning tests compile with it, as a user's run does, and run about 3
 class Check:
     """One learning test: its layout (``overrides`` without ``seeds``), how many seeds it trains
     and what it needs of them. ``runner="jit"``: ``make_train`` vmapped over the rows and jitted
-    with ``USER_OPTIMISATION``; ``"cli"``: ``train.run``, the CLI's own program (host envs)."""
+    with ``USER_OPTIMISATION``; ``"jit-suite"``: the same with the process's XLA flags (in the
+    suite its fast compile: for a program that compiles far longer than it trains; measure its
+    rates with the suite's ``XLA_FLAGS``); ``"cli"``: ``train.run``, the CLI's own program (host
+    envs)."""
 
     name: str
     overrides: tuple[str, ...]
@@ -68,7 +71,8 @@ class Check:
             a = mem.arrays()
         else:
             keys, hyper = rows.row_inputs(cfg, rs)
-            fn = jax.jit(jax.vmap(make_train(cfg)), compiler_options=USER_OPTIMISATION)
+            opts = USER_OPTIMISATION if self.runner == "jit" else None
+            fn = jax.jit(jax.vmap(make_train(cfg)), compiler_options=opts)
             a = jax.device_get(fn(keys, hyper)[1])
         score = window_score(np.asarray(a["episode_return"]), np.asarray(a["episodes"]))
         algos = [r.hyper.get("algo", cfg.static.algo) for r in rs]
@@ -139,5 +143,10 @@ PROCGEN_COINRUN = Check("procgen-coinrun-ppo", ("env=procgen:coinrun", "algo=ppo
                                                 "num_envs=16", "num_steps=64", "total_steps=49152", "eval_every=0"),
                         seeds=5, threshold=4.0, need=1)
 
+MEMORY_CHAIN_GRU = Check("memory-chain-gru", ("env=memory_chain", "sweep.algo=[ppo,bppo]", "network.core=gru",
+                                            "network.core_size=32", "num_envs=8", "num_steps=32",
+                                            "minibatches=2", "total_steps=6144", "eval_every=0"),
+                         seeds=3, threshold=0.8, need=2, runner="jit-suite")
+
 CHECKS = {c.name: c for c in (CARTPOLE_SGD, CARTPOLE_PPO_BRAX, CARTPOLE_NATURAL, LUNAR_LANDER,
-                              BREAKOUT_MINATAR, PROCGEN_COINRUN)}
+                              BREAKOUT_MINATAR, PROCGEN_COINRUN, MEMORY_CHAIN_GRU)}

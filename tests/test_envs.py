@@ -63,7 +63,7 @@ def test_env_registry_names():
     with pytest.raises(ValueError, match="allowed: cartpole.*or <source>:<id>"):
         resolve("Pong-v5")
     assert resolve("CoinRun") == "coinrun"  # the paper's Procgen name (no import of procgen)
-    assert len(ENVS) == 27
+    assert len(ENVS) == 28
 
 
 def _smoke(env_name: str, algo: str, *extra: str):

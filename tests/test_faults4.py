@@ -339,7 +339,7 @@ def test_evaluate_refuses_a_render_it_cannot_do_before_evaluating(tmp_path, caps
     assert evaluate.main([d, "render=true"]) == 2
     err = capsys.readouterr().err
     assert err == ("overlap_jax: error: render=true: rendering is not implemented for env=gymnax:Breakout-MinAtar "
-                   "(gymnax envs drawn: cartpole, mountain_car_continuous, frozen_lake); evaluate without render\n")
+                   "(gymnax envs drawn: cartpole, mountain_car_continuous, frozen_lake, memory_chain); evaluate without render\n")
     d = _run_dir(tmp_path / "cartpole")
     assert evaluate.main([d, "render=true", "render_seed=2"]) == 2
     assert "render_seed=2 is not a seed row of this run (rows 0..1)" in _one_line(capsys.readouterr().err)

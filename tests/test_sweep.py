@@ -189,18 +189,25 @@ def test_sharded_padding_is_dropped(grid_run, sharded_runs):
 # ---- pure pieces (no compilation) ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("overrides", [["env=cartpole"], ["env=mountain_car_continuous", "algo=wpo"]])
+@pytest.mark.parametrize("overrides", [["env=cartpole"], ["env=mountain_car_continuous", "algo=wpo"],
+                                       ["env=memory_chain", "network.core=gru", "sequence_length=8"],
+                                       ["env=cartpole", "network.core=lstm", "truncation=terminate"]])
 def test_memory_estimate_traces_no_env_step_and_counts_the_rollout(overrides):
     """The memory planner's transition (policy only, no env step traced) has the shapes and
-    dtypes of one step of the real rollout."""
+    dtypes of one step of the real rollout (a recurrent one's too)."""
     from overlap_jax.rollout import rollout
     from overlap_jax.trainer import Trainer
 
     cfg = config.load(overrides)
     tr, s = Trainer(cfg.static), cfg.static
     st = jax.eval_shape(tr.init, jax.random.PRNGKey(0), cfg.hyper.as_arrays())
-    real = jax.eval_shape(lambda st: rollout(tr.apply, tr.head, tr.env, st.params, st.obs_stats,
-                                             s.normalize_obs, st.env_state, st.key, s.num_steps)[1], st)
+    if tr.recurrent:
+        real = jax.eval_shape(lambda st: tr._recurrent_rollout(st.params, st.obs_stats, st.env_state, st.core,
+                                                               st.key)[2], st)
+        assert memory.core_bytes(tr) > 0
+    else:
+        real = jax.eval_shape(lambda st: rollout(tr.apply, tr.head, tr.env, st.params, st.obs_stats,
+                                                 s.normalize_obs, st.env_state, st.key, s.num_steps)[1], st)
     one = jax.eval_shape(lambda st: memory.transition_shapes(tr, st), st)
     assert jax.tree.structure(real) == jax.tree.structure(one)
     assert [(x.shape[1:], x.dtype) for x in jax.tree.leaves(real)] == [(x.shape, x.dtype) for x in jax.tree.leaves(one)]

@@ -21,6 +21,11 @@ envs:
     min_source: "random policy, 1000 episodes (experiments/random_scores.py)"
     max: 1
     max_source: "largest return: reward 1 only on reaching the goal (Gymnasium FrozenLake-v1 docs)"
+  memory_chain:
+    min: -0.04
+    min_source: "random policy, 1000 episodes (experiments/random_scores.py); 0 in expectation, as for any feed-forward policy"
+    max: 1
+    max_source: "largest return: +1 for repeating the context bit at the last step (bsuite MemoryChain)"
   # MuJoCo on Brax (MJX). max: best_run, the best seed of any method in the runs being reported:
   # Brax's tasks are not Gymnasium's -v5 tasks (other rewards, termination and episode lengths),
   # so the paper's Gymnasium scores are no scale for them (normalised by those, our Brax returns

@@ -50,6 +50,9 @@ ENVS: dict[str, EnvInfo] = {
     "mountain_car_continuous": EnvInfo("gymnax", "MountainCarContinuous-v0", False,
                                        "MountainCarContinuous-v0"),
     "frozen_lake": EnvInfo("gymnax", "FrozenLake-misc", True, "FrozenLake-v1"),
+    # bsuite's memory task: the context bit is seen at the first step only and asked for at the
+    # last; a feed-forward policy scores 0 in expectation (docs/recurrent.md)
+    "memory_chain": EnvInfo("gymnax", "MemoryChain-bsuite", True, "MemoryChain-bsuite"),
     # Brax stand-ins for the paper's Gymnasium MuJoCo tasks (the *_v5 envs below are the real ones)
     "ant": EnvInfo("brax", "ant", False, "Ant-v5"),
     "halfcheetah": EnvInfo("brax", "halfcheetah", False, "HalfCheetah-v5"),

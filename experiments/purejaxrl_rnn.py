@@ -1,0 +1,90 @@
+"""Recurrent PPO against PureJaxRL's ``ppo_rnn.py`` at PureJaxRL's own settings (issue 50).
+
+    git clone https://github.com/luchris429/purejaxrl /tmp/purejaxrl     # not part of this repo
+    python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32
+    python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --env MemoryChain-bsuite
+
+Both run in this process, each as one program vmapped over ``--seeds`` seeds, one after the
+other: PureJaxRL's ``make_train`` unmodified (``ppo_rnn.py``'s ``__main__`` config: CartPole-v1,
+4 envs x 128 steps, 4 epochs x 4 minibatches of whole 128-step env sequences, lr 2.5e-4
+annealed, ent 0.01, clip 0.2, 5e5 steps; a 128-unit dense layer, a 128-unit GRU, 128-unit ReLU
+heads; ``--env`` swaps the gymnax id) and ``overlap_jax``'s CLI program (``train.run``) at the
+same layout and values: ``network.core=gru network.core_size=128``, 128-unit ReLU heads,
+``conventions=purejaxrl`` (value clipping at 0.2, a time limit ends the return, no observation
+normalisation). One difference stays: PureJaxRL's actor and critic share one GRU, ours each have
+their own (docs/recurrent.md says why), so ours runs two cores. The score of a seed is
+PureJaxRL's statistic, the mean return of the episodes that ended in the last 10 updates;
+printed per program: mean, median, wall seconds (compile included) and env steps/s, and a
+two-sided Mann-Whitney U test of ours against PureJaxRL. PureJaxRL's modules are imported with
+``purejaxrl_cartpole.py``'s adapters (navix stand-in, gymnax 0.0.x's ``done``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+for p in (ROOT, os.path.join(ROOT, "experiments")):
+    if p not in sys.path:
+        sys.path.insert(0, p)
+
+import numpy as np  # noqa: E402
+import purejaxrl_cartpole as pjc  # noqa: E402  (the adapters, the scores)
+from scipy import stats  # noqa: E402
+
+RNN_CONFIG = dict(pjc.PJRL_CONFIG)
+"""PureJaxRL ppo_rnn.py's ``__main__`` configuration: ppo.py's values (DEBUG off)."""
+
+OURS_RNN = [o for o in pjc.OURS if not o.startswith(("network.activation", "network.policy_hidden",
+                                                       "network.value_hidden", "normalize_obs"))] + [
+    "conventions=purejaxrl", "network.core=gru", "network.core_size=128", "network.activation=relu",
+    "network.policy_hidden=[128]", "network.value_hidden=[128]"]
+"""Our overrides for ppo_rnn.py's layout and values (its env: ``--env``)."""
+
+ENVS = {"CartPole-v1": "cartpole", "MemoryChain-bsuite": "memory_chain"}
+
+
+def describe(name: str, s, ref, secs: float, steps: int) -> str:
+    line = (f"{name:<24} mean {s.mean():7.2f}  median {np.median(s):7.2f}  ({secs:5.0f} s, "
+            f"{steps / secs:,.0f} env steps/s)")
+    if ref is not None:
+        u = stats.mannwhitneyu(s, ref, alternative="two-sided")
+        line += f"  Mann-Whitney vs PureJaxRL: U={u.statistic:.0f} p={u.pvalue:.3f}"
+    return line
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--purejaxrl", required=True, help="a checkout of github.com/luchris429/purejaxrl")
+    p.add_argument("--seeds", type=int, default=32)
+    p.add_argument("--total-steps", type=int, default=500_000)
+    p.add_argument("--env", default="CartPole-v1", choices=list(ENVS))
+    p.add_argument("--out", default=None, help="CSV of the per-seed scores")
+    a = p.parse_args(argv)
+    steps = a.seeds * a.total_steps
+    t = time.perf_counter()
+    ref = pjc.purejaxrl_scores(a.purejaxrl, a.seeds, a.total_steps, "ppo_rnn", dict(RNN_CONFIG, ENV_NAME=a.env))
+    secs = time.perf_counter() - t
+    print(describe("PureJaxRL ppo_rnn.py", ref, None, secs, steps), flush=True)
+    ours_overrides = [f"env={ENVS[a.env]}" if o.startswith("env=") else o for o in OURS_RNN]
+    t = time.perf_counter()
+    ours = pjc.our_scores(ours_overrides, a.seeds, a.total_steps)
+    secs = time.perf_counter() - t
+    print(describe("ours, network.core=gru", ours, ref, secs, steps), flush=True)
+    if a.out:
+        os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+        with open(a.out, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["program", "env", "seed", "score"])
+            for name, s in (("purejaxrl ppo_rnn.py", ref), ("ours gru", ours)):
+                for i, v in enumerate(s):
+                    w.writerow([name, a.env, i, round(float(v), 3)])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
