@@ -16,7 +16,16 @@ their own (docs/recurrent.md says why), so ours runs two cores. The score of a s
 PureJaxRL's statistic, the mean return of the episodes that ended in the last 10 updates;
 printed per program: mean, median, wall seconds (compile included) and env steps/s, and a
 two-sided Mann-Whitney U test of ours against PureJaxRL. PureJaxRL's modules are imported with
-``purejaxrl_cartpole.py``'s adapters (navix stand-in, gymnax 0.0.x's ``done``).
+``purejaxrl_cartpole.py``'s adapters (navix stand-in, gymnax 0.0.x's ``done``) and one more for
+flax >= 0.8, whose ``GRUCell`` takes its size as a required ``features`` and whose
+``initialize_carry`` is ``(rng, input_shape)``: ``ppo_rnn.py``'s ``nn.GRUCell()`` gets a cell whose
+size is its carry's (what flax 0.7's did; the cell's computation is flax's own) and
+``ScannedRNN.initialize_carry(batch, size)`` the zeros flax 0.7 returned. And one for XLA:CPU:
+flax's orthogonal initialiser (LAPACK's QR) vmapped over 32 seeds hangs there (``networks.
+orthogonal``'s docstring; seen here: ``ppo_rnn.py``'s init at 32 seeds made no progress in 5 min
+at 5% CPU, at 2 seeds it ran), so ``ppo_rnn.py``'s ``orthogonal`` and its GRU's recurrent
+initialiser are ``overlap_jax.networks.orthogonal`` (Gram-Schmidt: orthogonal matrices of the
+same law, other draws, the same gains).
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ import csv
 import os
 import sys
 import time
+from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 for p in (ROOT, os.path.join(ROOT, "experiments")):
@@ -48,6 +58,27 @@ OURS_RNN = [o for o in pjc.OURS if not o.startswith(("network.activation", "netw
 ENVS = {"CartPole-v1": "cartpole", "MemoryChain-bsuite": "memory_chain"}
 
 
+def adapt(module) -> None:
+    """``ppo_rnn.py``'s flax 0.7 calls on today's flax, and its orthogonal initialiser (the
+    module docstring)."""
+    import flax.linen as nn
+    import jax.numpy as jnp
+
+    from overlap_jax.networks import orthogonal
+
+    class GRUCell(nn.GRUCell):  # its __call__ reads the size from the carry; features is unused there
+        features: int = 0
+        recurrent_kernel_init: Any = orthogonal()
+
+    class Linen:
+        def __getattr__(self, name):
+            return GRUCell if name == "GRUCell" else getattr(nn, name)
+
+    module.nn = Linen()
+    module.orthogonal = orthogonal
+    module.ScannedRNN.initialize_carry = staticmethod(lambda batch, size: jnp.zeros((batch, size)))
+
+
 def describe(name: str, s, ref, secs: float, steps: int) -> str:
     line = (f"{name:<24} mean {s.mean():7.2f}  median {np.median(s):7.2f}  ({secs:5.0f} s, "
             f"{steps / secs:,.0f} env steps/s)")
@@ -67,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     steps = a.seeds * a.total_steps
     t = time.perf_counter()
+    adapt(pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn"))
     ref = pjc.purejaxrl_scores(a.purejaxrl, a.seeds, a.total_steps, "ppo_rnn", dict(RNN_CONFIG, ENV_NAME=a.env))
     secs = time.perf_counter() - t
     print(describe("PureJaxRL ppo_rnn.py", ref, None, secs, steps), flush=True)

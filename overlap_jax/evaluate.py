@@ -179,7 +179,7 @@ def _draw_classic(env_name: str, states, n: int, rewards) -> list:
                 d.rectangle([j * cell + 20, 100, (j + 1) * cell + 20, 150], outline="black",
                             fill=(255, 230, 180) if j == pos else (235, 235, 235))
             bit = int(np.asarray(s["context"]).reshape(-1)[0])
-            d.text((20, 170), f"context bit {bit} (seen at step 0 only); "
+            d.text((20, 170), f"context bit {bit} (shown at the start only); "
                    f"correct so far {int(s['total_perfect'])}", fill="black")
         else:
             raise ConfigError(f"rendering is not implemented for env={env_name}")

@@ -146,12 +146,14 @@ def test_gru_learns_memory_chain():
     steps, 6,144 env steps: at least 2 of 3 seeds per algo score >= 0.8 (the last 10 updates'
     training episodes; +1 is every episode right) (``learning.MEMORY_CHAIN_GRU``).
 
-    Measured on the 2-core AMD EPYC at this layout (``experiments/learning_rates.py
-    memory-chain-gru --seeds 256``): every one of 256 seeds per algo scores 1.0 (p = 0, 95% upper
-    bound 0.0116): the test fails with probability 8e-4 per run at the upper bounds (0 at p). A
-    feed-forward policy at the same layout (``--set network.core=none``, 64 seeds per algo) scores
-    in [-0.10, 0.15], as it must (``test_feed_forward_policy_cannot_score_on_memory_chain``); with
-    the advantages' sign flipped (``--broken sign``) every seed scores -1.0: the test fails."""
+    Measured on the 2-core AMD EPYC at this layout, compiled as the suite compiles it (runner
+    ``jit-suite``; ``XLA_FLAGS`` of conftest.py, ``experiments/learning_rates.py memory-chain-gru
+    --seeds 256``, in results/learning_tests/rates.csv; the same with XLA's defaults): every one of
+    256 seeds per algo scores in [0.96, 1.0] (p = 0, 95% upper bound 0.0116), so the test fails
+    with probability 0 per run at p and 8.1e-4 at the upper bounds. A feed-forward policy at the
+    same layout (``--set network.core=none``, 64 seeds per algo) scores in [-0.10, 0.15], as it
+    must (``test_feed_forward_policy_cannot_score_on_memory_chain``); with the advantages' sign
+    flipped (``--broken sign``, 8 seeds per algo) every seed scores -1.0: the test fails."""
     learning.MEMORY_CHAIN_GRU.assert_passes()
 
 

@@ -7,7 +7,7 @@ defaults:
   - source/gymnax
   - _self_
 env: {name: memory_chain}
-total_steps: 100000
+total_steps: 50000
 num_envs: 16
 num_steps: 32
 epochs: 4
