@@ -3,6 +3,7 @@
     git clone https://github.com/luchris429/purejaxrl /tmp/purejaxrl     # not part of this repo
     python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32
     python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --env MemoryChain-bsuite
+    python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --total-steps 51200 --speed 2
 
 Both run in this process, each as one program vmapped over ``--seeds`` seeds, one after the
 other: PureJaxRL's ``make_train`` unmodified (``ppo_rnn.py``'s ``__main__`` config: CartPole-v1,
@@ -15,7 +16,10 @@ normalisation). One difference stays: PureJaxRL's actor and critic share one GRU
 their own (docs/recurrent.md says why), so ours runs two cores. The score of a seed is
 PureJaxRL's statistic, the mean return of the episodes that ended in the last 10 updates;
 printed per program: mean, median, wall seconds (compile included) and env steps/s, and a
-two-sided Mann-Whitney U test of ours against PureJaxRL. PureJaxRL's modules are imported with
+two-sided Mann-Whitney U test of ours against PureJaxRL. ``--speed R`` times instead the two
+whole-training programs as single jitted programs (PureJaxRL's ``make_train``; ours
+``trainer.make_train``, the same training as the CLI's chunks), compile and execution apart,
+R rounds alternating which goes first. PureJaxRL's modules are imported with
 ``purejaxrl_cartpole.py``'s adapters (navix stand-in, gymnax 0.0.x's ``done``) and one more for
 flax >= 0.8, whose ``GRUCell`` takes its size as a required ``features`` and whose
 ``initialize_carry`` is ``(rng, input_shape)``: ``ppo_rnn.py``'s ``nn.GRUCell()`` gets a cell whose
@@ -88,6 +92,35 @@ def describe(name: str, s, ref, secs: float, steps: int) -> str:
     return line
 
 
+def speed(a: argparse.Namespace, rounds: int) -> None:
+    """Compile and execution seconds of both programs, ``rounds`` times, alternating the order."""
+    import jax
+
+    from overlap_jax import config, rows
+    from overlap_jax.trainer import make_train
+
+    module = pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn")
+    adapt(module)
+    keys = jax.vmap(jax.random.PRNGKey)(np.arange(a.seeds))
+    theirs = jax.jit(jax.vmap(module.make_train(dict(RNN_CONFIG, ENV_NAME=a.env, TOTAL_TIMESTEPS=float(a.total_steps)))))
+    cfg = config.load([f"env={ENVS[a.env]}" if o.startswith("env=") else o for o in OURS_RNN]
+                      + [f"seeds={a.seeds}", f"total_steps={a.total_steps}"])
+    row_keys, hyper = rows.row_inputs(cfg, rows.rows(cfg))
+    ours = jax.jit(jax.vmap(make_train(cfg)))
+    programs = {"PureJaxRL ppo_rnn.py": (theirs, (keys,)), "ours, network.core=gru": (ours, (row_keys, hyper))}
+    for r in range(rounds):
+        for name in (list(programs) if r % 2 == 0 else list(programs)[::-1]):
+            fn, args = programs[name]
+            t = time.perf_counter()
+            compiled = fn.lower(*args).compile()
+            t1 = time.perf_counter()
+            jax.block_until_ready(compiled(*args))
+            t2 = time.perf_counter()
+            steps = a.seeds * a.total_steps
+            print(f"round {r}: {name:<24} compile {t1 - t:5.1f} s, run {t2 - t1:6.1f} s = "
+                  f"{steps / (t2 - t1):,.0f} env steps/s", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--purejaxrl", required=True, help="a checkout of github.com/luchris429/purejaxrl")
@@ -95,7 +128,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--total-steps", type=int, default=500_000)
     p.add_argument("--env", default="CartPole-v1", choices=list(ENVS))
     p.add_argument("--out", default=None, help="CSV of the per-seed scores")
+    p.add_argument("--speed", type=int, default=0, metavar="ROUNDS", help="time the programs instead")
     a = p.parse_args(argv)
+    if a.speed:
+        speed(a, a.speed)
+        return 0
     steps = a.seeds * a.total_steps
     t = time.perf_counter()
     adapt(pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn"))

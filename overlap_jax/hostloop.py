@@ -324,7 +324,8 @@ class Job:
                                                    record.plan.rows_per_chunk), self.prog.mesh)
             first = record.start_update // self.prog.k
             if self.prog.trainer.env.host:  # the checkpoint holds a handle, not the envs
-                state = state.replace(env_state=compiled.init(keys, hyper).env_state)
+                fresh = compiled.init(keys, hyper)  # a recurrent core's state restarts with the envs
+                state = state.replace(env_state=fresh.env_state, core=fresh.core)
                 self.log(f"{self.cfg.static.env} is stepped on the host and its envs cannot be "
                          "checkpointed: they were reset (episodes in progress start over; the rest "
                          "of the state is the checkpoint's)")
