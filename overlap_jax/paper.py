@@ -127,6 +127,15 @@ def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, 
     return {env: dict(zip(PAPER_ALGOS, vals)) for env, *vals in rows}
 
 
+_EARLY_FALLS = (
+    "**{env} measures the start of learning at 10M steps.** Every method's final deterministic "
+    "episodes end after about 110-135 of their 1000 steps (the 'over training' table below): the "
+    "policies fall early, so the IQMs sit far under the paper's numbers, which are Gymnasium's "
+    "task's anyway. brax.training publishes no tuned PPO layout for {env} (its example "
+    "configurations train it with SAC, whose budget, {sac:,} steps, is our YAML's default "
+    "total_steps); it runs here at Brax's generic PPO layout (2048 envs x 160 steps, gamma 0.97, "
+    "conf/env/source/brax.yaml). The verdicts compare the methods there, not trained policies.")
+
 MUJOCO = Suite(
     name="mujoco", title="MuJoCo (Brax, MJX backend)",
     envs=("ant", "halfcheetah", "hopper", "humanoid", "inverted_pendulum", "walker2d"),
@@ -151,7 +160,9 @@ MUJOCO = Suite(
     # program was slower per step on ant (667k against 735k, 2026-12-24)
     throughput={"humanoid": (540_503.0, "H100, 18 rows, 2026-12-21 (its summary.json)"),
                 "ant": (734_646.0, "H100, 18 rows, 2026-12-24 (its summary.json)"),
-                "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)")},
+                "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)"),
+                "hopper": (896_099.0, "H200, 18 rows, 2026-12-24 (the slower half's summary.json)"),
+                "walker2d": (436_295.0, "H200, 18 rows, 2026-12-24 (its summary.json)")},
     env_notes={"ant": (
         "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
         "per step for staying healthy, so a deterministic policy that stands scores close to its "
@@ -161,7 +172,9 @@ MUJOCO = Suite(
         "deterministic score falls for every method; its ranking rests on that transition. Our PPO "
         "also trails brax.training's PPO on ant: 639.2 ± 82.2 against 788.5 ± 77.9 (3 seeds each, "
         "deterministic evaluation at 6M steps, H100, 2026-12-14, BENCHMARKS.md); brax's PPO has not "
-        "been run at this 10M layout.")},
+        "been run at this 10M layout."),
+        "hopper": _EARLY_FALLS.format(env="hopper", sac=6_553_600),
+        "walker2d": _EARLY_FALLS.format(env="walker2d", sac=7_864_320)},
 )
 
 DMC = Suite(
@@ -441,13 +454,19 @@ def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Seque
 def _split_runs(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
                 extra: Sequence[str]) -> list[EnvJob] | None:
     """The programs of some algos each (``run-a+b``: an env split over several calls, e.g. by
-    ``--algos``) that together hold every algo of ``ids``; None if they do not, so the env's
-    whole program is planned instead (never a second copy of an algo already trained)."""
+    ``--algos``) that hold algos of ``ids``, plus one program (``run-c+d``) of the algos none of
+    them holds; None if there are none, so the env's whole program is planned instead (never a
+    second copy of an algo already trained)."""
     d = os.path.join(out, env)
     names = sorted(x for x in os.listdir(d) if x.startswith("run-")) if os.path.isdir(d) else []
     jobs = [_job(suite, out, env, n[len("run-"):].split("+"), seeds, scale, extra, os.path.join(d, n)) for n in names]
     jobs = [j for j in jobs if set(j.algos) & set(ids)]
-    return jobs if set(ids) <= {a for j in jobs for a in j.algos} else None
+    held = {a for j in jobs for a in j.algos}
+    rest = [a for a in ids if a not in held]
+    if jobs and rest:
+        jobs.append(_job(suite, out, env, rest, seeds, scale, extra,
+                         os.path.join(d, "run-" + "+".join(rest))))
+    return jobs or None
 
 
 def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
@@ -734,10 +753,13 @@ def _combine(parts: Sequence[str]) -> str:
 
 
 def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
-            suite_envs: Sequence[str], margin: dict[str, float] | None = None) -> tuple[str, str]:
+            suite_envs: Sequence[str], margin: dict[str, float] | None = None,
+            expected: dict[str, Sequence[str]] | None = None) -> tuple[str, str]:
     """(verdict, the numbers it rests on) for ``claim``; ``margin``: env -> the practical margin
-    (``margins``) under which a difference against the claim reads EQUAL (none: 0)."""
-    margin = margin or {}
+    (``margins``) under which a difference against the claim reads EQUAL (none: 0); ``expected``:
+    env -> the methods its program has, so a "best" claim with some of them not yet run is not
+    decided, unless a rival that ran already beats the claimed method."""
+    margin, expected = margin or {}, expected or {}
     if claim.kind == "best":
         env = claim.envs[0]
         table = means if env == "mean" else est.get(env, {})
@@ -754,6 +776,11 @@ def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, 
         if EQUAL in parts:
             why += f"; within the practical margin ({margin[env]:.3g}) of {claim.a}: " + ", ".join(
                 m for m, p in zip(rivals, parts) if p == EQUAL)
+        missing = [m for m in expected.get(env, ()) if m not in table]
+        if missing and FAILS not in parts:  # an unrun rival could still be the best
+            n = len(expected[env])
+            return (f"{PARTIAL} ({n - len(missing)} of {n} methods run)",
+                    f"{why}; not run: {', '.join(missing)}")
         return _combine(parts), why
     envs = claim.envs or tuple(suite_envs)
     parts, why = [], []
@@ -962,15 +989,17 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
              "that changes between them says so.", "",
              "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
     marg = margins(scores) if scores is not None else {}
+    expected = {env: methods(suite, env) for env in suite.envs}
     for c in suite.claims:
-        v, why = verdict(c, est, means, suite.envs, marg)
+        v, why = verdict(c, est, means, suite.envs, marg, expected)
         pv = claim_poi_values(c, scores, suite.envs, reps) if scores is not None else []
         poi = _poi_text(pv)
         reading = poi_reading(c, pv)
         poi += f" (**{reading}**)" if reading else ""
         n = claim_seeds(c, est, means, suite.envs)
         seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
-        other = {name: verdict(c, a_est, a_means, suite.envs, marg)[0] for name, (a_est, a_means) in (alts or {}).items()}
+        other = {name: verdict(c, a_est, a_means, suite.envs, marg, expected)[0]
+                 for name, (a_est, a_means) in (alts or {}).items()}
         changed = {k: x for k, x in other.items() if x != v}
         flip = ("; **changes with the statistic**: " + "; ".join(f"{k}: {x}" for k, x in changed.items())
                 if changed else ("; the same under " + " and ".join(other) if other else ""))

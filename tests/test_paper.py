@@ -43,7 +43,7 @@ def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
 def test_mujoco_v5_dry_run_prints_no_mujoco_deprecation(capfd, tmp_path):
     """MuJoCo's compiler warned on stderr (C, not Python warnings) that Gymnasium's HalfCheetah
     model uses the deprecated settotalmass, each time the env was made; other MuJoCo warnings
-    still print."""
+    still print. The suite's envs (envpool's ports) and Gymnasium's own env both stay quiet."""
     from overlap_jax import envs
     from overlap_jax.envs import gymnasium as gym_source
 
@@ -51,6 +51,7 @@ def test_mujoco_v5_dry_run_prints_no_mujoco_deprecation(capfd, tmp_path):
     envs.env_info.cache_clear()
     try:
         assert paper.main(["mujoco_v5", "--dry-run", "--out", str(tmp_path)]) == 0
+        envs.check_available("gymnasium:HalfCheetah-v5")  # makes Gymnasium's env
     finally:
         gym_source.probe.cache_clear()
         envs.env_info.cache_clear()
@@ -104,6 +105,11 @@ def test_verdicts_follow_the_confidence_intervals():
     # ... but a mean over some of the suite's envs is not the claim's mean: not decided, and said
     v, why = paper.verdict(Claim("", "best", "bppo"), est, means, ["hopper", "ant", "walker2d"])
     assert v == "not decided (2 of 3 envs run)" and why.startswith("over hopper, ant only: ")
+    # a "best" claim with a rival not yet run is not decided, unless a rival that ran wins
+    expected = {"hopper": ["ppo", "bppo", "btrpo", "trpo_kl"], "ant": ["ppo", "bppo", "btrpo", "trpo_kl"]}
+    v, why = paper.verdict(best_hopper, est, {}, ["hopper", "ant"], expected=expected)
+    assert v == "not decided (3 of 4 methods run)" and why.endswith("; not run: trpo_kl"), why
+    assert paper.verdict(Claim("", "best", "ppo", envs=("hopper",)), est, {}, [], expected=expected)[0] == FAILS
     # one seed: no CI, so nothing separates
     assert paper.verdict(best_hopper, {"hopper": {"bppo": Estimate(5, math.nan, math.nan, 1),
                                                   "ppo": Estimate(1, math.nan, math.nan, 1)}}, {}, [])[0] == OPEN
@@ -143,7 +149,8 @@ def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
 
 def test_an_env_split_over_programs_is_planned_as_its_parts(tmp_path):
     """`--algos` splits an env over calls (run-ppo+bppo, run-trpo_kl+btrpo); the whole suite's
-    command then reads those back instead of planning the env's whole program again."""
+    command then reads those back instead of planning the env's whole program again, and where
+    some algos are trained it plans one program of the rest (never a second copy of an algo)."""
     out = str(tmp_path)
     one = paper.plan(paper.MUJOCO, out, ["humanoid"], ["ppo", "bppo"])
     assert [os.path.basename(j.run_dir) for j in one] == ["run-ppo+bppo"]
@@ -152,8 +159,9 @@ def test_an_env_split_over_programs_is_planned_as_its_parts(tmp_path):
         d.mkdir(parents=True)
         (d / "summary.json").write_text('{"interrupted": false}')
         whole = paper.plan(paper.MUJOCO, out, ["humanoid"])
-        if algos == "ppo+bppo":  # half of the algos trained: the whole program is still planned
-            assert [(os.path.basename(j.run_dir), j.status) for j in whole] == [("run", "new")]
+        if algos == "ppo+bppo":  # half of the algos trained: a program of the other half is planned
+            assert [(os.path.basename(j.run_dir), j.algos, j.status) for j in whole] == [
+                ("run-ppo+bppo", ("ppo", "bppo"), "finished"), ("run-trpo_kl+btrpo", ("trpo_kl", "btrpo"), "new")]
     assert [(os.path.basename(j.run_dir), j.algos, j.status) for j in whole] == [
         ("run-ppo+bppo", ("ppo", "bppo"), "finished"), ("run-trpo_kl+btrpo", ("trpo_kl", "btrpo"), "finished")]
 
@@ -333,7 +341,7 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
 def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     """--call-limit: ant's 36 rows x 10M at the measured 734,646 steps/s need ~550 s with compile,
     over 0.9 of a 560 s call; one 18-row half (~305 s) fits; an env without a measured throughput
-    passes."""
+    (halfcheetah) passes."""
     out = str(tmp_path)
     whole = paper.plan(paper.MUJOCO, out, ["ant"])
     est = paper.estimate_s(paper.MUJOCO, whole[0])
@@ -341,7 +349,7 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     with pytest.raises(paper.ConfigError, match=r"need ~550 s .* call limit of 560 s"):
         paper.check_call_limit(paper.MUJOCO, whole, 560)
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["ant"], ["ppo", "bppo"]), 560)
-    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["walker2d"]), 560)
+    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"]), 560)
     assert paper.main(["mujoco", "--envs", "ant", "--out", out, "--dry-run", "--call-limit", "560"]) == 2
 
 
