@@ -13,15 +13,16 @@
 # an H100 (ant: 667k env steps/s, 2026-12-24), so every 36-row env is two 18-row programs
 # (--algos ppo,bppo / --algos trpo_kl,btrpo), two of them per call through experiments/gpu_chain.sh
 # (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
-# inverted_pendulum (2026-12-24). Left, one call each (ppo,bppo then trpo_kl,btrpo of one env):
-#   JOBS="mujoco:hopper:ppo,bppo mujoco:hopper:trpo_kl,btrpo" bash experiments/gpu_chain.sh
-#   JOBS="mujoco:walker2d:ppo,bppo mujoco:walker2d:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+# inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d's
+# ppo,bppo half (436k env steps/s on an H200: ~475 s with compile, so ONE walker2d half per call)
+# (2026-12-24). Left:
+#   JOBS="mujoco:walker2d:trpo_kl,btrpo" bash experiments/gpu_chain.sh
 #   JOBS="mujoco:halfcheetah:ppo,bppo mujoco:halfcheetah:trpo_kl,btrpo" bash experiments/gpu_chain.sh
 #   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]), one env per call:
 #   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
 #   walker_walk, cheetah_run, hopper_hop, humanoid_walk (humanoid_walk: one half per call until
 #   its throughput is measured)
-# Throughputs not yet measured for hopper, walker2d, halfcheetah and dmc: `paper --call-limit`
+# Throughputs not yet measured for halfcheetah and dmc: `paper --call-limit`
 # (passed TIMEOUT below) refuses only what a measured throughput says cannot fit; an unmeasured
 # program that runs past TIMEOUT gives nothing back but its log. Run the chain from a snapshot of a
 # commit when other work is uncommitted (git archive HEAD overlap_jax experiments pyproject.toml
@@ -30,11 +31,7 @@
 #   1  mujoco humanoid, ppo + bppo              18 rows x 10M steps
 #   2  mujoco humanoid, trpo_kl + btrpo         18 rows x 10M
 #   3-8 (two 36-row envs per call) cannot fit a call: superseded by the chains above
-#   9  mujoco_v5 ENV (default humanoid_v5): Gymnasium's -v5 task through the host-env bridge on the
-#      machine's 16 cores (env.workers=16), 36 rows x 1M steps, about 36M host MuJoCo steps: more
-#      than one call. This call's checkpoints come back too (networks of 64x64: small), so run it
-#      again with carry [".whl", "results/paper/mujoco_v5"] until the env finishes (a resumed run
-#      resets the host envs: docs/envs.md).
+#   9  superseded: mujoco_v5 runs on the CPU, its -v5 tasks stepped by envpool's C++ ports
 #  10 robustness (issue 37) on humanoid, the brax layout: ppo, bppo, btrpo, trpo_kl x lr {1e-4 ...
 #      3e-2} x 3 seeds (72 rows, one program) and trpo x 3 seeds, 3,276,800 steps per row (10
 #      updates of 2048 x 160): 246M steps, ~4.3 min at the 9-row 0.95M steps/s (more rows should
@@ -56,7 +53,6 @@ case ${CALL:-} in
   6) SUITE=dmc ENVS=cartpole_swingup,walker_walk ;;
   7) SUITE=dmc ENVS=cheetah_run,hopper_hop ;;
   8) SUITE=dmc ENVS=humanoid_walk ;;
-  9) SUITE=mujoco_v5 ENVS=${ENV:-humanoid_v5} KEEP_CHECKPOINTS=1 ;;
   10) out=results/robustness; mkdir -p $out; log=$out/train_humanoid.log
       timeout ${TIMEOUT:-560} python3 experiments/robustness.py --envs humanoid --axes lr --train-only \
         ${ROBUSTNESS_ARGS:-} progress=true > $log 2>&1
@@ -78,6 +74,6 @@ kill $smi 2>/dev/null
 grep -v -i warn $log | grep -v "^  update" | tail -40
 grep "^  update" $log | tail -3
 echo "rc=$rc"
-exclude=--exclude=checkpoints; [ -n "${KEEP_CHECKPOINTS:-}" ] && exclude=  # CALL=9 resumes from them
+exclude=--exclude=checkpoints
 tar czf $OUT/paper_$suite.tgz $exclude $out
 ls -la $OUT
