@@ -115,6 +115,10 @@ class Suite:
     score_eval: str = "det"  # the final evaluation that scores a seed: det (the mode) | stoch
     mean_row: bool = True  # the "Mean IQM over envs" section (the paper's tables that have one)
     gpu_script: str = "experiments/gpu_paper.sh"  # the device calls that run a GPU suite
+    # another suite whose table this one is set beside (its name) and env -> that suite's env:
+    # RESULTS.md then compares the two tables' orderings (``ordering_section``)
+    compare: str = ""
+    compare_envs: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def env_id(suite: Suite, key: str) -> str:
@@ -338,6 +342,7 @@ MUJOCO_V5 = Suite(
     claims=tuple(dataclasses.replace(c, envs=tuple(_V5.get(e, e) for e in c.envs)) for c in MUJOCO.claims),
     platform="cpu",
     heading="at 1M env steps per seed (the paper's table states no budget)",
+    compare="mujoco", compare_envs={v: k for k, v in _V5.items()},
 )
 
 _PROCGEN = (("coinrun", (8.13, 1.29), (9.20, 0.40), (4.87, 4.69), (8.53, 0.23)),
@@ -909,6 +914,54 @@ def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate]) 
     return lines + [""]
 
 
+def _order_pairs(est: dict[str, Estimate], ms: Sequence[str]) -> dict[tuple[str, str], str]:
+    """(a, b) -> ">" or "<" for each pair of ``ms`` whose CIs separate (a before b in ``ms``)."""
+    out = {}
+    for i, a in enumerate(ms):
+        for b in ms[i + 1:]:
+            v = _above(est[a], est[b])
+            if v in (HOLDS, FAILS):
+                out[(a, b)] = ">" if v == HOLDS else "<"
+    return out
+
+
+def ordering_section(suite: Suite, est: dict[str, dict[str, Estimate]], reps: int = 2000,
+                     there: dict[str, dict[str, Estimate]] | None = None) -> list[str]:
+    """This table beside ``suite.compare``'s (``there``; default: the estimates from its committed
+    scores.csv): per env pair, each table's methods by IQM, Kendall's tau between the two
+    orderings (+1 the same, -1 reversed), and the method pairs whose CIs separate in both
+    tables, which agree or not."""
+    if not suite.compare:
+        return []
+    other = SUITES[suite.compare]
+    path = os.path.join(other.out or os.path.join("results", "paper", other.name), "scores.csv")
+    lines = [f"## Against the {other.title} table", ""]
+    if there is None and not os.path.isfile(path):
+        return lines + [f"`{path}` is not here: nothing to compare.", ""]
+    there = estimates(pd.read_csv(path), reps) if there is None else there
+    lines += [f"Each env's methods ordered by IQM here and in `{path}` (its own budget and task "
+              "ports). Kendall's tau between the orderings: +1 the same order, -1 reversed. A pair "
+              "counts as separated where its 95% CIs do not overlap; \"agree\" and \"contradict\" "
+              "count the pairs separated in both tables.", "",
+              "| env | here | there | tau | separated: here / there / agree / contradict |",
+              "|---|---|---|---|---|"]
+    for env, twin in suite.compare_envs.items():
+        a, b = est.get(env, {}), there.get(twin, {})
+        ms = [m for m in suite.algos if m in a and m in b]
+        if len(ms) < 2:
+            continue
+        order_a, order_b = (sorted(ms, key=lambda m: -t[m].iqm) for t in (a, b))
+        pos_a, pos_b = ({m: i for i, m in enumerate(o)} for o in (order_a, order_b))
+        tau = float(np.mean([np.sign(pos_a[x] - pos_a[y]) * np.sign(pos_b[x] - pos_b[y])
+                             for i, x in enumerate(ms) for y in ms[i + 1:]]))  # no ties: orders
+        pa, pb = _order_pairs(a, ms), _order_pairs(b, ms)
+        both = set(pa) & set(pb)
+        agree = sum(pa[k] == pb[k] for k in both)
+        lines.append(f"| {env} / {twin} | {' > '.join(order_a)} | {' > '.join(order_b)} | {tau:+.2f} | "
+                     f"{len(pa)} / {len(pb)} / {agree} / {len(both) - agree} |")
+    return lines + [""]
+
+
 def claim_poi_values(claim: Claim, scores, suite_envs: Sequence[str], reps: int = 2000,
                      seed: int = 0) -> list[tuple[str, float, float, float]]:
     """For a pairwise claim ("a beats b"): per env (env, P(a > b), lo, hi): rliable's probability
@@ -1048,6 +1101,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     lines += claims_section(suite, est, means, scores, reps, alts)
     if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
         lines += mean_section(suite, done, means)
+    lines += ordering_section(suite, est, reps)
     lines += ["## Per env", ""]
     for env in suite.envs:
         lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,
@@ -1190,7 +1244,7 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
                 report.write_report(dirs, os.path.join(tmp, "report", *([key] if key else [])),
                                     baseline="ppo", reps=reps, log=log)
         curves = pd.concat([r.curves for r in loaded], ignore_index=True) if loaded else pd.DataFrame()
-        figures = _ratio_figures(suite, done, curves, tmp, out, log) if suite.name == "mujoco" else {}
+        figures = _ratio_figures(suite, done, curves, tmp, out, log) if suite.name in ("mujoco", "mujoco_v5") else {}
         write_results(suite, jobs, tmp, scores, command, not_run, reps, figures)
         for name in sorted(os.listdir(tmp)):
             _replace(os.path.join(tmp, name), os.path.join(out, name))

@@ -353,6 +353,23 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     assert paper.main(["mujoco", "--envs", "ant", "--out", out, "--dry-run", "--call-limit", "560"]) == 2
 
 
+def test_the_v5_table_is_set_beside_the_brax_tables_ordering():
+    """Hand-made IQMs: here bppo > btrpo > ppo > trpo_kl, there ppo > bppo > trpo_kl > btrpo:
+    of the 6 pairs 3 keep their order and 3 flip (tau 0); here 4 pairs separate (btrpo's wide CI
+    overlaps bppo's and ppo's), there 1 (ppo > btrpo), and none in both. An env without a twin
+    result is left out."""
+    here = {"hopper_v5": {"ppo": _e(1000, 50), "bppo": _e(2000, 50), "btrpo": _e(1500, 600), "trpo_kl": _e(500, 50)},
+            "ant_v5": {"ppo": _e(1000, 50)}}
+    there = {"hopper": {"ppo": _e(348, 10), "bppo": _e(341, 140), "trpo_kl": _e(331, 15), "btrpo": _e(276, 40)}}
+    lines = paper.ordering_section(paper.MUJOCO_V5, here, there=there)
+    assert lines[0] == "## Against the MuJoCo (Brax, MJX backend) table"
+    rows = [x for x in lines if x.startswith("| hopper_v5")]
+    assert rows == ["| hopper_v5 / hopper | bppo > btrpo > ppo > trpo_kl | ppo > bppo > trpo_kl > btrpo | +0.00 | "
+                    "4 / 1 / 0 / 0 |"]
+    assert not any(x.startswith("| ant_v5") for x in lines)
+    assert paper.ordering_section(paper.MUJOCO, here, there=there) == []
+
+
 def test_a_difference_within_the_practical_margin_is_equal_in_practice():
     """MountainCarContinuous at its ceiling: bppo 93.4 against ppo 93.9 with separated CIs is
     not "does not hold" but "equal in practice" where the margin (1% of the range: ~1.3) covers
