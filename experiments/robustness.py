@@ -387,7 +387,7 @@ RATIO_PANELS = (("ratio_p99", "p99 of r, minus 1", 1.0), ("ratio_max", "max of r
 XLABEL = {"lr": "learning rate (annealed linearly from it)", "epochs": f"epochs (lr {FIXED_LR:g})"}
 
 
-def _plt():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -468,7 +468,7 @@ def panel_title(plan: EnvPlan, cells: pd.DataFrame) -> str:
 
 def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) -> str:
     """Final deterministic evaluation return, IQM [95% CI] of the healthy rows, against the axis."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = _axes(plt, 1, envs)
     for ax, env in zip(axes[0], envs):
         c = cells[cells["env"] == env]
@@ -528,7 +528,7 @@ def plot_collapse(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str
     """Per env, from its own scale (``collapse_thresholds``): the fraction of rows that ended
     below the threshold (or were stopped by the NaN/Inf guard), and below it the fraction that
     had reached it at an earlier evaluation and ended below (collapsed from a learned policy)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = _axes(plt, len(COLLAPSE_ROWS), envs, height=2.6)
     for i, (column, label) in enumerate(COLLAPSE_ROWS):
         for ax, env in zip(axes[i], envs):
@@ -552,7 +552,7 @@ def plot_collapse(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str
 def plot_ratios(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) -> str:
     """Per-update ratio statistics averaged over each row's run: median and quartiles across the
     healthy rows, one row of panels per statistic."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = _axes(plt, len(RATIO_PANELS), envs, height=2.5)
     for i, (k, label, off) in enumerate(RATIO_PANELS):
         for ax, env in zip(axes[i], envs):

@@ -13,6 +13,9 @@ import os as _os
 # remove it entirely under heavy contention; alone on the machine no hang was seen. The flag only
 # affects the CPU backend, only if set before JAX initialises its backends, and costs nothing
 # measurable for these small networks. OVERLAP_JAX_EIGEN_THREADS=1 keeps XLA's default.
+# Here, at import, and not in the entry points: a notebook or script that imports the package
+# and then trains in-process runs the same programs as the CLI and needs it as much; it is set
+# only where the caller has not chosen the flag (nor an XLA_FLAGS with it) already.
 if _os.environ.get("OVERLAP_JAX_EIGEN_THREADS") != "1" and \
         "xla_cpu_multi_thread_eigen" not in _os.environ.get("XLA_FLAGS", ""):
     _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()

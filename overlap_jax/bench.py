@@ -134,7 +134,8 @@ def _ratio(a: Any, b: Any) -> float | None:
     return float(a) / float(b)
 
 
-def _log(msg: str) -> None:
+def say(msg: str) -> None:
+    """A progress line on stderr, ``[bench]``-prefixed (parity's too)."""
     print(f"[bench] {msg}", file=sys.stderr, flush=True)
 
 
@@ -150,7 +151,8 @@ def load_config(env: str, overrides: Sequence[str] = ()) -> Config:
     return config_lib.load([f"env={env}", "eval_every=0", *overrides])
 
 
-def _with_algo(cfg: Config, algo: str | None) -> Config:
+def with_algo(cfg: Config, algo: str | None) -> Config:
+    """``cfg`` with its algo replaced by ``algo`` (None: as it is), validated again."""
     if algo is None or algo == cfg.static.algo:
         return cfg
     return config_lib.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, algo=algo)))
@@ -449,7 +451,7 @@ def prepare_ours(cfg: Config, seeds: int, algo: str | None = None, chunk: int = 
     them), lowered but not compiled: ``compile_prepared`` compiles several of these at once.
     Evaluation (``--override eval_every=N``) is the CLI's too: its own program, called at the
     evaluated chunks."""
-    cfg = dataclasses.replace(_with_algo(cfg, algo), seeds=seeds, sweep=(), program=())
+    cfg = dataclasses.replace(with_algo(cfg, algo), seeds=seeds, sweep=(), program=())
     prog = program.build(cfg.static, chunk)
     keys, hyper = prog.place(*rows_lib.row_inputs(cfg, rows_lib.rows(cfg)))
     lowered = () if prog.is_compiled(keys.shape[0]) else prog.lower(keys, hyper)
@@ -664,7 +666,7 @@ def render_markdown(results: dict[str, Any]) -> str:
 def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
               algos: Sequence[str] = DEFAULT_ALGOS, updates: int = 5, chunk: int = 1,
               peer_steps: int = DEFAULT_PEER_STEPS, skip_peer: bool = False,
-              ceiling_repeats: int = 3, log: Callable[[str], None] = _log,
+              ceiling_repeats: int = 3, log: Callable[[str], None] = say,
               parts: Sequence[str] = PARTS) -> dict[str, Any]:
     """The measurements of ``parts`` for one env; a failing one is recorded under ``errors``."""
     cfg = load_config(env, overrides)
@@ -736,7 +738,7 @@ def bench_env(env: str, overrides: Sequence[str] = (), seeds: int = 9,
 def run(envs: Sequence[str] = DEFAULT_ENVS, overrides: Sequence[str] = (), seeds: int = 9,
         algos: Sequence[str] = DEFAULT_ALGOS, updates: int = 5, chunk: int = 1,
         peer_steps: int = DEFAULT_PEER_STEPS, skip_peer: bool = False, ceiling_repeats: int = 3,
-        argv: Sequence[str] | None = None, log: Callable[[str], None] = _log,
+        argv: Sequence[str] | None = None, log: Callable[[str], None] = say,
         parts: Sequence[str] = PARTS, out: str | None = None) -> dict[str, Any]:
     """Benchmark every env; returns ``{"meta": ..., "envs": {env: ...}}`` (also written to
     ``out`` after each env, so a run stopped part-way keeps what it measured)."""
@@ -808,7 +810,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for env in a.envs:
             cfg = load_config(env, a.override)
             for algo in a.algos:
-                _with_algo(cfg, algo)
+                with_algo(cfg, algo)
     except ConfigError as e:
         print(f"overlap_jax.bench: error: {e}", file=sys.stderr)
         return 2
@@ -819,7 +821,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.markdown:
         with open(a.markdown, "w") as f:
             f.write(md + "\n")
-    _log(f"results written to {a.out}")
+    say(f"results written to {a.out}")
     print(md)
     return 1 if any(r["errors"] for r in results["envs"].values()) else 0
 

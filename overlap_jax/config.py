@@ -381,7 +381,7 @@ def _parse_sweeps(items: Sequence[str]) -> tuple[tuple, tuple]:
         try:
             value = parser.parse_override(o).value()
         except Exception as e:
-            raise ConfigError(f"cannot parse {o!r}: {_first_line(e)}") from None
+            raise ConfigError(f"cannot parse {o!r}: {first_line(e)}") from None
         if isinstance(value, ChoiceSweep):  # sweep.lr=1e-4,3e-4 (Hydra's multirun form)
             value = list(value.list)
         require(isinstance(value, list), f"sweep.{key} must be a list, e.g. sweep.{key}=[a,b], got {o.partition('=')[2]!r}")
@@ -496,7 +496,8 @@ def available(group: str) -> list[str]:
     return sorted(f[:-5] for f in os.listdir(path) if f.endswith(".yaml"))
 
 
-def _first_line(e: BaseException) -> str:
+def first_line(e: BaseException) -> str:
+    """An exception's message as one line (its first), or its type's name where it has none."""
     msg = str(e).strip() or type(e).__name__
     return msg.splitlines()[0]
 
@@ -579,7 +580,7 @@ def check_override(o: str, previous: str | None = None) -> None:
         spaced = " " in value.strip() and not any(q in value for q in "'\"")
         quote = (f"; a value with spaces or ( ) [ ] = , characters is quoted for Hydra too: "
                  f"{_shell_quote(key + '=' + _hydra_quote(value))}" if spaced else "")
-        raise ConfigError(f"cannot parse the value of {o!r} ({_first_line(e)}); a value is a number, "
+        raise ConfigError(f"cannot parse the value of {o!r} ({first_line(e)}); a value is a number, "
                           f"true/false, null, a string or a list such as [64,64]{quote}") from None
 
 
@@ -718,7 +719,7 @@ def _compose(overrides: Sequence[str]) -> dict:
             dc = compose(config_name="config", overrides=list(overrides))
         return OmegaConf.to_container(dc, resolve=True)
     except Exception as e:  # Hydra/OmegaConf errors are multi-line; keep the first line
-        raise ConfigError(_first_line(e)) from None
+        raise ConfigError(first_line(e)) from None
     finally:
         GlobalHydra.instance().clear()
 

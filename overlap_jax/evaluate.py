@@ -222,7 +222,7 @@ def render(cfg: Config, trainer, state, row: int, update: int, run_dir: str, key
     from brax.io import html
 
     text = html.render(env.sys, pipeline)
-    runs._write_atomic(base + ".html", text)
+    runs.write_text(base + ".html", text)
     return {"path": base + ".html", "frames": len(pipeline), "return": float(rewards[:n].sum()),
             "note": f"MuJoCo renderer unavailable ({gl_error}); wrote Brax's HTML viewer instead"}
 
@@ -299,7 +299,7 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
     if cfg.sweep or cfg.program:
         out["grid"] = rows_lib.grid_summary(rows, res["return_det"].mean(axis=1), failed=set(failed))
     path = os.path.join(run_dir, f"eval_{update}.json")
-    runs._write_atomic(path, json.dumps(out, indent=2))  # before rendering: a render failure keeps it
+    runs.write_text(path, json.dumps(out, indent=2))  # before rendering: a render failure keeps it
     log(f"wrote {path}")
     if opts["render"]:
         out["render"] = render(cfg, trainer, state, opts["render_seed"], update, run_dir, opts["key"])
@@ -307,7 +307,7 @@ def evaluate_run(run_dir: str, opts: dict[str, Any], log=print) -> dict[str, Any
             f"({out['render']['frames']} frames, return {out['render']['return']:.1f})")
         if "note" in out["render"]:
             log(out["render"]["note"])
-        runs._write_atomic(path, json.dumps(out, indent=2))
+        runs.write_text(path, json.dumps(out, indent=2))
     return out
 
 

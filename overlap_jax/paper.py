@@ -710,7 +710,7 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
             def func(x: np.ndarray) -> np.ndarray:
                 return np.array([np.mean([iqm(x[:, j]) for j in range(x.shape[1])])])
 
-            with report._numpy_seed(seed):
+            with report.numpy_seed(seed):
                 _, ci = rly.get_interval_estimates({method: np.stack(cols, axis=1)}, func, reps=reps)
             lo, hi = (float(v) for v in np.ravel(ci[method]))
         failed = int((scores[(scores["method"] == method) & scores["env"].isin(envs)]["status"] != "ok").sum())
@@ -1126,7 +1126,7 @@ def _env_curves(curves, jobs: Sequence[EnvJob], env: str):
 def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
     """Median and interquartile band across seeds per algo, in the report's style for each
     (``report.method_styles`` over the report's method order: one algo, one look everywhere)."""
-    styles = report.method_styles(report._order_methods(sorted(set(df["algo"])), "ppo"))
+    styles = report.method_styles(report.order_methods(sorted(set(df["algo"])), "ppo"))
     for algo in algos:
         g = df[df["algo"] == algo].groupby("env_steps")[metric]
         q = g.quantile([0.25, 0.5, 0.75]).unstack()
@@ -1142,7 +1142,7 @@ def _finish(fig, ax, title: str) -> None:
     """The suptitle, then the report's legend block below the panels (``ax``'s lines)."""
     fig.suptitle(title)
     handles, labels = ax.get_legend_handles_labels()
-    report._legend_below(fig, dict(zip(labels, handles)), max_cols=len(labels))
+    report.legend_below(fig, dict(zip(labels, handles)), max_cols=len(labels))
 
 
 def _seeds_text(df, algos: Sequence[str]) -> str:
@@ -1156,7 +1156,7 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
     if curves is None or not set(report.RATIO_METRICS) <= set(curves.columns):
         return None
     algos = [a for a in suite.algos if a in set(curves["algo"])]
-    plt = report._plt()
+    plt = report.pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
     for ax, metric in zip(axes, ("ratio_p99", "ratio_max", "ratio_mean", "ratio_min")):
         _band(ax, curves, metric, algos)
@@ -1164,7 +1164,7 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
         if metric == "ratio_max":
             ax.set_yscale("log")
     steps = int(curves["env_steps"].max())
-    _finish(fig, axes[0], f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
+    _finish(fig, axes[0], f"{report.env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
             "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
@@ -1178,13 +1178,13 @@ def mechanism_figure(suite: Suite, env: str, curves, out_png: str,
     lack those algos."""
     if curves is None or not set(algos) <= set(curves["algo"]):
         return None
-    plt = report._plt()
+    plt = report.pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, (metric, title) in zip(axes, (("episode_return", "return (training episodes)"),
                                           ("ratio_mean", "mean r"), ("ratio_p99", "p99 of r"))):
         _band(ax, curves, metric, algos)
         ax.set_title(title)
-    _finish(fig, axes[0], f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
+    _finish(fig, axes[0], f"{report.env_title(env)}: {_seeds_text(curves, algos)}, "
             f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
     fig.savefig(out_png, dpi=120)
     plt.close(fig)

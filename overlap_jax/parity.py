@@ -50,9 +50,9 @@ def configure(env: str, steps: int, seeds: int, evals: int, eval_episodes: int, 
               overrides: Sequence[str] = (), first_seed: int = 0) -> tuple[Config, int]:
     """Our config for the parity run (validated before anything compiles) and the updates per
     evaluation block. Seeds are ``first_seed .. first_seed + seeds - 1`` on both sides."""
-    base = bench._with_algo(bench.load_config(env, overrides), algo)
+    base = bench.with_algo(bench.load_config(env, overrides), algo)
     per_block, n = schedule(base, steps, evals)
-    cfg = bench._with_algo(bench.load_config(env, [
+    cfg = bench.with_algo(bench.load_config(env, [
         *overrides, f"total_steps={n * base.static.batch_size}", f"eval_every={per_block}",
         f"eval_episodes={eval_episodes}", f"seeds={seeds}", f"seed={first_seed}"]), algo)
     if cfg.static.num_updates != n:
@@ -257,7 +257,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as e:
         print(f"overlap_jax.parity: error: {e}", file=sys.stderr)
         return 2
-    bench._log(f"parity: env={a.env} {cfg.static.num_updates} updates x {cfg.static.batch_size} = "
+    bench.say(f"parity: env={a.env} {cfg.static.num_updates} updates x {cfg.static.batch_size} = "
                f"{cfg.static.num_updates * cfg.static.batch_size:,} steps per seed, {a.seeds} seeds")
     res: dict[str, Any] = {"meta": bench.metadata(argv, "overlap_jax.parity"), "env": cfg.static.env,
                            "algo": cfg.static.algo, "seeds": a.seeds, "evals": a.evals,
@@ -278,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeError as e:
         print(f"overlap_jax.parity: error: {e}", file=sys.stderr)
         return 1
-    bench._log(f"results written to {a.out}")
+    bench.say(f"results written to {a.out}")
     print(markdown(res))
     return 0
 

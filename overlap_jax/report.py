@@ -421,7 +421,7 @@ def resolve_reference(ref: Mapping[str, dict], scores) -> dict[str, dict]:
 
 
 @contextlib.contextmanager
-def _numpy_seed(seed: int | None) -> Iterator[None]:
+def numpy_seed(seed: int | None) -> Iterator[None]:
     """rliable's stratified bootstrap draws from numpy's global RNG: seed it for the duration
     and restore the caller's state afterwards."""
     if seed is None:
@@ -449,7 +449,7 @@ def aggregate(score_dict: Mapping[str, np.ndarray], reps: int = 2000, seed: int 
     ``interval[method]`` its ``[2, 4]`` lower/upper bounds. ``seed`` fixes numpy's global RNG
     (which rliable's bootstrap uses) for the call and restores it afterwards.
     """
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(dict(score_dict), _aggregate_func, reps=reps,
                                               confidence_interval_size=ci)
 
@@ -475,7 +475,7 @@ def probability_of_improvement(score_dict: Mapping[str, np.ndarray], baseline: s
              if m != baseline}
     if not pairs:
         return {}, {}
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(
             pairs, lambda x, y: np.array([rly_metrics.probability_of_improvement(x, y)]), reps=reps,
             confidence_interval_size=ci)
@@ -489,7 +489,7 @@ def performance_profiles(score_dict: Mapping[str, np.ndarray], taus: np.ndarray 
     if taus is None:
         top = max([1.0] + [float(np.max(s)) for s in score_dict.values()])
         taus = np.linspace(0.0, top, 81)
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         prof, cis = rly.create_performance_profile(dict(score_dict), taus, reps=reps)
     return taus, prof, cis
 
@@ -523,7 +523,7 @@ def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
 
 
 def _iqm_ci(score_dict, reps, seed, ci):
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(
             score_dict, lambda x: np.array([rly_metrics.aggregate_iqm(x)]), reps=reps,
             confidence_interval_size=ci)
@@ -597,7 +597,7 @@ def _figure_modules():
     return plt, sns, plot_utils
 
 
-def _plt():
+def pyplot():
     return _figure_modules()[0]
 
 
@@ -617,7 +617,7 @@ def method_styles(methods: Sequence[str]) -> dict[str, dict[str, Any]]:
     line style; algos take the next slot ``g``, colour ``g % 10`` and marker ``g % 7``, so the
     (colour, marker) pair repeats only after 70 slots; an algo with more variants than line
     styles continues in a new slot."""
-    cmap = _plt().get_cmap(PALETTE)
+    cmap = pyplot().get_cmap(PALETTE)
     groups: dict[str, list[str]] = {}
     for m in dict.fromkeys(methods):
         groups.setdefault(_method_group(m), []).append(m)
@@ -651,7 +651,7 @@ def _seed_counts(df, method: str = "method") -> list[int]:
     return df.drop_duplicates(["run", "row", method]).groupby(method).size().tolist()
 
 
-def _legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: float = 9) -> None:
+def legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: float = 9) -> None:
     """Lay the panels out and put the legend in a block of its own below them: the figure grows
     by the block's height (the panels keep theirs), in as many columns as fit its width, widened
     to three columns where more than eight entries would stack in fewer, so the legend covers no
@@ -688,7 +688,7 @@ def smoothed(df, metric: str, window: int, x: str = "env_steps"):
     return df
 
 
-def _env_title(env: str) -> str:
+def env_title(env: str) -> str:
     """The env that ran (``EnvInfo.label``: Brax's ``humanoid`` is not ``Humanoid-v5``)."""
     return ENVS[env].label if env in ENVS else env
 
@@ -714,8 +714,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     smoothed over ``smooth`` points (``smoothed``). Several metrics: a row of panels per env;
     one metric: the envs wrapped into ``ncols`` columns. Each method has its own colour x line
     style x marker (``method_styles``); each panel's title says how many seeds it draws; the
-    legend sits in a block below the panels (``_legend_below``)."""
-    plt = _plt()
+    legend sits in a block below the panels (``legend_below``)."""
+    plt = pyplot()
     envs = _order_envs(df["env"])
     styles = method_styles(list(colors or {}) + list(df["method"]))
     for m, c in (colors or {}).items():
@@ -733,8 +733,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax, (env, metric) in zip(flat, panels):
         sub = df[df["env"] == env]
         seeds = seeds_text(_seed_counts(sub))
-        ax.set_title(f"{_env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
-                     else f"{_env_title(env)}, {seeds}", fontsize=10)
+        ax.set_title(f"{env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
+                     else f"{env_title(env)}, {seeds}", fontsize=10)
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
@@ -762,7 +762,7 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax in flat:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             labels.setdefault(lab, h)
-    _legend_below(fig, {m: labels[m] for m in styles if m in labels})  # in the methods' order
+    legend_below(fig, {m: labels[m] for m in styles if m in labels})  # in the methods' order
     return fig
 
 
@@ -799,7 +799,7 @@ def plot_aggregates(point, interval, colors=None, seeds: str | None = None):
     row per method (a bar from the CI's low to its high end, a dot and tick at the estimate);
     four x ticks a panel and room between panels, so tick labels never meet. ``seeds``
     (``seeds_text``) goes into the title."""
-    plt = _plt()
+    plt = pyplot()
     methods = list(point)
     colors = colors or method_colors(methods)
     label_w = 0.09 * max(len(m) for m in methods) + 0.3  # inches: the method names on the left
@@ -831,7 +831,7 @@ def plot_profiles(taus, profiles, cis, colors=None, seeds: str | None = None):
     """Performance profiles (the fraction of runs with a normalised score above tau) with their
     95% bootstrap bands, one line per method in its own ``method_styles`` style, the legend in a
     block below the axes. ``seeds`` (``seeds_text``) goes into the title."""
-    plt = _plt()
+    plt = pyplot()
     methods = list(profiles)
     styles = method_styles(list(colors or {}) + methods)
     for m, c in (colors or {}).items():
@@ -852,7 +852,7 @@ def plot_profiles(taus, profiles, cis, colors=None, seeds: str | None = None):
     if seeds:
         ax.set_title(seeds, fontsize=10)
     handles, labels = ax.get_legend_handles_labels()
-    _legend_below(fig, dict(zip(labels, handles)))
+    legend_below(fig, dict(zip(labels, handles)))
     return fig
 
 
@@ -873,7 +873,7 @@ def plot_improvement(point, interval, seeds: str | None = None):
 def save_figure(fig, out_dir: str, name: str) -> list[str]:
     """Write ``name.png`` and ``name.svg`` under ``out_dir``; close the figure. No date in the
     SVG's metadata, so that the same data write the same files."""
-    plt = _plt()
+    plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     for ext in ("png", "svg"):
@@ -906,7 +906,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def _order_methods(methods: Sequence[str], baseline: str) -> list[str]:
+def order_methods(methods: Sequence[str], baseline: str) -> list[str]:
     methods = list(dict.fromkeys(methods))
     return sorted(methods, key=lambda m: (m.split(" ")[0] != baseline, m))
 
@@ -960,10 +960,10 @@ class Marks:
         for (env, m), (k, n, u) in self.failed.items():
             what = ("every row failed: not scored, shown as failed" if k == n else
                     f"{k} of {n} rows failed and are left out of every statistic")
-            out.append(f"{FAILED_MARK} {m} on {_env_title(env)}: {what} (NaN/Inf guard; first "
+            out.append(f"{FAILED_MARK} {m} on {env_title(env)}: {what} (NaN/Inf guard; first "
                        f"failure at update {u}).")
         for (env, m), lst in self.interrupted.items():
-            out.append(f"{INTERRUPTED_MARK} {m} on {_env_title(env)}: interrupted run, scored where "
+            out.append(f"{INTERRUPTED_MARK} {m} on {env_title(env)}: interrupted run, scored where "
                        f"it stopped ({'; '.join(lst)}); resume it with `python -m overlap_jax.train "
                        "resume=RUN_DIR`.")
         return out
@@ -1017,7 +1017,7 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
         raise ConfigError(f"cannot write to {out!r}: {e.strerror or e}") from None
     scores = res.scores
     envs = _order_envs(scores["env"])
-    methods = _order_methods(scores["method"], baseline)
+    methods = order_methods(scores["method"], baseline)
     marks = Marks.of(scores)
     notes: list[str] = []
     md = _intro_md(res, envs, methods, marks, eval, reps, seed, notes)
@@ -1109,7 +1109,7 @@ def _env_table_md(scores, envs, methods, marks: Marks, reps: int, seed: int) -> 
             v = f"**{v}**" if np.isclose(r["IQM"], best, rtol=1e-9, atol=0) else v
             ci_txt = f" [{_num(r['IQM lo'])}, {_num(r['IQM hi'])}]" if r["n"] > 1 else ""
             cells.append(f"{v}{ci_txt} ({int(r['n'])}){marks.cell(env, m)}")
-        rows.append([_env_title(env)] + cells)
+        rows.append([env_title(env)] + cells)
     for m in methods:
         v = [et.loc[(e, m), "IQM"] for e in envs if (e, m) in et.index]
         mean_iqm[m] = float(np.mean(v)) if len(v) == len(envs) else math.nan
@@ -1148,7 +1148,7 @@ def _aggregates_md(scores, ref, envs, methods, marks: Marks, baseline: str, reps
     md.append("Normalised score = (return − min) / (max − min), per environment, from "
               f"`{ref_name}`:\n")
     md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
-        [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
+        [env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
          ref[e]["max_source"]] for e in ref_envs]) + "\n")
     point, interval = aggregate(mats, reps, seed)
     at = aggregate_table(point, interval)

@@ -38,7 +38,7 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
     except FileNotFoundError:
         raise ConfigError(f"{path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
     except (OSError, ValueError, yaml.YAMLError) as e:
-        raise ConfigError(f"{path} is not a readable config: {config_lib._first_line(e)}") from None
+        raise ConfigError(f"{path} is not a readable config: {config_lib.first_line(e)}") from None
     unknown = config_lib.unknown_saved_keys(d)
     if unknown:  # as a hand-edited value is refused (checkpoint.check_same_inputs): the run as it was
         near = config_lib.close_keys(unknown[0], config_lib.known_keys())

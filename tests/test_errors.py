@@ -233,13 +233,13 @@ def test_compiling_line_before_the_compile(trio):
 def test_write_failure_says_what_is_true(tmp_path):
     new = tmp_path / "missing_dir" / "eval_8.json"
     with pytest.raises(runs.StorageError) as e:
-        runs._write_atomic(str(new), "{}")
+        runs.write_text(str(new), "{}")
     assert "it was not created" in str(e.value) and "previous version" not in str(e.value)
     old = tmp_path / "eval_8.json"
     old.write_text("kept")
     (tmp_path / "eval_8.json.tmp").mkdir()  # the temporary file cannot be opened
     with pytest.raises(runs.StorageError) as e:
-        runs._write_atomic(str(old), "{}")
+        runs.write_text(str(old), "{}")
     assert "its previous version is intact" in str(e.value) and old.read_text() == "kept"
 
 

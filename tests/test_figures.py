@@ -37,7 +37,7 @@ def _style(line) -> tuple:
 
 
 def test_more_methods_than_colours_get_unique_styles():
-    assert len(MANY) > len(report._plt().get_cmap(report.PALETTE).colors)
+    assert len(MANY) > len(report.pyplot().get_cmap(report.PALETTE).colors)
     fig = report.plot_trust_region(toy_curves({m: 2 for m in MANY}), smooth=1)
     for ax in (a for a in fig.axes if a.get_visible()):
         styles = [_style(ln) for ln in ax.get_lines()]
@@ -89,4 +89,4 @@ def test_aggregate_panels_tick_labels_apart():
         assert len(labels) >= 2 * len(report.AGGREGATE_NAMES)
         assert not any(a.overlaps(b) for i, a in enumerate(labels) for b in labels[i + 1:])
         assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == MANY  # every row named
-        report._plt().close(fig)
+        report.pyplot().close(fig)
