@@ -234,74 +234,61 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def load(paths: Sequence[str], eval: str = "det") -> Results:
-    """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
-    or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
-    if eval not in ("det", "stoch"):
-        raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
-    run_dirs = find_run_dirs(paths)
-    score_rows, curves, evals, runs_info = [], [], [], []
-    for rd in run_dirs:
-        summary = _read_json(os.path.join(rd, "summary.json"))
-        for k in ("env", "algo"):
-            if not isinstance(summary.get(k), str):
-                raise ConfigError(f"{rd}/summary.json: no '{k}'")
-        env, algo = summary["env"], summary["algo"]
-        rows = _row_table(summary, rd)
-        cut: list[str] = []  # notes of CSVs cut off mid-line
-        # a committed run may hold eval.csv and summary.json without its per-update metrics.csv
-        # (docs/paper.md): its scores load; it has no training curves
-        # (docs/paper.md): its scores load; its curves come from curves.csv.gz where committed
-        mpath = os.path.join(rd, "metrics.csv")
-        if not os.path.exists(runs.csv_path(mpath)) and os.path.isfile(os.path.join(rd, CURVES_FILE)):
-            mpath = os.path.join(rd, CURVES_FILE)
-        metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
-                   if os.path.exists(runs.csv_path(mpath)) or not os.path.isfile(os.path.join(rd, "eval.csv"))
-                   else None)
-        ev = None
-        if os.path.isfile(os.path.join(rd, "eval.csv")):
-            ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut)
-        if metrics is not None and "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
-            seed_to_row = {r["seed"]: r["row"] for r in rows}
-            metrics.insert(0, "row", metrics["seed"].map(seed_to_row))
-        if ev is not None and "row" not in ev.columns:
-            ev.insert(0, "row", ev["seed"].map({r["seed"]: r["row"] for r in rows}))
-        cfg = _flat_config(rd)
-        st = _run_status(summary)
-        last_eval = {}
-        if ev is not None:
-            last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
-            last_eval = {c: last[c].to_dict() for c in ("return_det", "return_stoch") if c in last}
-        for i, r in enumerate(rows):
-            def eval_score(kind: str) -> float:
-                lst = summary.get(f"final_eval_return_{kind}")
-                if isinstance(lst, list) and len(lst) == len(rows):
-                    return float(lst[i])
-                return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
+def _run_tables(rd: str, cut: list[str]):
+    """One run directory's (summary, rows, metrics or None, eval or None): a committed run may
+    hold eval.csv and summary.json without its per-update metrics.csv (docs/paper.md); its
+    curves then come from curves.csv.gz where committed. ``cut`` collects CSVs cut off mid-line."""
+    summary = _read_json(os.path.join(rd, "summary.json"))
+    for k in ("env", "algo"):
+        if not isinstance(summary.get(k), str):
+            raise ConfigError(f"{rd}/summary.json: no '{k}'")
+    rows = _row_table(summary, rd)
+    mpath = os.path.join(rd, "metrics.csv")
+    if not os.path.exists(runs.csv_path(mpath)) and os.path.isfile(os.path.join(rd, CURVES_FILE)):
+        mpath = os.path.join(rd, CURVES_FILE)
+    has_eval = os.path.isfile(os.path.join(rd, "eval.csv"))
+    metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
+               if os.path.exists(runs.csv_path(mpath)) or not has_eval else None)
+    ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut) if has_eval else None
+    seed_to_row = {r["seed"]: r["row"] for r in rows}
+    for df in (metrics, ev):
+        if df is not None and "row" not in df.columns:  # before sweeps: rows are the seeds in order
+            df.insert(0, "row", df["seed"].map(seed_to_row))
+    return summary, rows, metrics, ev
 
-            # a multi-algo program's rows each carry their own algo (hp_algo)
-            rec = {"run": rd, "env": env, "algo": str(r["hyper"].get("algo", algo)), "row": r["row"], "seed": r["seed"],
-                   "final_return": float(summary["final_return"][i]),
-                   "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
-                   "failed": r["row"] in st["failed"],
-                   "failed_update": st["failed"].get(r["row"], math.nan),
-                   "interrupted": st["interrupted"], "updates_done": st["updates_done"],
-                   "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
-            rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
-            score_rows.append(rec)
-        if metrics is not None:
-            metrics.insert(0, "run", rd)
-            curves.append(metrics)
-        if ev is not None:
-            ev.insert(0, "run", rd)
-            evals.append(ev)
-        runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
-                          "env_steps": int((metrics if metrics is not None else ev)["env_steps"].max()),
-                          "curves": metrics is not None,
-                          "eval": ev is not None or "final_eval_return_det" in summary,
-                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
-                          "truncated": cut, "csv_gaps": dict(summary.get("csv_gaps") or {})})
-    scores = pd.DataFrame(score_rows)
+
+def _score_records(rd: str, summary: dict, rows: list, ev) -> list[dict]:
+    """One record per row of the run: its final training return, final evaluations (the
+    summary's, else eval.csv's last), failure and interruption status and hyperparameters."""
+    cfg, st = _flat_config(rd), _run_status(summary)
+    last_eval = {}
+    if ev is not None:
+        last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
+        last_eval = {c: last[c].to_dict() for c in ("return_det", "return_stoch") if c in last}
+    out = []
+    for i, r in enumerate(rows):
+        def eval_score(kind: str) -> float:
+            lst = summary.get(f"final_eval_return_{kind}")
+            if isinstance(lst, list) and len(lst) == len(rows):
+                return float(lst[i])
+            return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
+
+        # a multi-algo program's rows each carry their own algo (hp_algo)
+        rec = {"run": rd, "env": summary["env"], "algo": str(r["hyper"].get("algo", summary["algo"])),
+               "row": r["row"], "seed": r["seed"], "final_return": float(summary["final_return"][i]),
+               "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
+               "failed": r["row"] in st["failed"], "failed_update": st["failed"].get(r["row"], math.nan),
+               "interrupted": st["interrupted"], "updates_done": st["updates_done"],
+               "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
+        rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
+        out.append(rec)
+    return out
+
+
+def _scores_frame(records: list[dict], eval: str):
+    """The score table: method labels, the chosen evaluation as the score (the final training
+    return where a row has none) and whether a row enters the statistics."""
+    scores = pd.DataFrame(records)
     scores["method"] = _method_labels(scores)
     scores = scores.drop(columns="_config")
     chosen = scores[f"eval_{eval}"]
@@ -309,21 +296,45 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
     scores["score_source"] = np.where(chosen.notna(), f"eval_{eval}", "final_return")
     # failed rows (NaN/Inf guard) and rows without a score enter no statistic
     scores["scored"] = ~scores["failed"] & np.isfinite(scores["score"].to_numpy(np.float64))
+    return scores
+
+
+def _tagged(frames: list, scores):
+    """Per-update frames of all runs in one, each row tagged with its env, algo and method."""
+    if not frames:
+        return pd.DataFrame(columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
+    df = pd.concat(frames, ignore_index=True)
     key = scores.set_index(["run", "row"])
+    df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
+    at = list(zip(df["run"], df["row"]))
+    df.insert(2, "algo", [key["algo"].get(x) for x in at])
+    df.insert(3, "method", [key["method"].get(x) for x in at])
+    return df
 
-    def tag(df):
-        df = df.copy()
-        df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
-        at = list(zip(df["run"], df["row"]))
-        df.insert(2, "algo", [key["algo"].get(x) for x in at])
-        df.insert(3, "method", [key["method"].get(x) for x in at])
-        return df
 
-    curves_df = tag(pd.concat(curves, ignore_index=True)) if curves else pd.DataFrame(
-        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
-    evals_df = tag(pd.concat(evals, ignore_index=True)) if evals else pd.DataFrame(
-        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
-    return Results(scores, curves_df, evals_df, runs_info, eval)
+def load(paths: Sequence[str], eval: str = "det") -> Results:
+    """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
+    or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
+    if eval not in ("det", "stoch"):
+        raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
+    records, curves, evals, runs_info = [], [], [], []
+    for rd in find_run_dirs(paths):
+        cut: list[str] = []
+        summary, rows, metrics, ev = _run_tables(rd, cut)
+        records += _score_records(rd, summary, rows, ev)
+        st = _run_status(summary)
+        for df, into in ((metrics, curves), (ev, evals)):
+            if df is not None:
+                df.insert(0, "run", rd)
+                into.append(df)
+        runs_info.append({"run": rd, "env": summary["env"], "algo": summary["algo"], "rows": len(rows),
+                          "env_steps": int((metrics if metrics is not None else ev)["env_steps"].max()),
+                          "curves": metrics is not None,
+                          "eval": ev is not None or "final_eval_return_det" in summary,
+                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
+                          "truncated": cut, "csv_gaps": dict(summary.get("csv_gaps") or {})})
+    scores = _scores_frame(records, eval)
+    return Results(scores, _tagged(curves, scores), _tagged(evals, scores), runs_info, eval)
 
 
 def frame_from_metrics(metrics: Mapping[str, Any], env: str, method: str, batch_size: int,
