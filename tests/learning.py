@@ -121,15 +121,15 @@ def upper_rate(failures: int, trials: int, confidence: float = 0.95) -> float:
 
 
 CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=150000"),
-                     seeds=4, threshold=475, need=2)
+                     seeds=3, threshold=475, need=1)
 CARTPOLE_PPO_BRAX = Check("cartpole-ppo-brax", ("env=cartpole", "algo=ppo", "total_steps=150000",
                                                 "conventions=brax", "unroll_length=8"),
-                          seeds=4, threshold=475, need=2)
+                          seeds=3, threshold=475, need=1)
 CARTPOLE_NATURAL = Check("cartpole-natural", ("env=cartpole", "sweep.algo=[trpo,btrpo_natural]",
                                               "total_steps=300000"), seeds=3, threshold=475, need=1)
 LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total_steps=30720",
                                           "eval_every=0", "progress=false"),
-                     seeds=4, threshold=-100, need=2, runner="cli")
+                     seeds=3, threshold=-100, need=1, runner="cli")
 
 BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar", "algo=ppo", "num_envs=8",
                                                 "num_steps=64", "lr=1e-3", "total_steps=8192", "eval_every=0"),

@@ -147,14 +147,15 @@ def test_stop_and_resume_resets_the_host_envs(tmp_path):
 @pytest.mark.slow
 def test_lunar_lander_learns_beyond_a_random_policy():
     """ppo on LunarLander-v3 through the CLI's program and the host-env bridge
-    (lunar_lander.yaml's layout, 30,720 env steps = 15 updates): at least 2 of 4 seeds score
+    (lunar_lander.yaml's layout, 30,720 env steps = 15 updates): at least 1 of 3 seeds scores
     >= -100, where a random policy scores -190 (conf/reference_scores.yaml, 100 episodes)
     (``learning.LUNAR_LANDER``).
 
     Measured (2-core AMD EPYC, results/learning_tests/rates.csv): 64 of 64 seeds in [-85.1,
     -33.5], median -50.9; 0 below -100 (95% upper bound of p 0.046): the test fails with
-    probability 3.7e-4 per run at that bound. With the advantages' sign flipped the 4 seeds score
-    -448 to -470 (the lander crashes faster than at random): the test fails."""
+    probability 9.7e-5 per run at that bound (with 4 seeds needing 2, as before, 3.7e-4). With
+    the advantages' sign flipped 4 seeds scored -448 to -470 (the lander crashes faster than at
+    random): the test fails."""
     learning.LUNAR_LANDER.assert_passes()
 
 

@@ -159,14 +159,15 @@ def test_evaluate_matches_python_loop():
 @pytest.mark.slow
 def test_ppo_and_bppo_learn_cartpole():
     """ppo and bppo as rows of one program (the default conventions, cartpole.yaml's layout,
-    150k env steps): at least 2 of the 4 seeds of each score >= 475 (``learning.CARTPOLE_SGD``).
+    150k env steps): at least 1 of the 3 seeds of each scores >= 475 (``learning.CARTPOLE_SGD``).
 
     Measured on the 2-core AMD EPYC at this layout (``experiments/learning_rates.py``, pooled in
     results/learning_tests/rates.csv): below 475, ppo 1 of 192 seeds (p = 0.005, 95% upper bound
-    0.025), bppo 5 of 192 (p = 0.026, upper 0.054); the test then fails with probability 7e-5
-    per run (6.6e-4 at the upper bounds). At 100k steps (the layout before) ppo 7 and bppo 4 of
-    64 stalled, and the old "mean of 4 seeds >= 475" failed about 1 run in 5. With the
-    advantages' sign flipped every seed scores 8.7, with lr = 1e-9 21-25: the test fails."""
+    0.025), bppo 5 of 192 (p = 0.026, upper 0.054); the test then fails with probability 1.8e-5
+    per run (1.8e-4 at the upper bounds; with 4 seeds needing 2, as before, 7e-5 and 6.6e-4, at
+    a third more time). At 100k steps (the layout before) ppo 7 and bppo 4 of 64 stalled, and the
+    old "mean of 4 seeds >= 475" failed about 1 run in 5. With the advantages' sign flipped every
+    seed scores 8.7, with lr = 1e-9 21-25: the test fails."""
     learning.CARTPOLE_SGD.assert_passes()
 
 
@@ -174,13 +175,13 @@ def test_ppo_and_bppo_learn_cartpole():
 def test_ppo_with_brax_conventions_learns_cartpole():
     """ppo with brax.training's conventions (``conventions=brax``: segment GAE recomputed per
     minibatch, observation statistics updated first, lecun init, Adam eps 1e-8; 8-step segments
-    for CartPole's 32-step rollouts), 150k env steps: at least 2 of 4 seeds score >= 475
+    for CartPole's 32-step rollouts), 150k env steps: at least 1 of 3 seeds scores >= 475
     (``learning.CARTPOLE_PPO_BRAX``).
 
     Measured (2-core AMD EPYC, results/learning_tests/rates.csv): 0 of 64 seeds below 475 (95%
-    upper bound of p 0.046): the test fails with probability 3.7e-4 per run at that bound. At
-    100k steps 4 of 64 stalled (233-454). With the advantages' sign flipped every seed scores
-    8.7-8.8: the test fails."""
+    upper bound of p 0.046): the test fails with probability 9.7e-5 per run at that bound (with
+    4 seeds needing 2, as before, 3.7e-4). At 100k steps 4 of 64 stalled (233-454). With the
+    advantages' sign flipped every seed scores 8.7-8.8: the test fails."""
     learning.CARTPOLE_PPO_BRAX.assert_passes()
 
 
