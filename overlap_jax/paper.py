@@ -342,6 +342,11 @@ MUJOCO_V5 = Suite(
     claims=tuple(dataclasses.replace(c, envs=tuple(_V5.get(e, e) for e in c.envs)) for c in MUJOCO.claims),
     platform="cpu",
     heading="at 1M env steps per seed (the paper's table states no budget)",
+    # 3 updates of each 36-row program on the 2-core CPU, 2026-12-24, while hopper_v5's program
+    # trained beside them (so about half of an idle machine's rate)
+    throughput={e: (sps, "2-core CPU, 36 rows, 3 updates beside another run, 2026-12-24") for e, sps in (
+        ("inverted_pendulum_v5", 25_467.0), ("walker2d_v5", 9_717.0), ("halfcheetah_v5", 7_928.0),
+        ("ant_v5", 2_180.0), ("humanoid_v5", 1_629.0))},
     compare="mujoco", compare_envs={v: k for k, v in _V5.items()},
 )
 
