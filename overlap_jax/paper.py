@@ -836,7 +836,10 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
     lines = [f"### {env}", ""]
     done = [j for j in jobs if j.status == "finished"]
     if not done:
-        return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).", ""]
+        est = [e for e in (estimate_s(suite, j) for j in jobs) if e is not None]
+        cost = (f" Its program needs ~{sum(est) / 3600:.1f} h at the measured throughput "
+                f"({suite.throughput[env][1]}; `--dry-run` prints the plan)." if est and env in suite.throughput else "")
+        return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).{cost}", ""]
     if env in suite.env_notes:
         lines += [suite.env_notes[env] + few_seeds_note(min(job_seeds(suite, j) for j in done)), ""]
     for j in done:
