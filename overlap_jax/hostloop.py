@@ -218,6 +218,7 @@ class Job:
         """This process's rows of ``cfg``, the program that trains them (every local device) and
         their inputs; logs the run's header line."""
         s = cfg.static
+        runs.source_commit()  # the code this process runs: read now, not when the summary is written
         rows = rows_lib.local_rows(cfg)
         k = program.chunk_size(s.num_updates, cfg.updates_per_chunk)
         prog = program.build(s, k)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import fnmatch
+import functools
 import gc
 import gzip
 import io
@@ -527,9 +528,11 @@ class EvalWriter(MetricsWriter):
 
 
 def versions() -> dict[str, str]:
+    """Python's and every installed package a run's numbers can depend on (the env sources'
+    too: envpool bundles its own MuJoCo), by distribution name."""
     out = {"python": platform.python_version()}
     for pkg in ("jax", "jaxlib", "flax", "optax", "distrax", "brax", "mujoco", "mujoco-mjx",
-                "playground", "gymnax", "overlap_jax"):
+                "playground", "gymnax", "gymnasium", "envpool", "procgen-mirror", "gym3", "overlap_jax"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -541,9 +544,16 @@ def source_commit() -> str | None:
     """The overlap_jax commit that runs: ``$OVERLAP_JAX_COMMIT`` where set (a copy of the
     checkout without .git, as on a device machine: the caller knows the commit it sent), else
     ``git rev-parse HEAD`` beside the package, with ``+dirty`` for uncommitted changes to
-    tracked files; None where neither tells."""
-    if os.environ.get("OVERLAP_JAX_COMMIT"):
-        return os.environ["OVERLAP_JAX_COMMIT"]
+    tracked files; None where neither tells. Read once per process, at the first call (a
+    program's start, ``hostloop.Job.start``): commits made while a long run trains are not the
+    code it runs."""
+    return _commit(os.environ.get("OVERLAP_JAX_COMMIT") or None)
+
+
+@functools.lru_cache(maxsize=None)
+def _commit(given: str | None) -> str | None:
+    if given:
+        return given
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     if not os.path.isfile(os.path.join(root, "pyproject.toml")):  # installed, not a checkout: a
         return None  # git repository around site-packages would be some other project's

@@ -161,3 +161,26 @@ def test_env_aliases_resolve():
 
     assert config.load(["env=CartPole-v1"]).static.env == "cartpole"
     assert config.load(["env=FrozenLake-v1", "algo=ppo"]).static.env == "frozen_lake"
+
+
+def test_the_commit_recorded_is_read_when_the_program_starts(monkeypatch):
+    """summary.json's ``commit`` is the code the process runs: git is asked once, at the first
+    call (a program's start), so a commit made while a long run trains does not relabel it;
+    OVERLAP_JAX_COMMIT (a copy without .git) names it instead."""
+    import subprocess
+
+    from overlap_jax import runs
+
+    runs._commit.cache_clear()
+    monkeypatch.delenv("OVERLAP_JAX_COMMIT", raising=False)
+    first = runs.source_commit()
+    assert first is None or len(first.split("+")[0]) == 40
+
+    def later(*_, **__):  # what git would say after a new commit
+        return subprocess.CompletedProcess([], 0, stdout="f" * 40 + "\n")
+
+    monkeypatch.setattr(subprocess, "run", later)
+    assert runs.source_commit() == first
+    monkeypatch.setenv("OVERLAP_JAX_COMMIT", "abc123")
+    assert runs.source_commit() == "abc123"
+    runs._commit.cache_clear()
