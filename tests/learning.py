@@ -126,7 +126,8 @@ CARTPOLE_PPO_BRAX = Check("cartpole-ppo-brax", ("env=cartpole", "algo=ppo", "tot
                                                 "conventions=brax", "unroll_length=8"),
                           seeds=3, threshold=475, need=1)
 CARTPOLE_NATURAL = Check("cartpole-natural", ("env=cartpole", "sweep.algo=[trpo,btrpo_natural]",
-                                              "total_steps=300000"), seeds=3, threshold=475, need=1)
+                                              "total_steps=75000", "eval_every=0", "num_envs=4",
+                                              "num_steps=16"), seeds=3, threshold=475, need=1)
 LUNAR_LANDER = Check("lunar-lander-ppo", ("env=lunar_lander", "algo=ppo", "total_steps=30720",
                                           "eval_every=0", "progress=false"),
                      seeds=3, threshold=-100, need=1, runner="cli")

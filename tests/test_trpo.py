@@ -126,16 +126,22 @@ def test_natural_algos_refuse_what_they_cannot_do():
 
 @pytest.mark.slow
 def test_trpo_and_btrpo_natural_learn_cartpole():
-    """trpo and btrpo_natural as rows of one program (cartpole.yaml's layout, 300k env steps):
-    at least 1 of the 3 seeds of each scores >= 475 (``learning.CARTPOLE_NATURAL``).
+    """trpo and btrpo_natural as rows of one program (cartpole.yaml's options at 4 envs x 16
+    steps per update, 75k env steps: 1171 updates of 64 steps; no evaluation): at least 1 of the
+    3 seeds of each scores >= 475 (``learning.CARTPOLE_NATURAL``).
 
-    Measured (2-core AMD EPYC, results/learning_tests/rates.csv): below 475, trpo 3 of 96 seeds
-    (p = 0.031, 95% upper bound 0.079), btrpo_natural 0 of 96 (upper 0.031); the test fails
-    with probability 3e-5 per run (5.2e-4 at the upper bounds). At 150k steps (the layout before)
-    trpo stalled on 6 of 32 seeds and btrpo_natural on 3 (results/beyond/notes.md), and the old
-    "mean of 2 seeds >= 475" failed about 1 run in 4 per algo. With the advantages' sign flipped
-    every seed of both scores 8.7; with max_kl = max_h2 = lr = 1e-9 (no step) 22-25: the
-    test fails."""
+    Measured (2-core AMD EPYC, results/learning_tests/rates.csv), seeds 32-127: below 475, trpo
+    1 of 96 (p = 0.010, 95% upper bound 0.048), btrpo_natural 4 of 96 (p = 0.042, upper 0.093);
+    the test fails with probability 7.4e-5 per run (9.1e-4 at the upper bounds). With the
+    32-seed probe that chose the layout (seeds 0-31: 1 and 0 below) trpo 2 of 128, btrpo_natural
+    4 of 128: 3.4e-5 (4.6e-4). With the advantages' sign flipped every seed scores 8.7-9.4, with
+    max_kl = max_h2 = lr = 1e-9 (no step) 19-28 (4 seeds each): the test fails. The natural
+    steps' progress is per update: the same 300k steps in 293 updates of 32 envs stalled 7 and
+    10 of 32 seeds, 60k steps of cartpole.yaml's 8 x 32 (234 updates) 14 and 12 of 32. At this
+    layout a seed's last 10 updates end about 1-2 episodes of 500 steps, so its score is often
+    the last finished episode's return. The layout before, cartpole.yaml's 8 envs x 32 steps at
+    300k (1171 updates of 256 steps, 4x the training), had trpo 3 of 96 and btrpo_natural 0 of
+    96 below 475, 3e-5 per run (5.2e-4 at the upper bounds)."""
     learning.CARTPOLE_NATURAL.assert_passes()
 
 
