@@ -933,12 +933,19 @@ def _order_pairs(est: dict[str, Estimate], ms: Sequence[str]) -> dict[tuple[str,
     return out
 
 
+def _ordering(est: dict[str, Estimate], ms: Sequence[str]) -> str:
+    """``ms`` by IQM, highest first, equal IQMs joined by "=" ("ppo = bppo > btrpo")."""
+    order = sorted(ms, key=lambda m: -est[m].iqm)
+    return "".join(("" if i == 0 else " = " if est[m].iqm == est[order[i - 1]].iqm else " > ") + m
+                   for i, m in enumerate(order))
+
+
 def ordering_section(suite: Suite, est: dict[str, dict[str, Estimate]], reps: int = 2000,
                      there: dict[str, dict[str, Estimate]] | None = None) -> list[str]:
     """This table beside ``suite.compare``'s (``there``; default: the estimates from its committed
     scores.csv): per env pair, each table's methods by IQM, Kendall's tau between the two
-    orderings (+1 the same, -1 reversed), and the method pairs whose CIs separate in both
-    tables, which agree or not."""
+    orderings (+1 the same, -1 reversed, a tie counting 0), and the method pairs whose CIs
+    separate in both tables, which agree or not."""
     if not suite.compare:
         return []
     other = SUITES[suite.compare]
@@ -948,9 +955,9 @@ def ordering_section(suite: Suite, est: dict[str, dict[str, Estimate]], reps: in
         return lines + [f"`{path}` is not here: nothing to compare.", ""]
     there = estimates(pd.read_csv(path), reps) if there is None else there
     lines += [f"Each env's methods ordered by IQM here and in `{path}` (its own budget and task "
-              "ports). Kendall's tau between the orderings: +1 the same order, -1 reversed. A pair "
-              "counts as separated where its 95% CIs do not overlap; \"agree\" and \"contradict\" "
-              "count the pairs separated in both tables.", "",
+              "ports). Kendall's tau between the orderings: +1 the same order, -1 reversed, a pair "
+              "tied in either table counts 0. A pair counts as separated where its 95% CIs do not "
+              "overlap; \"agree\" and \"contradict\" count the pairs separated in both tables.", "",
               "| env | here | there | tau | separated: here / there / agree / contradict |",
               "|---|---|---|---|---|"]
     for env, twin in suite.compare_envs.items():
@@ -958,14 +965,13 @@ def ordering_section(suite: Suite, est: dict[str, dict[str, Estimate]], reps: in
         ms = [m for m in suite.algos if m in a and m in b]
         if len(ms) < 2:
             continue
-        order_a, order_b = (sorted(ms, key=lambda m: -t[m].iqm) for t in (a, b))
-        pos_a, pos_b = ({m: i for i, m in enumerate(o)} for o in (order_a, order_b))
-        tau = float(np.mean([np.sign(pos_a[x] - pos_a[y]) * np.sign(pos_b[x] - pos_b[y])
-                             for i, x in enumerate(ms) for y in ms[i + 1:]]))  # no ties: orders
+        # Kendall's tau-a over the IQMs: a pair tied in either table counts 0
+        tau = float(np.mean([np.sign(a[x].iqm - a[y].iqm) * np.sign(b[x].iqm - b[y].iqm)
+                             for i, x in enumerate(ms) for y in ms[i + 1:]]))
         pa, pb = _order_pairs(a, ms), _order_pairs(b, ms)
         both = set(pa) & set(pb)
         agree = sum(pa[k] == pb[k] for k in both)
-        lines.append(f"| {env} / {twin} | {' > '.join(order_a)} | {' > '.join(order_b)} | {tau:+.2f} | "
+        lines.append(f"| {env} / {twin} | {_ordering(a, ms)} | {_ordering(b, ms)} | {tau:+.2f} | "
                      f"{len(pa)} / {len(pb)} / {agree} / {len(both) - agree} |")
     return lines + [""]
 

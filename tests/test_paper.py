@@ -367,6 +367,10 @@ def test_the_v5_table_is_set_beside_the_brax_tables_ordering():
     assert rows == ["| hopper_v5 / hopper | bppo > btrpo > ppo > trpo_kl | ppo > bppo > trpo_kl > btrpo | +0.00 | "
                     "4 / 1 / 0 / 0 |"]
     assert not any(x.startswith("| ant_v5") for x in lines)
+    # ties (every seed at the ceiling) are shown as ties and count 0, not as an agreeing order
+    tied = {"hopper_v5": {m: _e(1000, 0) for m in ("ppo", "trpo_kl", "btrpo", "bppo")}}
+    row = next(x for x in paper.ordering_section(paper.MUJOCO_V5, tied, there=there) if x.startswith("| hopper_v5"))
+    assert row.startswith("| hopper_v5 / hopper | ppo = trpo_kl = btrpo = bppo | ppo > bppo > trpo_kl > btrpo | +0.00 |")
     assert paper.ordering_section(paper.MUJOCO, here, there=there) == []
 
 

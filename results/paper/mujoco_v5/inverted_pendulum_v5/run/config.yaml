@@ -1,0 +1,151 @@
+algo: ppo+trpo_kl+btrpo+bppo
+seeds: 9
+seed: 0
+env:
+  name: inverted_pendulum_v5
+  backend: null
+  episode_length: null
+  reset_mode: null
+  workers: 0
+  distribution_mode: null
+  num_levels: null
+  start_level: null
+total_steps: 1000000
+num_envs: 8
+num_steps: 256
+epochs: 10
+minibatches: 32
+network:
+  policy_hidden:
+  - 64
+  - 64
+  value_hidden:
+  - 64
+  - 64
+  activation: tanh
+  std_type: param
+  init_std: 1.0
+  squash: clip
+  init: orthogonal
+  frame_pool: 1
+  torso: null
+normalize_obs: true
+obs_norm_update: after
+unroll_length: 0
+recompute_adv: false
+truncation: bootstrap
+entropy: gaussian
+anneal_lr: true
+adaptive_beta: false
+cg_iters: 10
+line_search_steps: 10
+eval_every: null
+eval_episodes: 10
+lr: 0.0003
+clip_eps: 0.2
+beta: 0.0
+beta_target: 0.01
+beta_min: 1.0e-06
+beta_max: 1000000.0
+max_kl: 0.01
+max_h2: 0.0025
+cg_damping: 0.1
+ent_coef: 0.0
+vf_coef: 0.5
+vf_clip: 0.0
+gamma: 0.99
+gae_lambda: 0.95
+max_grad_norm: 0.5
+reward_scale: 1.0
+adam_eps: 1.0e-05
+run_dir: results/paper/mujoco_v5/inverted_pendulum_v5/run
+runs_root: runs
+updates_per_chunk: null
+progress: true
+checkpoint_every: null
+keep_checkpoints: 3
+resume: null
+overwrite: false
+logger: csv
+wandb_project: null
+wandb_group: null
+memory_limit_mb: null
+algo_hyper:
+  ppo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    ent_coef: 0.0
+    vf_coef: 0.5
+    vf_clip: 0.0
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+  trpo_kl:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    ent_coef: 0.0
+    vf_coef: 0.5
+    vf_clip: 0.0
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+  btrpo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 1.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    ent_coef: 0.0
+    vf_coef: 0.5
+    vf_clip: 0.0
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+  bppo:
+    lr: 0.0003
+    clip_eps: 0.2
+    beta: 0.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    ent_coef: 0.0
+    vf_coef: 0.5
+    vf_clip: 0.0
+    gamma: 0.99
+    gae_lambda: 0.95
+    max_grad_norm: 0.5
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+sweep:
+  algo:
+  - ppo
+  - trpo_kl
+  - btrpo
+  - bppo
