@@ -32,8 +32,11 @@ from overlap_jax.networks import ImpalaCNN  # noqa: E402
 
 
 def programs(impl: str, rows: int, batch: int, frames: int, side: int = 64):
-    """(params, grad_step, forward, x_train, x_roll): jitted and vmapped over ``rows``."""
-    net = ImpalaCNN(conv_impl=impl)
+    """(params, grad_step, forward, x_train, x_roll): jitted and vmapped over ``rows``; an impl
+    ``<conv>+map`` maps over the rows with ``lax.map`` instead (one row's program, R times in
+    sequence), which keeps each conv ungrouped."""
+    conv, _, over = impl.partition("+")
+    net = ImpalaCNN(conv_impl=conv)
     x1 = jnp.zeros((1, side, side, 3), jnp.float32)
     params = jax.vmap(net.init, in_axes=(0, None))(jax.random.split(jax.random.key(0), rows), x1)
     x_train = jax.random.uniform(jax.random.key(1), (rows, batch, side, side, 3))
@@ -42,8 +45,9 @@ def programs(impl: str, rows: int, batch: int, frames: int, side: int = 64):
     def loss(p, x):  # a scalar of every feature, so the backward pass covers every conv
         return jnp.mean(jnp.square(net.apply(p, x)))
 
-    grad_step = jax.jit(jax.vmap(jax.grad(loss)))
-    forward = jax.jit(jax.vmap(net.apply))
+    rowwise = (lambda f: lambda *a: jax.lax.map(lambda t: f(*t), a)) if over == "map" else jax.vmap
+    grad_step = jax.jit(rowwise(jax.grad(loss)))
+    forward = jax.jit(rowwise(net.apply))
     return params, grad_step, forward, x_train, x_roll
 
 
@@ -56,7 +60,7 @@ def timed(f, *args) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rows", default="1,3")
-    p.add_argument("--impls", default="lax,patches")
+    p.add_argument("--impls", default="lax,patches,lax+map")
     p.add_argument("--batch", type=int, default=2048, help="frames per gradient step (a minibatch)")
     p.add_argument("--frames", type=int, default=64, help="frames per rollout forward (num_envs)")
     p.add_argument("--repeats", type=int, default=5)
