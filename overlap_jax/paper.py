@@ -115,6 +115,10 @@ class Suite:
     score_eval: str = "det"  # the final evaluation that scores a seed: det (the mode) | stoch
     mean_row: bool = True  # the "Mean IQM over envs" section (the paper's tables that have one)
     gpu_script: str = "experiments/gpu_paper.sh"  # the device calls that run a GPU suite
+    # another suite whose table this one is set beside (its name) and env -> that suite's env:
+    # RESULTS.md then compares the two tables' orderings (``ordering_section``)
+    compare: str = ""
+    compare_envs: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def env_id(suite: Suite, key: str) -> str:
@@ -126,6 +130,15 @@ def _cols(*rows: tuple[str, float, float, float, float]) -> dict[str, dict[str, 
     """Paper table rows (env, PPO, TRPO, BTRPO, BPPO) -> {env: {algo: IQM}}."""
     return {env: dict(zip(PAPER_ALGOS, vals)) for env, *vals in rows}
 
+
+_EARLY_FALLS = (
+    "**{env} measures the start of learning at 10M steps.** Every method's final deterministic "
+    "episodes end after about 110-135 of their 1000 steps (the 'over training' table below): the "
+    "policies fall early, so the IQMs sit far under the paper's numbers, which are Gymnasium's "
+    "task's anyway. brax.training publishes no tuned PPO layout for {env} (its example "
+    "configurations train it with SAC, whose budget, {sac:,} steps, is our YAML's default "
+    "total_steps); it runs here at Brax's generic PPO layout (2048 envs x 160 steps, gamma 0.97, "
+    "conf/env/source/brax.yaml). The verdicts compare the methods there, not trained policies.")
 
 MUJOCO = Suite(
     name="mujoco", title="MuJoCo (Brax, MJX backend)",
@@ -151,7 +164,9 @@ MUJOCO = Suite(
     # program was slower per step on ant (667k against 735k, 2026-12-24)
     throughput={"humanoid": (540_503.0, "H100, 18 rows, 2026-12-21 (its summary.json)"),
                 "ant": (734_646.0, "H100, 18 rows, 2026-12-24 (its summary.json)"),
-                "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)")},
+                "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)"),
+                "hopper": (896_099.0, "H200, 18 rows, 2026-12-24 (the slower half's summary.json)"),
+                "walker2d": (436_295.0, "H200, 18 rows, 2026-12-24 (its summary.json)")},
     env_notes={"ant": (
         "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
         "per step for staying healthy, so a deterministic policy that stands scores close to its "
@@ -161,7 +176,9 @@ MUJOCO = Suite(
         "deterministic score falls for every method; its ranking rests on that transition. Our PPO "
         "also trails brax.training's PPO on ant: 639.2 ± 82.2 against 788.5 ± 77.9 (3 seeds each, "
         "deterministic evaluation at 6M steps, H100, 2026-12-14, BENCHMARKS.md); brax's PPO has not "
-        "been run at this 10M layout.")},
+        "been run at this 10M layout."),
+        "hopper": _EARLY_FALLS.format(env="hopper", sac=6_553_600),
+        "walker2d": _EARLY_FALLS.format(env="walker2d", sac=7_864_320)},
 )
 
 DMC = Suite(
@@ -325,6 +342,12 @@ MUJOCO_V5 = Suite(
     claims=tuple(dataclasses.replace(c, envs=tuple(_V5.get(e, e) for e in c.envs)) for c in MUJOCO.claims),
     platform="cpu",
     heading="at 1M env steps per seed (the paper's table states no budget)",
+    # 3 updates of each 36-row program on the 2-core CPU, 2026-12-24, while hopper_v5's program
+    # trained beside them (so about half of an idle machine's rate)
+    throughput={e: (sps, "2-core CPU, 36 rows, 3 updates beside another run, 2026-12-24") for e, sps in (
+        ("inverted_pendulum_v5", 25_467.0), ("walker2d_v5", 9_717.0), ("halfcheetah_v5", 7_928.0),
+        ("ant_v5", 2_180.0), ("humanoid_v5", 1_629.0))},
+    compare="mujoco", compare_envs={v: k for k, v in _V5.items()},
 )
 
 _PROCGEN = (("coinrun", (8.13, 1.29), (9.20, 0.40), (4.87, 4.69), (8.53, 0.23)),
@@ -441,13 +464,19 @@ def plan(suite: Suite, out: str, envs: Sequence[str] | None = None, algos: Seque
 def _split_runs(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
                 extra: Sequence[str]) -> list[EnvJob] | None:
     """The programs of some algos each (``run-a+b``: an env split over several calls, e.g. by
-    ``--algos``) that together hold every algo of ``ids``; None if they do not, so the env's
-    whole program is planned instead (never a second copy of an algo already trained)."""
+    ``--algos``) that hold algos of ``ids``, plus one program (``run-c+d``) of the algos none of
+    them holds; None if there are none, so the env's whole program is planned instead (never a
+    second copy of an algo already trained)."""
     d = os.path.join(out, env)
     names = sorted(x for x in os.listdir(d) if x.startswith("run-")) if os.path.isdir(d) else []
     jobs = [_job(suite, out, env, n[len("run-"):].split("+"), seeds, scale, extra, os.path.join(d, n)) for n in names]
     jobs = [j for j in jobs if set(j.algos) & set(ids)]
-    return jobs if set(ids) <= {a for j in jobs for a in j.algos} else None
+    held = {a for j in jobs for a in j.algos}
+    rest = [a for a in ids if a not in held]
+    if jobs and rest:
+        jobs.append(_job(suite, out, env, rest, seeds, scale, extra,
+                         os.path.join(d, "run-" + "+".join(rest))))
+    return jobs or None
 
 
 def _job(suite: Suite, out: str, env: str, ids: Sequence[str], seeds: int, scale: float,
@@ -686,7 +715,7 @@ def mean_iqm(scores, envs: Sequence[str], reps: int = 2000, seed: int = 0) -> di
             def func(x: np.ndarray) -> np.ndarray:
                 return np.array([np.mean([iqm(x[:, j]) for j in range(x.shape[1])])])
 
-            with report._numpy_seed(seed):
+            with report.numpy_seed(seed):
                 _, ci = rly.get_interval_estimates({method: np.stack(cols, axis=1)}, func, reps=reps)
             lo, hi = (float(v) for v in np.ravel(ci[method]))
         failed = int((scores[(scores["method"] == method) & scores["env"].isin(envs)]["status"] != "ok").sum())
@@ -734,10 +763,13 @@ def _combine(parts: Sequence[str]) -> str:
 
 
 def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
-            suite_envs: Sequence[str], margin: dict[str, float] | None = None) -> tuple[str, str]:
+            suite_envs: Sequence[str], margin: dict[str, float] | None = None,
+            expected: dict[str, Sequence[str]] | None = None) -> tuple[str, str]:
     """(verdict, the numbers it rests on) for ``claim``; ``margin``: env -> the practical margin
-    (``margins``) under which a difference against the claim reads EQUAL (none: 0)."""
-    margin = margin or {}
+    (``margins``) under which a difference against the claim reads EQUAL (none: 0); ``expected``:
+    env -> the methods its program has, so a "best" claim with some of them not yet run is not
+    decided, unless a rival that ran already beats the claimed method."""
+    margin, expected = margin or {}, expected or {}
     if claim.kind == "best":
         env = claim.envs[0]
         table = means if env == "mean" else est.get(env, {})
@@ -754,6 +786,11 @@ def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, 
         if EQUAL in parts:
             why += f"; within the practical margin ({margin[env]:.3g}) of {claim.a}: " + ", ".join(
                 m for m, p in zip(rivals, parts) if p == EQUAL)
+        missing = [m for m in expected.get(env, ()) if m not in table]
+        if missing and FAILS not in parts:  # an unrun rival could still be the best
+            n = len(expected[env])
+            return (f"{PARTIAL} ({n - len(missing)} of {n} methods run)",
+                    f"{why}; not run: {', '.join(missing)}")
         return _combine(parts), why
     envs = claim.envs or tuple(suite_envs)
     parts, why = [], []
@@ -799,7 +836,10 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
     lines = [f"### {env}", ""]
     done = [j for j in jobs if j.status == "finished"]
     if not done:
-        return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).", ""]
+        est = [e for e in (estimate_s(suite, j) for j in jobs) if e is not None]
+        cost = (f" Its program needs ~{sum(est) / 3600:.1f} h at the measured throughput "
+                f"({suite.throughput[env][1]}; `--dry-run` prints the plan)." if est and env in suite.throughput else "")
+        return lines + [f"not run: {not_run} ({', '.join(f'`{j.run_dir}` is {j.status}' for j in jobs)}).{cost}", ""]
     if env in suite.env_notes:
         lines += [suite.env_notes[env] + few_seeds_note(min(job_seeds(suite, j) for j in done)), ""]
     for j in done:
@@ -879,6 +919,60 @@ def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate]) 
         paper = [suite.paper.get(e, {}).get(m) for e in suite.envs]
         pm = f"{np.mean(paper):.1f}" if all(p is not None for p in paper) else "—"
         lines.append(f"| {m} | {means[m].text() if m in means else 'not run'} | {pm} |")
+    return lines + [""]
+
+
+def _order_pairs(est: dict[str, Estimate], ms: Sequence[str]) -> dict[tuple[str, str], str]:
+    """(a, b) -> ">" or "<" for each pair of ``ms`` whose CIs separate (a before b in ``ms``)."""
+    out = {}
+    for i, a in enumerate(ms):
+        for b in ms[i + 1:]:
+            v = _above(est[a], est[b])
+            if v in (HOLDS, FAILS):
+                out[(a, b)] = ">" if v == HOLDS else "<"
+    return out
+
+
+def _ordering(est: dict[str, Estimate], ms: Sequence[str]) -> str:
+    """``ms`` by IQM, highest first, equal IQMs joined by "=" ("ppo = bppo > btrpo")."""
+    order = sorted(ms, key=lambda m: -est[m].iqm)
+    return "".join(("" if i == 0 else " = " if est[m].iqm == est[order[i - 1]].iqm else " > ") + m
+                   for i, m in enumerate(order))
+
+
+def ordering_section(suite: Suite, est: dict[str, dict[str, Estimate]], reps: int = 2000,
+                     there: dict[str, dict[str, Estimate]] | None = None) -> list[str]:
+    """This table beside ``suite.compare``'s (``there``; default: the estimates from its committed
+    scores.csv): per env pair, each table's methods by IQM, Kendall's tau between the two
+    orderings (+1 the same, -1 reversed, a tie counting 0), and the method pairs whose CIs
+    separate in both tables, which agree or not."""
+    if not suite.compare:
+        return []
+    other = SUITES[suite.compare]
+    path = os.path.join(other.out or os.path.join("results", "paper", other.name), "scores.csv")
+    lines = [f"## Against the {other.title} table", ""]
+    if there is None and not os.path.isfile(path):
+        return lines + [f"`{path}` is not here: nothing to compare.", ""]
+    there = estimates(pd.read_csv(path), reps) if there is None else there
+    lines += [f"Each env's methods ordered by IQM here and in `{path}` (its own budget and task "
+              "ports). Kendall's tau between the orderings: +1 the same order, -1 reversed, a pair "
+              "tied in either table counts 0. A pair counts as separated where its 95% CIs do not "
+              "overlap; \"agree\" and \"contradict\" count the pairs separated in both tables.", "",
+              "| env | here | there | tau | separated: here / there / agree / contradict |",
+              "|---|---|---|---|---|"]
+    for env, twin in suite.compare_envs.items():
+        a, b = est.get(env, {}), there.get(twin, {})
+        ms = [m for m in suite.algos if m in a and m in b]
+        if len(ms) < 2:
+            continue
+        # Kendall's tau-a over the IQMs: a pair tied in either table counts 0
+        tau = float(np.mean([np.sign(a[x].iqm - a[y].iqm) * np.sign(b[x].iqm - b[y].iqm)
+                             for i, x in enumerate(ms) for y in ms[i + 1:]]))
+        pa, pb = _order_pairs(a, ms), _order_pairs(b, ms)
+        both = set(pa) & set(pb)
+        agree = sum(pa[k] == pb[k] for k in both)
+        lines.append(f"| {env} / {twin} | {_ordering(a, ms)} | {_ordering(b, ms)} | {tau:+.2f} | "
+                     f"{len(pa)} / {len(pb)} / {agree} / {len(both) - agree} |")
     return lines + [""]
 
 
@@ -962,15 +1056,17 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
              "that changes between them says so.", "",
              "| claim (the paper) | verdict | our numbers | P(a > b) [95% CI] |", "|---|---|---|---|"]
     marg = margins(scores) if scores is not None else {}
+    expected = {env: methods(suite, env) for env in suite.envs}
     for c in suite.claims:
-        v, why = verdict(c, est, means, suite.envs, marg)
+        v, why = verdict(c, est, means, suite.envs, marg, expected)
         pv = claim_poi_values(c, scores, suite.envs, reps) if scores is not None else []
         poi = _poi_text(pv)
         reading = poi_reading(c, pv)
         poi += f" (**{reading}**)" if reading else ""
         n = claim_seeds(c, est, means, suite.envs)
         seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
-        other = {name: verdict(c, a_est, a_means, suite.envs, marg)[0] for name, (a_est, a_means) in (alts or {}).items()}
+        other = {name: verdict(c, a_est, a_means, suite.envs, marg, expected)[0]
+                 for name, (a_est, a_means) in (alts or {}).items()}
         changed = {k: x for k, x in other.items() if x != v}
         flip = ("; **changes with the statistic**: " + "; ".join(f"{k}: {x}" for k, x in changed.items())
                 if changed else ("; the same under " + " and ".join(other) if other else ""))
@@ -1019,6 +1115,7 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     lines += claims_section(suite, est, means, scores, reps, alts)
     if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
         lines += mean_section(suite, done, means)
+    lines += ordering_section(suite, est, reps)
     lines += ["## Per env", ""]
     for env in suite.envs:
         lines += env_section(suite, env, [j for j in jobs if j.env == env], est.get(env, {}), not_run,
@@ -1043,7 +1140,7 @@ def _env_curves(curves, jobs: Sequence[EnvJob], env: str):
 def _band(ax, df, metric: str, algos: Sequence[str]) -> None:
     """Median and interquartile band across seeds per algo, in the report's style for each
     (``report.method_styles`` over the report's method order: one algo, one look everywhere)."""
-    styles = report.method_styles(report._order_methods(sorted(set(df["algo"])), "ppo"))
+    styles = report.method_styles(report.order_methods(sorted(set(df["algo"])), "ppo"))
     for algo in algos:
         g = df[df["algo"] == algo].groupby("env_steps")[metric]
         q = g.quantile([0.25, 0.5, 0.75]).unstack()
@@ -1059,7 +1156,7 @@ def _finish(fig, ax, title: str) -> None:
     """The suptitle, then the report's legend block below the panels (``ax``'s lines)."""
     fig.suptitle(title)
     handles, labels = ax.get_legend_handles_labels()
-    report._legend_below(fig, dict(zip(labels, handles)), max_cols=len(labels))
+    report.legend_below(fig, dict(zip(labels, handles)), max_cols=len(labels))
 
 
 def _seeds_text(df, algos: Sequence[str]) -> str:
@@ -1073,7 +1170,7 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
     if curves is None or not set(report.RATIO_METRICS) <= set(curves.columns):
         return None
     algos = [a for a in suite.algos if a in set(curves["algo"])]
-    plt = report._plt()
+    plt = report.pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
     for ax, metric in zip(axes, ("ratio_p99", "ratio_max", "ratio_mean", "ratio_min")):
         _band(ax, curves, metric, algos)
@@ -1081,7 +1178,7 @@ def ratio_figure(suite: Suite, env: str, curves, out_png: str) -> str | None:
         if metric == "ratio_max":
             ax.set_yscale("log")
     steps = int(curves["env_steps"].max())
-    _finish(fig, axes[0], f"{report._env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
+    _finish(fig, axes[0], f"{report.env_title(env)}, {steps:,} env steps per seed, {_seeds_text(curves, algos)}: "
             "likelihood ratio r = π/π_old per update (median and interquartile range across seeds)")
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
@@ -1095,13 +1192,13 @@ def mechanism_figure(suite: Suite, env: str, curves, out_png: str,
     lack those algos."""
     if curves is None or not set(algos) <= set(curves["algo"]):
         return None
-    plt = report._plt()
+    plt = report.pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, (metric, title) in zip(axes, (("episode_return", "return (training episodes)"),
                                           ("ratio_mean", "mean r"), ("ratio_p99", "p99 of r"))):
         _band(ax, curves, metric, algos)
         ax.set_title(title)
-    _finish(fig, axes[0], f"{report._env_title(env)}: {_seeds_text(curves, algos)}, "
+    _finish(fig, axes[0], f"{report.env_title(env)}: {_seeds_text(curves, algos)}, "
             f"{int(curves['env_steps'].max()):,} env steps, median and interquartile range across seeds")
     fig.savefig(out_png, dpi=120)
     plt.close(fig)
@@ -1161,7 +1258,7 @@ def summarize(suite: Suite, jobs: Sequence[EnvJob], out: str, command: str, not_
                 report.write_report(dirs, os.path.join(tmp, "report", *([key] if key else [])),
                                     baseline="ppo", reps=reps, log=log)
         curves = pd.concat([r.curves for r in loaded], ignore_index=True) if loaded else pd.DataFrame()
-        figures = _ratio_figures(suite, done, curves, tmp, out, log) if suite.name == "mujoco" else {}
+        figures = _ratio_figures(suite, done, curves, tmp, out, log) if suite.name in ("mujoco", "mujoco_v5") else {}
         write_results(suite, jobs, tmp, scores, command, not_run, reps, figures)
         for name in sorted(os.listdir(tmp)):
             _replace(os.path.join(tmp, name), os.path.join(out, name))

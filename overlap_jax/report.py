@@ -234,74 +234,61 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def load(paths: Sequence[str], eval: str = "det") -> Results:
-    """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
-    or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
-    if eval not in ("det", "stoch"):
-        raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
-    run_dirs = find_run_dirs(paths)
-    score_rows, curves, evals, runs_info = [], [], [], []
-    for rd in run_dirs:
-        summary = _read_json(os.path.join(rd, "summary.json"))
-        for k in ("env", "algo"):
-            if not isinstance(summary.get(k), str):
-                raise ConfigError(f"{rd}/summary.json: no '{k}'")
-        env, algo = summary["env"], summary["algo"]
-        rows = _row_table(summary, rd)
-        cut: list[str] = []  # notes of CSVs cut off mid-line
-        # a committed run may hold eval.csv and summary.json without its per-update metrics.csv
-        # (docs/paper.md): its scores load; it has no training curves
-        # (docs/paper.md): its scores load; its curves come from curves.csv.gz where committed
-        mpath = os.path.join(rd, "metrics.csv")
-        if not os.path.exists(runs.csv_path(mpath)) and os.path.isfile(os.path.join(rd, CURVES_FILE)):
-            mpath = os.path.join(rd, CURVES_FILE)
-        metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
-                   if os.path.exists(runs.csv_path(mpath)) or not os.path.isfile(os.path.join(rd, "eval.csv"))
-                   else None)
-        ev = None
-        if os.path.isfile(os.path.join(rd, "eval.csv")):
-            ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut)
-        if metrics is not None and "row" not in metrics.columns:  # before sweeps: rows are the seeds in order
-            seed_to_row = {r["seed"]: r["row"] for r in rows}
-            metrics.insert(0, "row", metrics["seed"].map(seed_to_row))
-        if ev is not None and "row" not in ev.columns:
-            ev.insert(0, "row", ev["seed"].map({r["seed"]: r["row"] for r in rows}))
-        cfg = _flat_config(rd)
-        st = _run_status(summary)
-        last_eval = {}
-        if ev is not None:
-            last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
-            last_eval = {c: last[c].to_dict() for c in ("return_det", "return_stoch") if c in last}
-        for i, r in enumerate(rows):
-            def eval_score(kind: str) -> float:
-                lst = summary.get(f"final_eval_return_{kind}")
-                if isinstance(lst, list) and len(lst) == len(rows):
-                    return float(lst[i])
-                return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
+def _run_tables(rd: str, cut: list[str]):
+    """One run directory's (summary, rows, metrics or None, eval or None): a committed run may
+    hold eval.csv and summary.json without its per-update metrics.csv (docs/paper.md); its
+    curves then come from curves.csv.gz where committed. ``cut`` collects CSVs cut off mid-line."""
+    summary = _read_json(os.path.join(rd, "summary.json"))
+    for k in ("env", "algo"):
+        if not isinstance(summary.get(k), str):
+            raise ConfigError(f"{rd}/summary.json: no '{k}'")
+    rows = _row_table(summary, rd)
+    mpath = os.path.join(rd, "metrics.csv")
+    if not os.path.exists(runs.csv_path(mpath)) and os.path.isfile(os.path.join(rd, CURVES_FILE)):
+        mpath = os.path.join(rd, CURVES_FILE)
+    has_eval = os.path.isfile(os.path.join(rd, "eval.csv"))
+    metrics = (_read_csv(mpath, ("seed", "update", "env_steps"), cut)
+               if os.path.exists(runs.csv_path(mpath)) or not has_eval else None)
+    ev = _read_csv(os.path.join(rd, "eval.csv"), ("seed", "update", "env_steps"), cut) if has_eval else None
+    seed_to_row = {r["seed"]: r["row"] for r in rows}
+    for df in (metrics, ev):
+        if df is not None and "row" not in df.columns:  # before sweeps: rows are the seeds in order
+            df.insert(0, "row", df["seed"].map(seed_to_row))
+    return summary, rows, metrics, ev
 
-            # a multi-algo program's rows each carry their own algo (hp_algo)
-            rec = {"run": rd, "env": env, "algo": str(r["hyper"].get("algo", algo)), "row": r["row"], "seed": r["seed"],
-                   "final_return": float(summary["final_return"][i]),
-                   "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
-                   "failed": r["row"] in st["failed"],
-                   "failed_update": st["failed"].get(r["row"], math.nan),
-                   "interrupted": st["interrupted"], "updates_done": st["updates_done"],
-                   "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
-            rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
-            score_rows.append(rec)
-        if metrics is not None:
-            metrics.insert(0, "run", rd)
-            curves.append(metrics)
-        if ev is not None:
-            ev.insert(0, "run", rd)
-            evals.append(ev)
-        runs_info.append({"run": rd, "env": env, "algo": algo, "rows": len(rows),
-                          "env_steps": int((metrics if metrics is not None else ev)["env_steps"].max()),
-                          "curves": metrics is not None,
-                          "eval": ev is not None or "final_eval_return_det" in summary,
-                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
-                          "truncated": cut, "csv_gaps": dict(summary.get("csv_gaps") or {})})
-    scores = pd.DataFrame(score_rows)
+
+def _score_records(rd: str, summary: dict, rows: list, ev) -> list[dict]:
+    """One record per row of the run: its final training return, final evaluations (the
+    summary's, else eval.csv's last), failure and interruption status and hyperparameters."""
+    cfg, st = _flat_config(rd), _run_status(summary)
+    last_eval = {}
+    if ev is not None:
+        last = ev.sort_values("update").groupby("row").tail(1).set_index("row")
+        last_eval = {c: last[c].to_dict() for c in ("return_det", "return_stoch") if c in last}
+    out = []
+    for i, r in enumerate(rows):
+        def eval_score(kind: str) -> float:
+            lst = summary.get(f"final_eval_return_{kind}")
+            if isinstance(lst, list) and len(lst) == len(rows):
+                return float(lst[i])
+            return float(last_eval.get(f"return_{kind}", {}).get(r["row"], math.nan))
+
+        # a multi-algo program's rows each carry their own algo (hp_algo)
+        rec = {"run": rd, "env": summary["env"], "algo": str(r["hyper"].get("algo", summary["algo"])),
+               "row": r["row"], "seed": r["seed"], "final_return": float(summary["final_return"][i]),
+               "eval_det": eval_score("det"), "eval_stoch": eval_score("stoch"),
+               "failed": r["row"] in st["failed"], "failed_update": st["failed"].get(r["row"], math.nan),
+               "interrupted": st["interrupted"], "updates_done": st["updates_done"],
+               "num_updates": st["num_updates"], "_config": {**cfg, **r["hyper"]}}
+        rec.update({f"hp_{k}": v for k, v in r["hyper"].items()})
+        out.append(rec)
+    return out
+
+
+def _scores_frame(records: list[dict], eval: str):
+    """The score table: method labels, the chosen evaluation as the score (the final training
+    return where a row has none) and whether a row enters the statistics."""
+    scores = pd.DataFrame(records)
     scores["method"] = _method_labels(scores)
     scores = scores.drop(columns="_config")
     chosen = scores[f"eval_{eval}"]
@@ -309,21 +296,45 @@ def load(paths: Sequence[str], eval: str = "det") -> Results:
     scores["score_source"] = np.where(chosen.notna(), f"eval_{eval}", "final_return")
     # failed rows (NaN/Inf guard) and rows without a score enter no statistic
     scores["scored"] = ~scores["failed"] & np.isfinite(scores["score"].to_numpy(np.float64))
+    return scores
+
+
+def _tagged(frames: list, scores):
+    """Per-update frames of all runs in one, each row tagged with its env, algo and method."""
+    if not frames:
+        return pd.DataFrame(columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
+    df = pd.concat(frames, ignore_index=True)
     key = scores.set_index(["run", "row"])
+    df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
+    at = list(zip(df["run"], df["row"]))
+    df.insert(2, "algo", [key["algo"].get(x) for x in at])
+    df.insert(3, "method", [key["method"].get(x) for x in at])
+    return df
 
-    def tag(df):
-        df = df.copy()
-        df.insert(1, "env", df["run"].map(dict(zip(scores["run"], scores["env"]))))
-        at = list(zip(df["run"], df["row"]))
-        df.insert(2, "algo", [key["algo"].get(x) for x in at])
-        df.insert(3, "method", [key["method"].get(x) for x in at])
-        return df
 
-    curves_df = tag(pd.concat(curves, ignore_index=True)) if curves else pd.DataFrame(
-        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
-    evals_df = tag(pd.concat(evals, ignore_index=True)) if evals else pd.DataFrame(
-        columns=["run", "env", "algo", "method", "row", "seed", "update", "env_steps"])
-    return Results(scores, curves_df, evals_df, runs_info, eval)
+def load(paths: Sequence[str], eval: str = "det") -> Results:
+    """Load run directories (see ``find_run_dirs``); ``eval`` picks the deterministic ("det")
+    or stochastic ("stoch") evaluation return as the score. Bad input -> ``ConfigError``."""
+    if eval not in ("det", "stoch"):
+        raise ConfigError(f"--eval must be det or stoch, got {eval!r}")
+    records, curves, evals, runs_info = [], [], [], []
+    for rd in find_run_dirs(paths):
+        cut: list[str] = []
+        summary, rows, metrics, ev = _run_tables(rd, cut)
+        records += _score_records(rd, summary, rows, ev)
+        st = _run_status(summary)
+        for df, into in ((metrics, curves), (ev, evals)):
+            if df is not None:
+                df.insert(0, "run", rd)
+                into.append(df)
+        runs_info.append({"run": rd, "env": summary["env"], "algo": summary["algo"], "rows": len(rows),
+                          "env_steps": int((metrics if metrics is not None else ev)["env_steps"].max()),
+                          "curves": metrics is not None,
+                          "eval": ev is not None or "final_eval_return_det" in summary,
+                          "failed_rows": len(st["failed"]), **st, "failed": sorted(st["failed"]),
+                          "truncated": cut, "csv_gaps": dict(summary.get("csv_gaps") or {})})
+    scores = _scores_frame(records, eval)
+    return Results(scores, _tagged(curves, scores), _tagged(evals, scores), runs_info, eval)
 
 
 def frame_from_metrics(metrics: Mapping[str, Any], env: str, method: str, batch_size: int,
@@ -421,7 +432,7 @@ def resolve_reference(ref: Mapping[str, dict], scores) -> dict[str, dict]:
 
 
 @contextlib.contextmanager
-def _numpy_seed(seed: int | None) -> Iterator[None]:
+def numpy_seed(seed: int | None) -> Iterator[None]:
     """rliable's stratified bootstrap draws from numpy's global RNG: seed it for the duration
     and restore the caller's state afterwards."""
     if seed is None:
@@ -449,7 +460,7 @@ def aggregate(score_dict: Mapping[str, np.ndarray], reps: int = 2000, seed: int 
     ``interval[method]`` its ``[2, 4]`` lower/upper bounds. ``seed`` fixes numpy's global RNG
     (which rliable's bootstrap uses) for the call and restores it afterwards.
     """
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(dict(score_dict), _aggregate_func, reps=reps,
                                               confidence_interval_size=ci)
 
@@ -475,7 +486,7 @@ def probability_of_improvement(score_dict: Mapping[str, np.ndarray], baseline: s
              if m != baseline}
     if not pairs:
         return {}, {}
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(
             pairs, lambda x, y: np.array([rly_metrics.probability_of_improvement(x, y)]), reps=reps,
             confidence_interval_size=ci)
@@ -489,7 +500,7 @@ def performance_profiles(score_dict: Mapping[str, np.ndarray], taus: np.ndarray 
     if taus is None:
         top = max([1.0] + [float(np.max(s)) for s in score_dict.values()])
         taus = np.linspace(0.0, top, 81)
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         prof, cis = rly.create_performance_profile(dict(score_dict), taus, reps=reps)
     return taus, prof, cis
 
@@ -523,7 +534,7 @@ def env_table(scores, reps: int = 2000, seed: int | None = 0, ci: float = 0.95):
 
 
 def _iqm_ci(score_dict, reps, seed, ci):
-    with _numpy_seed(seed):
+    with numpy_seed(seed):
         return rly.get_interval_estimates(
             score_dict, lambda x: np.array([rly_metrics.aggregate_iqm(x)]), reps=reps,
             confidence_interval_size=ci)
@@ -597,7 +608,7 @@ def _figure_modules():
     return plt, sns, plot_utils
 
 
-def _plt():
+def pyplot():
     return _figure_modules()[0]
 
 
@@ -617,7 +628,7 @@ def method_styles(methods: Sequence[str]) -> dict[str, dict[str, Any]]:
     line style; algos take the next slot ``g``, colour ``g % 10`` and marker ``g % 7``, so the
     (colour, marker) pair repeats only after 70 slots; an algo with more variants than line
     styles continues in a new slot."""
-    cmap = _plt().get_cmap(PALETTE)
+    cmap = pyplot().get_cmap(PALETTE)
     groups: dict[str, list[str]] = {}
     for m in dict.fromkeys(methods):
         groups.setdefault(_method_group(m), []).append(m)
@@ -651,7 +662,7 @@ def _seed_counts(df, method: str = "method") -> list[int]:
     return df.drop_duplicates(["run", "row", method]).groupby(method).size().tolist()
 
 
-def _legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: float = 9) -> None:
+def legend_below(fig, entries: Mapping[str, Any], max_cols: int = 4, fontsize: float = 9) -> None:
     """Lay the panels out and put the legend in a block of its own below them: the figure grows
     by the block's height (the panels keep theirs), in as many columns as fit its width, widened
     to three columns where more than eight entries would stack in fewer, so the legend covers no
@@ -688,7 +699,7 @@ def smoothed(df, metric: str, window: int, x: str = "env_steps"):
     return df
 
 
-def _env_title(env: str) -> str:
+def env_title(env: str) -> str:
     """The env that ran (``EnvInfo.label``: Brax's ``humanoid`` is not ``Humanoid-v5``)."""
     return ENVS[env].label if env in ENVS else env
 
@@ -714,8 +725,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     smoothed over ``smooth`` points (``smoothed``). Several metrics: a row of panels per env;
     one metric: the envs wrapped into ``ncols`` columns. Each method has its own colour x line
     style x marker (``method_styles``); each panel's title says how many seeds it draws; the
-    legend sits in a block below the panels (``_legend_below``)."""
-    plt = _plt()
+    legend sits in a block below the panels (``legend_below``)."""
+    plt = pyplot()
     envs = _order_envs(df["env"])
     styles = method_styles(list(colors or {}) + list(df["method"]))
     for m, c in (colors or {}).items():
@@ -733,8 +744,8 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax, (env, metric) in zip(flat, panels):
         sub = df[df["env"] == env]
         seeds = seeds_text(_seed_counts(sub))
-        ax.set_title(f"{_env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
-                     else f"{_env_title(env)}, {seeds}", fontsize=10)
+        ax.set_title(f"{env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
+                     else f"{env_title(env)}, {seeds}", fontsize=10)
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
@@ -762,7 +773,7 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     for ax in flat:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             labels.setdefault(lab, h)
-    _legend_below(fig, {m: labels[m] for m in styles if m in labels})  # in the methods' order
+    legend_below(fig, {m: labels[m] for m in styles if m in labels})  # in the methods' order
     return fig
 
 
@@ -799,7 +810,7 @@ def plot_aggregates(point, interval, colors=None, seeds: str | None = None):
     row per method (a bar from the CI's low to its high end, a dot and tick at the estimate);
     four x ticks a panel and room between panels, so tick labels never meet. ``seeds``
     (``seeds_text``) goes into the title."""
-    plt = _plt()
+    plt = pyplot()
     methods = list(point)
     colors = colors or method_colors(methods)
     label_w = 0.09 * max(len(m) for m in methods) + 0.3  # inches: the method names on the left
@@ -831,7 +842,7 @@ def plot_profiles(taus, profiles, cis, colors=None, seeds: str | None = None):
     """Performance profiles (the fraction of runs with a normalised score above tau) with their
     95% bootstrap bands, one line per method in its own ``method_styles`` style, the legend in a
     block below the axes. ``seeds`` (``seeds_text``) goes into the title."""
-    plt = _plt()
+    plt = pyplot()
     methods = list(profiles)
     styles = method_styles(list(colors or {}) + methods)
     for m, c in (colors or {}).items():
@@ -852,7 +863,7 @@ def plot_profiles(taus, profiles, cis, colors=None, seeds: str | None = None):
     if seeds:
         ax.set_title(seeds, fontsize=10)
     handles, labels = ax.get_legend_handles_labels()
-    _legend_below(fig, dict(zip(labels, handles)))
+    legend_below(fig, dict(zip(labels, handles)))
     return fig
 
 
@@ -873,7 +884,7 @@ def plot_improvement(point, interval, seeds: str | None = None):
 def save_figure(fig, out_dir: str, name: str) -> list[str]:
     """Write ``name.png`` and ``name.svg`` under ``out_dir``; close the figure. No date in the
     SVG's metadata, so that the same data write the same files."""
-    plt = _plt()
+    plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     for ext in ("png", "svg"):
@@ -906,7 +917,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def _order_methods(methods: Sequence[str], baseline: str) -> list[str]:
+def order_methods(methods: Sequence[str], baseline: str) -> list[str]:
     methods = list(dict.fromkeys(methods))
     return sorted(methods, key=lambda m: (m.split(" ")[0] != baseline, m))
 
@@ -960,10 +971,10 @@ class Marks:
         for (env, m), (k, n, u) in self.failed.items():
             what = ("every row failed: not scored, shown as failed" if k == n else
                     f"{k} of {n} rows failed and are left out of every statistic")
-            out.append(f"{FAILED_MARK} {m} on {_env_title(env)}: {what} (NaN/Inf guard; first "
+            out.append(f"{FAILED_MARK} {m} on {env_title(env)}: {what} (NaN/Inf guard; first "
                        f"failure at update {u}).")
         for (env, m), lst in self.interrupted.items():
-            out.append(f"{INTERRUPTED_MARK} {m} on {_env_title(env)}: interrupted run, scored where "
+            out.append(f"{INTERRUPTED_MARK} {m} on {env_title(env)}: interrupted run, scored where "
                        f"it stopped ({'; '.join(lst)}); resume it with `python -m overlap_jax.train "
                        "resume=RUN_DIR`.")
         return out
@@ -1017,7 +1028,7 @@ def write_report(paths: Sequence[str], out: str, baseline: str = "ppo", eval: st
         raise ConfigError(f"cannot write to {out!r}: {e.strerror or e}") from None
     scores = res.scores
     envs = _order_envs(scores["env"])
-    methods = _order_methods(scores["method"], baseline)
+    methods = order_methods(scores["method"], baseline)
     marks = Marks.of(scores)
     notes: list[str] = []
     md = _intro_md(res, envs, methods, marks, eval, reps, seed, notes)
@@ -1109,7 +1120,7 @@ def _env_table_md(scores, envs, methods, marks: Marks, reps: int, seed: int) -> 
             v = f"**{v}**" if np.isclose(r["IQM"], best, rtol=1e-9, atol=0) else v
             ci_txt = f" [{_num(r['IQM lo'])}, {_num(r['IQM hi'])}]" if r["n"] > 1 else ""
             cells.append(f"{v}{ci_txt} ({int(r['n'])}){marks.cell(env, m)}")
-        rows.append([_env_title(env)] + cells)
+        rows.append([env_title(env)] + cells)
     for m in methods:
         v = [et.loc[(e, m), "IQM"] for e in envs if (e, m) in et.index]
         mean_iqm[m] = float(np.mean(v)) if len(v) == len(envs) else math.nan
@@ -1148,7 +1159,7 @@ def _aggregates_md(scores, ref, envs, methods, marks: Marks, baseline: str, reps
     md.append("Normalised score = (return − min) / (max − min), per environment, from "
               f"`{ref_name}`:\n")
     md.append(_md_table(["Environment", "min", "max", "min: source", "max: source"], [
-        [_env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
+        [env_title(e), _num(ref[e]["min"]), _num(ref[e]["max"]), ref[e]["min_source"],
          ref[e]["max_source"]] for e in ref_envs]) + "\n")
     point, interval = aggregate(mats, reps, seed)
     at = aggregate_table(point, interval)
