@@ -59,7 +59,8 @@ def test_old_run_directory_reads_back(case, tmp_path):
 ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl", "max_h2", "cg_damping",
                "env_workers",  # issue 24: the host-env bridge's worker processes
                "truncation", "vf_clip",  # issue 34: PureJaxRL's conventions as options
-               "distribution_mode", "num_levels", "start_level", "torso", "frame_pool"}  # issue 38: Procgen, CNNs
+               "distribution_mode", "num_levels", "start_level", "torso", "frame_pool",  # issue 38: Procgen, CNNs
+               "core", "core_size", "sequence_length"}  # issue 50: recurrent cores
 
 
 # ---- the derived sets and listings -------------------------------------------------------
@@ -84,7 +85,9 @@ def test_sweepable_sets_equal_the_old_hand_written_ones():
 
     assert sorted(own("static", "")) == sorted(OLD_SWEEP_STATIC + ("truncation", "env.distribution_mode",
                                                                    "env.num_levels", "env.start_level",
-                                                                   "network.torso", "network.frame_pool"))
+                                                                   "network.torso", "network.frame_pool",
+                                                                   "network.core", "network.core_size",
+                                                                   "sequence_length"))
     assert config.SWEEP_STATIC == tuple(own("static", "")) + tuple(
         k for r in registry.RULES for k in own("static", r))
     assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)

@@ -104,7 +104,7 @@ def test_minatar_frames_stay_uint8_in_the_rollout_buffer():
     assert cfg.static.normalize_obs and tr.torso == "small" and tr.normalize_obs is False
     state = tr.init(jax.random.PRNGKey(0), cfg.hyper)
     assert state.env_state.obs.dtype == jnp.uint8 and state.env_state.obs.shape == (2, 10, 10, 4)
-    _, traj, batch, _ = jax.jit(lambda st: tr.collect(st.params, st.obs_stats, st.env_state, st.key,
+    _, traj, batch, _, _ = jax.jit(lambda st: tr.collect(st.params, st.obs_stats, st.env_state, st.key,
                                                       cfg.hyper))(state)
     assert traj.obs.dtype == jnp.uint8 and traj.obs.shape == (8, 2, 10, 10, 4)
     assert traj.final_obs.dtype == jnp.uint8 and batch.obs.dtype == jnp.uint8

@@ -220,7 +220,7 @@ def test_tanh_sample_entropy_in_the_update_uses_the_rollout_noise():
     tr, hyper = Trainer(cfg.static), cfg.hyper.as_arrays()
     state = tr.init(jax.random.PRNGKey(0), hyper)
     _, k_roll, _ = jax.random.split(state.key, 3)
-    _, _, batch, _ = tr.collect(state.params, state.obs_stats, state.env_state, k_roll, hyper)
+    _, _, batch, _, _ = tr.collect(state.params, state.obs_stats, state.env_state, k_roll, hyper)
     _, metrics = jax.jit(tr.update)(state, hyper)
     std, u = np.asarray(batch.dist_params[1], np.float64), np.asarray(batch.action, np.float64)
     want = np.mean(np.sum(0.5 * np.log(2 * np.pi * np.e * std ** 2) + np.log(1 - np.tanh(u) ** 2), axis=-1))
@@ -270,7 +270,7 @@ def test_unroll_length_cuts_gae_into_independent_segments():
 
     L = 4
     tr, hyper, state, _ = _one_update(f"unroll_length={L}", "recompute_adv=true", "minibatches=2")
-    env_state, traj, batch, nxt = tr.collect(state.params, state.obs_stats, state.env_state,
+    env_state, traj, batch, nxt, _ = tr.collect(state.params, state.obs_stats, state.env_state,
                                              state.key, hyper)
     T, N = traj.reward.shape
     adv = np.asarray(batch.adv).reshape(T, N)
@@ -343,7 +343,7 @@ def test_truncation_terminate_ends_the_return_at_a_time_limit():
 
     for mode in ("bootstrap", "terminate"):
         tr, hyper, state = _init("env.episode_length=5", f"truncation={mode}")
-        _, traj, batch, nxt = tr.collect(state.params, state.obs_stats, state.env_state, state.key, hyper)
+        _, traj, batch, nxt, _ = tr.collect(state.params, state.obs_stats, state.env_state, state.key, hyper)
         assert bool(traj.truncated.any())
         ends = traj.terminated | traj.truncated
         term = ends if mode == "terminate" else traj.terminated
