@@ -32,6 +32,9 @@
 # CPU the same CNN's gradient costs 4.6x more at 2 rows than at 1 (experiments/conv_bench.py). Next
 # call, before any training: bash -c 'source experiments/gpu_env.sh && python3 experiments/conv_bench.py'
 # (carry [".whl"]; a minute or two): if `patches` beats `lax` there, Conv's GPU default changes.
+# Measured 2026-12-24 (H200, conv_bench.py, BENCHMARKS.md): it is the grouped convolutions' backward
+# pass: 3 vmapped rows' gradient 700 ms against 50 ms mapped (lax.map) and 17 ms for one row;
+# update_rows=auto now maps SGD's gradients for CNNs on a GPU. Next call: this script as it is.
 # Carry limit: the wheels (57 MB without arch) plus the checkout (the committed tree ~17 MB) is
 # over 64 MiB; that call ran from a checkout with results/ moved aside (nothing here reads it).
 #

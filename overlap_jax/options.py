@@ -348,6 +348,11 @@ class Static:
     sequence_length: int = opt(0, "recurrent core: steps per training sequence (divides num_steps), each "
                                "re-run from the core's state stored at its start; minibatches are whole "
                                "sequences", sweep=True, allowed=Range(0), hint="0: the whole rollout")
+    update_rows: str = opt("auto", "how the SGD update's gradients run over the program's vmapped rows: "
+                           "vmap (one batched computation) | map (one row after another: per-row CNN "
+                           "kernels stay ordinary convolutions, not grouped ones) | auto (map where a "
+                           "network has a CNN torso on a GPU, else vmap; BENCHMARKS.md has the times)",
+                           allowed=("auto", "vmap", "map"))
     normalize_obs: bool = opt(True, "running mean/std normalisation of vector observations (image "
                               "frames never: they are scaled in the network)", sweep=True, compat=REQUIRED)
     # "after": the update trains on the rollout's normalisation; "before": the statistics

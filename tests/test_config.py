@@ -60,7 +60,8 @@ ADDED_SINCE = {"cg_iters", "line_search_steps", "beta_min", "beta_max", "max_kl"
                "env_workers",  # issue 24: the host-env bridge's worker processes
                "truncation", "vf_clip",  # issue 34: PureJaxRL's conventions as options
                "distribution_mode", "num_levels", "start_level", "torso", "frame_pool",  # issue 38: Procgen, CNNs
-               "core", "core_size", "sequence_length"}  # issue 50: recurrent cores
+               "core", "core_size", "sequence_length",  # issue 50: recurrent cores
+               "update_rows"}  # issue 48: SGD gradients mapped over the rows
 
 
 # ---- the derived sets and listings -------------------------------------------------------

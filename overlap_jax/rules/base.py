@@ -79,6 +79,16 @@ class Model:
     def value(self, params, obs: Array) -> Array:
         return self.critic.apply(params["critic"], obs)
 
+    @property
+    def rows_mapped(self) -> bool:
+        """Whether SGD maps its gradients over the rows (``update_rows``; ``auto``: a CNN torso on a
+        GPU, where vmapped per-row kernels make slow grouped convolutions: ``overlap_jax.rowmap``)."""
+        mode = self.static.update_rows
+        if mode == "auto":
+            cnn = self.actor.torso != "mlp" or self.critic.torso != "mlp"
+            return cnn and jax.default_backend() == "gpu"
+        return mode == "map"
+
     # ---- any policy, on a rule's data: a Batch's steps, flat ------------------------------------
 
     def policy(self, actor_params, data: "Batch") -> Any:

@@ -229,7 +229,8 @@ class NaturalStep(Rule):
             return vl, (vl,)
 
         critic_params, opt_state, (vl, _) = adam_steps(self.static, loss, critic_params, opt_state,
-                                                       batch, hyper, lr, key)
+                                                       batch, hyper, lr, key,
+                                                       rows_mapped=self.model.rows_mapped)
         return critic_params, opt_state, jnp.mean(vl)
 
 

@@ -14,6 +14,7 @@ import optax
 
 from overlap_jax import gae, optim
 from overlap_jax.options import Hyper
+from overlap_jax.rowmap import rowwise
 from overlap_jax.rules import registry
 from overlap_jax.rules.base import Batch, Rule, RuleMetrics, Segments
 from overlap_jax.rules.losses import policy_terms, shuffled_epochs, value_loss
@@ -29,12 +30,16 @@ def optimizer(hyper: Hyper) -> optax.GradientTransformation:
                        optim.scale_by_adam(eps=hyper.adam_eps))
 
 
-def adam_steps(static, loss, params, opt_state, data, hyper: Hyper, lr: Array, key: Array):
+def adam_steps(static, loss, params, opt_state, data, hyper: Hyper, lr: Array, key: Array,
+               rows_mapped: bool = False):
     """``epochs`` passes of shuffled minibatches of ``data``, each one step of ``optimizer``
     on ``loss(params, mb) -> (total, aux)``: ``(params, opt_state, outs)`` with ``outs`` each
-    step's ``aux + (|gradient|,)`` stacked [epochs, minibatches]."""
+    step's ``aux + (|gradient|,)`` stacked [epochs, minibatches]. ``rows_mapped``: the gradient
+    runs one row after another under the program's vmap (``Model.rows_mapped``)."""
     opt = optimizer(hyper)
     grad_fn = jax.value_and_grad(loss, has_aux=True)
+    if rows_mapped:
+        grad_fn = rowwise(grad_fn)
 
     def minibatch(carry, mb):
         params, opt_state = carry
@@ -94,7 +99,8 @@ class MinibatchSGD(Rule):
         """``epochs`` passes of shuffled minibatches over ``batch``'s leading axis (transitions,
         whole sequences for a recurrent core's batch, whole segments for ``Segments``)."""
         params, opt_state, aux = adam_steps(self.static, lambda p, mb: self.loss(p, mb, hyper, beta),
-                                            params, opt_state, batch, hyper, lr, key)
+                                            params, opt_state, batch, hyper, lr, key,
+                                            rows_mapped=self.model.rows_mapped)
         return params, opt_state, RuleMetrics(*jax.tree.map(jnp.mean, aux))
 
 
