@@ -350,8 +350,8 @@ class Static:
                                "sequences", sweep=True, allowed=Range(0), hint="0: the whole rollout")
     update_rows: str = opt("auto", "how the SGD update's gradients run over the program's vmapped rows: "
                            "vmap (one batched computation) | map (one row after another: per-row CNN "
-                           "kernels stay ordinary convolutions, not grouped ones) | auto (map where a "
-                           "network has a CNN torso on a GPU, else vmap; BENCHMARKS.md has the times)",
+                           "kernels stay ordinary convolutions, not grouped ones) | auto (map for the "
+                           "impala torso on a GPU, else vmap; BENCHMARKS.md has the times)",
                            allowed=("auto", "vmap", "map"))
     normalize_obs: bool = opt(True, "running mean/std normalisation of vector observations (image "
                               "frames never: they are scaled in the network)", sweep=True, compat=REQUIRED)

@@ -1,6 +1,6 @@
 """``update_rows``: SGD's gradients mapped over the vmapped rows (``overlap_jax.rowmap``) give what
-the vmapped gradients give, keep every convolution ungrouped, and ``auto`` picks them for CNNs
-on a GPU only."""
+the vmapped gradients give, keep every convolution ungrouped, and ``auto`` picks them for the
+IMPALA CNN on a GPU only."""
 
 from __future__ import annotations
 
@@ -97,9 +97,12 @@ def test_an_update_with_mapped_rows_equals_the_vmapped_one(algo):
                            np.asarray(jax.tree.leaves(out["map"])[0][1]))  # the rows differ
 
 
-def test_auto_maps_a_cnn_on_a_gpu_only(monkeypatch):
-    assert not Trainer(load(*MINATAR).static).model.rows_mapped  # the CPU
+def test_auto_maps_the_impala_cnn_on_a_gpu_only(monkeypatch):
+    impala = (*MINATAR, "network.torso=impala")
+    assert not Trainer(load(*impala).static).model.rows_mapped  # the CPU
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
-    assert Trainer(load(*MINATAR).static).model.rows_mapped
+    assert Trainer(load(*impala).static).model.rows_mapped
+    assert not Trainer(load(*impala, "update_rows=vmap").static).model.rows_mapped
+    assert not Trainer(load(*MINATAR).static).model.rows_mapped  # the small CNN: faster vmapped
+    assert Trainer(load(*MINATAR, "update_rows=map").static).model.rows_mapped
     assert not Trainer(load("env=cartpole").static).model.rows_mapped  # an MLP
-    assert not Trainer(load(*MINATAR, "update_rows=vmap").static).model.rows_mapped

@@ -46,7 +46,7 @@ obs_norm_update: after  # after: train on the rollout's normalisation | before: 
 unroll_length: 0      # GAE segment length (0: the whole rollout; brax: 10)
 recompute_adv: false  # true: GAE per minibatch with the current critic over whole segments (brax)
 sequence_length: 0    # recurrent core: steps per training sequence (divides num_steps; 0 = the whole rollout)
-update_rows: auto     # SGD gradients over the vmapped rows: vmap | map (one row after another: ungrouped convs) | auto (map for a CNN on a GPU)
+update_rows: auto     # SGD gradients over the vmapped rows: vmap | map (one row after another: ungrouped convs) | auto (map for the impala CNN on a GPU)
 truncation: bootstrap # truncated episodes in GAE: bootstrap from V(final obs) | terminate (as PureJaxRL)
 entropy: gaussian     # entropy bonus: gaussian (exact, pre-squash) | tanh_sample (of tanh(u), one sample: brax)
 anneal_lr: true       # linear decay of lr to 0 over the run

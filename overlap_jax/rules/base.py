@@ -81,12 +81,12 @@ class Model:
 
     @property
     def rows_mapped(self) -> bool:
-        """Whether SGD maps its gradients over the rows (``update_rows``; ``auto``: a CNN torso on a
-        GPU, where vmapped per-row kernels make slow grouped convolutions: ``overlap_jax.rowmap``)."""
+        """Whether SGD maps its gradients over the rows (``update_rows``; ``auto``: the IMPALA torso
+        on a GPU, where vmapped per-row kernels make slow grouped convolutions: ``overlap_jax.rowmap``;
+        MinAtar's small CNN trained faster vmapped, the nature CNN is not measured)."""
         mode = self.static.update_rows
         if mode == "auto":
-            cnn = self.actor.torso != "mlp" or self.critic.torso != "mlp"
-            return cnn and jax.default_backend() == "gpu"
+            return "impala" in (self.actor.torso, self.critic.torso) and jax.default_backend() == "gpu"
         return mode == "map"
 
     # ---- any policy, on a rule's data: a Batch's steps, flat ------------------------------------
