@@ -547,7 +547,9 @@ def check_call_limit(suite: Suite, jobs: Sequence[EnvJob], limit_s: float, margi
 def describe(suite: Suite, jobs: Sequence[EnvJob]) -> str:
     """The plan as text: per env its rows, steps and status, and the wall time estimated from
     a measured throughput where the suite has one."""
-    lines = [f"{suite.title}: {len(jobs)} env(s), one program each ({suite.platform})"]
+    envs = len({j.env for j in jobs})
+    shape = "one program each" if envs == len(jobs) else f"{len(jobs)} programs"
+    lines = [f"{suite.title}: {envs} env(s), {shape} ({suite.platform})"]
     for j in jobs:
         total = j.rows * j.steps
         est = ""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 
 import numpy as np
 import pandas as pd
@@ -29,6 +30,11 @@ def test_dry_run_prints_every_suites_plan(capsys, tmp_path):
     for env in paper.MUJOCO.envs:
         assert f"  {env}: 4 algos x 9 seeds = 36 rows x 10,000,000 steps = 360,000,000 env steps [new]" in out
     assert "sweep.algo=[ppo,trpo_kl,btrpo,bppo]" in out
+    assert out.startswith("MuJoCo (Brax, MJX backend): 6 env(s), one program each (gpu)")
+    # the committed results hold envs split in two programs each: more programs than envs
+    assert paper.main(["mujoco", "--dry-run"]) == 0
+    head = re.match(r"MuJoCo \(Brax, MJX backend\): 6 env\(s\), (\d+) programs \(gpu\)", capsys.readouterr().out)
+    assert head and int(head.group(1)) > 6
     assert paper.main(["classic", "--dry-run", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "cartpole: 12 algos x 2 entropies x 16 seeds = 384 rows x 40,960 steps" in out
