@@ -11,7 +11,7 @@
 
 Each (algo, batch size) is one compiled program (batch size changes shapes: num_envs = batch /
 the env's num_steps); inside it, the grid value x lr x seeds are rows of one vmapped sweep
-(``overlap_jax.sweep``), sharded over all local devices. Every other setting is the env's YAML
+(``overlap_jax.run.sweep``), sharded over all local devices. Every other setting is the env's YAML
 (``overlap_jax/conf/env/*.yaml``; the paper's appendix gives none for the ablation).
 
 Writes ``--out`` (default ``results/ablation/<env id>``): ``tables.md`` (the paper's layout, its
@@ -43,9 +43,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, ROOT)
 
-from overlap_jax import config as config_lib  # noqa: E402
-from overlap_jax import runs  # noqa: E402
-from overlap_jax.config import ConfigError  # noqa: E402
+from overlap_jax.run import config as config_lib  # noqa: E402
+from overlap_jax.run import runs  # noqa: E402
+from overlap_jax.run.config import ConfigError  # noqa: E402
 from overlap_jax.envs import ENVS, resolve  # noqa: E402
 
 ALGO_NAMES = {"bppo": "BPPO", "ppo": "PPO", "btrpo": "BTRPO", "trpo_kl": "TRPO-KL"}
@@ -150,7 +150,7 @@ def plan(args, env: str) -> list[tuple[Table, str, int, config_lib.Config]]:
 
 def train_program(cfg: config_lib.Config, run_dir: str, log) -> dict[str, Any]:
     """Train one program into ``run_dir``, or read its summary if it finished before."""
-    from overlap_jax import train
+    from overlap_jax.run import train
 
     if os.path.exists(os.path.join(run_dir, "summary.json")):
         log(f"  done before: {run_dir}")

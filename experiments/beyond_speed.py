@@ -23,7 +23,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from overlap_jax import runs  # noqa: E402
+from overlap_jax.run import runs  # noqa: E402
 
 
 def rows_of(run_dir: str, threshold: float, window: int = 10) -> list[dict]:

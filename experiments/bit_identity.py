@@ -18,8 +18,8 @@ import sys
 import jax
 import numpy as np
 
-from overlap_jax import config, rows
-from overlap_jax.trainer import make_train
+from overlap_jax.run import config, rows
+from overlap_jax.core.trainer import make_train
 
 TINY = ["total_steps=2048", "num_envs=4", "num_steps=64", "epochs=2", "minibatches=2",
         "network.policy_hidden=[16]", "network.value_hidden=[16]", "eval_every=4", "eval_episodes=2",

@@ -29,8 +29,8 @@ def compile_times(env: str, overrides: list[str] = ()) -> dict[str, float]:
     import jax
     import jax.numpy as jnp
 
-    from overlap_jax import config, devices, program
-    from overlap_jax.trainer import seed_keys
+    from overlap_jax.run import config, devices, program
+    from overlap_jax.core.trainer import seed_keys
 
     cfg = config.load([f"env={env}", *DEFAULTS, *overrides])
     cli = program.Program(cfg.static, 1, devices.row_mesh())  # the CLI's init, chunk (snapshots), evaluation
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
-    from overlap_jax import runs
+    from overlap_jax.run import runs
 
     try:
         times = compile_times(a.env, a.set)

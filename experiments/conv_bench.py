@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from overlap_jax.networks import ImpalaCNN  # noqa: E402
+from overlap_jax.core.networks import ImpalaCNN  # noqa: E402
 
 
 def programs(impl: str, rows: int, batch: int, frames: int, side: int = 64):

@@ -11,7 +11,7 @@
 source experiments/gpu_env.sh
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 env=${ENV:-humanoid}; dir=/tmp/algo_rows_$env; mkdir -p $dir
-batch=$(python3 -c "from overlap_jax import config; print(config.load(['env=$env']).static.batch_size)")
+batch=$(python3 -c "from overlap_jax.run import config; print(config.load(['env=$env']).static.batch_size)")
 steps=$(( batch * ${UPDATES:-4} ))
 common="env=$env seeds=9 total_steps=$steps updates_per_chunk=1 eval_every=0 progress=false checkpoint_every=1000000"
 one() {  # name, overrides...

@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="also the ceiling's program (bench's env stepping at the same batch)")
     p.add_argument("--out", help="write the summary here (JSON)")
     a = p.parse_args(argv)
-    from overlap_jax import bench
+    from overlap_jax.tools import bench
 
     cfg = bench.load_config(a.env, ["eval_every=0", *a.set])
     update = bench.prepare_ours(cfg, 1, "ppo")

@@ -30,7 +30,7 @@ import gymnasium as gym
 import jax
 import numpy as np
 
-from overlap_jax import config, train
+from overlap_jax.run import config, train
 from overlap_jax.envs import env_info, gymnasium as gym_source, make_vec_env
 
 

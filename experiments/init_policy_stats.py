@@ -22,8 +22,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from overlap_jax import config, networks  # noqa: E402
-from overlap_jax.trainer import Trainer  # noqa: E402
+from overlap_jax.run import config  # noqa: E402
+from overlap_jax.core import networks
+from overlap_jax.core.trainer import Trainer  # noqa: E402
 
 
 def init_stats(env: str, seeds: int = 5, n_obs: int = 4096) -> dict[str, dict[str, float]]:

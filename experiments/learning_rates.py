@@ -33,7 +33,7 @@ for p in (ROOT, os.path.join(ROOT, "tests")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from overlap_jax.rules import losses  # noqa: E402
+from overlap_jax.core.rules import losses  # noqa: E402
 
 import learning  # noqa: E402  (tests/learning.py)
 

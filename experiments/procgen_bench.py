@@ -27,9 +27,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from overlap_jax import config  # noqa: E402
+from overlap_jax.run import config  # noqa: E402
 from overlap_jax.envs import make_vec_env, procgen  # noqa: E402
-from overlap_jax.trainer import Trainer  # noqa: E402
+from overlap_jax.core.trainer import Trainer  # noqa: E402
 
 
 def bare(game: str, n: int, steps: int) -> float:

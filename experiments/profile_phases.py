@@ -35,8 +35,9 @@ import jax.numpy as jnp
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from overlap_jax import bench, config  # noqa: E402
-from overlap_jax.trainer import Trainer, seed_keys  # noqa: E402
+from overlap_jax.tools import bench  # noqa: E402
+from overlap_jax.run import config
+from overlap_jax.core.trainer import Trainer, seed_keys  # noqa: E402
 
 
 def _programs(cfg: config.Config, seeds: list[int], phases: set[str]) -> tuple[dict, dict]:

@@ -30,7 +30,7 @@ import jax
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from overlap_jax import bench  # noqa: E402
+from overlap_jax.tools import bench  # noqa: E402
 
 PHASES = ("collect", "prepare", "sgd", "diagnose", "bookkeeping")
 

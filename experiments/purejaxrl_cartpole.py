@@ -41,7 +41,7 @@ if ROOT not in sys.path:
 import jax  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from overlap_jax import config, loggers, train  # noqa: E402
+from overlap_jax.run import config, loggers, train  # noqa: E402
 
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 import learning  # noqa: E402  (tests/learning.py: the score of a seed)

@@ -28,7 +28,7 @@ size is its carry's (what flax 0.7's did; the cell's computation is flax's own) 
 flax's orthogonal initialiser (LAPACK's QR) vmapped over 32 seeds hangs there (``networks.
 orthogonal``'s docstring; seen here: ``ppo_rnn.py``'s init at 32 seeds made no progress in 5 min
 at 5% CPU, at 2 seeds it ran), so ``ppo_rnn.py``'s ``orthogonal`` and its GRU's recurrent
-initialiser are ``overlap_jax.networks.orthogonal`` (Gram-Schmidt: orthogonal matrices of the
+initialiser are ``overlap_jax.core.networks.orthogonal`` (Gram-Schmidt: orthogonal matrices of the
 same law, other draws, the same gains).
 """
 
@@ -68,7 +68,7 @@ def adapt(module) -> None:
     import flax.linen as nn
     import jax.numpy as jnp
 
-    from overlap_jax.networks import orthogonal
+    from overlap_jax.core.networks import orthogonal
 
     class GRUCell(nn.GRUCell):  # its __call__ reads the size from the carry; features is unused there
         features: int = 0
@@ -96,8 +96,8 @@ def speed(a: argparse.Namespace, rounds: int) -> None:
     """Compile and execution seconds of both programs, ``rounds`` times, alternating the order."""
     import jax
 
-    from overlap_jax import config, rows
-    from overlap_jax.trainer import make_train
+    from overlap_jax.run import config, rows
+    from overlap_jax.core.trainer import make_train
 
     module = pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn")
     adapt(module)

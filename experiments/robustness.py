@@ -55,10 +55,11 @@ if ROOT not in sys.path:  # run as a script from anywhere
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from overlap_jax import config as config_lib  # noqa: E402
-from overlap_jax import paper, report, runs  # noqa: E402
-from overlap_jax.config import ConfigError  # noqa: E402
-from overlap_jax.stats import iqm  # noqa: E402
+from overlap_jax.run import config as config_lib  # noqa: E402
+from overlap_jax.tools import paper, report  # noqa: E402
+from overlap_jax.run import runs
+from overlap_jax.run.config import ConfigError  # noqa: E402
+from overlap_jax.run.stats import iqm  # noqa: E402
 
 SGD_ALGOS = ("ppo", "bppo", "btrpo", "trpo_kl")
 LRS = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)

@@ -19,9 +19,10 @@ import numpy as np
 import pandas as pd
 
 import robustness as rob
-from overlap_jax import config as config_lib
-from overlap_jax import report, runs
+from overlap_jax.run import config as config_lib
+from overlap_jax.tools import report
 
+from overlap_jax.run import runs
 OVERLAP, BASELINES = ("bppo", "btrpo"), ("ppo", "trpo_kl")
 PRACTICAL = 0.02  # IQMs closer than this fraction of the env's scale (best - random) are equal in practice
 NAME = {"ppo": "PPO", "bppo": "BPPO", "btrpo": "BTRPO", "trpo_kl": "TRPO-KL", "trpo": "TRPO"}
@@ -422,7 +423,7 @@ def mechanism(s: Study) -> list[str]:
             f"{num(c3['ppo']['ratio_max_peak_med'])}; MountainCarContinuous at 1e-2: KL {kl(m2['bppo'])} against "
             f"{kl(m2['ppo'])}, p99 of r {num(m2['bppo']['ratio_p99_med'])} against {num(m2['ppo']['ratio_p99_med'])}.",
             f"- The cause is the clip itself, not a fault. BPPO clips q = sqrt(r) to [1 - {eps:g}, 1 + {eps:g}] "
-            "(overlap_jax/surrogates.py, `sqrt_clip_term`), so r is clipped only outside "
+            "(overlap_jax/core/surrogates.py, `sqrt_clip_term`), so r is clipped only outside "
             f"[{num((1 - eps) ** 2)}, {num((1 + eps) ** 2)}]: a wider band than PPO's [{num(1 - eps)}, "
             f"{num(1 + eps)}] at the same epsilon. At the YAMLs' clip_eps {eps:g}, \"BPPO bounds r\" means a "
             "looser bound, not a tighter one.",

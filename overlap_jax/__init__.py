@@ -1,8 +1,11 @@
 """overlap_jax: on-policy policy optimisation with overlap-geometry trust regions in JAX.
 
-Modules: ``surrogates`` (the SPEC section 2 family), ``divergences`` (section 3), ``networks``,
-``envs``, ``rollout``, ``gae``, ``trainer`` (``make_train``), ``config`` (``load``), ``runs``,
-and the CLI ``python -m overlap_jax.train``.
+Sub-packages (docs/layout.md; imports go one way, tools -> run -> core -> envs): ``core`` (what
+runs inside the compiled program: ``surrogates``, ``divergences``, ``networks``, ``rollout``,
+``gae``, ``trainer`` with ``make_train``, ``rules``), ``envs`` (the env sources), ``run`` (host
+side: ``config`` with ``load``, ``runs``, the program builder, the host loop) and ``tools``
+(report, paper, bench, parity, evaluate). The commands are ``python -m overlap_jax.train`` and
+its siblings, thin modules at the top level.
 """
 
 import os as _os

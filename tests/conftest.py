@@ -64,7 +64,7 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 import overlap_jax  # noqa: E402,F401  (sets the XLA:CPU flag before JAX initialises)
-from overlap_jax import config  # noqa: E402
+from overlap_jax.run import config  # noqa: E402
 
 if _CACHE_DIR is not None:  # in case jax was imported before this file: the same, set directly
     jax.config.update("jax_compilation_cache_dir", _CACHE_DIR)
@@ -117,7 +117,7 @@ def cartpole_run(tmp_path_factory) -> tuple[str, dict]:
     """``(run_dir, summary)`` of one uninterrupted ``CARTPOLE_TINY`` run (bppo, seeds 0 and 1),
     read by the checkpoint, resume, evaluate, render, sweep and report tests. Read-only: a test
     that changes a run directory works on a copy."""
-    from overlap_jax import runs, train
+    from overlap_jax.run import runs, train
 
     d = str(tmp_path_factory.mktemp("cartpole_run") / "run")
     cfg = config.load(CARTPOLE_TINY + [f"run_dir={d}"])

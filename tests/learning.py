@@ -26,8 +26,8 @@ import jax
 import numpy as np
 from scipy import stats
 
-from overlap_jax import config, loggers, rows, train
-from overlap_jax.trainer import make_train
+from overlap_jax.run import config, loggers, rows, train
+from overlap_jax.core.trainer import make_train
 
 WINDOW = 10  # updates whose finished episodes make a seed's score
 

@@ -20,8 +20,10 @@ import numpy as np
 import pytest
 import yaml
 
-from overlap_jax import config, report, rows as rows_lib, runs, surrogates, train
-from overlap_jax.config import ConfigError
+from overlap_jax.run import config, rows as rows_lib, runs, train
+from overlap_jax.tools import report
+from overlap_jax.core import surrogates
+from overlap_jax.run.config import ConfigError
 
 from conftest import CARTPOLE_TINY
 from helpers import assert_close, assert_leaf_close

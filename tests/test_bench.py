@@ -19,8 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import bench, networks
+from overlap_jax.tools import bench
 
+from overlap_jax.core import networks
 import conftest
 from conftest import experiment, load
 
@@ -210,7 +211,7 @@ def test_cli_args_and_override_guard():
 
 
 def test_parity_schedule_and_compare():
-    from overlap_jax import parity
+    from overlap_jax.tools import parity
 
     cfg = load("env=cartpole", "num_envs=4", "num_steps=16")  # batch 64
     assert parity.schedule(cfg, 1000, 3) == (6, 18)  # ceil(1000 / 192) = 6 updates per block
@@ -227,7 +228,7 @@ def test_parity_schedule_and_compare():
 def test_parity_block_means_skip_missing_entries():
     """[seeds, updates] -> [evals][seeds] block means; NaN (no episode ended) left out, an
     all-NaN block stays NaN."""
-    from overlap_jax import parity
+    from overlap_jax.tools import parity
 
     x = np.array([[1.0, 2.0, np.nan, 4.0, np.nan, np.nan], [0.0, 0.0, 0.0, np.nan, np.nan, np.nan]])
     got = np.array(parity._block_means(x, 3))
@@ -235,7 +236,7 @@ def test_parity_block_means_skip_missing_entries():
 
 
 def test_parity_refuses_non_brax_env_before_compiling(capsys):
-    from overlap_jax import parity
+    from overlap_jax.tools import parity
 
     assert parity.main(["--env", "cartpole", "--steps", "1000"]) == 2
     err = capsys.readouterr().err.strip()
@@ -246,7 +247,7 @@ def test_parity_refuses_non_brax_env_before_compiling(capsys):
 def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
     """Brax PPO and ours on inverted_pendulum (spring), 2 evaluations, 1 seed each: both evaluate at
     the same env steps, with finite returns on the env's scale (1 per step alive)."""
-    from overlap_jax import parity
+    from overlap_jax.tools import parity
 
     out = tmp_path / "parity.json"
     argv = ["--env", "inverted_pendulum", "--steps", "384", "--seeds", "1", "--evals", "2",
@@ -273,7 +274,7 @@ def test_parity_tiny_runs_both_on_equal_steps(tmp_path, capsys):
 def test_parity_merge_joins_brax_seeds_and_one_of_ours(tmp_path, capsys):
     """Brax seeds run as separate processes (--skip-ours --first-seed k) merge with one run of
     ours into the same table and Welch test as one run of both; mismatches refuse in one line."""
-    from overlap_jax import parity
+    from overlap_jax.tools import parity
 
     base = {"env": "humanoid", "evals": 2, "eval_episodes": 8, "algo": "ppo", "seeds": 2}
     brax = lambda rets: {"steps": [10, 20], "returns": rets, "seeds_done": len(rets[0]),  # noqa: E731
@@ -459,7 +460,7 @@ def test_bench_times_the_clis_compiled_program(tmp_path):
     (``program.build`` returns one Program per configuration, which keeps its compiled programs
     per row count), so a training run after the benchmark compiles nothing, and its first chunk
     gives the benchmark's numbers (same executable, same inputs)."""
-    from overlap_jax import program, runs, train
+    from overlap_jax.run import program, runs, train
 
     cfg = load(*CARTPOLE, "algo=ppo", "seeds=2", "updates_per_chunk=4", "eval_every=0")
     prep = bench.prepare_ours(cfg, 2, chunk=4)

@@ -23,8 +23,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from overlap_jax import checkpoint, config, hostloop, program, resume, runs, train
-from overlap_jax.trainer import METRIC_NAMES
+from overlap_jax.run import checkpoint, config, hostloop, program, resume, runs, train
+from overlap_jax.core.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY as TINY, TINY_NET
 from helpers import assert_frames_match
@@ -171,7 +171,7 @@ def guarded():
     """Eight seeds through the CLI's own 8-row programs (program.build: the ones test_sweep's
     grid and the NaN sweep below run, so compiled once): 4 good updates, then 4 updates where seed
     1 alone has lr=1e30 (per-row Hyper), against the same 4 updates with every lr good."""
-    from overlap_jax import devices, rows as rows_lib
+    from overlap_jax.run import devices, rows as rows_lib
 
     cfg = config.load(TINY + ["seeds=8"])
     mesh = devices.row_mesh()
@@ -423,7 +423,7 @@ def test_existing_run_dir_and_overwrite(full, tmp_path, capsys):
 def test_evaluate_and_render_cartpole(full, tmp_path, capsys):
     from PIL import Image
 
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = _copy(full, tmp_path)
     lines = []
@@ -453,7 +453,7 @@ def test_evaluate_and_render_cartpole(full, tmp_path, capsys):
     (["render=true", "render_seed=5"], "render_seed=5 is not a seed row"),
 ])
 def test_evaluate_bad_input_one_line(full, capsys, argv, fragment):
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     rc = evaluate.main([full[0], *argv], log=lambda *_: None)
     err = capsys.readouterr().err.strip()
@@ -469,7 +469,7 @@ def test_brax_train_checkpoint_evaluate_render(tmp_path):
     first imported (training does not render, so it runs here)."""
     from PIL import Image
 
-    from overlap_jax.evaluate import osmesa_available
+    from overlap_jax.tools.evaluate import osmesa_available
 
     d = str(tmp_path / "ip")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
@@ -513,7 +513,7 @@ def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
     equal the plain run -- the same episodes and counters exactly, every other metric to float32
     rounding (an 8-row and a 2-row program: helpers.py) -- and the summary's mean leaves the
     failed rows out. evaluate lists every row with its lr. (8 rows: test_sweep's grid program.)"""
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = str(tmp_path / "nan_sweep")
     assert train.main(TINY + [f"run_dir={d}", "sweep.lr=[1e-3,1e30]", "sweep.clip_eps=[0.2,0.3]"]) == 0
@@ -546,8 +546,8 @@ def test_sweep_nonfinite_row_reported_others_unchanged(full, tmp_path, capsys):
 def spans():
     """seeds=4 with a memory limit that fits two rows per device: two spans of two rows, each
     trained by the very 2-row program of the plain TINY run."""
-    from overlap_jax import devices, memory
-    from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES
+    from overlap_jax.run import devices, memory
+    from overlap_jax.core.trainer import EVAL_NAMES, METRIC_NAMES
 
     cfg = config.load(TINY)
     per_row = memory.estimate_row_bytes(program.build(cfg.static, 4, devices.row_mesh()).trainer,
@@ -624,7 +624,7 @@ def test_static_sweep_stop_and_resume(tmp_path):
     from RUN_DIR: program 0 from its checkpoint, program 1 from the start; both end identical
     to the uninterrupted sweep (the same compiled programs: exact by construction). evaluate on
     RUN_DIR evaluates each program."""
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     argv = TINY + ["sweep.num_steps=[16,8]"]
     ref = tmp_path / "ref"

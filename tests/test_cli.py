@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import train
-from overlap_jax.trainer import METRIC_NAMES
+from overlap_jax.run import train
+from overlap_jax.core.trainer import METRIC_NAMES
 
 from conftest import TINY_NET
 from helpers import assert_metrics_match
@@ -150,8 +150,8 @@ def test_tiny_run_writes_run_directory(tmp_path):
     # those of make_train's in-program evaluation
     import jax
 
-    from overlap_jax import config
-    from overlap_jax.trainer import make_train, seed_keys
+    from overlap_jax.run import config
+    from overlap_jax.core.trainer import make_train, seed_keys
 
     c = config.load(["total_steps=2048", "seeds=2", "seed=3", "algo=ppo_js", "beta=0.5", "num_envs=4",
                      "num_steps=128", "eval_every=3", "eval_episodes=2", *TINY_NET])
@@ -166,7 +166,7 @@ def test_tiny_run_writes_run_directory(tmp_path):
 
 
 def test_env_aliases_resolve():
-    from overlap_jax import config
+    from overlap_jax.run import config
 
     assert config.load(["env=CartPole-v1"]).static.env == "cartpole"
     assert config.load(["env=FrozenLake-v1", "algo=ppo"]).static.env == "frozen_lake"
@@ -178,7 +178,7 @@ def test_the_commit_recorded_is_read_when_the_program_starts(monkeypatch):
     OVERLAP_JAX_COMMIT (a copy without .git) names it instead."""
     import subprocess
 
-    from overlap_jax import runs
+    from overlap_jax.run import runs
 
     runs._commit.cache_clear()
     monkeypatch.delenv("OVERLAP_JAX_COMMIT", raising=False)

@@ -1,7 +1,7 @@
 """Options declared once (issue 22, item 4): every option's type, default, allowed values,
 static/traced/host, sweepability, back-compat default and help come from one declaration (the
-program's in ``overlap_jax/options.py``, an update rule's in its module, the host's in
-``overlap_jax/config.py``); validation, ``from_dict``, ``to_dict``, the sweepable sets and the
+program's in ``overlap_jax/core/options.py``, an update rule's in its module, the host's in
+``overlap_jax/run/config.py``); validation, ``from_dict``, ``to_dict``, the sweepable sets and the
 ``--help`` listing are derived from them. Old run directories still load."""
 
 from __future__ import annotations
@@ -13,8 +13,9 @@ import os
 import pytest
 import yaml
 
-from overlap_jax import config, options, resume, sweep
-from overlap_jax.rules import registry
+from overlap_jax.run import config, resume, sweep
+from overlap_jax.core import options
+from overlap_jax.core.rules import registry
 
 DATA = os.path.join(os.path.dirname(__file__), "data", "config_v0_1.yaml")
 with open(DATA) as _f:

@@ -1,4 +1,4 @@
-"""Unit tests of ``overlap_jax.divergences`` (SPEC section 3).
+"""Unit tests of ``overlap_jax.core.divergences`` (SPEC section 3).
 
 Point values are worked out by hand (written with ``math``); the Monte-Carlo checks compare the
 sample estimators with the closed forms within 3 standard errors computed from the samples; the
@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import divergences as dv
+from overlap_jax.core import divergences as dv
 
 L2 = math.log(2.0)
 L4 = math.log(4.0)

@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("envpool", reason="envpool is not installed (pip install 'overlap_jax[envpool]'): "
                     "the envpool source's tests need it")
 
-from overlap_jax import train  # noqa: E402
+from overlap_jax.run import train  # noqa: E402
 from overlap_jax.envs import env_info, envpool as ep, gymnasium as gym_source, host, make_vec_env, resolve, source_ids  # noqa: E402
 
 from conftest import TINY_NET, load  # noqa: E402

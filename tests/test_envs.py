@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from overlap_jax.envs import ENVS, VecEnv, make_env, resolve
-from overlap_jax.trainer import METRIC_NAMES, make_train
+from overlap_jax.core.trainer import METRIC_NAMES, make_train
 
 from conftest import load
 
@@ -113,7 +113,7 @@ def test_playground_cartpole_swingup_spec():
 
 
 def test_orthogonal_init_is_orthogonal():
-    from overlap_jax.networks import orthogonal
+    from overlap_jax.core.networks import orthogonal
 
     for shape, scale in (((4, 256), 1.0), ((256, 256), np.sqrt(2.0)), ((64, 2), 0.01)):
         w = np.asarray(orthogonal(scale)(jax.random.PRNGKey(0), shape), np.float64) / scale
@@ -125,7 +125,7 @@ def test_orthogonal_init_is_orthogonal():
 def test_seed_vmapped_init_of_deep_networks_completes():
     """The Brax network layout (4x32 actor, 5x256 critic) initialised for 2 seeds in one vmapped
     program: with LAPACK QR (flax's orthogonal) this hung forever on XLA:CPU."""
-    from overlap_jax.networks import Actor, Critic
+    from overlap_jax.core.networks import Actor, Critic
 
     actor = Actor(8, False, (32,) * 4, "silu", "state", 0.7)
     critic = Critic((256,) * 5, "silu")

@@ -16,9 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import config, hostloop, report, rows as rows_lib, runs, train
+from overlap_jax.run import config, hostloop, rows as rows_lib, runs, train
 
 # the layout of tests/test_checkpoint.py: one compiled program serves both files
+from overlap_jax.tools import report
 TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
         "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
         "progress=false"]
@@ -244,7 +245,7 @@ def test_write_failure_says_what_is_true(tmp_path):
 
 
 def test_evaluate_marks_failed_rows_and_says_what_is_true(trio, tmp_path, capsys):
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = _copy(trio["failed"], tmp_path / "failed")
     lines: list[str] = []
@@ -363,7 +364,7 @@ def test_repeated_keys_refused(argv, fragment, tmp_path):
 
 
 def test_evaluate_repeated_key_refused(trio, capsys):
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     assert evaluate.main([trio["ok"], "episodes=1", "episodes=2"]) == 2
     assert "episodes is given twice" in capsys.readouterr().err
@@ -441,7 +442,7 @@ def _hold_lock(d: str):
     import subprocess
     import sys
 
-    code = ("import sys, time; from overlap_jax import runs; runs.lock_run_dir(sys.argv[1]); "
+    code = ("import sys, time; from overlap_jax.run import runs; runs.lock_run_dir(sys.argv[1]); "
             "print('held', flush=True); time.sleep(120)")
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.Popen([sys.executable, "-c", code, d], stdout=subprocess.PIPE, text=True, env=env)

@@ -13,7 +13,7 @@ import re
 import numpy as np
 import pytest
 
-from overlap_jax import checkpoint, config, hostloop, runs, train
+from overlap_jax.run import checkpoint, config, hostloop, runs, train
 
 # test_errors.py's layout and CLI runner (one compiled program, should a case reach it)
 from test_errors import TINY, _main  # noqa: E402
@@ -315,7 +315,7 @@ def test_a_row_that_cannot_fit_is_refused_before_compiling(tmp_path):
 def test_a_compiled_row_over_the_budget_is_refused_before_it_runs():
     """The estimate can be short (the CPU's conv as patches, MJX's contact buffers): the
     compiled figure of a one-row-per-device chunk over the budget is refused too."""
-    from overlap_jax import memory
+    from overlap_jax.run import memory
 
     fits = memory.plan(1, 100 * 2**20, 200 * 2**20, 1, "memory_limit_mb")
     memory.check_fits(fits, 1, used=150 * 2**20)
@@ -333,7 +333,7 @@ def test_evaluate_refuses_a_render_it_cannot_do_before_evaluating(tmp_path, caps
     """evaluate RUN render=true on Breakout-MinAtar evaluated, then exited 2 "rendering is not
     implemented" without writing its eval json: refused first (here before the checkpoint is
     even looked for: the directory has none)."""
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = _run_dir(tmp_path / "breakout", "env=gymnax:Breakout-MinAtar")
     assert evaluate.main([d, "render=true"]) == 2
@@ -348,7 +348,7 @@ def test_evaluate_refuses_a_render_it_cannot_do_before_evaluating(tmp_path, caps
 def test_a_failed_render_keeps_the_evaluation(cartpole_run, tmp_path, monkeypatch, capsys):
     import shutil
 
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = str(tmp_path / "run")
     shutil.copytree(cartpole_run[0], d)
@@ -385,7 +385,7 @@ def test_a_missing_metrics_csv_on_resume_is_one_warning_and_recorded(cartpole_ru
     now one warning line per missing CSV, and summary.json's csv_gaps records the gap."""
     import shutil
 
-    from overlap_jax import resume
+    from overlap_jax.run import resume
 
     d = str(tmp_path / "run")
     shutil.copytree(cartpole_run[0], d)
@@ -402,7 +402,7 @@ def test_a_missing_metrics_csv_on_resume_is_one_warning_and_recorded(cartpole_ru
     assert runs.read_summary(d)["csv_gaps"] == {"metrics.csv": 24, "eval.csv": 24}
     assert runs.read_metrics(d)["update"].min() == 25
     # the report marks the gap where it lists the run
-    from overlap_jax import report
+    from overlap_jax.tools import report
 
     md = open(report.write_report([d], str(tmp_path / "rep"), reps=10, log=lambda *_: None)).read()
     row = next(ln for ln in md.splitlines() if ln.startswith(f"| `{d}`"))
@@ -428,7 +428,7 @@ def test_a_second_ctrl_c_while_compiling_leaves_no_run_dir(tmp_path, monkeypatch
 def test_a_second_ctrl_c_while_training_marks_the_run_interrupted(cartpole_run, tmp_path, monkeypatch):
     """After training started, a second Ctrl-C leaves summary.json marked interrupted where the
     run stands (its checkpoint named), and the run resumes to the end."""
-    from overlap_jax import program
+    from overlap_jax.run import program
 
     from conftest import CARTPOLE_TINY
 
@@ -487,7 +487,7 @@ def test_a_frame_pool_that_leaves_the_impala_torso_nothing_is_refused(pool, ok, 
 def test_an_unknown_key_in_a_runs_config_is_refused_on_resume(tmp_path, capsys):
     """A key added by hand to config.yaml was accepted (and ignored) on resume; refused as a
     hand-edited value is, by evaluate too."""
-    from overlap_jax import evaluate
+    from overlap_jax.tools import evaluate
 
     d = _run_dir(tmp_path / "run")
     with open(os.path.join(d, "config.yaml"), "a") as f:

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import to_rgba
 
-from overlap_jax import report
+from overlap_jax.tools import report
 
 
 def toy_curves(methods: dict[str, int], env: str = "cartpole", updates: int = 30) -> pd.DataFrame:

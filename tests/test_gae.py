@@ -1,4 +1,4 @@
-"""Unit tests of ``overlap_jax.gae`` (SPEC section 4: terminations and truncations kept apart).
+"""Unit tests of ``overlap_jax.core.gae`` (SPEC section 4: terminations and truncations kept apart).
 
 The reference is a plain-Python double loop written here from the definition:
   delta_t = r_t + gamma * V_next - V(s_t), with V_next = 0 at a termination, V(final obs) at a
@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax.gae import bootstrap_values, gae
+from overlap_jax.core.gae import bootstrap_values, gae
 
 from helpers import assert_close
 

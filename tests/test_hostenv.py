@@ -13,10 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config, networks, resume, runs, train
-from overlap_jax.config import ConfigError
+from overlap_jax.run import config, resume, runs, train
+from overlap_jax.core import networks
+from overlap_jax.run.config import ConfigError
 from overlap_jax.envs import env_info, gymnasium as gym_source, host, make_vec_env, resolve
-from overlap_jax.trainer import make_train
+from overlap_jax.core.trainer import make_train
 
 import learning
 from conftest import TINY_NET, load
@@ -292,7 +293,7 @@ def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
     JaxRuntimeError: INTERNAL: CpuCallback error"."""
     import signal
 
-    from overlap_jax import hostloop
+    from overlap_jax.run import hostloop
 
     save, killed = hostloop.Job.save, []
     earlier = set(host._POOLS)  # pools of earlier tests in this process (an xdist worker) stay alive

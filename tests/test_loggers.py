@@ -1,4 +1,4 @@
-"""overlap_jax.loggers: the one Logger interface over csv, tensorboard and wandb.
+"""overlap_jax.run.loggers: the one Logger interface over csv, tensorboard and wandb.
 
 Fake metrics only (nothing compiles): a chunk is a dict name -> [rows, K] like the host loop's.
 The wandb tests use a recording stand-in for the ``wandb`` module (always run), and one real
@@ -18,9 +18,9 @@ import types
 import numpy as np
 import pytest
 
-from overlap_jax import loggers, runs, tblog
-from overlap_jax.config import ConfigError
-from overlap_jax.rows import Row
+from overlap_jax.run import loggers, runs, tblog
+from overlap_jax.run.config import ConfigError
+from overlap_jax.run.rows import Row
 
 METRICS = ["episode_return", "policy_loss", "nonfinite"]
 EVALS = ["eval_return_det", "eval_return_stoch"]

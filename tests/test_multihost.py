@@ -12,7 +12,7 @@ import sys
 import pandas as pd
 import pytest
 
-from overlap_jax import config, runs, train
+from overlap_jax.run import config, runs, train
 
 from conftest import CARTPOLE_TINY
 from helpers import assert_frames_match
@@ -27,7 +27,7 @@ import jax
 pid, port, run_dir, overrides = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4:]
 jax.distributed.initialize(coordinator_address=f"127.0.0.1:{port}", num_processes=2, process_id=pid)
 assert jax.process_count() == 2 and len(jax.local_devices()) == 1
-from overlap_jax import config, runs, train
+from overlap_jax.run import config, runs, train
 cfg = config.load([*overrides, f"run_dir={run_dir}"])
 train.run(cfg, runs.prepare(cfg), log=lambda *a: None)
 """

@@ -1,5 +1,5 @@
-"""The natural step's pieces (overlap_jax/rules/natural.py) and the trust regions' quadratic
-models (overlap_jax/constraints.py) against explicit linear algebra."""
+"""The natural step's pieces (overlap_jax/core/rules/natural.py) and the trust regions' quadratic
+models (overlap_jax/core/constraints.py) against explicit linear algebra."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from overlap_jax import divergences
-from overlap_jax.constraints import HELLINGER, KL
-from overlap_jax.rules import natural
+from overlap_jax.core import divergences
+from overlap_jax.core.constraints import HELLINGER, KL
+from overlap_jax.core.rules import natural
 
 
 def spd(n: int, seed: int = 0) -> np.ndarray:

@@ -11,9 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import paper, runs
-from overlap_jax.stats import iqm
-from overlap_jax.paper import FAILS, HOLDS, NOT_RUN, OPEN, Claim, Estimate
+from overlap_jax.tools import paper
+from overlap_jax.run import runs
+from overlap_jax.run.stats import iqm
+from overlap_jax.tools.paper import FAILS, HOLDS, NOT_RUN, OPEN, Claim, Estimate
 
 TINY = ["num_envs=4", "num_steps=8", "epochs=2", "minibatches=2", "network.policy_hidden=[16]",
         "network.value_hidden=[16]", "eval_episodes=2", "progress=false"]

@@ -8,9 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import memory, networks
-from overlap_jax.config import ConfigError
-from overlap_jax.trainer import Trainer
+from overlap_jax.run import memory
+from overlap_jax.core import networks
+from overlap_jax.run.config import ConfigError
+from overlap_jax.core.trainer import Trainer
 
 import learning
 from conftest import load

@@ -11,10 +11,11 @@ import jax
 import numpy as np
 import pytest
 
-from overlap_jax import install, memory, networks, runs, train
-from overlap_jax.config import ConfigError
+from overlap_jax.run import install, memory, runs, train
+from overlap_jax.core import networks
+from overlap_jax.run.config import ConfigError
 from overlap_jax.envs import make_vec_env, procgen
-from overlap_jax.trainer import Trainer
+from overlap_jax.core.trainer import Trainer
 
 import learning
 from conftest import load

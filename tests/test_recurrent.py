@@ -16,9 +16,11 @@ import pytest
 import learning
 from conftest import TINY_NET
 from helpers import assert_trees_close
-from overlap_jax import checkpoint, config, cores, evaluate, resume, runs, train
-from overlap_jax.networks import Core
-from overlap_jax.trainer import Trainer, make_train
+from overlap_jax.run import checkpoint, config, resume, runs, train
+from overlap_jax.core import cores
+from overlap_jax.tools import evaluate
+from overlap_jax.core.networks import Core
+from overlap_jax.core.trainer import Trainer, make_train
 
 # 8 updates of 4 envs x 16 steps in sequences of 8 (MemoryChain's 6-step episodes end inside
 # sequences and across their boundaries), 2 updates per compiled call
@@ -163,7 +165,7 @@ def test_natural_rules_train_through_a_gru():
     own; steps are accepted and within the trust region, every number finite."""
     cfg = config.load([o for o in GRU_TINY if not o.startswith("algo=")]
                       + ["sweep.algo=[trpo,btrpo_natural]", "total_steps=256", "eval_every=0"])
-    from overlap_jax import rows as rows_lib
+    from overlap_jax.run import rows as rows_lib
 
     keys, hyper = rows_lib.row_inputs(cfg, rows_lib.rows(cfg))
     state, m = jax.jit(jax.vmap(make_train(cfg)))(keys, hyper)

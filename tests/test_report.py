@@ -15,10 +15,11 @@ import pandas as pd
 import pytest
 from rliable import library, metrics as rl_metrics
 
-from overlap_jax import config, report, runs, tblog, train
-from overlap_jax.stats import iqm
-from overlap_jax.config import ConfigError
-from overlap_jax.trainer import METRIC_NAMES
+from overlap_jax.run import config, runs, tblog, train
+from overlap_jax.tools import report
+from overlap_jax.run.stats import iqm
+from overlap_jax.run.config import ConfigError
+from overlap_jax.core.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY, NOTEBOOK_OVERRIDES
 

@@ -1,4 +1,4 @@
-"""``update_rows``: SGD's gradients mapped over the vmapped rows (``overlap_jax.rowmap``) give what
+"""``update_rows``: SGD's gradients mapped over the vmapped rows (``overlap_jax.core.rowmap``) give what
 the vmapped gradients give, keep every convolution ungrouped, and ``auto`` picks them for the
 IMPALA CNN on a GPU only."""
 
@@ -9,9 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import networks
-from overlap_jax.rowmap import rowwise
-from overlap_jax.trainer import Trainer, seed_keys
+from overlap_jax.core import networks
+from overlap_jax.core.rowmap import rowwise
+from overlap_jax.core.trainer import Trainer, seed_keys
 
 from conftest import load
 from helpers import assert_trees_close

@@ -1,4 +1,4 @@
-"""The update-rule seam (overlap_jax/rules/): a rule is one module that declares its options,
+"""The update-rule seam (overlap_jax/core/rules/): a rule is one module that declares its options,
 checks and capabilities and registers itself; named by a surrogate row, it trains through the
 unchanged config, trainer and host loop. The toy rule below lives in this file only."""
 
@@ -14,14 +14,15 @@ import optax
 import pytest
 from flax import struct
 
-from overlap_jax import config, loggers, rows, surrogates, train
-from overlap_jax.networks import ActionHead
-from overlap_jax.options import AT_LEAST_1, POSITIVE, ConfigError, opt, require
-from overlap_jax.rules import registry
-from overlap_jax.rules.base import Batch, Rule, RuleMetrics
-from overlap_jax.rules.losses import policy_terms, value_loss
-from overlap_jax.surrogates import ALGOS, Surrogate
-from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train
+from overlap_jax.run import config, loggers, rows, train
+from overlap_jax.core import surrogates
+from overlap_jax.core.networks import ActionHead
+from overlap_jax.core.options import AT_LEAST_1, POSITIVE, ConfigError, opt, require
+from overlap_jax.core.rules import registry
+from overlap_jax.core.rules.base import Batch, Rule, RuleMetrics
+from overlap_jax.core.rules.losses import policy_terms, value_loss
+from overlap_jax.core.surrogates import ALGOS, Surrogate
+from overlap_jax.core.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train
 
 from conftest import TINY_NET, load
 from helpers import assert_trees_close

@@ -1,4 +1,4 @@
-"""Unit tests of ``overlap_jax.surrogates`` (SPEC sections 2, 3 and 5).
+"""Unit tests of ``overlap_jax.core.surrogates`` (SPEC sections 2, 3 and 5).
 
 Every reference number below comes from an independent NumPy (float64) re-implementation of the
 SPEC formulas written in this file, including the analytic derivatives w.r.t. log pi_theta, or is
@@ -14,8 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import divergences, surrogates
-from overlap_jax.surrogates import ALGOS, policy_loss, ratio_diagnostics
+from overlap_jax.core import divergences, surrogates
+from overlap_jax.core.surrogates import ALGOS, policy_loss, ratio_diagnostics
 
 EPS = 0.2
 BETA = 0.5
@@ -457,8 +457,8 @@ def test_trpo_rows_are_natural_steps_without_a_penalty():
     """'trpo' is real TRPO (``rules.natural.NaturalStep`` under a KL trust region) and 'btrpo_natural'
     its H^2 variant: no penalty in the objective; the adaptive rows are their base rows'
     surrogates."""
-    from overlap_jax import config, rows as rows_lib
-    from overlap_jax.constraints import HELLINGER, KL
+    from overlap_jax.run import config, rows as rows_lib
+    from overlap_jax.core.constraints import HELLINGER, KL
 
     t, b = ALGOS["trpo"], ALGOS["btrpo_natural"]
     assert (t.base, t.penalty, t.rule, t.constraint) == ("ratio", None, "natural", KL)

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from overlap_jax import config, devices, memory, program, rows as rows_lib, runs, sweep, train
-from overlap_jax.trainer import METRIC_NAMES
+from overlap_jax.run import config, devices, memory, program, rows as rows_lib, runs, sweep, train
+from overlap_jax.core.trainer import METRIC_NAMES
 
 from conftest import CARTPOLE_TINY
 from helpers import SHARDED_TOL, assert_close, assert_frames_match, assert_trees_close
@@ -132,7 +132,7 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
 # device) a 6-row sweep padded to 8, saved for comparison.
 _SHARDED = """
 import sys, jax, numpy as np
-from overlap_jax import config, train
+from overlap_jax.run import config, train
 assert jax.local_device_count() == 4, jax.devices()
 out, grid, padded = sys.argv[1], sys.argv[2].split(), sys.argv[3].split()
 assert train.main(grid) == 0
@@ -195,8 +195,8 @@ def test_sharded_padding_is_dropped(grid_run, sharded_runs):
 def test_memory_estimate_traces_no_env_step_and_counts_the_rollout(overrides):
     """The memory planner's transition (policy only, no env step traced) has the shapes and
     dtypes of one step of the real rollout (a recurrent one's too)."""
-    from overlap_jax.rollout import rollout
-    from overlap_jax.trainer import Trainer
+    from overlap_jax.core.rollout import rollout
+    from overlap_jax.core.trainer import Trainer
 
     cfg = config.load(overrides)
     tr, s = Trainer(cfg.static), cfg.static
@@ -339,7 +339,7 @@ def test_static_sweep_runs_programs(tmp_path, separate_runs):
 def test_row_keys_are_the_per_row_keys():
     """``rows.prng_keys`` (one vectorised call) gives ``PRNGKey(seed)`` of each row bit for bit,
     also for seeds past 2**31 and 2**32."""
-    from overlap_jax import rows
+    from overlap_jax.run import rows
 
     seeds = [0, 1, 7, 2**31 - 1, 2**31, 2**32 - 1, 2**32 + 5, 10**12]
     old = np.stack([np.asarray(jax.random.PRNGKey(s)) for s in seeds])
@@ -357,8 +357,8 @@ def test_100000_rows_plan_in_seconds():
     took minutes: quadratic)."""
     import time
 
-    from overlap_jax import memory
-    from overlap_jax.hostloop import Job
+    from overlap_jax.run import memory
+    from overlap_jax.run.hostloop import Job
 
     cfg = config.load(TINY[:1] + ["seeds=100000", "total_steps=128", "num_envs=4", "num_steps=32",
                                   "network.policy_hidden=[8]", "network.value_hidden=[8]"])
@@ -372,7 +372,7 @@ def test_100000_rows_plan_in_seconds():
 def test_a_static_sweep_over_a_source_id_env_composes_its_programs():
     """env=<source>:<id> with a shape-changing sweep: each program is composed again from the
     recorded overrides (env=source/<source>, env.name=...), which load() takes as they are."""
-    from overlap_jax import config, sweep
+    from overlap_jax.run import config, sweep
 
     cfg = config.load(["env=gymnax:Pendulum-v1", "sweep.num_envs=[4,8]", "num_steps=8"])
     progs = sweep.programs(cfg)

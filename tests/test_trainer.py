@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config
-from overlap_jax.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
+from overlap_jax.run import config
+from overlap_jax.core.trainer import EVAL_NAMES, METRIC_NAMES, Trainer, make_train, seed_keys
 
 import learning
 from conftest import NOTEBOOK_OVERRIDES, TINY_NET, load
@@ -193,7 +193,7 @@ def test_tanh_sample_entropy_against_hand_computed():
     """entropy=tanh_sample: the pre-squash Gaussian's entropy plus log(1 - tanh(u)^2) at
     u = mean + std * noise, summed over action dimensions; stable where tanh saturates; its
     gradient pulls the mean towards 0 (the exact Gaussian entropy does not depend on it)."""
-    from overlap_jax.networks import ActionHead
+    from overlap_jax.core.networks import ActionHead
 
     head = ActionHead(discrete=False, squash="tanh")
     mean, std, noise = np.array([0.5, -1.0]), np.array([0.3, 0.8]), np.array([1.0, -0.5])
@@ -266,7 +266,7 @@ def test_recompute_adv_with_one_minibatch_equals_rollout_gae(unroll=4):
 def test_unroll_length_cuts_gae_into_independent_segments():
     """GAE with unroll_length=L equals GAE run on each L-step segment alone, bootstrapping the
     segment's last step from V(s_{t+1}); the segments tensor holds the same steps, env-major."""
-    from overlap_jax import gae
+    from overlap_jax.core import gae
 
     L = 4
     tr, hyper, state, _ = _one_update(f"unroll_length={L}", "recompute_adv=true", "minibatches=2")
@@ -339,7 +339,7 @@ def test_truncation_terminate_ends_the_return_at_a_time_limit():
     """truncation=terminate: a truncated step's advantage is r - V(s), as at a termination (the
     final observation's value is not read); the default bootstraps it from V(final obs). Both
     equal GAE by hand from the same rollout (CartPole with a 5-step time limit)."""
-    from overlap_jax import gae
+    from overlap_jax.core import gae
 
     for mode in ("bootstrap", "terminate"):
         tr, hyper, state = _init("env.episode_length=5", f"truncation={mode}")
@@ -363,7 +363,7 @@ def test_value_clipping_against_hand_computed():
     """vf_clip > 0: per sample the larger of (V - target)^2 and (V_old + clip(V - V_old, +-c) -
     target)^2, halved and averaged; vf_clip = 0 is the plain squared error; a sample whose V moved
     past the clip towards its target gets no gradient (its clipped error is the larger)."""
-    from overlap_jax.rules.losses import value_loss
+    from overlap_jax.core.rules.losses import value_loss
 
     v, t, old = np.array([1.0, 0.1, 2.0, -1.0]), np.array([3.0, 0.5, 0.0, -1.2]), np.array([0.5, 0.2, 2.1, -0.4])
     c = 0.2

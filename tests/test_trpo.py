@@ -10,9 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from overlap_jax import config, divergences, rows, surrogates
-from overlap_jax.rules.losses import policy_terms
-from overlap_jax.trainer import Trainer, make_train, seed_keys
+from overlap_jax.run import config, rows
+from overlap_jax.core import divergences, surrogates
+from overlap_jax.core.rules.losses import policy_terms
+from overlap_jax.core.trainer import Trainer, make_train, seed_keys
 
 import learning
 from conftest import TINY_NET, load
@@ -149,7 +150,7 @@ def test_trpo_resume_is_exact(tmp_path):
     """A trpo run stopped after a checkpoint and resumed writes the same metrics.csv, byte for
     byte, as the run without the stop (the natural rule's state is the critic's Adam: it is in
     the checkpoint like every rule's ``opt_state``; same compiled program, same inputs)."""
-    from overlap_jax import resume, runs, train
+    from overlap_jax.run import resume, runs, train
 
     ov = [*CARTPOLE, "algo=trpo", "total_steps=2048", "seeds=2", "updates_per_chunk=4",
           "checkpoint_every=8", "eval_every=8", "eval_episodes=2", "progress=false"]

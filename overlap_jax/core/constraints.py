@@ -20,7 +20,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from overlap_jax import divergences
+from overlap_jax.core import divergences
 
 Array = jax.Array
 

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax import cores
+from overlap_jax.core import cores
 
 Array = jax.Array
 

@@ -14,10 +14,10 @@ The training program's options are two classes declared here:
   clip_eps, beta, entropy/value coefficients, gamma, lambda, ... It is an argument of the
   compiled program, so seeds and hyperparameter grids can be vmapped over it.
 
-An update rule declares its own options the same way, in its module (``overlap_jax.rules``);
+An update rule declares its own options the same way, in its module (``overlap_jax.core.rules``);
 they ride in ``Static.rule`` and ``Hyper.rule`` (an instance of the rule's option classes), so a
 program carries only its own rule's. The run's host options, composition and validation are
-``overlap_jax.config``'s.
+``overlap_jax.run.config``'s.
 """
 
 from __future__ import annotations
@@ -30,11 +30,11 @@ from typing import Any, Callable, Sequence
 import jax.numpy as jnp
 from flax import struct
 
-from overlap_jax import surrogates
-from overlap_jax.cores import CORES
+from overlap_jax.core import surrogates
+from overlap_jax.core.cores import CORES
 from overlap_jax.envs import SOURCES, check_available, env_info, resolve
 from overlap_jax.envs.procgen import MODES as PROCGEN_MODES
-from overlap_jax.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS, TORSOS
+from overlap_jax.core.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS, TORSOS
 
 class ConfigError(ValueError):
     """A user-caused configuration error; its message is one line."""

@@ -8,10 +8,10 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from overlap_jax import cores
+from overlap_jax.core import cores
 from overlap_jax.envs.base import VecEnv, VecState
-from overlap_jax.networks import ActionHead
-from overlap_jax.normalize import RunningStats
+from overlap_jax.core.networks import ActionHead
+from overlap_jax.core.normalize import RunningStats
 
 Array = jax.Array
 

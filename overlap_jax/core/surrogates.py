@@ -1,7 +1,7 @@
 """The surrogate family of SPEC section 2, as one table.
 
 Every algorithm is a *base term* (what multiplies the advantage) plus an optional *penalty*
-(a divergence of ``overlap_jax.divergences`` or the Gaussian W2 distance), weighted by beta:
+(a divergence of ``overlap_jax.core.divergences`` or the Gaussian W2 distance), weighted by beta:
 
     objective = E[ base(r or q, A) ] - beta * D(pi_old, pi_theta)        (maximised)
     loss      = -objective
@@ -31,8 +31,8 @@ from typing import Any, Callable, NamedTuple, Sequence
 import jax
 import jax.numpy as jnp
 
-from overlap_jax import divergences
-from overlap_jax.constraints import HELLINGER, KL, Constraint
+from overlap_jax.core import divergences
+from overlap_jax.core.constraints import HELLINGER, KL, Constraint
 
 Array = jax.Array
 
@@ -103,8 +103,8 @@ class Surrogate:
     ``penalty`` is a key of ``divergences.ESTIMATORS`` (sample estimates from log r) or of
     ``DIST_PENALTIES`` (``"w2"``: squared 2-Wasserstein distance in closed form between diagonal
     Gaussians; continuous actions only). ``rule`` is the update rule that optimises it (a rule's
-    ``name``: ``overlap_jax.rules.registry.RULES``); ``constraint`` the trust region a natural
-    rule keeps (``overlap_jax.constraints``).
+    ``name``: ``overlap_jax.core.rules.registry.RULES``); ``constraint`` the trust region a natural
+    rule keeps (``overlap_jax.core.constraints``).
     """
 
     base: str

@@ -3,7 +3,7 @@
 ``Trainer(static)`` builds the env, networks and update rule for one static configuration (the
 rule is the table row's ``Surrogate.rule``, built by ``rules.registry.make_rule`` from a
 ``rules.base.Model``, the networks and spaces it may read: the trainer calls only the contract
-of ``overlap_jax.rules.base``, never a rule class) and exposes pure functions:
+of ``overlap_jax.core.rules.base``, never a rule class) and exposes pure functions:
 
     init(key, hyper) -> TrainState
     update(state, hyper) -> (state, metrics)            one update (SPEC section 4)
@@ -23,22 +23,22 @@ progress and stream metrics; nothing on the device grows with the number of upda
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Protocol, Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
-from overlap_jax import cores, divergences, gae, surrogates
-from overlap_jax.config import Config
+from overlap_jax.core import cores, divergences, gae, surrogates
 from overlap_jax.envs import VecState, make_vec_env
-from overlap_jax.networks import Actor, ActionHead, Critic, pooled_shape, torso_for
-from overlap_jax.normalize import RunningStats
-from overlap_jax.options import Hyper, Static
-from overlap_jax.rollout import recurrent_rollout, rollout
-from overlap_jax.rules import registry
-from overlap_jax.rules.base import Batch, Model, Segments
-from overlap_jax.rules.losses import normalize_advantages
+from overlap_jax.core.networks import Actor, ActionHead, Critic, pooled_shape, torso_for
+from overlap_jax.core.normalize import RunningStats
+from overlap_jax.core.options import Hyper, Static
+from overlap_jax.core.rollout import recurrent_rollout, rollout
+from overlap_jax.core.rules import registry
+from overlap_jax.core.rules.base import Batch, Model, Segments
+from overlap_jax.core.rules.losses import normalize_advantages
 
 Array = jax.Array
 
@@ -521,7 +521,16 @@ class Trainer:
         return state, metrics
 
 
-def make_train(config: Config | Static, hyper: Hyper | None = None
+class Configured(Protocol):
+    """What ``make_train`` reads of a run's configuration (``overlap_jax.run.config.Config``): its
+    program and its traced hyperparameters. The core takes the configuration by this shape rather
+    than importing ``Config``: the core never imports the run layer (docs/layout.md)."""
+
+    static: Static
+    hyper: Hyper
+
+
+def make_train(config: Configured | Static, hyper: Hyper | None = None
                ) -> Callable[..., tuple[TrainState, dict[str, Array]]]:
     """``train(key, hyper=None) -> (final TrainState, metrics of shape [num_updates])``.
 
@@ -533,10 +542,10 @@ def make_train(config: Config | Static, hyper: Hyper | None = None
         train = make_train(config.load(["env=cartpole", "algo=ppo"]))
         state, metrics = jax.jit(jax.vmap(train))(jax.random.split(jax.random.PRNGKey(0), 4))
     """
-    if isinstance(config, Config):
-        static, default = config.static, config.hyper
-    else:
+    if isinstance(config, Static):
         static, default = config, Hyper()
+    else:  # a run's Config (overlap_jax.run.config), read by shape: see Configured
+        static, default = config.static, config.hyper
     default = (hyper or default).as_arrays()
     trainer = Trainer(static)
 
@@ -561,11 +570,21 @@ def metric_names(rule: Any) -> tuple[str, ...]:
 
 def seed_keys(seed: int, seeds: int) -> Array:
     """Keys for seeds ``seed, ..., seed + seeds - 1``: seed k of a vmapped run uses the same key
-    as ``seeds=1 seed=seed+k`` (``rows.prng_keys``: one vectorised call)."""
-    from overlap_jax.rows import prng_keys
-
+    as ``seeds=1 seed=seed+k`` (``prng_keys``: one vectorised call)."""
     return prng_keys(range(seed, seed + seeds))
 
 
+def prng_keys(seeds: Sequence[int]) -> jax.Array:
+    """``PRNGKey(s)`` for every seed, [R, 2], in one vectorised call: the same keys bit for bit
+    (tested), where stacking R keys built one by one takes time quadratic in R (minutes for
+    100,000 rows). A Python int seed is taken modulo 2**32 without x64, as ``PRNGKey`` does.
+    The rows' keys too (``overlap_jax.run.rows`` imports it from here)."""
+    if jax.config.jax_enable_x64:
+        arr = np.asarray(seeds, np.int64)
+    else:
+        arr = np.asarray([int(s) % 2**32 for s in seeds], np.uint32)
+    return jax.vmap(jax.random.PRNGKey)(jnp.asarray(arr))
+
+
 __all__ = ["EVAL_NAMES", "METRIC_NAMES", "NONFINITE_BITS", "EvalResult", "TrainState", "Trainer",
-           "make_train", "metric_names", "nonfinite_mask", "seed_keys"]
+           "Configured", "make_train", "metric_names", "nonfinite_mask", "prng_keys", "seed_keys"]

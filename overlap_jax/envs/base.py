@@ -21,6 +21,11 @@ from flax import struct
 
 Array = jax.Array
 
+# The name of the mesh axis a program's rows are sharded over (``overlap_jax.run.devices`` builds
+# the mesh). Declared here, in the lowest wing, because the host bridge (``envs/host.py``) asks for
+# its shard's index inside the program, and envs import nothing above them; devices imports it.
+AXIS = "rows"
+
 
 class EnvSpec(NamedTuple):
     name: str

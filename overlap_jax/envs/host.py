@@ -35,8 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax.devices import AXIS
-from overlap_jax.envs.base import EnvSpec, StepOut, VecState
+from overlap_jax.envs.base import AXIS, EnvSpec, StepOut, VecState
 
 Array = jax.Array
 
@@ -335,7 +334,7 @@ class HostVecEnv:
 
 
 def _shard_index() -> Array:
-    """This device's index in a program sharded over ``devices.AXIS`` (``program.build``), else 0."""
+    """This device's index in a program sharded over ``base.AXIS`` (``program.build``), else 0."""
     try:
         return jax.lax.axis_index(AXIS)
     except NameError:  # not inside shard_map: one shard

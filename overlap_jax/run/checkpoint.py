@@ -31,9 +31,10 @@ from typing import Any
 import jax
 import numpy as np
 
-from overlap_jax import __version__, runs
-from overlap_jax.config import Config, ConfigError, static_values, to_dict
-from overlap_jax.runs import StorageError
+from overlap_jax import __version__
+from overlap_jax.run import runs
+from overlap_jax.run.config import Config, ConfigError, static_values, to_dict
+from overlap_jax.run.runs import StorageError
 
 FORMAT = 1
 SUBDIR = "checkpoints"

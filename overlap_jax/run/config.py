@@ -1,8 +1,8 @@
 """Configuration: a run's options, Hydra composition, validation and sweeps.
 
-* ``Static`` and ``Hyper`` (``overlap_jax.options``) are the training program's options: what
+* ``Static`` and ``Hyper`` (``overlap_jax.core.options``) are the training program's options: what
   decides the compiled program, and its traced (vmappable) hyperparameters. The algo's update
-  rule adds its own (``overlap_jax.rules``: ``Static.rule`` / ``Hyper.rule``).
+  rule adds its own (``overlap_jax.core.rules``: ``Static.rule`` / ``Hyper.rule``).
 * ``Config`` adds the seeds and the host-side options (run directory, checkpoints, loggers).
 
 Every option is declared once with ``options.opt``: Static's and Hyper's in ``options``, a
@@ -31,23 +31,24 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
-from overlap_jax import cores, surrogates
+from overlap_jax.core import cores, surrogates
 from overlap_jax.envs import ALIASES, ENVS, SOURCES, procgen
 from overlap_jax.envs.brax import BACKENDS
 from overlap_jax.envs.playground import IMPLS
-from overlap_jax.networks import NATURE_MIN_SIZE, pooled_shape, torso_for
-from overlap_jax.options import (AT_LEAST_1, HYPER_FIELDS, HYPER_OPTIONS, POSITIVE, REQUIRED,
+from overlap_jax.core.networks import NATURE_MIN_SIZE, pooled_shape, torso_for
+from overlap_jax.core.options import (AT_LEAST_1, HYPER_FIELDS, HYPER_OPTIONS, POSITIVE, REQUIRED,
                                  STATIC_OPTIONS, ConfigError, Hyper, Option, Range, Static, check_option,
                                  checked_env_info, convert_option, lookup, opt, options, put, read_options,
                                  require, TYPE_NAMES)
-from overlap_jax.rules import registry
+from overlap_jax.core.rules import registry
 
 
 # Hydra is imported inside the functions that compose or parse overrides: it takes about a
 # second to import, which every importer of this module (report, checkpoint, the CLI's --help
 # and its one-line errors) would pay without composing anything.
 
-CONF_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "conf")
+# overlap_jax/conf, the package's own (this module is overlap_jax/run/config.py)
+CONF_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "conf")
 LOGGERS = ("csv", "tensorboard", "wandb")  # csv is always written; the others add to it
 
 
@@ -86,7 +87,7 @@ class Config:
                                   "and/or wandb", allowed=LOGGERS, parse=_loggers)
     wandb_project: str | None = opt(None, "logger=wandb: the W&B project; null: W&B's default")
     wandb_group: str | None = opt(None, "logger=wandb: the W&B run group; null: none")
-    # Sweeps (see overlap_jax/sweep.py): traced keys are vmapped in one program; static keys are
+    # Sweeps (see overlap_jax/run/sweep.py): traced keys are vmapped in one program; static keys are
     # an outer loop of programs. Each is ((key, (v1, v2, ...)), ...) in command-line order.
     sweep: tuple = ()
     static_sweep: tuple = ()

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-AXIS = "rows"
+from overlap_jax.envs.base import AXIS  # "rows"; declared with the envs: the host bridge needs it
 
 
 def row_mesh(devices: Sequence[Any] | None = None) -> Mesh:

@@ -6,7 +6,7 @@ one ``Logger`` that fans each compiled chunk's metrics out to the loggers named:
 - ``csv``          ``metrics.csv`` and ``eval.csv`` (``runs.MetricsWriter`` / ``runs.EvalWriter``).
                    Always on with a run directory, named or not: resume, ``--summarize`` and the
                    reports read these files;
-- ``tensorboard``  tensorboardX event files under ``RUN_DIR/tb/<row>/`` (``overlap_jax.tblog``);
+- ``tensorboard``  tensorboardX event files under ``RUN_DIR/tb/<row>/`` (``overlap_jax.run.tblog``);
 - ``wandb``        one Weights & Biases run per row, its files under ``RUN_DIR/wandb/``
                    (``WandbLogger``; the optional ``wandb`` package, ``pip install
                    'overlap_jax[wandb]'``; ``WANDB_MODE=offline`` writes them for a later
@@ -35,9 +35,9 @@ from typing import Any, Iterable, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from overlap_jax import runs, tblog
-from overlap_jax.config import ConfigError
-from overlap_jax.rows import Row, as_rows
+from overlap_jax.run import runs, tblog
+from overlap_jax.run.config import ConfigError
+from overlap_jax.run.rows import Row, as_rows
 
 LOGGERS = ("csv", "tensorboard", "wandb")
 

@@ -19,11 +19,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from overlap_jax.config import Config, ConfigError
-from overlap_jax import cores
-from overlap_jax.networks import torso_floats
-from overlap_jax.options import Hyper
-from overlap_jax.rollout import Transition
+from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core import cores
+from overlap_jax.core.networks import torso_floats
+from overlap_jax.core.options import Hyper
+from overlap_jax.core.rollout import Transition
 
 
 def tree_bytes(tree: Any) -> int:

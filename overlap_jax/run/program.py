@@ -3,7 +3,7 @@
 
 ``build(static, k, mesh)`` gives the ``Program`` of one static configuration: the row-vmapped
 ``init``, the chunk of ``k`` updates and the evaluation, each ``jit(shard_map(vmap(...)))`` over
-the row mesh (``overlap_jax.devices``), compiled concurrently per row count and kept, so the
+the row mesh (``overlap_jax.run.devices``), compiled concurrently per row count and kept, so the
 CLI (``train``), ``bench``, ``parity``, ``evaluate``, the profile scripts and the experiments
 all run the very same executable for the same configuration. ``compile_lowered`` compiles any
 lowered programs at once (XLA compiles release the GIL; for MJX envs each takes tens of
@@ -22,9 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from overlap_jax import devices, memory
-from overlap_jax.options import ConfigError, Static
-from overlap_jax.trainer import EVAL_NAMES, Trainer
+from overlap_jax.run import devices, memory
+from overlap_jax.core.options import ConfigError, Static
+from overlap_jax.core.trainer import EVAL_NAMES, Trainer
 
 
 def chunk_size(num_updates: int, requested: int | None, reports: int = 20) -> int:

@@ -15,8 +15,8 @@ from typing import Sequence
 
 import yaml
 
-from overlap_jax import checkpoint, config as config_lib, rows as rows_lib, runs, sweep
-from overlap_jax.config import Config, ConfigError
+from overlap_jax.run import checkpoint, config as config_lib, rows as rows_lib, runs, sweep
+from overlap_jax.run.config import Config, ConfigError
 
 
 RESUME_KEYS = ("progress", "checkpoint_every", "keep_checkpoints")

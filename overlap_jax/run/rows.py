@@ -19,9 +19,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax.config import Config
-from overlap_jax.options import Hyper
-from overlap_jax.stats import iqm
+from overlap_jax.run.config import Config
+from overlap_jax.core.options import Hyper
+# prng_keys lives in the core, beside trainer.seed_keys (which needs it and must not import
+# the run layer); rows keeps the name, the rows' keys are made with it
+from overlap_jax.core.trainer import prng_keys
+from overlap_jax.run.stats import iqm
 
 
 class Row(NamedTuple):
@@ -78,17 +81,6 @@ def _row_values(cfg: Config, names: Sequence[str], r: Row, cache: dict) -> tuple
         cache[at] = (tuple(float(r.hyper.get(n, base[n])) for n in names),
                      ids.index(r.hyper["algo"]) if len(ids) > 1 else 0)
     return cache[at]
-
-
-def prng_keys(seeds: Sequence[int]) -> jax.Array:
-    """``PRNGKey(s)`` for every seed, [R, 2], in one vectorised call: the same keys bit for bit
-    (tested), where stacking R keys built one by one takes time quadratic in R (minutes for
-    100,000 rows). A Python int seed is taken modulo 2**32 without x64, as ``PRNGKey`` does."""
-    if jax.config.jax_enable_x64:
-        arr = np.asarray(seeds, np.int64)
-    else:
-        arr = np.asarray([int(s) % 2**32 for s in seeds], np.uint32)
-    return jax.vmap(jax.random.PRNGKey)(jnp.asarray(arr))
 
 
 def hp_keys(cfg: Config) -> list[str]:

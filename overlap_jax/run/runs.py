@@ -12,10 +12,10 @@
                        device; ``rows``: [{"row", "seed", "hyper": {swept key: value}}]
       sweep.json       (static sweeps only) the programs, each a run directory p<i>-.../
       checkpoints/     orbax checkpoints of the full train state (every row), one directory per
-                       update (see ``overlap_jax.checkpoint``)
+                       update (see ``overlap_jax.run.checkpoint``)
       tb/              (logger=tensorboard) TensorBoard event files, one directory per row
       wandb/           (logger=wandb) the W&B runs' local files, one run per row, and
-                       run_ids.json (row -> W&B run id, for a resume); see overlap_jax.loggers
+                       run_ids.json (row -> W&B run id, for a resume); see overlap_jax.run.loggers
       error.log        only after a command failed inside a third-party library: the full
                        traceback and what those libraries printed (see ``Boundary``)
 
@@ -52,9 +52,9 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 import yaml
 
-from overlap_jax import config as config_lib
-from overlap_jax.config import Config, ConfigError, to_dict
-from overlap_jax.rows import as_rows, hp_text
+from overlap_jax.run import config as config_lib
+from overlap_jax.run.config import Config, ConfigError, to_dict
+from overlap_jax.run.rows import as_rows, hp_text
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
 RUN_FILES = ("config.yaml", "config.json", "metrics.csv", "eval.csv", "summary.json", "checkpoints",
@@ -326,7 +326,7 @@ def checkpoint_updates(run_dir: str) -> list[int]:
     """The updates of the complete checkpoints in ``run_dir/checkpoints/``, ascending: folders
     named by a number (orbax renames a finished write to one; its temporary folders are not),
     unless a run directory (given one as its run_dir before ``prepare`` refused that: never
-    loaded, never pruned). ``overlap_jax.checkpoint`` writes and reads them."""
+    loaded, never pruned). ``overlap_jax.run.checkpoint`` writes and reads them."""
     d = os.path.join(run_dir, "checkpoints")
     if not os.path.isdir(d):
         return []
@@ -554,7 +554,8 @@ def source_commit() -> str | None:
 def _commit(given: str | None) -> str | None:
     if given:
         return given
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    # the checkout around overlap_jax/ (this module is overlap_jax/run/runs.py)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     if not os.path.isfile(os.path.join(root, "pyproject.toml")):  # installed, not a checkout: a
         return None  # git repository around site-packages would be some other project's
     try:

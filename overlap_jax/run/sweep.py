@@ -4,7 +4,7 @@ Shape-changing keys (``config.SWEEP_STATIC``: env, num_envs, network sizes, ...)
 program: each combination is composed as if given on the command line (``programs``) and trained
 as its own program by the host loop (``hostloop.train_program``), in its own sub-directory
 ``RUN_DIR/p<i>-<key=value...>/`` (a complete run directory), listed in ``RUN_DIR/sweep.json``
-(``run``). Traced sweeps (``sweep.lr=[...]``) are rows of one program (``overlap_jax.rows``).
+(``run``). Traced sweeps (``sweep.lr=[...]``) are rows of one program (``overlap_jax.run.rows``).
 """
 
 from __future__ import annotations
@@ -18,11 +18,11 @@ from typing import Any, Sequence
 
 import jax
 
-from overlap_jax import checkpoint, runs
-from overlap_jax import config as config_lib
-from overlap_jax.config import Config
-from overlap_jax.hostloop import StopRequest, train_program
-from overlap_jax.rows import hp_text, jsonable
+from overlap_jax.run import checkpoint, runs
+from overlap_jax.run import config as config_lib
+from overlap_jax.run.config import Config
+from overlap_jax.run.hostloop import StopRequest, train_program
+from overlap_jax.run.rows import hp_text, jsonable
 
 
 def programs(cfg: Config) -> list[Config]:

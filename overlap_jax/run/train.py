@@ -22,10 +22,11 @@ import os
 import sys
 from typing import Any, Sequence
 
-from overlap_jax import config as config_lib, envs, runs, sweep
-from overlap_jax.config import Config, ConfigError
-from overlap_jax.hostloop import StopRequest, train_program
-from overlap_jax.resume import finished_note, read_run_config, resume_config
+from overlap_jax.run import config as config_lib, runs, sweep
+from overlap_jax import envs
+from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.run.hostloop import StopRequest, train_program
+from overlap_jax.run.resume import finished_note, read_run_config, resume_config
 
 
 # ---- the training run ---------------------------------------------------------------------

@@ -42,12 +42,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax import config as config_lib
-from overlap_jax import cores, devices, program, rows as rows_lib, runs
-from overlap_jax.config import Config, ConfigError
-from overlap_jax.options import Static
+from overlap_jax.run import config as config_lib
+from overlap_jax.core import cores
+from overlap_jax.run import devices, program, rows as rows_lib, runs
+from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core.options import Static
 from overlap_jax.envs import env_info, make_env
-from overlap_jax.trainer import Trainer
+from overlap_jax.core.trainer import Trainer
 
 DEFAULT_ENVS = ("humanoid", "ant", "cheetah_run")
 DEFAULT_ALGOS = ("ppo", "bppo")

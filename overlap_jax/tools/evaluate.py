@@ -35,12 +35,12 @@ import numpy as np
 import yaml
 from PIL import Image, ImageDraw
 
-from overlap_jax import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
-from overlap_jax.config import Config, ConfigError, check_unique, close_keys
+from overlap_jax.run import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
+from overlap_jax.run.config import Config, ConfigError, check_unique, close_keys
 from overlap_jax.envs import env_info, is_host
 from overlap_jax.envs import host as envs_host
-from overlap_jax.stats import iqm
-from overlap_jax.trainer import Trainer
+from overlap_jax.run.stats import iqm
+from overlap_jax.core.trainer import Trainer
 
 KEYS = ("checkpoint", "episodes", "key", "render", "render_seed")
 

@@ -47,11 +47,13 @@ import pandas as pd
 from matplotlib.ticker import EngFormatter
 from rliable import library as rly
 
-from overlap_jax import checkpoint, report, resume, runs, surrogates, train
-from overlap_jax import config as config_lib
-from overlap_jax.config import ConfigError
+from overlap_jax.run import checkpoint, resume, runs, train
+from overlap_jax.tools import report
+from overlap_jax.core import surrogates
+from overlap_jax.run import config as config_lib
+from overlap_jax.run.config import ConfigError
 from overlap_jax.envs import env_info
-from overlap_jax.stats import iqm
+from overlap_jax.run.stats import iqm
 
 # ---- the suites (data) ----------------------------------------------------------------------
 

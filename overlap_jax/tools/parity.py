@@ -34,8 +34,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from overlap_jax import bench, loggers, train
-from overlap_jax.config import Config, ConfigError
+from overlap_jax.tools import bench
+from overlap_jax.run import loggers, train
+from overlap_jax.run.config import Config, ConfigError
 from overlap_jax.envs import env_info
 
 

@@ -30,7 +30,7 @@ settings), so that e.g. ``ppo (clip_eps=0.1)`` and ``ppo (clip_eps=0.3)`` are ke
 
 Python API (scripts, notebooks)::
 
-    from overlap_jax import report
+    from overlap_jax.tools import report
     res = report.load(["runs/a", "runs/b"])          # Results: scores, curves, evals
     report.env_table(res.scores)                     # per-env IQM table (DataFrame)
     report.aggregate(report.score_matrices(res.scores, report.load_reference())[0])
@@ -61,10 +61,10 @@ from matplotlib.ticker import EngFormatter, MaxNLocator
 from rliable import library as rly
 from rliable import metrics as rly_metrics
 
-from overlap_jax import runs
-from overlap_jax.config import CONF_DIR, ConfigError
+from overlap_jax.run import runs
+from overlap_jax.run.config import CONF_DIR, ConfigError
 from overlap_jax.envs import ENVS
-from overlap_jax.stats import iqm
+from overlap_jax.run.stats import iqm
 
 REFERENCE_FILE = os.path.join(CONF_DIR, "reference_scores.yaml")
 RATIO_METRICS = ("ratio_mean", "ratio_p99", "ratio_max", "ratio_min")

@@ -13,4 +13,4 @@ cross-checks, its capabilities, its step and its metrics, and one line that regi
 Importing this package imports (and so registers) every rule module below.
 """
 
-from overlap_jax.rules import natural, sgd  # noqa: F401  (each module registers its rule)
+from overlap_jax.core.rules import natural, sgd  # noqa: F401  (each module registers its rule)

@@ -51,10 +51,10 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from overlap_jax import surrogates
+from overlap_jax.core import surrogates
 from overlap_jax.envs.base import EnvSpec
-from overlap_jax.networks import ActionHead, Actor, Critic
-from overlap_jax.options import Hyper, Static
+from overlap_jax.core.networks import ActionHead, Actor, Critic
+from overlap_jax.core.options import Hyper, Static
 
 Array = jax.Array
 
@@ -82,7 +82,7 @@ class Model:
     @property
     def rows_mapped(self) -> bool:
         """Whether SGD maps its gradients over the rows (``update_rows``; ``auto``: the IMPALA torso
-        on a GPU, where vmapped per-row kernels make slow grouped convolutions: ``overlap_jax.rowmap``;
+        on a GPU, where vmapped per-row kernels make slow grouped convolutions: ``overlap_jax.core.rowmap``;
         MinAtar's small CNN trained faster vmapped, the nature CNN is not measured)."""
         mode = self.static.update_rows
         if mode == "auto":

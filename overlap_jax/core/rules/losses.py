@@ -6,9 +6,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from overlap_jax import surrogates
-from overlap_jax.options import Hyper, Static
-from overlap_jax.rules.base import Model
+from overlap_jax.core import surrogates
+from overlap_jax.core.options import Hyper, Static
+from overlap_jax.core.rules.base import Model
 
 Array = jax.Array
 

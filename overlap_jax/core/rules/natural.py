@@ -33,13 +33,13 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from overlap_jax import divergences, surrogates
-from overlap_jax.constraints import Constraint
-from overlap_jax.options import AT_LEAST_1, NON_NEGATIVE, POSITIVE, Hyper, Range, opt
-from overlap_jax.rules import registry
-from overlap_jax.rules.base import Batch, Model, Rule, RuleMetrics
-from overlap_jax.rules.losses import policy_terms, value_loss
-from overlap_jax.rules.sgd import adam_steps, optimizer
+from overlap_jax.core import divergences, surrogates
+from overlap_jax.core.constraints import Constraint
+from overlap_jax.core.options import AT_LEAST_1, NON_NEGATIVE, POSITIVE, Hyper, Range, opt
+from overlap_jax.core.rules import registry
+from overlap_jax.core.rules.base import Batch, Model, Rule, RuleMetrics
+from overlap_jax.core.rules.losses import policy_terms, value_loss
+from overlap_jax.core.rules.sgd import adam_steps, optimizer
 
 Array = jax.Array
 

@@ -1,6 +1,6 @@
 """The registered update rules, by name, and what is derived from their declarations.
 
-A rule module registers its rule with one line, ``register(MyRule)``; ``overlap_jax.rules``
+A rule module registers its rule with one line, ``register(MyRule)``; ``overlap_jax.core.rules``
 imports the package's rule modules. ``rule_of`` finds the rule of a program's algos (the table
 rows' ``Surrogate.rule``), ``check_program`` is the checks that rule's capabilities imply
 (``accepts_segments``), ``rule_options`` its declared options, and ``make_rule`` builds it for
@@ -13,12 +13,12 @@ import dataclasses
 import functools
 from typing import Sequence
 
-from overlap_jax import surrogates
-from overlap_jax.options import HYPER_FIELDS, ConfigError, Option, Static, options
-from overlap_jax.rules.base import Model, Rule
+from overlap_jax.core import surrogates
+from overlap_jax.core.options import HYPER_FIELDS, ConfigError, Option, Static, options
+from overlap_jax.core.rules.base import Model, Rule
 
 RULES: dict[str, type[Rule]] = {}
-"""``Rule.name`` -> the rule class (``overlap_jax.rules.base``'s contract)."""
+"""``Rule.name`` -> the rule class (``overlap_jax.core.rules.base``'s contract)."""
 
 
 def register(rule: type[Rule]) -> type[Rule]:

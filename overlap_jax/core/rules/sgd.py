@@ -1,4 +1,4 @@
-"""Minibatch SGD: the paper's Algorithm 1 update for every surrogate of ``overlap_jax.surrogates``
+"""Minibatch SGD: the paper's Algorithm 1 update for every surrogate of ``overlap_jax.core.surrogates``
 (epochs x shuffled minibatches, actor and critic under one loss and one clipped Adam; SPEC
 section 4). It takes ``Segments`` (``recompute_adv=true``: GAE again per minibatch with the
 current critic) and declares no options of its own: its layout (``epochs``, ``minibatches``)
@@ -12,12 +12,12 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from overlap_jax import gae, optim
-from overlap_jax.options import Hyper
-from overlap_jax.rowmap import rowwise
-from overlap_jax.rules import registry
-from overlap_jax.rules.base import Batch, Rule, RuleMetrics, Segments
-from overlap_jax.rules.losses import policy_terms, shuffled_epochs, value_loss
+from overlap_jax.core import gae, optim
+from overlap_jax.core.options import Hyper
+from overlap_jax.core.rowmap import rowwise
+from overlap_jax.core.rules import registry
+from overlap_jax.core.rules.base import Batch, Rule, RuleMetrics, Segments
+from overlap_jax.core.rules.losses import policy_terms, shuffled_epochs, value_loss
 
 Array = jax.Array
 
