@@ -20,9 +20,9 @@ import pandas as pd
 
 import robustness as rob
 from overlap_jax.run import config as config_lib
+from overlap_jax.run import runs
 from overlap_jax.tools import report
 
-from overlap_jax.run import runs
 OVERLAP, BASELINES = ("bppo", "btrpo"), ("ppo", "trpo_kl")
 PRACTICAL = 0.02  # IQMs closer than this fraction of the env's scale (best - random) are equal in practice
 NAME = {"ppo": "PPO", "bppo": "BPPO", "btrpo": "BTRPO", "trpo_kl": "TRPO-KL", "trpo": "TRPO"}

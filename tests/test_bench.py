@@ -19,9 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from overlap_jax.core import networks
 from overlap_jax.tools import bench
 
-from overlap_jax.core import networks
 import conftest
 from conftest import experiment, load
 

@@ -17,9 +17,9 @@ import pandas as pd
 import pytest
 
 from overlap_jax.run import config, hostloop, rows as rows_lib, runs, train
+from overlap_jax.tools import report
 
 # the layout of tests/test_checkpoint.py: one compiled program serves both files
-from overlap_jax.tools import report
 TINY = ["env=cartpole", "total_steps=2048", "num_envs=4", "num_steps=16", "seeds=2",
         "updates_per_chunk=4", "checkpoint_every=8", "eval_every=8", "eval_episodes=2",
         "progress=false"]
