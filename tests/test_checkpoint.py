@@ -564,7 +564,7 @@ def test_memory_spans_checkpoint_and_resume_exact(full, spans, tmp_path):
     by construction: every span is trained by the plain run's own 2-row compiled program."""
     d_ref = str(tmp_path / "spans_ref")
     s_ref = _run(d_ref, *spans)
-    assert s_ref["memory"]["row_chunks"] == 2 and s_ref["memory"]["rows_per_chunk"] == 2
+    assert s_ref["memory"]["row_spans"] == 2 and s_ref["memory"]["rows_per_span"] == 2
     assert s_ref["updates_done"] == 64 and checkpoint.updates(d_ref) == [48, 56, 64]
     for f in CSVS:
         ref = _frame(d_ref, f)

@@ -112,7 +112,7 @@ def test_rows_carry_hyperparameters(grid_run):
 
 
 def test_memory_split_gives_same_results(grid_run, separate_runs):
-    """A memory limit that fits two rows per device trains the 8 rows as 4 sequential chunks
+    """A memory limit that fits two rows per device trains the 8 rows as 4 sequential spans
     (the 2-row program) and writes the same numbers as the one-program sweep: the same returns
     exactly, the states to float32 rounding (two programs: helpers.py)."""
     d, summary = grid_run
@@ -122,7 +122,7 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
                                        cfg.hyper.as_arrays(), k, len(METRIC_NAMES))
     limit = 2.5 * per_row / 2**20
     split = train.run(config.load(TINY + GRID + [f"memory_limit_mb={limit}"]), log=quiet)
-    assert split["memory"]["row_chunks"] == 4 and split["memory"]["rows_per_chunk"] == 2
+    assert split["memory"]["row_spans"] == 4 and split["memory"]["rows_per_span"] == 2
     assert split["rows"] == summary["rows"]
     np.testing.assert_array_equal(split["final_return"], summary["final_return"])  # CartPole: integer-valued
     assert_trees_close(split["_state"], summary["_state"])
@@ -137,7 +137,7 @@ assert jax.local_device_count() == 4, jax.devices()
 out, grid, padded = sys.argv[1], sys.argv[2].split(), sys.argv[3].split()
 assert train.main(grid) == 0
 s = train.run(config.load(padded), log=lambda *a: None)
-assert s["memory"]["rows_per_chunk"] == 8, s["memory"]
+assert s["memory"]["rows_per_span"] == 8, s["memory"]
 np.savez(out, final=np.asarray(s["final_return"]), n=len(s["rows"]),
          w=np.asarray(jax.tree.leaves(s["_state"].params)[0]))
 """
@@ -206,7 +206,7 @@ def test_memory_estimate_traces_no_env_step_and_counts_the_rollout(overrides):
                                                                st.key)[2], st)
         assert memory.core_bytes(tr) > 0
     else:
-        real = jax.eval_shape(lambda st: rollout(tr.apply, tr.head, tr.env, st.params, st.obs_stats,
+        real = jax.eval_shape(lambda st: rollout(tr.model.apply, tr.head, tr.env, st.params, st.obs_stats,
                                                  s.normalize_obs, st.env_state, st.key, s.num_steps)[1], st)
     one = jax.eval_shape(lambda st: memory.transition_shapes(tr, st), st)
     assert jax.tree.structure(real) == jax.tree.structure(one)
@@ -229,19 +229,24 @@ def test_rows_order_and_keys():
     assert plain == [rows_lib.Row(0, 0, {}), rows_lib.Row(1, 1, {})]
 
 
-def test_plan_chunks():
+def test_plan_spans():
     mib = 2**20
     one = memory.plan(10, mib, 100 * mib, 1)
-    assert one.spans == [(0, 10)] and one.rows_per_chunk == 10
+    assert one.spans == [(0, 10)] and one.rows_per_span == 10
     # 4 devices, 10 rows -> 3 per device, padded to 12
-    assert memory.plan(10, mib, 100 * mib, 4).rows_per_chunk == 12
-    # 2 rows fit per device: 3 per device needs 2 chunks of 2 per device (8 rows each)
+    assert memory.plan(10, mib, 100 * mib, 4).rows_per_span == 12
+    # 2 rows fit per device: 3 per device needs 2 spans of 2 per device (8 rows each)
     p = memory.plan(10, mib, 2 * mib, 4)
-    assert p.spans == [(0, 8), (8, 10)] and p.rows_per_chunk == 8
-    # balanced chunks: 9 rows, 4 fit -> 3 chunks of 3, not 4 + 4 + 1
+    assert p.spans == [(0, 8), (8, 10)] and p.rows_per_span == 8
+    # balanced spans: 9 rows, 4 fit -> 3 spans of 3, not 4 + 4 + 1
     assert memory.plan(9, mib, 4 * mib, 1).spans == [(0, 3), (3, 6), (6, 9)]
     # not even one row fits: one row per device at a time
     assert memory.plan(3, 10 * mib, mib, 1).spans == [(0, 1), (1, 2), (2, 3)]
+    # a checkpoint's record round-trips, and one written before the rename (rows_per_chunk) reads
+    assert memory.plan_from_record(memory.plan_record(p)) == p._replace(basis=p.basis)
+    old = {k: v for k, v in memory.plan_record(p).items() if k != "rows_per_span"}
+    assert memory.plan_from_record({**old, "rows_per_chunk": 8}) == p
+    assert "-> 2 sequential spans of 8 rows" in memory.describe(p, 10, 4)
 
 
 def test_replan_from_compiled_figure():

@@ -134,12 +134,6 @@ class Trainer:
 
     # ---- networks ------------------------------------------------------------------------
 
-    def apply(self, params, obs: Array) -> tuple[Any, Array]:
-        return self.model.apply(params, obs)
-
-    def value(self, params, obs: Array) -> Array:
-        return self.model.value(params, obs)
-
     def normalize(self, stats: RunningStats, obs: Array) -> Array:
         return stats.normalize(obs) if self.normalize_obs else obs
 
@@ -239,13 +233,13 @@ class Trainer:
                                              core["critic"])
             final_values = traj.value if traj.final_value is None else traj.final_value
         else:
-            env_state, traj = rollout(self.apply, self.head, self.env, params, stats,
+            env_state, traj = rollout(self.model.apply, self.head, self.env, params, stats,
                                       self.normalize_obs, env_state, key, s.num_steps)
-            last_value = self.value(params, self.normalize(stats, env_state.obs))
+            last_value = self.model.value(params, self.normalize(stats, env_state.obs))
             if traj.final_obs is None:  # the env never truncates: V(final obs) is never read
                 final_values = traj.value
             else:
-                final_values = self.batched(lambda o: self.value(params, o), self._flat(
+                final_values = self.batched(lambda o: self.model.value(params, o), self._flat(
                     self.normalize(stats, traj.final_obs))).reshape(traj.value.shape)
         next_values = gae.bootstrap_values(traj.value, last_value, final_values, traj.truncated)
         cut = traj.terminated | traj.truncated

@@ -289,7 +289,7 @@ class Job:
     def inputs(self, record: Record, a: int, b: int):
         """Rows [a, b), padded to one chunk of rows and placed on the mesh."""
         return self.prog.place(self.keys[a:b], jax.tree.map(lambda x: x[a:b], self.hyper),
-                               record.plan.rows_per_chunk)
+                               record.plan.rows_per_span)
 
     def compile(self, record: Record, resume: bool) -> None:
         """Compile for the first span's rows, then check the plan against the compiled program's
@@ -322,7 +322,7 @@ class Job:
         compiled = self.prog.compiled(keys, hyper, self.log)
         if i == record.start_span and record.restored_state is not None:
             state = devices.place(devices.pad_rows(jax.tree.map(lambda x: x[a:b], record.restored_state),
-                                                   record.plan.rows_per_chunk), self.prog.mesh)
+                                                   record.plan.rows_per_span), self.prog.mesh)
             first = record.start_update // self.prog.k
             if self.prog.trainer.env.host:  # the checkpoint holds a handle, not the envs
                 fresh = compiled.init(keys, hyper)  # a recurrent core's state restarts with the envs
@@ -364,7 +364,7 @@ class Job:
         keys, hyper = self.inputs(record, a, b)
         state, first, compiled = self.span_state(record, i, keys, hyper)
         k, bs = self.prog.k, self.cfg.static.batch_size
-        total, stopped = self.num_updates * record.plan.chunks, None
+        total, stopped = self.num_updates * record.plan.n_spans, None
         t1 = time.perf_counter()
         try:  # the time counts also when a second Ctrl-C ends the loop
             for c in range(first, self.num_updates // k):
@@ -393,11 +393,11 @@ class Job:
         storage error says how to resume."""
         updates = self.num_updates
         ckpt_at = set(checkpoint_updates(updates, self.prog.k, self.cfg.checkpoint_every)) if run_dir else set()
-        bar = Progress(updates * record.plan.chunks, self.cfg.progress, self.log,
+        bar = Progress(updates * record.plan.n_spans, self.cfg.progress, self.log,
                        record.start_span * updates + record.start_update)
         stopped, stop.training = None, True
         try:
-            for i in range(record.start_span, record.plan.chunks):  # one span unless memory is short
+            for i in range(record.start_span, record.plan.n_spans):  # one span unless memory is short
                 stopped = self.train_span(record, out, i, bar, stop, stop_after, run_dir, ckpt_at)
                 if stopped:
                     break
@@ -438,9 +438,9 @@ class Job:
             "final_window_updates": window,
             **eval_summary(record.last_eval, healthy),
             # num_updates: per row; updates_done of updates_total: over the row spans trained one
-            # after another (the memory plan's chunks), so both count the same unit
+            # after another (the memory plan's spans), so both count the same unit
             "num_updates": updates, "updates_done": record.updates_done,
-            "updates_total": updates * plan.chunks, "interrupted": stopped is not None,
+            "updates_total": updates * plan.n_spans, "interrupted": stopped is not None,
             "failed": sorted(record.failures.values(), key=lambda f: f["row"]),
             "csv_gaps": record.csv_gaps,  # a CSV found missing by a resume: lines up to that checkpoint lost
             "resumed_from": (record.start_span * updates + record.start_update) if resume else None,
@@ -452,8 +452,8 @@ class Job:
             "device": str(dev), "device_kind": dev.device_kind, "platform": dev.platform,
             "devices": self.prog.devices, "commit": runs.source_commit(),
             "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
-                       "budget_source": plan.budget_source, "row_chunks": plan.chunks,
-                       "rows_per_chunk": plan.rows_per_chunk},
+                       "budget_source": plan.budget_source, "row_spans": plan.n_spans,
+                       "rows_per_span": plan.rows_per_span},
             "versions": runs.versions(), "command": runs.command_line(), "run_dir": run_dir,
         }
         if cfg.sweep or cfg.program:
@@ -497,7 +497,7 @@ def train_program(cfg: Config, run_dir: str | None, log, resume: bool, stop_afte
     if run_dir:
         log(f"run directory: {run_dir}")
     if stopped:
-        total = job.num_updates * record.plan.chunks
+        total = job.num_updates * record.plan.n_spans
         log(f"stopped by {stopped} after update {record.updates_done}/{total}; checkpoint "
             f"{summary['checkpoint']} written")
         if run_dir:

@@ -1,10 +1,10 @@
-"""Memory planning: how many rows fit on a device, and the sequential chunks of rows when they
+"""Memory planning: how many rows fit on a device, and the sequential spans of rows when they
 do not all fit.
 
 The footprint of one row is estimated from shapes (``jax.eval_shape`` of the train state and of
 one rollout step, nothing compiles) and printed; after compiling, the program's own figure
 (``compiled_bytes``) is checked and the plan redone if the estimate was short (``replan``). Rows
-that would not fit in the device memory (or ``memory_limit_mb``) train as sequential chunks of
+that would not fit in the device memory (or ``memory_limit_mb``) train as sequential spans of
 rows, all of one padded shape, so they share one compiled program.
 """
 
@@ -82,7 +82,7 @@ def transition_shapes(trainer: Any, state: Any) -> Transition:
         final = None
         final_value = value if trainer.spec.truncates and trainer.static.truncation == "bootstrap" else None
     else:
-        dist_params, value = trainer.apply(state.params, vs.obs)
+        dist_params, value = trainer.model.apply(state.params, vs.obs)
         final = vs.obs if trainer.spec.truncates else None  # as ``rollout`` stores it
         final_value = None
     dist = trainer.head.dist(dist_params)
@@ -108,7 +108,7 @@ def compiled_bytes(compiled: Any) -> int | None:
 def replan(p: Plan, n_rows: int, n_devices: int, used: int | None) -> Plan | None:
     """A new plan from the compiled program's measured ``used`` bytes per device, if the
     current one does not fit and can be split further; else None."""
-    per_dev = p.rows_per_chunk // n_devices
+    per_dev = p.rows_per_span // n_devices
     if used is None or used <= p.budget_bytes or per_dev <= 1:
         return None
     new = plan(n_rows, math.ceil(1.1 * used / per_dev), p.budget_bytes, n_devices, p.budget_source)
@@ -142,30 +142,31 @@ def device_budget(cfg: Config, mesh: Mesh) -> tuple[int, str]:
 
 
 class Plan(NamedTuple):
-    """How R rows are trained: ``chunks`` sequential programs of ``rows_per_chunk`` rows (padded,
-    a multiple of the device count), covering rows [a, b) each."""
+    """How R rows are trained: ``n_spans`` sequential passes of one program over ``rows_per_span``
+    rows (padded, a multiple of the device count), covering rows [a, b) each (``spans``). A *span*
+    is a set of rows; a *chunk* is ``k`` updates of one compiled call (``program.py``)."""
 
     per_row_bytes: int
     budget_bytes: int
     budget_source: str
-    rows_per_chunk: int
+    rows_per_span: int
     spans: list[tuple[int, int]]
     basis: str = "estimated from shapes"
 
     @property
-    def chunks(self) -> int:
+    def n_spans(self) -> int:
         return len(self.spans)
 
 
 def plan(n_rows: int, per_row_bytes: int, budget_bytes: int, n_devices: int,
          budget_source: str = "") -> Plan:
-    """Split ``n_rows`` into the fewest equal chunks whose rows fit ``budget_bytes`` per device.
-    All chunks have one padded shape, so they share one compiled program. When even one row
+    """Split ``n_rows`` into the fewest equal spans whose rows fit ``budget_bytes`` per device.
+    All spans have one padded shape, so they share one compiled program. When even one row
     per device does not fit, that is the plan (and ``check_fits`` refuses it)."""
     fit = max(1, budget_bytes // max(per_row_bytes, 1))  # rows per device
     per_dev = math.ceil(n_rows / n_devices)
-    chunks = math.ceil(per_dev / fit)
-    size = math.ceil(per_dev / chunks) * n_devices  # rows per chunk, padded
+    n_spans = math.ceil(per_dev / fit)
+    size = math.ceil(per_dev / n_spans) * n_devices  # rows per span, padded
     spans = [(a, min(a + size, n_rows)) for a in range(0, n_rows, size)]
     return Plan(per_row_bytes, budget_bytes, budget_source, size, spans)
 
@@ -173,10 +174,10 @@ def plan(n_rows: int, per_row_bytes: int, budget_bytes: int, n_devices: int,
 def check_fits(p: Plan, n_devices: int, used: int | None = None) -> None:
     """``ConfigError`` (one line, with the numbers) when one row per device exceeds the budget:
     by the plan's figure (the estimate, or a replan's measured one), or by ``used``, the
-    compiled program's bytes per device, where its chunk holds one row per device already (no
+    compiled program's bytes per device, where its span holds one row per device already (no
     smaller plan exists). Such a run fails when it allocates (RESOURCE_EXHAUSTED on a GPU,
     the OOM killer on a CPU), after compiling."""
-    mib, per_dev = 2**20, p.rows_per_chunk // n_devices
+    mib, per_dev = 2**20, p.rows_per_span // n_devices
     if p.per_row_bytes > p.budget_bytes:
         need, basis = p.per_row_bytes, p.basis
     elif used is not None and used > p.budget_bytes and per_dev <= 1:
@@ -195,19 +196,20 @@ def describe(p: Plan, n_rows: int, n_devices: int) -> str:
     text = (f"memory: ~{p.per_row_bytes / mib:.1f} MiB per row ({p.basis}), "
             f"{n_rows} rows on {n_devices} device(s) = ~{per_dev * p.per_row_bytes / mib:.1f} MiB "
             f"per device; budget {p.budget_bytes / mib:.0f} MiB per device ({p.budget_source})")
-    if p.chunks > 1:
-        text += f" -> {p.chunks} sequential chunks of {p.rows_per_chunk} rows"
+    if p.n_spans > 1:
+        text += f" -> {p.n_spans} sequential spans of {p.rows_per_span} rows"
     return text
 
 
 def plan_record(p: Plan) -> dict[str, Any]:
     """``p`` as checkpoint metadata (JSON): a resumed run keeps its rows' spans."""
     return {"per_row_bytes": p.per_row_bytes, "budget_bytes": p.budget_bytes,
-            "budget_source": p.budget_source, "rows_per_chunk": p.rows_per_chunk,
+            "budget_source": p.budget_source, "rows_per_span": p.rows_per_span,
             "spans": [list(x) for x in p.spans], "basis": p.basis}
 
 
 def plan_from_record(d: dict[str, Any]) -> Plan:
     return Plan(int(d["per_row_bytes"]), int(d["budget_bytes"]), str(d["budget_source"]),
-                int(d["rows_per_chunk"]), [tuple(x) for x in d["spans"]],
+                int(d.get("rows_per_span", d.get("rows_per_chunk"))),  # the older checkpoints' key
+                [tuple(x) for x in d["spans"]],
                 str(d.get("basis", "from the checkpoint")))

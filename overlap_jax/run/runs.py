@@ -589,7 +589,8 @@ def finished(run_dir: str) -> bool:
         s = read_summary(run_dir)
     except (OSError, ValueError):
         return False
-    total = s.get("updates_total") or s.get("num_updates", 0) * s.get("memory", {}).get("row_chunks", 1)
+    mem = s.get("memory", {})  # row_chunks: the key before 2026-12-24
+    total = s.get("updates_total") or s.get("num_updates", 0) * mem.get("row_spans", mem.get("row_chunks", 1))
     return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == total
 
 
