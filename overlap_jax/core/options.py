@@ -23,6 +23,7 @@ program carries only its own rule's. The run's host options, composition and val
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -33,7 +34,7 @@ from flax import struct
 from overlap_jax.core import surrogates
 from overlap_jax.core.cores import CORES
 from overlap_jax.envs import SOURCES, check_available, env_info, resolve
-from overlap_jax.envs.procgen import MODES as PROCGEN_MODES
+from overlap_jax.envs.source import Bounds, Source
 from overlap_jax.core.networks import ACTIVATIONS, ENTROPY_ESTIMATES, INITS, TORSOS
 
 class ConfigError(ValueError):
@@ -123,6 +124,7 @@ class Option:
     default: Any = None
     owner: str = ""  # "static" (Static), "traced" (Hyper) or "host" (Config)
     rule: str = ""  # the update rule that declares it (``Rule.name``); "" for the program's and host's
+    source: str = ""  # the env source that declares it (``Source.name``); "" for the others
 
     @property
     def yaml_key(self) -> str:
@@ -158,12 +160,18 @@ def opt(default: Any, help: str, **declared: Any) -> Any:
     return field(default=default, metadata={"option": Option(help=help, **declared)})
 
 
-def options(cls: type, owner: str, rule: str = "") -> tuple[Option, ...]:
-    """The options ``cls`` declares (fields made by ``opt``), in declaration order; ``rule``:
-    the update rule whose option class it is."""
+def options(cls: type, owner: str, rule: str = "", source: str = "") -> tuple[Option, ...]:
+    """The options ``cls`` declares (fields made by ``opt``, or by ``envs.source.option`` for an
+    env source's), in declaration order; ``rule`` / ``source``: the update rule or env source
+    whose option class it is."""
     out = []
     for f in dataclasses.fields(cls):
         o = f.metadata.get("option")
+        if o is None and "source_option" in f.metadata:  # an env source's (envs/source.py)
+            declared = dict(f.metadata["source_option"])
+            a = declared["allowed"]
+            declared["allowed"] = Range(*a) if isinstance(a, Bounds) else a
+            o = Option(**declared)
         if o is None:
             continue
         t = str(f.type)
@@ -171,8 +179,20 @@ def options(cls: type, owner: str, rule: str = "") -> tuple[Option, ...]:
         if base not in _KINDS:
             raise TypeError(f"{cls.__name__}.{f.name}: an option's type is one of {', '.join(_KINDS)}")
         out.append(dataclasses.replace(o, name=f.name, kind=_KINDS[base], nullable=base != t,
-                                       default=f.default, owner=owner, rule=rule))
+                                       default=f.default, owner=owner, rule=rule, source=source))
     return tuple(out)
+
+
+@functools.lru_cache(maxsize=None)
+def source_options(source: Source) -> tuple[Option, ...]:
+    """The options env source ``source`` declares (``Source.options``; static: each value its
+    own program), in declaration order."""
+    return () if source.options is None else options(source.options, "static", source=source.name)
+
+
+def all_source_options() -> tuple[Option, ...]:
+    """Every registered env source's options, in registration order."""
+    return tuple(o for src in SOURCES.values() for o in source_options(src))
 
 
 def _not_allowed(o: Option, v: Any) -> ConfigError:
@@ -302,12 +322,6 @@ class Static:
     env_workers: int = opt(0, "host envs: gymnasium/procgen worker processes that step them, envpool its C++ "
                            "threads; 0: this process (envpool: its default, a thread per core)",
                            key="env.workers", allowed=Range(0), hint="0 or more")
-    distribution_mode: str | None = opt(None, "procgen: the level distribution; null: easy",
-                                        key="env.distribution_mode", sweep=True, allowed=PROCGEN_MODES)
-    num_levels: int | None = opt(None, "procgen: training levels (0: unlimited); null: 200",
-                                 key="env.num_levels", sweep=True, allowed=Range(0), hint="0: unlimited")
-    start_level: int | None = opt(None, "procgen: the first training level's seed; null: 0",
-                                  key="env.start_level", sweep=True, allowed=Range(0), hint="0 or more")
     num_envs: int = opt(4, "parallel envs per seed", sweep=True, allowed=AT_LEAST_1, compat=REQUIRED)
     num_steps: int = opt(128, "rollout length T per env per update", sweep=True, allowed=AT_LEAST_1,
                          compat=REQUIRED)
@@ -382,6 +396,10 @@ class Static:
     # the update rule's static options (an instance of its ``static_options`` class), set from
     # the algo's rule by ``config.from_dict``; None: the rule's declared defaults. Not an option.
     rule: Any = None
+    # the env source's own options (an instance of its ``Source.options`` class, e.g. Procgen's
+    # distribution_mode, num_levels, start_level), set from the env's source by
+    # ``config.from_dict``; None: the source declares none (or its defaults). Not an option.
+    env_options: Any = None
 
     @property
     def algo_ids(self) -> tuple[str, ...]:

@@ -108,9 +108,8 @@ class Trainer:
     def __init__(self, static: Static):
         self.static = static
         self.algos = surrogates.algo_ids(static.algo)  # several: each row selects by hyper.algo_index
-        procgen = {k: getattr(static, k) for k in ("distribution_mode", "num_levels", "start_level")}
         self.env = make_vec_env(static.env, static.num_envs, static.env_backend, static.episode_length,
-                                static.reset_mode, static.env_workers, procgen)
+                                static.reset_mode, static.env_workers, static.env_options)
         self.spec = spec = self.env.spec
         if spec.discrete and surrogates.needs_dists(self.algos):  # the table row's flag
             raise ValueError(f"algo={static.algo} needs continuous actions; {static.env} is discrete")

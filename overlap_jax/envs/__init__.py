@@ -13,13 +13,14 @@ their envs is named, so CartPole starts fast.
 from __future__ import annotations
 
 import functools
-from typing import Callable, NamedTuple
+from typing import Any, NamedTuple
 
-from overlap_jax.envs import envpool, gymnasium, procgen
+# the package's sources, registered in this order (each module imports its package lazily)
+from overlap_jax.envs import gymnax, brax, playground, gymnasium, procgen, envpool  # noqa: F401
 from overlap_jax.envs.base import Env, EnvSpec, StepOut, VecEnv, VecState
-from overlap_jax.envs.brax import BraxEnv
 from overlap_jax.envs.host import HostVecEnv
-from overlap_jax.envs.playground import PlaygroundEnv
+from overlap_jax.envs import source as _source
+from overlap_jax.envs.source import SOURCES, Source, register
 
 
 class EnvInfo(NamedTuple):
@@ -33,11 +34,8 @@ class EnvInfo(NamedTuple):
     def label(self) -> str:
         """What ran, for figures and tables: the source's own id with the source named where it
         is a port (Brax's humanoid is not Gymnasium's Humanoid-v5, whose name ``paper_name`` is)."""
-        port = {"brax": "Brax MJX", "playground": "Playground MJX", "gymnax": "gymnax",
-                "envpool": "envpool"}.get(self.source)
-        if self.source == "procgen":
-            return f"Procgen {self.env_id}"
-        return f"{self.env_id} ({port})" if port else self.env_id
+        source = SOURCES.get(self.source)
+        return source.label(self.env_id) if source else self.env_id
 
     @property
     def pixels(self) -> bool:
@@ -90,63 +88,9 @@ for _short, _info in ENVS.items():
     ALIASES.setdefault(_info.paper_name, _short)
 
 
-# ---- sources --------------------------------------------------------------------------
-
-
-def _gymnax_ids() -> list[str]:
-    import gymnax  # ~1.8 s: only when a gymnax env is named
-
-    return list(gymnax.registered_envs)
-
-
-def _brax_ids() -> list[str]:
-    from brax import envs as brax_envs  # ~4.5 s, imports mujoco (see envs/brax.py)
-
-    return sorted(brax_envs._envs)  # brax keeps its registry in this dict; no public listing
-
-
-def _playground_ids() -> list[str]:
-    from mujoco_playground import registry  # ~4.5 s, imports mujoco (importing it downloads nothing)
-
-    return list(registry.ALL_ENVS)
-
-
-def _playground_supported(env_id: str) -> None:
-    """ValueError (one line, with the supported ids) for a Playground task outside the DM Control
-    suite: its locomotion and manipulation tasks load robot models from mujoco_menagerie, which
-    ``registry.load`` would fetch with ``git clone`` on first use, and most have dict observations."""
-    from mujoco_playground import dm_control_suite
-
-    if env_id not in dm_control_suite.ALL_ENVS:
-        raise ValueError(
-            f"playground env {env_id!r} is not supported: Playground's locomotion and manipulation "
-            f"tasks need the mujoco_menagerie robot models (Playground would download them with git "
-            f"clone), and most have dict observations; supported: the DM Control suite: "
-            f"{', '.join(dm_control_suite.ALL_ENVS)}")
-
-
-def _gymnasium_ids() -> list[str]:
-    return gymnasium.ids()
-
-
-class Source(NamedTuple):
-    ids: Callable[[], list[str]]
-    what: str  # for --help and errors
-    host: bool  # stepped on the host through the bridge
-    supported: Callable[[str], None] | None = None  # ValueError for an id it offers that cannot train
-
-
-SOURCES: dict[str, Source] = {
-    "gymnax": Source(_gymnax_ids, "classic control, MinAtar, bsuite (JAX)", False),
-    "brax": Source(_brax_ids, "Brax MuJoCo-style tasks on MJX (JAX)", False),
-    "playground": Source(_playground_ids, "MuJoCo Playground: the DM Control suite on MJX (JAX)", False,
-                         _playground_supported),
-    "gymnasium": Source(_gymnasium_ids, "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)", True),
-    "procgen": Source(procgen.ids, "Procgen's 16 games, 64x64x3 frames, batched C++ envs (host, bridged; "
-                      "python -m overlap_jax.install procgen)", True),
-    "envpool": Source(envpool.ids, "envpool's C++ ports of Gymnasium's MuJoCo -v5, Box2D and classic control "
-                      f"(host, bridged, C++ threads; {envpool.INSTALL})", True, envpool.check_supported),
-}
+# ---- sources ------------------------------------------------------------------------
+# Each source is a plug-in (``envs/source.py``): its module registers it in ``SOURCES``; the
+# functions below look it up and name none.
 
 
 def sources_text() -> str:
@@ -179,8 +123,7 @@ def resolve(name: str) -> str:
     ids = source_ids(source)
     if env_id not in ids:
         raise ValueError(f"unknown {source} env {env_id!r}; {source} offers: {', '.join(ids)}")
-    if SOURCES[source].supported:
-        SOURCES[source].supported(env_id)
+    SOURCES[source].supported(env_id)
     return name
 
 
@@ -190,42 +133,27 @@ def env_info(name: str) -> EnvInfo:
     if name in ENVS:
         return ENVS[name]
     source, _, env_id = resolve(name).partition(":")
-    shape: tuple[int, ...] = ()
-    if source == "gymnax":
-        discrete, shape = _gymnax_spaces(env_id)
-    elif source == "gymnasium":
-        spec = gymnasium.probe(env_id)[0]
-        discrete, shape = spec.discrete, spec.obs_shape
-    elif source == "procgen":
-        discrete, shape = True, procgen.OBS_SHAPE
-    elif source == "envpool":
-        discrete = envpool.probe(env_id)[0].discrete
-    else:  # brax and playground tasks are continuous control, vector observations
-        discrete = False
+    discrete, shape = SOURCES[source].spaces(env_id)
     return EnvInfo(source, env_id, discrete, env_id, tuple(shape))
 
 
-def _gymnax_spaces(env_id: str) -> tuple[bool, tuple[int, ...]]:
-    """(discrete actions, the frame shape or () for vector observations) of a gymnax id."""
-    import gymnax  # ~1.8 s, as in _gymnax_ids
-    from gymnax.environments import spaces
+def source_of(name: str) -> Source:
+    """The registered source of env ``name``."""
+    return SOURCES[env_info(resolve(name)).source]
 
-    env, params = gymnax.make(env_id)
-    obs = env.observation_space(params)
-    frames = not isinstance(obs, spaces.Discrete) and len(obs.shape) == 3
-    return isinstance(env.action_space(params), spaces.Discrete), tuple(obs.shape) if frames else ()
+
+def unregister(name: str) -> None:
+    """Remove the registered source ``name`` and forget what was cached of its envs."""
+    _source.unregister(name)
+    source_ids.cache_clear()
+    env_info.cache_clear()
 
 
 def check_available(name: str) -> None:
     """ValueError (one line) unless ``name``'s env can be made here: for a bridged env, one env
     made and closed (a missing optional package names its extra)."""
     info = env_info(name)
-    if info.source == "gymnasium":
-        gymnasium.probe(info.env_id)
-    if info.source == "procgen":
-        procgen.require()
-    if info.source == "envpool":
-        envpool.probe(info.env_id)
+    SOURCES[info.source].check(info.env_id)
 
 
 def is_host(name: str) -> bool:
@@ -241,36 +169,23 @@ def make_env(name: str, backend: str | None = None, episode_length: int | None =
     """
     short = resolve(name)
     info = env_info(short)
-    if info.source == "gymnax":
-        # gymnax: ~1.8 s, needed only by the classic envs (Brax/Playground runs never import it)
-        from overlap_jax.envs.gymnax import GymnaxEnv
-
-        return GymnaxEnv(info.env_id, name=short)
-    if info.source == "brax":
-        return BraxEnv(info.env_id, backend=backend or "mjx",
-                       episode_length=episode_length or 1000, name=short)
-    if info.source == "playground":
-        return PlaygroundEnv(info.env_id, impl=backend or "jax", episode_length=episode_length,
-                             name=short)
-    raise ValueError(f"env {short} is a {info.source} env, stepped on the host: use make_vec_env")
+    return SOURCES[info.source].make_env(info.env_id, name=short, backend=backend,
+                                         episode_length=episode_length)
 
 
 def make_vec_env(name: str, num_envs: int, backend: str | None = None,
                  episode_length: int | None = None, reset_mode: str | None = None,
-                 workers: int = 0, procgen_options: dict | None = None) -> VecEnv | HostVecEnv:
+                 workers: int = 0, options: Any = None) -> VecEnv | HostVecEnv:
     """The batched env (``num_envs`` per row) the trainer steps: ``VecEnv`` over the JAX adapter,
     or the host-env bridge for host sources (stepped in ``workers`` processes, 0: this one;
-    ``procgen_options``: ``procgen.make``'s distribution_mode, num_levels, start_level)."""
+    ``options``: the source's own options, an instance of its ``Source.options``, e.g. Procgen's
+    distribution_mode, num_levels, start_level; None: their defaults)."""
     short = resolve(name)
     info = env_info(short)
-    if info.source == "gymnasium":
-        return gymnasium.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
-    if info.source == "envpool":
-        return envpool.make(info.env_id, num_envs, episode_length, name=short, workers=workers)
-    if info.source == "procgen":
-        return procgen.make(info.env_id, num_envs, name=short, **(procgen_options or {}))
-    return VecEnv(make_env(short, backend, episode_length), num_envs, reset_mode, episode_length)
+    return SOURCES[info.source].make_vec(info.env_id, num_envs, name=short, backend=backend,
+                                         episode_length=episode_length, reset_mode=reset_mode,
+                                         workers=workers, options=options)
 
 
-__all__ = ["ENVS", "SOURCES", "Env", "EnvInfo", "EnvSpec", "HostVecEnv", "StepOut", "VecEnv",
+__all__ = ["ENVS", "SOURCES", "Env", "Source", "register", "unregister", "source_of", "EnvInfo", "EnvSpec", "HostVecEnv", "StepOut", "VecEnv",
            "VecState", "check_available", "env_info", "is_host", "make_env", "make_vec_env", "resolve", "source_ids"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 
 from overlap_jax.envs.base import Env, EnvSpec
+from overlap_jax.envs.source import Source, register
 
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 
@@ -36,3 +37,21 @@ class BraxEnv(Env):
     def step(self, key, state, action):
         s = self._env.step(state, action)
         return s, s.obs, s.reward, s.done > 0.5
+
+
+class Brax(Source):
+    name = "brax"
+    what = "Brax MuJoCo-style tasks on MJX (JAX)"
+    port = "Brax MJX"
+    backends, backend_what = BACKENDS, "brax backend"
+
+    def ids(self) -> list[str]:
+        from brax import envs as brax_envs  # ~4.5 s, imports mujoco (see BraxEnv)
+
+        return sorted(brax_envs._envs)  # brax keeps its registry in this dict; no public listing
+
+    def make_env(self, env_id: str, *, name: str, backend: str | None, episode_length: int | None) -> Env:
+        return BraxEnv(env_id, backend=backend or "mjx", episode_length=episode_length or 1000, name=name)
+
+
+register(Brax())  # continuous control, vector observations: Source.spaces' defaults

@@ -57,6 +57,7 @@ import numpy as np
 
 from overlap_jax.envs.base import EnvSpec
 from overlap_jax.envs.host import HostVecEnv, describe_error, rescale
+from overlap_jax.envs.source import Source, register
 
 INSTALL = "pip install 'overlap_jax[envpool]'"
 
@@ -186,3 +187,31 @@ def make(env_id: str, num_envs: int, episode_length: int | None = None, name: st
 
 
 __all__ = ["INSTALL", "EnvpoolBatch", "check_supported", "ids", "make", "probe"]
+
+
+class Envpool(Source):
+    name = "envpool"
+    what = ("envpool's C++ ports of Gymnasium's MuJoCo -v5, Box2D and classic control "
+            f"(host, bridged, C++ threads; {INSTALL})")
+    host = True
+    port = "envpool"
+
+    def ids(self) -> list[str]:
+        return ids()
+
+    def supported(self, env_id: str) -> None:
+        check_supported(env_id)
+
+    def spaces(self, env_id: str) -> tuple[bool, tuple[int, ...]]:
+        return probe(env_id)[0].discrete, ()  # vector observations only (probe)
+
+    def check(self, env_id: str) -> None:
+        probe(env_id)
+
+    def make_vec(self, env_id: str, num_envs: int, *, name: str, backend: str | None = None,
+                 episode_length: int | None = None, reset_mode: str | None = None, workers: int = 0,
+                 options=None) -> HostVecEnv:
+        return make(env_id, num_envs, episode_length, name=name, workers=workers)
+
+
+register(Envpool())

@@ -17,6 +17,7 @@ import numpy as np
 
 from overlap_jax.envs.base import EnvSpec
 from overlap_jax.envs.host import HostVecEnv, ProcessBatch, rescale
+from overlap_jax.envs.source import Source, register
 
 # what a missing optional dependency of an id family needs (one line, before anything compiles)
 EXTRAS = {"box2d": "pip install 'overlap_jax[box2d]' (the Box2D wheel)",
@@ -186,3 +187,27 @@ def make(env_id: str, num_envs: int, episode_length: int | None = None,
         return GymnasiumBatch(env_id, n, limit)
 
     return HostVecEnv(spec, num_envs, batch, "gymnasium")
+
+
+class Gymnasium(Source):
+    name = "gymnasium"
+    what = "Gymnasium: Box2D, classic control, MuJoCo -v5 (host, bridged)"
+    host = True
+
+    def ids(self) -> list[str]:
+        return ids()
+
+    def spaces(self, env_id: str) -> tuple[bool, tuple[int, ...]]:
+        spec = probe(env_id)[0]
+        return spec.discrete, tuple(spec.obs_shape)
+
+    def check(self, env_id: str) -> None:
+        probe(env_id)  # one env made and closed (a missing optional package names its extra)
+
+    def make_vec(self, env_id: str, num_envs: int, *, name: str, backend: str | None = None,
+                 episode_length: int | None = None, reset_mode: str | None = None, workers: int = 0,
+                 options=None) -> HostVecEnv:
+        return make(env_id, num_envs, episode_length, name=name, workers=workers)
+
+
+register(Gymnasium())

@@ -8,12 +8,11 @@ smaller, exact) and the torso reads them unscaled; other frames (``Pong-misc``) 
 
 from __future__ import annotations
 
-import gymnax
 import jax
 import jax.numpy as jnp
-from gymnax.environments import spaces
 
 from overlap_jax.envs.base import Env, EnvSpec
+from overlap_jax.envs.source import Source, register
 
 # gymnax folds the time limit into ``done``; we give it an unreachable limit and apply the real
 # one in VecEnv, so ``terminated`` below is a true termination only.
@@ -24,6 +23,9 @@ class GymnaxEnv(Env):
     default_reset_mode = "fresh"
 
     def __init__(self, env_id: str, name: str | None = None):
+        import gymnax  # ~1.8 s: only when a gymnax env is made (Brax/Playground runs never import it)
+        from gymnax.environments import spaces
+
         self._env, params = gymnax.make(env_id)
         self._params = params.replace(max_steps_in_episode=_NO_LIMIT)
         obs_space = self._env.observation_space(params)
@@ -63,3 +65,29 @@ class GymnaxEnv(Env):
                 action = action[0]
         obs, state, reward, done, _ = self._env.step_env(key, state, action, self._params)
         return state, self._obs(obs), jnp.reshape(reward, ()), jnp.reshape(done, ())
+
+
+class Gymnax(Source):
+    name = "gymnax"
+    what = "classic control, MinAtar, bsuite (JAX)"
+    port = "gymnax"
+
+    def ids(self) -> list[str]:
+        import gymnax  # ~1.8 s: only when a gymnax env is named
+
+        return list(gymnax.registered_envs)
+
+    def spaces(self, env_id: str) -> tuple[bool, tuple[int, ...]]:
+        import gymnax
+        from gymnax.environments import spaces
+
+        env, params = gymnax.make(env_id)
+        obs = env.observation_space(params)
+        frames = not isinstance(obs, spaces.Discrete) and len(obs.shape) == 3
+        return isinstance(env.action_space(params), spaces.Discrete), tuple(obs.shape) if frames else ()
+
+    def make_env(self, env_id: str, *, name: str, backend: str | None, episode_length: int | None) -> Env:
+        return GymnaxEnv(env_id, name=name)  # backend: none for gymnax (ignored)
+
+
+register(Gymnax())

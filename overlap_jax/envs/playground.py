@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from overlap_jax.envs.base import Env, EnvSpec
+from overlap_jax.envs.source import Source, register
 
 IMPLS = ("jax", "warp")
 
@@ -36,3 +37,34 @@ class PlaygroundEnv(Env):
     def step(self, key, state, action):
         s = self._env.step(state, action)
         return s, s.obs, s.reward, jnp.asarray(s.done) > 0.5
+
+
+class Playground(Source):
+    name = "playground"
+    what = "MuJoCo Playground: the DM Control suite on MJX (JAX)"
+    port = "Playground MJX"
+    backends, backend_what = IMPLS, "playground impl"
+
+    def ids(self) -> list[str]:
+        from mujoco_playground import registry  # ~4.5 s, imports mujoco (importing it downloads nothing)
+
+        return list(registry.ALL_ENVS)
+
+    def supported(self, env_id: str) -> None:
+        """ValueError (one line, with the supported ids) for a Playground task outside the DM Control
+        suite: its locomotion and manipulation tasks load robot models from mujoco_menagerie, which
+        ``registry.load`` would fetch with ``git clone`` on first use, and most have dict observations."""
+        from mujoco_playground import dm_control_suite
+
+        if env_id not in dm_control_suite.ALL_ENVS:
+            raise ValueError(
+                f"playground env {env_id!r} is not supported: Playground's locomotion and manipulation "
+                f"tasks need the mujoco_menagerie robot models (Playground would download them with git "
+                f"clone), and most have dict observations; supported: the DM Control suite: "
+                f"{', '.join(dm_control_suite.ALL_ENVS)}")
+
+    def make_env(self, env_id: str, *, name: str, backend: str | None, episode_length: int | None) -> Env:
+        return PlaygroundEnv(env_id, impl=backend or "jax", episode_length=episode_length, name=name)
+
+
+register(Playground())  # continuous control, vector observations: Source.spaces' defaults

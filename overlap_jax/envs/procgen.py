@@ -27,12 +27,14 @@ choice per game), trained and evaluated on. Not every game has every ``distribut
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 
 import numpy as np
 
 from overlap_jax.envs.base import EnvSpec
 from overlap_jax.envs.host import HostVecEnv
+from overlap_jax.envs.source import Bounds, Source, option, register
 
 GAMES = ("bigfish", "bossfight", "caveflyer", "chaser", "climber", "coinrun", "dodgeball", "fruitbot",
          "heist", "jumper", "leaper", "maze", "miner", "ninja", "plunder", "starpilot")
@@ -141,3 +143,56 @@ def make(game: str, num_envs: int, name: str | None = None, distribution_mode: s
         return ProcgenBatch(game, rows, per_row, mode, 0, start)
 
     return HostVecEnv(spec, num_envs, batch, "procgen", eval_batch=eval_batch)
+
+
+@dataclasses.dataclass(frozen=True)
+class ProcgenOptions:
+    """Procgen's own options (``Static.env_options`` of a procgen env's program); null: ``DEFAULTS``."""
+
+    distribution_mode: str | None = option(None, "procgen: the level distribution; null: easy",
+                                           key="env.distribution_mode", allowed=MODES)
+    num_levels: int | None = option(None, "procgen: training levels (0: unlimited); null: 200",
+                                    key="env.num_levels", allowed=Bounds(0), hint="0: unlimited")
+    start_level: int | None = option(None, "procgen: the first training level's seed; null: 0",
+                                     key="env.start_level", allowed=Bounds(0), hint="0 or more")
+
+
+class Procgen(Source):
+    name = "procgen"
+    what = ("Procgen's 16 games, 64x64x3 frames, batched C++ envs (host, bridged; "
+            "python -m overlap_jax.install procgen)")
+    host = True
+    options = ProcgenOptions
+
+    def ids(self) -> list[str]:
+        return ids()
+
+    def spaces(self, env_id: str) -> tuple[bool, tuple[int, ...]]:
+        return True, OBS_SHAPE
+
+    def check(self, env_id: str) -> None:
+        require()
+
+    def check_config(self, env_id: str, options: ProcgenOptions | None, *, workers: int,
+                     episode_length: int | None, backend: str | None, reset_mode: str | None) -> None:
+        if workers != 0:
+            raise ValueError(f"env.workers does not apply to procgen envs (each row's envs are one "
+                             f"ProcgenGym3Env stepping on its own threads), got {workers}; leave it 0")
+        if episode_length is not None:
+            raise ValueError(f"env.episode_length does not apply to procgen envs (each game ends its "
+                             f"episodes at its own time limit), got {episode_length}; leave it null")
+        o = options or ProcgenOptions()  # a mode the game lacks would fail inside the first env step
+        problem = mode_problem(env_id, o.distribution_mode, o.num_levels, o.start_level)
+        if problem:
+            raise ValueError(problem)
+
+    def label(self, env_id: str) -> str:
+        return f"Procgen {env_id}"
+
+    def make_vec(self, env_id: str, num_envs: int, *, name: str, backend: str | None = None,
+                 episode_length: int | None = None, reset_mode: str | None = None, workers: int = 0,
+                 options: ProcgenOptions | None = None) -> HostVecEnv:
+        return make(env_id, num_envs, name=name, **dataclasses.asdict(options or ProcgenOptions()))
+
+
+register(Procgen())

@@ -32,14 +32,12 @@ from typing import Any, Callable, Sequence
 import yaml
 
 from overlap_jax.core import cores, surrogates
-from overlap_jax.envs import ALIASES, ENVS, SOURCES, procgen
-from overlap_jax.envs.brax import BACKENDS
-from overlap_jax.envs.playground import IMPLS
+from overlap_jax.envs import ALIASES, ENVS, SOURCES
 from overlap_jax.core.networks import NATURE_MIN_SIZE, pooled_shape, torso_for
 from overlap_jax.core.options import (AT_LEAST_1, HYPER_FIELDS, HYPER_OPTIONS, POSITIVE, REQUIRED,
-                                 STATIC_OPTIONS, ConfigError, Hyper, Option, Range, Static, check_option,
-                                 checked_env_info, convert_option, lookup, opt, options, put, read_options,
-                                 require, TYPE_NAMES)
+                                 STATIC_OPTIONS, ConfigError, Hyper, Option, Range, Static, all_source_options,
+                                 check_option, checked_env_info, convert_option, lookup, opt, options, put,
+                                 read_options, require, source_options, TYPE_NAMES)
 from overlap_jax.core.rules import registry
 
 
@@ -103,9 +101,10 @@ HOST_OPTIONS = options(Config, "host")
 
 
 def all_options() -> tuple[Option, ...]:
-    """Every option, in declaration order: Static's, the registered rules' static ones,
-    Hyper's, the rules' traced ones, Config's (a rule registered later is included)."""
-    return (STATIC_OPTIONS + registry.all_options("static") + HYPER_OPTIONS
+    """Every option, in declaration order: Static's, the registered env sources' (static), the
+    registered rules' static ones, Hyper's, the rules' traced ones, Config's (a rule or source
+    registered later is included)."""
+    return (STATIC_OPTIONS + all_source_options() + registry.all_options("static") + HYPER_OPTIONS
             + registry.all_options("traced") + HOST_OPTIONS)
 
 
@@ -188,8 +187,8 @@ def _check_entropy(cfg: Config) -> None:
 
 def _check_backend(cfg: Config) -> None:
     s, source = cfg.static, checked_env_info(cfg.static.env).source
-    names = {"brax": ("brax backend", BACKENDS), "playground": ("playground impl", IMPLS)}
-    if SOURCES[source].host:
+    src = SOURCES[source]
+    if src.host:
         require(s.env_backend is None, f"env.backend does not apply to {source} envs (stepped on the "
                f"host), got {s.env_backend!r}; leave it null")
         require(s.reset_mode in (None, "fresh"), f"env.reset_mode=cached needs envs whose states "
@@ -197,26 +196,27 @@ def _check_backend(cfg: Config) -> None:
     else:
         require(s.env_workers == 0, f"env.workers applies to host (gymnasium) envs; {s.env} is a "
                f"{source} env stepped inside XLA: leave it 0")
-    if source in names:
-        what, allowed = names[source]
-        require(s.env_backend in (None,) + allowed,
-               f"unknown {what} {s.env_backend!r}; allowed: {', '.join(allowed)}")
+    if src.backends:
+        require(s.env_backend in (None,) + tuple(src.backends),
+               f"unknown {src.backend_what or source + ' backend'} {s.env_backend!r}; allowed: "
+               f"{', '.join(src.backends)}")
 
 
-def _check_procgen(cfg: Config) -> None:
-    s, source = cfg.static, checked_env_info(cfg.static.env).source
-    given = [k for k, v in (("env.distribution_mode", s.distribution_mode), ("env.num_levels", s.num_levels),
-                            ("env.start_level", s.start_level)) if v is not None]
-    require(source == "procgen" or not given, f"{given[0] if given else ''} applies to procgen envs; "
-           f"{s.env} is a {source} env: leave it null")
-    require(source != "procgen" or s.env_workers == 0, f"env.workers does not apply to procgen envs (each "
-           f"row's envs are one ProcgenGym3Env stepping on its own threads), got {s.env_workers}; leave it 0")
-    require(source != "procgen" or s.episode_length is None, f"env.episode_length does not apply to procgen "
-           f"envs (each game ends its episodes at its own time limit), got {s.episode_length}; leave it null")
-    if source == "procgen":  # a mode the game lacks would fail inside the first env step
-        problem = procgen.mode_problem(checked_env_info(s.env).env_id, s.distribution_mode, s.num_levels,
-                                       s.start_level)
-        require(problem is None, problem or "")
+def _check_source(cfg: Config) -> None:
+    """Another source's options must be left null (as the YAML holds them: the program keeps only
+    its env's source's), then the env's source's own checks (``Source.check_config``)."""
+    s, info = cfg.static, checked_env_info(cfg.static.env)
+    given = [o.yaml_key for o in all_source_options() if o.source != info.source
+             and lookup(cfg.raw, o.yaml_key)[1] not in (None, o.default)]
+    require(not given, f"{given[0] if given else ''} applies to "
+           f"{next((o.source for o in all_source_options() if given and o.yaml_key == given[0]), '')} "
+           f"envs; {s.env} is a {info.source} env: leave it null")
+    try:
+        SOURCES[info.source].check_config(info.env_id, s.env_options, workers=s.env_workers,
+                                          episode_length=s.episode_length, backend=s.env_backend,
+                                          reset_mode=s.reset_mode)
+    except ValueError as e:
+        raise ConfigError(first_line(e)) from None
 
 
 def _check_observations(cfg: Config) -> None:
@@ -263,7 +263,7 @@ def _check_rule(cfg: Config) -> None:
 
 
 CROSS_CHECKS: tuple[Callable[[Config], None], ...] = (
-    _check_actions, _check_batch, _check_segments, _check_core, _check_entropy, _check_backend, _check_procgen,
+    _check_actions, _check_batch, _check_segments, _check_core, _check_entropy, _check_backend, _check_source,
     _check_observations, _check_clip, _check_beta, _check_rule)
 """The checks that relate several options, run in this order after every option's own."""
 
@@ -294,6 +294,8 @@ def validate(cfg: Config) -> Config:
         return cfg
     rule = registry.rule_of(s.algo) if _known_algo(s.algo) else None
     own = [(STATIC_OPTIONS, s), (HYPER_OPTIONS, cfg.hyper)]
+    if s.env_options is not None:  # the env source's options (its env is valid: from_dict read them)
+        own.append((source_options(SOURCES[checked_env_info(s.env).source]), s.env_options))
     if rule is not None:  # the rule's options as the config holds them (None: its defaults)
         own += [(registry.rule_options(rule, "static"), s.rule),
                 (registry.rule_options(rule, "traced"), cfg.hyper.rule)]
@@ -312,7 +314,7 @@ def _from_json_form(d: dict) -> dict:
     """``to_dict``'s form (config.json: ``static`` / ``hyper`` split by field name) as the YAML
     mapping ``from_dict`` reads."""
     flat: dict = {}
-    for o in STATIC_OPTIONS + registry.all_options("static"):
+    for o in STATIC_OPTIONS + all_source_options() + registry.all_options("static"):
         if o.name in d["static"]:
             put(flat, o.yaml_key, d["static"][o.name])
     flat.update(d.get("hyper") or {})
@@ -346,14 +348,21 @@ def _check_other_rules(d: dict, rule) -> None:
             check_option(o, convert_option(o, v))
 
 
+def _env_options(env: str, d: dict) -> Any:
+    """An instance of the options class of ``env``'s source with its values in ``d`` (None for a
+    source without options)."""
+    src = SOURCES[checked_env_info(env).source]
+    return None if src.options is None else src.options(**read_options(source_options(src), d))
+
+
 def from_dict(d: dict) -> Config:
     """Build and validate a Config from the resolved YAML mapping (see ``conf/config.yaml``),
     or from ``to_dict``'s form (config.json). The algo's update rule's options fill
-    ``Static.rule`` and ``Hyper.rule``."""
+    ``Static.rule`` and ``Hyper.rule``, the env's source's ``Static.env_options``."""
     d = _from_json_form(d) if isinstance(d.get("static"), dict) else dict(d)
     core = read_options(STATIC_OPTIONS, d)
     rule = _rule_or_none(core["algo"])
-    static = Static(**core, rule=_rule_options(rule, "static", d))
+    static = Static(**core, rule=_rule_options(rule, "static", d), env_options=_env_options(core["env"], d))
     hyper = Hyper(**read_options(HYPER_OPTIONS, d), rule=_rule_options(rule, "traced", d))
     names = set(hyper.values())
     per_algo = d.get("algo_hyper") or {}
@@ -449,9 +458,12 @@ def _check_traced_sweep(cfg: Config) -> None:
 
 
 def static_values(static: Static) -> dict[str, Any]:
-    """Every static option by name: Static's fields, then its rule's (``Static.rule``)."""
+    """Every static option by name: Static's fields, then its env source's (``Static.env_options``),
+    then its rule's (``Static.rule``)."""
     rule = {} if static.rule is None else dataclasses.asdict(static.rule)
-    return {**{f.name: getattr(static, f.name) for f in dataclasses.fields(Static) if f.name != "rule"}, **rule}
+    source = {} if static.env_options is None else dataclasses.asdict(static.env_options)
+    return {**{f.name: getattr(static, f.name) for f in dataclasses.fields(Static)
+               if f.name not in ("rule", "env_options")}, **source, **rule}
 
 
 def _static_differences(a: Static, b: Static) -> list[str]:
@@ -660,8 +672,8 @@ def load(overrides: Sequence[str] = ()) -> Config:
             per_algo.append(o)
             continue
         group = key
-        if (group == "env" and value.startswith("source/") and value[len("source/"):] in SOURCES
-                and any(x.partition("=")[0] == "env.name" for x in overrides)):
+        if (group == "env" and value.startswith("source/")
+                and value[len("source/"):] in tuple(SOURCES) + (NO_LAYOUT,) and any(x.partition("=")[0] == "env.name" for x in overrides)):
             # <source>:<id> as load() records it (Config.overrides): composed again by a static
             # sweep's programs (sweep.programs), so it is taken as it is
             checked.append(o)
@@ -673,7 +685,7 @@ def load(overrides: Sequence[str] = ()) -> Config:
                                       f"{', '.join(SOURCES)}")
             require(not any(x.partition("=")[0] == "env.name" for x in overrides),
                    f"env={value} names the env; env.name cannot be given too")
-            checked += [f"env=source/{source}", f"env.name={value}"]
+            checked += [f"env=source/{_layout(source)}", f"env.name={value}"]
             continue
         if group in GROUPS and value not in available(group):
             if group == "env" and value in ALIASES:
@@ -703,6 +715,15 @@ def load(overrides: Sequence[str] = ()) -> Config:
     cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
     _check_traced_sweep(cfg)
     return cfg
+
+
+NO_LAYOUT = "_default"  # conf/env/source/_default.yaml: config.yaml's defaults, unchanged
+
+
+def _layout(source: str) -> str:
+    """The YAML of ``source``'s default layout under conf/env/source/: its own, or ``NO_LAYOUT`` for
+    a registered source without one (a plug-in source need not add a YAML)."""
+    return source if os.path.exists(os.path.join(CONF_DIR, "env", "source", f"{source}.yaml")) else NO_LAYOUT
 
 
 def _apply_algo_hyper(d: dict, items: Sequence[str], algos: Sequence[str]) -> None:
@@ -763,7 +784,8 @@ def to_dict(cfg: Config) -> dict:
 
 
 def _role(o: Option) -> str:
-    return o.owner + (f" ({o.rule} rule)" if o.rule else "") + (", sweepable" if o.sweep else "")
+    return (o.owner + (f" ({o.rule} rule)" if o.rule else "") + (f" ({o.source} source)" if o.source else "")
+            + (", sweepable" if o.sweep else ""))
 
 
 def option_help(opts: Sequence[Option] | None = None) -> str:

@@ -14,7 +14,7 @@ import functools
 from typing import Sequence
 
 from overlap_jax.core import surrogates
-from overlap_jax.core.options import HYPER_FIELDS, ConfigError, Option, Static, options
+from overlap_jax.core.options import HYPER_FIELDS, ConfigError, Option, Static, all_source_options, options
 from overlap_jax.core.rules.base import Model, Rule
 
 RULES: dict[str, type[Rule]] = {}
@@ -24,13 +24,14 @@ RULES: dict[str, type[Rule]] = {}
 def register(rule: type[Rule]) -> type[Rule]:
     """Add ``rule`` to ``RULES`` under its ``name``, after checking its declarations: a name, a
     title, option classes whose fields are options of known types, and option names that are
-    not the program's own or another rule's (they share the YAML's top level)."""
+    not the program's own, an env source's or another rule's (they share the YAML's top level)."""
     if not rule.name or not rule.title:
         raise TypeError(f"{rule.__name__}: a rule declares a name and a title")
     if rule.name in RULES and RULES[rule.name] is not rule:
         raise TypeError(f"{rule.__name__}: update rule {rule.name!r} is registered already "
                         f"({RULES[rule.name].__name__})")
     taken = set(HYPER_FIELDS) | {f.name for f in dataclasses.fields(Static)}
+    taken |= {o.name for o in all_source_options()}  # the env sources' (env.num_levels, ...)
     taken |= {o.name for r in RULES.values() if r.name != rule.name for o in _declared(r)}
     clash = sorted({o.name for o in _declared(rule)} & taken)
     if clash:
