@@ -16,6 +16,7 @@ import yaml
 from overlap_jax.run import config, resume, sweep
 from overlap_jax.core import options
 from overlap_jax.core.rules import registry
+from overlap_jax.envs import SOURCES
 
 DATA = os.path.join(os.path.dirname(__file__), "data", "config_v0_1.yaml")
 with open(DATA) as _f:
@@ -109,15 +110,17 @@ def _yaml_leaves() -> dict:
 
 
 def test_every_option_has_a_yaml_line_with_its_default_and_a_help():
-    """Every option of the program, of every registered rule and of the host has its line."""
+    """Every option of the program, of every registered env source and rule and of the host has
+    its line."""
     leaves = _yaml_leaves()
-    owners = {"static": [options.Static] + [r.static_options for r in registry.RULES.values()],
+    owners = {"static": [options.Static] + [s.options for s in SOURCES.values()]
+              + [r.static_options for r in registry.RULES.values()],
               "traced": [options.Hyper] + [r.traced_options for r in registry.RULES.values()],
               "host": [config.Config]}
     fields = {f.name: owner for owner, classes in owners.items() for cls in classes if cls is not None
               for f in dataclasses.fields(cls)}
     internal = {"static", "hyper", "sweep", "static_sweep", "program", "algo_hyper", "overrides", "raw",
-                "algo_index", "rule"}
+                "algo_index", "rule", "env_options"}
     assert {o.name for o in config.OPTIONS} == set(fields) - internal
     for o in config.OPTIONS:
         assert o.yaml_key in leaves, f"{o.yaml_key} has no line in conf/config.yaml"

@@ -348,6 +348,16 @@ def _check_other_rules(d: dict, rule) -> None:
             check_option(o, convert_option(o, v))
 
 
+def _check_other_sources(d: dict, env: str) -> None:
+    """The values ``d`` holds for the other env sources' options must be allowed too (config.yaml
+    sets them all; a program reads only its env's source's; ``_check_source`` then asks for null)."""
+    source = checked_env_info(env).source
+    for o in all_source_options():
+        found, v = lookup(d, o.yaml_key)
+        if found and o.source != source:
+            check_option(o, convert_option(o, v))
+
+
 def _env_options(env: str, d: dict) -> Any:
     """An instance of the options class of ``env``'s source with its values in ``d`` (None for a
     source without options)."""
@@ -371,6 +381,7 @@ def from_dict(d: dict) -> Config:
                        for a, vals in per_algo.items())
     cfg = Config(static=static, hyper=hyper, algo_hyper=algo_hyper, raw=d, **read_options(HOST_OPTIONS, d))
     _check_other_rules(d, rule)
+    _check_other_sources(d, static.env)
     return validate(cfg)
 
 
