@@ -16,8 +16,10 @@ The training program's options are two classes declared here:
 
 An update rule declares its own options the same way, in its module (``overlap_jax.core.rules``);
 they ride in ``Static.rule`` and ``Hyper.rule`` (an instance of the rule's option classes), so a
-program carries only its own rule's. The run's host options, composition and validation are
-``overlap_jax.run.config``'s.
+program carries only its own rule's. An env source declares its own in its module
+(``overlap_jax.envs.source.option``; Procgen's ``env.num_levels``, ...): ``options`` reads those
+declarations too (``source_options``), and they ride in ``Static.env_options``. The run's host
+options, composition and validation are ``overlap_jax.run.config``'s.
 """
 
 from __future__ import annotations

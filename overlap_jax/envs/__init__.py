@@ -5,9 +5,11 @@ An env is either a *named* env (``ENVS``: a short name with a tuned ``conf/env/<
 ``playground:AcrobotSwingup``, ``gymnasium:LunarLander-v3``), trained with that source's default
 layout (``conf/env/source/<source>.yaml``, which the named envs' YAMLs refine).
 
-``make_vec_env`` builds the batched env the trainer steps: ``VecEnv`` over a JAX adapter, or the
-host-env bridge (``envs/host.py``) for Gymnasium. Source packages are imported only when one of
-their envs is named, so CartPole starts fast.
+Each source is a plug-in (``envs/source.py``): its module (``envs/gymnax.py``, ..., imported
+below) registers a ``Source`` in ``SOURCES``, and the functions here look it up, naming none.
+``make_vec_env`` builds the batched env the trainer steps (the source's ``make_vec``: ``VecEnv``
+over a JAX adapter, or the host-env bridge, ``envs/host.py``). Source packages are imported only
+when one of their envs is named, so CartPole starts fast.
 """
 
 from __future__ import annotations

@@ -10,7 +10,9 @@ rule's in its module, the host's here. Validation, ``from_dict``, ``to_dict``, t
 keys and ``option_help`` (the CLI's key listing) are derived from those declarations (the
 registered rules' read from ``rules.registry``); adding an option is its declaration plus its
 line in ``conf/config.yaml``. Checks that relate several options (minibatches divides the
-batch, ...) are the short list ``CROSS_CHECKS``, ending with the rule's own ``checks``.
+batch, ...) are the short list ``CROSS_CHECKS`` (the env source's ``check_config`` among them),
+ending with the rule's own ``checks``. An env source's options (``Static.env_options``) are read
+from the source's declarations (``core.options.source_options``) as a rule's are.
 
 ``load(["env=humanoid", "algo=bppo", "seeds=9"])`` composes ``conf/`` with Hydra (the same
 overrides the CLI takes) and returns a validated ``Config``; every user error raises
