@@ -13,11 +13,10 @@
 # an H100 (ant: 667k env steps/s, 2026-12-24), so every 36-row env is two 18-row programs
 # (--algos ppo,bppo / --algos trpo_kl,btrpo), two of them per call through experiments/gpu_chain.sh
 # (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
-# inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d's
-# ppo,bppo half (436k env steps/s on an H200: ~475 s with compile, so ONE walker2d half per call)
-# (2026-12-24). Left:
-#   JOBS="mujoco:walker2d:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+# inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d
+# (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile) (2026-12-24). Left:
 #   JOBS="mujoco:halfcheetah:ppo,bppo mujoco:halfcheetah:trpo_kl,btrpo" bash experiments/gpu_chain.sh
+#     (throughput unmeasured: if it is walker2d's, one half per call)
 #   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]), one env per call:
 #   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
 #   walker_walk, cheetah_run, hopper_hop, humanoid_walk (humanoid_walk: one half per call until
