@@ -132,13 +132,18 @@ def our_scores(overrides: list[str], seeds: int, total_steps: int) -> np.ndarray
     return learning.window_score(a["episode_return"], a["episodes"], WINDOW)
 
 
+def against(s: np.ndarray, ref: np.ndarray | None) -> str:
+    """The two-sided Mann-Whitney U test of scores ``s`` against PureJaxRL's ``ref``, as text
+    ("" without a reference)."""
+    if ref is None:
+        return ""
+    u = stats.mannwhitneyu(s, ref, alternative="two-sided")
+    return f"  Mann-Whitney vs PureJaxRL: U={u.statistic:.0f} p={u.pvalue:.3f}"
+
+
 def describe(name: str, s: np.ndarray, ref: np.ndarray | None, secs: float) -> str:
-    line = (f"{name:<22} mean {s.mean():6.1f}  median {np.median(s):6.1f}  >=475 {int((s >= 475).sum()):2d}/"
-            f"{len(s)}  ({secs:5.0f} s)")
-    if ref is not None:
-        u = stats.mannwhitneyu(s, ref, alternative="two-sided")
-        line += f"  Mann-Whitney vs PureJaxRL: U={u.statistic:.0f} p={u.pvalue:.3f}"
-    return line
+    return (f"{name:<22} mean {s.mean():6.1f}  median {np.median(s):6.1f}  >=475 {int((s >= 475).sum()):2d}/"
+            f"{len(s)}  ({secs:5.0f} s)") + against(s, ref)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,7 +48,6 @@ for p in (ROOT, os.path.join(ROOT, "experiments")):
 
 import numpy as np  # noqa: E402
 import purejaxrl_cartpole as pjc  # noqa: E402  (the adapters, the scores)
-from scipy import stats  # noqa: E402
 
 RNN_CONFIG = dict(pjc.PJRL_CONFIG)
 """PureJaxRL ppo_rnn.py's ``__main__`` configuration: ppo.py's values (DEBUG off)."""
@@ -84,12 +83,8 @@ def adapt(module) -> None:
 
 
 def describe(name: str, s, ref, secs: float, steps: int) -> str:
-    line = (f"{name:<24} mean {s.mean():7.2f}  median {np.median(s):7.2f}  ({secs:5.0f} s, "
-            f"{steps / secs:,.0f} env steps/s)")
-    if ref is not None:
-        u = stats.mannwhitneyu(s, ref, alternative="two-sided")
-        line += f"  Mann-Whitney vs PureJaxRL: U={u.statistic:.0f} p={u.pvalue:.3f}"
-    return line
+    return (f"{name:<24} mean {s.mean():7.2f}  median {np.median(s):7.2f}  ({secs:5.0f} s, "
+            f"{steps / secs:,.0f} env steps/s)") + pjc.against(s, ref)
 
 
 def speed(a: argparse.Namespace, rounds: int) -> None:

@@ -583,15 +583,21 @@ def read_summary(run_dir: str) -> dict[str, Any]:
         return json.load(f)
 
 
+def updates_total(summary: dict[str, Any]) -> int:
+    """The updates a run trains over all its spans of rows: ``updates_total``, or (summaries
+    before it) ``num_updates`` times the spans (``row_chunks``: the key before 2026-12-24)."""
+    mem = summary.get("memory") or {}
+    spans = mem.get("row_spans", mem.get("row_chunks", 1))
+    return int(summary.get("updates_total") or int(summary.get("num_updates", 0) or 0) * int(spans or 1))
+
+
 def finished(run_dir: str) -> bool:
-    """Whether ``run_dir``'s summary says it trained every update of every row chunk."""
+    """Whether ``run_dir``'s summary says it trained every update of every span of rows."""
     try:
         s = read_summary(run_dir)
     except (OSError, ValueError):
         return False
-    mem = s.get("memory", {})  # row_chunks: the key before 2026-12-24
-    total = s.get("updates_total") or s.get("num_updates", 0) * mem.get("row_spans", mem.get("row_chunks", 1))
-    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == total
+    return not s.get("interrupted") and s.get("updates_done", s.get("num_updates")) == updates_total(s)
 
 
 def csv_path(path: str) -> str:

@@ -206,9 +206,7 @@ def _run_status(summary: dict) -> dict[str, Any]:
     ``updates_done`` / ``num_updates`` (over all memory spans)."""
     failed = {int(f["row"]): int(f.get("update", 0)) for f in summary.get("failed") or []
               if isinstance(f, dict) and "row" in f}
-    mem = summary.get("memory") or {}
-    spans = mem.get("row_spans", mem.get("row_chunks", 1))  # row_chunks: the key before 2026-12-24
-    total = int(summary.get("updates_total") or int(summary.get("num_updates", 0) or 0) * int(spans or 1))
+    total = runs.updates_total(summary)
     done = int(summary.get("updates_done", total) or 0)
     return {"failed": failed, "updates_done": done, "num_updates": total,
             "interrupted": bool(summary.get("interrupted")) or done < total}
