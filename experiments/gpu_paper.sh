@@ -15,8 +15,10 @@
 # (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
 # inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d
 # (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile) (2026-12-24). Left:
-#   JOBS="mujoco:halfcheetah:ppo,bppo mujoco:halfcheetah:trpo_kl,btrpo" bash experiments/gpu_chain.sh
-#     (throughput unmeasured: if it is walker2d's, one half per call)
+#   halfcheetah: an 18-row half runs at 300k env steps/s (H200, 2026-12-24), ~600 s of training
+#     plus a 75 s compile, which no call holds (it stopped at update 24 of 30; its checkpoint was
+#     lost with the machine). One algo per call (9 rows, slower per step: unmeasured), e.g.
+#   JOBS="mujoco:halfcheetah:ppo" bash experiments/gpu_chain.sh   (then bppo, trpo_kl, btrpo)
 #   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]), one env per call:
 #   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
 #   walker_walk, cheetah_run, hopper_hop, humanoid_walk (humanoid_walk: one half per call until

@@ -347,8 +347,9 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
 
 def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     """--call-limit: ant's 36 rows x 10M at the measured 734,646 steps/s need ~550 s with compile,
-    over 0.9 of a 560 s call; one 18-row half (~305 s) fits; an env without a measured throughput
-    (halfcheetah) passes."""
+    over 0.9 of a 560 s call; one 18-row half (~305 s) fits. halfcheetah's 18-row half at the
+    measured 300,376 steps/s (~659 s) cannot, one algo (~360 s) can; an env without a measured
+    throughput (DM Control's cartpole_swingup) passes."""
     out = str(tmp_path)
     whole = paper.plan(paper.MUJOCO, out, ["ant"])
     est = paper.estimate_s(paper.MUJOCO, whole[0])
@@ -356,7 +357,10 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     with pytest.raises(paper.ConfigError, match=r"need ~550 s .* call limit of 560 s"):
         paper.check_call_limit(paper.MUJOCO, whole, 560)
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["ant"], ["ppo", "bppo"]), 560)
-    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"]), 560)
+    with pytest.raises(paper.ConfigError, match=r"need ~659 s"):
+        paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"], ["ppo", "bppo"]), 560)
+    paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"], ["ppo"]), 560)
+    paper.check_call_limit(paper.DMC, paper.plan(paper.DMC, out, ["cartpole_swingup"]), 560)
     assert paper.main(["mujoco", "--envs", "ant", "--out", out, "--dry-run", "--call-limit", "560"]) == 2
 
 

@@ -168,7 +168,8 @@ MUJOCO = Suite(
                 "ant": (734_646.0, "H100, 18 rows, 2026-12-24 (its summary.json)"),
                 "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)"),
                 "hopper": (896_099.0, "H200, 18 rows, 2026-12-24 (the slower half's summary.json)"),
-                "walker2d": (436_295.0, "H200, 18 rows, 2026-12-24 (its summary.json)")},
+                "walker2d": (436_295.0, "H200, 18 rows, 2026-12-24 (its summary.json)"),
+                "halfcheetah": (300_376.0, "H200, 18 rows, 2026-12-24 (a run stopped at 24 of 30 updates)")},
     env_notes={"ant": (
         "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
         "per step for staying healthy, so a deterministic policy that stands scores close to its "
@@ -524,8 +525,9 @@ COMPILE_S = 60.0  # a paper program's compile on the H100 (31-66 s measured, 202
 def estimate_s(suite: Suite, job: EnvJob) -> float | None:
     """The job's wall time in seconds (training at the measured throughput, plus ``COMPILE_S``),
     or None where its env's throughput was not measured. A throughput is per program: a job of
-    another row count is scaled linearly by rows, which GPU programs beat (more rows fill the
-    card better) up to the memory limit, so the estimate errs long."""
+    another row count is scaled linearly by rows. GPU programs beat that scaling with more rows
+    (they fill the card better) and fall short of it with fewer, so the estimate errs long for a
+    job of more rows than measured and short for one of fewer."""
     if job.env not in suite.throughput:
         return None
     sps, _ = suite.throughput[job.env]
