@@ -19,11 +19,17 @@
 #     plus a 75 s compile, which no call holds (it stopped at update 24 of 30; its checkpoint was
 #     lost with the machine). One algo per call (9 rows, slower per step: unmeasured), e.g.
 #   JOBS="mujoco:halfcheetah:ppo" bash experiments/gpu_chain.sh   (then bppo, trpo_kl, btrpo)
-#   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]), one env per call:
+#   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]; it installs and trains
+#   on the device: experiments/gpu_dmc_probe.sh, H100, 2026-12-24). That probe (18 rows, 1-2
+#   updates) planned cartpole_swingup as 3 spans of 6 rows and humanoid_walk as 5 spans of 4, the
+#   estimate 3.4-3.7x the compiled program's figure; memory.replan now regrows such plans (1 span
+#   and 2 spans of 9). Measured before that: cartpole_swingup 2.06M env steps/s within a 6-row
+#   span (686k overall with evaluation, 1 update), humanoid_walk 168k within a 4-row span, compile
+#   27 s and 88 s. Next: one half per call, cartpole_swingup first (its summary.json gives the
+#   throughput for the rest), humanoid_walk one algo per call:
 #   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
-#   walker_walk, cheetah_run, hopper_hop, humanoid_walk (humanoid_walk: one half per call until
-#   its throughput is measured)
-# Throughputs not yet measured for halfcheetah and dmc: `paper --call-limit`
+#   walker_walk, cheetah_run, hopper_hop, humanoid_walk
+# Throughputs not yet measured for dmc: `paper --call-limit`
 # (passed TIMEOUT below) refuses only what a measured throughput says cannot fit; an unmeasured
 # program that runs past TIMEOUT gives nothing back but its log. Run the chain from a snapshot of a
 # commit when other work is uncommitted (git archive HEAD overlap_jax experiments pyproject.toml

@@ -7,6 +7,7 @@ LunarLander one."""
 
 from __future__ import annotations
 
+import math
 import os
 import re
 
@@ -324,6 +325,27 @@ def test_a_compiled_row_over_the_budget_is_refused_before_it_runs():
         memory.check_fits(fits, 1, used=300 * 2**20)
     two = memory.plan(2, 100 * 2**20, 250 * 2**20, 1, "memory_limit_mb")  # 2 rows per device: replanned instead
     memory.check_fits(two, 1, used=300 * 2**20)
+
+
+def test_an_estimate_far_too_long_is_replanned_to_fewer_spans():
+    """DM Control's humanoid_walk on an H100 (2026-12-24): 18 rows estimated at 10,012 MiB each
+    against a 48,648 MiB budget made 5 spans of 4 rows, whose compiled program used 10,821 MiB
+    (2,705 a row): with 10% on top 16 rows fit, so 2 spans of 9. An estimate within ``LONG``
+    of the compiled figure stands, a single span is never regrown, and a regrown plan
+    (``grow=False``) only shrinks."""
+    from overlap_jax.run import memory
+
+    mib = 2**20
+    p = memory.plan(18, 10_012 * mib, 48_648 * mib, 1, "gpu memory_stats")
+    assert (p.n_spans, p.rows_per_span) == (5, 4)
+    new = memory.replan(p, 18, 1, used=10_821 * mib)
+    assert (new.n_spans, new.rows_per_span, new.spans) == (2, 9, [(0, 9), (9, 18)])
+    assert new.per_row_bytes == math.ceil(1.1 * 10_821 * mib / 4) and new.basis.startswith("measured")
+    assert memory.replan(p, 18, 1, used=int(4 * 10_012 * mib / 1.9)) is None  # within 2x: stands
+    assert memory.replan(p, 18, 1, used=10_821 * mib, grow=False) is None
+    assert memory.replan(memory.plan(4, 100 * mib, 1000 * mib, 1), 4, 1, used=10 * mib) is None
+    shrink = memory.replan(new, 18, 1, used=60_000 * mib, grow=False)  # the larger span did not fit
+    assert shrink.rows_per_span < 9
 
 
 # ---- 5. the small ones -------------------------------------------------------------------------

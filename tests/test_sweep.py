@@ -128,6 +128,28 @@ def test_memory_split_gives_same_results(grid_run, separate_runs):
     assert_trees_close(split["_state"], summary["_state"])
 
 
+def test_a_far_too_long_estimate_is_regrown_into_one_program(grid_run, monkeypatch):
+    """An estimate 8x the real row (as DM Control's was 3.7x on an H100) plans 4 spans of 2
+    rows under a limit the real rows fit all at once; the compiled 2-row program's own figure
+    replans to one span of 8, compiled and checked in turn, and the run is the one-program
+    sweep's: the same returns and states exactly (the same program)."""
+    d, summary = grid_run
+    cfg = config.load(TINY + GRID)
+    k = program.chunk_size(cfg.static.num_updates, cfg.updates_per_chunk)
+    per_row = memory.estimate_row_bytes(program.build(cfg.static, k, devices.row_mesh()).trainer,
+                                       cfg.hyper.as_arrays(), k, len(METRIC_NAMES))
+    real = memory.estimate_row_bytes
+    monkeypatch.setattr(memory, "estimate_row_bytes", lambda *a: 8 * real(*a))
+    said = []
+    grown = train.run(config.load(TINY + GRID + [f"memory_limit_mb={2.5 * 8 * per_row / 2**20}"]), log=said.append)
+    assert any("-> 4 sequential spans of 2 rows" in x for x in said), said
+    assert grown["memory"]["row_spans"] == 1 and grown["memory"]["rows_per_span"] == 8
+    assert grown["memory"]["basis"] == "measured on the compiled program, +10%"
+    np.testing.assert_array_equal(grown["final_return"], summary["final_return"])
+    for x, y in zip(jax.tree.leaves(grown["_state"]), jax.tree.leaves(summary["_state"])):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 # In a 4-device process: the CLI run of the 2x2 grid, then (same compiled program: 2 rows per
 # device) a 6-row sweep padded to 8, saved for comparison.
 _SHARDED = """

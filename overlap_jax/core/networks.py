@@ -214,18 +214,29 @@ class Torso(nn.Module):
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
-        x = obs.astype(jnp.float32)
-        if self.obs_scale != 1.0:
-            x = x * self.obs_scale
+        scale = self.obs_scale
         if self.obs_rank != 3:  # vectors (or other ranks, flattened)
+            x = obs.astype(jnp.float32) * scale if scale != 1.0 else obs.astype(jnp.float32)
             return x if self.obs_rank == 1 else x.reshape(x.shape[:x.ndim - self.obs_rank] + (-1,))
-        lead = x.shape[:-3]
-        x = x.reshape((-1,) + x.shape[-3:])  # the pools and convs see one batch axis
+        lead = obs.shape[:-3]
+        x = obs.reshape((-1,) + obs.shape[-3:])  # the pools and convs see one batch axis
         if self.frame_pool > 1:  # before any torso, mlp too: the trainer's frame_shape is pooled
-            k = self.frame_pool
-            x = nn.avg_pool(x, (k, k), strides=(k, k), padding="VALID")
+            x, scale = block_sums(x, self.frame_pool), scale / self.frame_pool ** 2
+        x = x.astype(jnp.float32)
+        if scale != 1.0:
+            x = x * scale
         x = x.reshape(x.shape[0], -1) if self.torso == "mlp" else CNNS[self.torso](self.weight_init)(x)
         return x.reshape(lead + x.shape[-1:])
+
+
+def block_sums(frames: Array, k: int) -> Array:
+    """The sum of each k x k block of frames [N, H, W, C] (k divides H and W: the config checks
+    it): integer frames summed exactly in int32, others in float32. Why not ``nn.avg_pool``:
+    XLA:CPU's reduce_window took 2.6 ms for 80 CoinRun frames at k = 8, the integer sum 0.14 ms
+    (2-core AMD EPYC, 2026-12-24), and the pool ran in every forward pass of both torsos."""
+    n, h, w, c = frames.shape
+    acc = jnp.int32 if jnp.issubdtype(frames.dtype, jnp.integer) else jnp.float32
+    return frames.reshape(n, h // k, k, w // k, k, c).astype(acc).sum(axis=(2, 4))
 
 
 class MLP(nn.Module):

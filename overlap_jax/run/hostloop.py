@@ -293,12 +293,19 @@ class Job:
 
     def compile(self, record: Record, resume: bool) -> None:
         """Compile for the first span's rows, then check the plan against the compiled program's
-        own memory figure (the estimate can miss env internals); a resumed run keeps the plan of
-        its checkpoint: the rows' spans must not move."""
+        own memory figure (the estimate can miss env internals, or count far too much): where
+        fewer, larger spans fit, they are compiled and checked in turn. A resumed run keeps the
+        plan of its checkpoint: the rows' spans must not move."""
         t0 = time.perf_counter()
         first = self.prog.compiled(*self.inputs(record, *record.plan.spans[0]), self.log)
         used = memory.compiled_bytes(first.step)
         new = None if resume else memory.replan(record.plan, self.num_rows, self.prog.devices, used)
+        if new is not None and new.rows_per_span > record.plan.rows_per_span:
+            record.plan = new
+            self.log(memory.describe(new, self.num_rows, self.prog.devices))
+            first = self.prog.compiled(*self.inputs(record, *new.spans[0]), self.log)
+            used = memory.compiled_bytes(first.step)
+            new = memory.replan(record.plan, self.num_rows, self.prog.devices, used, grow=False)
         if new is not None:
             record.plan = new
             self.log(memory.describe(new, self.num_rows, self.prog.devices))
@@ -452,7 +459,7 @@ class Job:
             "device": str(dev), "device_kind": dev.device_kind, "platform": dev.platform,
             "devices": self.prog.devices, "commit": runs.source_commit(),
             "memory": {"estimated_bytes_per_row": plan.per_row_bytes, "budget_bytes_per_device": plan.budget_bytes,
-                       "budget_source": plan.budget_source, "row_spans": plan.n_spans,
+                       "basis": plan.basis, "budget_source": plan.budget_source, "row_spans": plan.n_spans,
                        "rows_per_span": plan.rows_per_span},
             "versions": runs.versions(), "command": runs.command_line(), "run_dir": run_dir,
         }

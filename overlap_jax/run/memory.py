@@ -3,7 +3,8 @@ do not all fit.
 
 The footprint of one row is estimated from shapes (``jax.eval_shape`` of the train state and of
 one rollout step, nothing compiles) and printed; after compiling, the program's own figure
-(``compiled_bytes``) is checked and the plan redone if the estimate was short (``replan``). Rows
+(``compiled_bytes``) is checked and the plan redone if the estimate was short, or far too long
+for a plan of several spans (``replan``). Rows
 that would not fit in the device memory (or ``memory_limit_mb``) train as sequential spans of
 rows, all of one padded shape, so they share one compiled program.
 """
@@ -105,13 +106,31 @@ def compiled_bytes(compiled: Any) -> int | None:
         return None
 
 
-def replan(p: Plan, n_rows: int, n_devices: int, used: int | None) -> Plan | None:
-    """A new plan from the compiled program's measured ``used`` bytes per device, if the
-    current one does not fit and can be split further; else None."""
+LONG = 2.0
+"""How far the estimate may exceed the compiled figure per row before a plan of several spans
+is redone with fewer: the estimate errs long by design (1.1-1.8x on XLA:CPU's MLPs), but on
+MuJoCo Playground's DM Control layout (983,040-transition batches, a 5 x 256 critic) it counted
+the critic's activations over the whole batch and came out 3.4-3.7x above the compiled program
+(H100, 2026-12-24: humanoid_walk 10,012 MiB a row against 2,705 measured; 5 spans where 2 fit)."""
+
+
+def replan(p: Plan, n_rows: int, n_devices: int, used: int | None, grow: bool = True) -> Plan | None:
+    """A new plan from the compiled program's measured ``used`` bytes per device (+10%), or None
+    where the current one stands: fewer rows per span where ``used`` exceeds the budget (and a
+    span can be split further); with ``grow``, more rows per span where the plan has several
+    spans, the estimate per row is over ``LONG`` times the measured one and fewer spans fit."""
     per_dev = p.rows_per_span // n_devices
-    if used is None or used <= p.budget_bytes or per_dev <= 1:
+    if used is None:
         return None
-    new = plan(n_rows, math.ceil(1.1 * used / per_dev), p.budget_bytes, n_devices, p.budget_source)
+    measured = math.ceil(1.1 * used / per_dev)
+    if used > p.budget_bytes:
+        if per_dev <= 1:
+            return None
+    elif not (grow and p.n_spans > 1 and p.per_row_bytes > LONG * used / per_dev):
+        return None
+    new = plan(n_rows, measured, p.budget_bytes, n_devices, p.budget_source)
+    if used <= p.budget_bytes and new.n_spans >= p.n_spans:
+        return None
     return new._replace(basis="measured on the compiled program, +10%")
 
 
