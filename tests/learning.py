@@ -141,7 +141,7 @@ BREAKOUT_MINATAR = Check("breakout-minatar-ppo", ("env=gymnax:Breakout-MinAtar",
                          seeds=3, threshold=0.6, need=1)
 
 PROCGEN_COINRUN = Check("procgen-coinrun-ppo", ("env=procgen:coinrun", "algo=ppo", "network.frame_pool=8",
-                                                "num_envs=16", "num_steps=64", "total_steps=49152", "eval_every=0"),
+                                                "num_envs=16", "num_steps=64", "total_steps=32768", "eval_every=0"),
                         seeds=5, threshold=4.0, need=1)
 
 MEMORY_CHAIN_GRU = Check("memory-chain-gru", ("env=memory_chain", "sweep.algo=[ppo,bppo]", "network.core=gru",

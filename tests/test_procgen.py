@@ -141,16 +141,16 @@ def test_the_planner_counts_procgen_frames_at_one_byte_a_pixel():
 @pytest.mark.slow
 def test_ppo_learns_coinrun_beyond_a_random_policy():
     """ppo on Procgen CoinRun (easy, 200 levels) with the frames pooled 8x8 before the small CNN
-    (``network.frame_pool=8``: 8x8x3, so the CNN fits a CPU), 16 envs x 64 steps, 49,152 env
-    steps = 48 updates (``learning.PROCGEN_COINRUN``): at least 1 of 5 seeds scores >= 4.0, where
+    (``network.frame_pool=8``: 8x8x3, so the CNN fits a CPU), 16 envs x 64 steps, 32,768 env
+    steps = 32 updates (``learning.PROCGEN_COINRUN``): at least 1 of 5 seeds scores >= 4.0, where
     a uniformly random policy scores 2.34 (std 4.24 over 64 episodes, experiments/random_scores.py;
     a seed's score averages the training episodes of its last 10 updates).
 
-    Measured (2-core AMD EPYC under load, results/learning_tests/rates.csv, 2026-12-21): 56 of 64
-    seeds in [5.0, 7.0], median 6.0; 8 at 0.0 (seeds whose policy stops collecting the coin: the
-    failures are bimodal, not near misses). 32 of the seeds ran through the CLI's program, 32 as
-    the test runs them (5 and 3 at 0.0). p = 8/64 = 0.125 (95% upper bound 0.214): the test fails
-    with probability 3.1e-5 per run at p, 4.5e-4 at the bound (with 3 seeds: 2.0e-3 and 9.8e-3,
-    hence 5). With the advantages' sign flipped all 4 seeds score 0.0: the test fails. (At 16,384
-    steps with 4x4 pooling, 9 of 32 seeds scored below 4.0.)"""
+    Measured at this layout with the integer block-sum pool (2-core AMD EPYC,
+    results/learning_tests/rates.csv, 2026-12-24, 64 seeds as one program, as the test runs them):
+    53 of 64 seeds in [5.0, 6.7], median 5.6; 10 at 0.0 and one at 3.3 (seeds whose policy stops
+    collecting the coin: the failures are bimodal, not near misses). p = 11/64 = 0.172 (95% upper
+    bound 0.268): the test fails with probability 1.5e-4 per run at p, 1.4e-3 at the bound. With
+    the advantages' sign flipped all 4 seeds score 0.0: the test fails. (At 49,152 steps, with
+    nn.avg_pool, 8 of 64 seeds scored below 4.0; at 16,384 steps with 4x4 pooling, 9 of 32.)"""
     learning.PROCGEN_COINRUN.assert_passes()
