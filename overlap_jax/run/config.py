@@ -21,6 +21,7 @@ overrides the CLI takes) and returns a validated ``Config``; every user error ra
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import functools
@@ -759,7 +760,27 @@ def _apply_algo_hyper(d: dict, items: Sequence[str], algos: Sequence[str]) -> No
 
 
 def _compose(overrides: Sequence[str]) -> dict:
-    """``conf/config.yaml`` composed with Hydra ``overrides``, resolved to a plain mapping."""
+    """``conf/config.yaml`` composed with Hydra ``overrides``, resolved to a plain mapping (a
+    fresh copy: callers edit it). Hydra's composition took 0.3-0.9 s a call on the 2-core
+    machine, and a plan, a static sweep or a report composes the same overrides many times, so
+    the results are kept per process, keyed by the overrides and by the YAML files' sizes and
+    modification times (a YAML edited or added since is composed again)."""
+    return copy.deepcopy(_composed(tuple(overrides), _conf_stamp()))
+
+
+def _conf_stamp() -> tuple:
+    """What identifies ``conf/``'s YAML files as they are now (names, sizes, mtimes)."""
+    out = []
+    for root, _, files in os.walk(CONF_DIR):
+        for f in files:
+            if f.endswith(".yaml"):
+                st = os.stat(os.path.join(root, f))
+                out.append((root, f, st.st_size, st.st_mtime_ns))
+    return tuple(sorted(out))
+
+
+@functools.lru_cache(maxsize=512)
+def _composed(overrides: tuple[str, ...], stamp: tuple) -> dict:
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
