@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from overlap_jax.run import config, rows as rows_lib, runs, train
+from overlap_jax.run import compose, config, rows as rows_lib, runs, train
 from overlap_jax.tools import report
 from overlap_jax.core import surrogates
 from overlap_jax.run.config import ConfigError
@@ -135,8 +135,8 @@ def test_bad_algo_sweeps_end_in_one_line(overrides, message):
 
 def test_algos_with_different_static_keys_cannot_share_a_program():
     """Two algos whose composed configs differ in a static key: one line naming the key."""
-    a = config._compose(["algo=ppo"])
-    b = dict(config._compose(["algo=bppo"]), epochs=7)
+    a = compose.mapping(["algo=ppo"])
+    b = dict(compose.mapping(["algo=bppo"]), epochs=7)
     with pytest.raises(ConfigError, match=r"algo=ppo and algo=bppo set different static keys \(epochs\)"):
         config._algo_rows({"ppo": a, "bppo": b}, ("ppo", "bppo"))
 

@@ -1,7 +1,7 @@
 """Options declared once (issue 22, item 4): every option's type, default, allowed values,
 static/traced/host, sweepability, back-compat default and help come from one declaration (the
 program's in ``overlap_jax/core/options.py``, an update rule's in its module, the host's in
-``overlap_jax/run/config.py``); validation, ``from_dict``, ``to_dict``, the sweepable sets and the
+``overlap_jax/run/schema.py``); validation, ``from_dict``, ``to_dict``, the sweepable sets and the
 ``--help`` listing are derived from them. Old run directories still load."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import os
 import pytest
 import yaml
 
-from overlap_jax.run import config, resume, sweep
+from overlap_jax.run import checks, config, overrides as overrides_lib, resume, schema, sweep
 from overlap_jax.core import options
 from overlap_jax.core.rules import registry
 from overlap_jax.envs import SOURCES
@@ -48,8 +48,8 @@ def test_old_run_directory_reads_back(case, tmp_path):
     assert {k: v for k, v in static.items() if k not in ADDED_SINCE} == case["config_json"]["static"]
     hyper = config.to_dict(got)["hyper"]
     assert {k: v for k, v in hyper.items() if k not in ADDED_SINCE} == case["config_json"]["hyper"]
-    values = {**config.static_values(got.static), **got.hyper.values()}
-    for o in config.OPTIONS:
+    values = {**schema.static_values(got.static), **got.hyper.values()}
+    for o in schema.OPTIONS:
         if o.name in ADDED_SINCE and o.name in values:  # (a rule's options: its programs' only)
             assert values[o.name] == o.default, o.name
     saved = config.from_saved(case["config_yaml"], case["config_json"].get("program"))
@@ -84,29 +84,29 @@ def test_sweepable_sets_equal_the_old_hand_written_ones():
     """The derived sets are the old hand-written ones plus the options declared since: the
     program's own, and every registered rule's (the natural step's among them, from its module)."""
     def own(owner: str, rule: str) -> list[str]:
-        return [o.sweep_key for o in config.OPTIONS if o.owner == owner and o.rule == rule and o.sweep]
+        return [o.sweep_key for o in schema.OPTIONS if o.owner == owner and o.rule == rule and o.sweep]
 
     assert sorted(own("static", "")) == sorted(OLD_SWEEP_STATIC + ("truncation", "env.distribution_mode",
                                                                    "env.num_levels", "env.start_level",
                                                                    "network.torso", "network.frame_pool",
                                                                    "network.core", "network.core_size",
                                                                    "sequence_length"))
-    assert config.SWEEP_STATIC == tuple(own("static", "")) + tuple(
+    assert schema.SWEEP_STATIC == tuple(own("static", "")) + tuple(
         k for r in registry.RULES for k in own("static", r))
-    assert len(set(config.SWEEP_STATIC)) == len(config.SWEEP_STATIC)
-    assert config.SWEEP_TRACED == config.TRACED_NAMES
+    assert len(set(schema.SWEEP_STATIC)) == len(schema.SWEEP_STATIC)
+    assert schema.SWEEP_TRACED == schema.TRACED_NAMES
     assert [h for h in own("traced", "") if h not in ADDED_SINCE] == list(OLD_HYPER_FIELDS)
-    assert config.SWEEP_ALGO == "algo"
+    assert schema.SWEEP_ALGO == "algo"
     assert (own("static", "natural"), own("traced", "natural")) == (
         ["cg_iters", "line_search_steps"], ["max_kl", "max_h2", "cg_damping"])
-    assert not {o.name for o in config.OPTIONS if o.rule} & {
+    assert not {o.name for o in schema.OPTIONS if o.rule} & {
         f.name for cls in (options.Static, options.Hyper) for f in dataclasses.fields(cls)}
 
 
 def _yaml_leaves() -> dict:
-    with open(os.path.join(config.CONF_DIR, "config.yaml")) as f:
+    with open(os.path.join(schema.CONF_DIR, "config.yaml")) as f:
         d = yaml.safe_load(f)
-    return {k: options.lookup(d, k)[1] for k in config._leaves(d)}
+    return {k: options.lookup(d, k)[1] for k in overrides_lib._leaves(d)}
 
 
 def test_every_option_has_a_yaml_line_with_its_default_and_a_help():
@@ -121,19 +121,19 @@ def test_every_option_has_a_yaml_line_with_its_default_and_a_help():
               for f in dataclasses.fields(cls)}
     internal = {"static", "hyper", "sweep", "static_sweep", "program", "algo_hyper", "overrides", "raw",
                 "algo_index", "rule", "env_options"}
-    assert {o.name for o in config.OPTIONS} == set(fields) - internal
-    for o in config.OPTIONS:
+    assert {o.name for o in schema.OPTIONS} == set(fields) - internal
+    for o in schema.OPTIONS:
         assert o.yaml_key in leaves, f"{o.yaml_key} has no line in conf/config.yaml"
         assert options.convert_option(o, leaves[o.yaml_key]) == o.default, o.yaml_key
         assert o.help.strip() and "\n" not in o.help, o.name
         assert o.owner == fields[o.name], o.name
     # the YAML keys that are no option of a Config: train.py's resume=RUN_DIR
-    assert set(leaves) - {o.yaml_key for o in config.OPTIONS} == {"resume"}
+    assert set(leaves) - {o.yaml_key for o in schema.OPTIONS} == {"resume"}
 
 
 def test_option_help_one_line_per_option():
-    lines = config.option_help().splitlines()
-    assert len(lines) == 1 + len(config.OPTIONS)
+    lines = overrides_lib.option_help().splitlines()
+    assert len(lines) == 1 + len(schema.OPTIONS)
     assert lines[0].split()[:4] == ["key", "type", "default", "kind"]
     by_key = {ln.split()[0]: ln for ln in lines[1:]}
     assert "a positive integer" in by_key["num_envs"] and "static, sweepable" in by_key["num_envs"]
@@ -180,7 +180,7 @@ def test_one_declaration_gives_validation_defaults_and_help():
     with pytest.raises(options.ConfigError, match=r"^toy.scale must be > 0, got -1"):
         options.check_option(scale, -1.0)
     # help
-    lines = {ln.split()[0]: ln for ln in config.option_help(opts).splitlines()}
+    lines = {ln.split()[0]: ln for ln in overrides_lib.option_help(opts).splitlines()}
     assert "a toy choice" in lines["colour"] and "one of red, blue" in lines["colour"]
     assert "int | null" in lines["depth"] and "static, sweepable" not in lines["depth"]
     assert "toy.scale" in lines
@@ -229,7 +229,7 @@ def test_logger_names_and_old_strings():
     assert config.from_dict({k: v for k, v in raw.items() if not k.startswith("wandb")}).wandb_project is None
 
 
-def _bad_value(o: config.Option):
+def _bad_value(o: options.Option):
     a = o.allowed
     if isinstance(a, tuple):
         return "not_a_choice"
@@ -240,7 +240,7 @@ def _bad_value(o: config.Option):
     raise AssertionError(o.name)
 
 
-CHECKED = [o for o in config.OPTIONS if isinstance(o.allowed, (tuple, options.Range))]
+CHECKED = [o for o in schema.OPTIONS if isinstance(o.allowed, (tuple, options.Range))]
 
 
 @pytest.mark.parametrize("o", CHECKED, ids=[o.yaml_key for o in CHECKED])
@@ -265,8 +265,8 @@ def test_validate_checks_a_config_built_in_code():
                         ({"policy_hidden": (64, 0)}, "network.policy_hidden must be a list of positive integers"),
                         ({"squash": "none"}, "network.squash must be one of tanh, clip, got 'none'")):
         with pytest.raises(config.ConfigError, match=msg.replace("(", r"\(").replace(")", r"\)")):
-            config.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, **static)))
+            checks.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, **static)))
     with pytest.raises(config.ConfigError, match="logger must be one of csv, tensorboard, wandb"):
-        config.validate(dataclasses.replace(cfg, logger=("csv", "mlflow")))
+        checks.validate(dataclasses.replace(cfg, logger=("csv", "mlflow")))
     with pytest.raises(config.ConfigError, match="gamma must be in"):
-        config.validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(gamma=2.0)))
+        checks.validate(dataclasses.replace(cfg, hyper=cfg.hyper.replace(gamma=2.0)))

@@ -19,7 +19,7 @@ from overlap_jax.core import options
 from overlap_jax.core.options import ConfigError
 from overlap_jax.envs.base import Env, EnvSpec
 from overlap_jax.envs.source import Bounds, Source, option
-from overlap_jax.run import config
+from overlap_jax.run import config, overrides as overrides_lib
 from overlap_jax.run import train as train_cli
 
 from conftest import TINY_NET, load
@@ -131,7 +131,7 @@ def test_a_sources_options_are_read_checked_listed_and_kept_to_its_envs(toy):
     assert config.from_dict(config.to_dict(cfg)).static == cfg.static
     env = envs.make_vec_env("toy:reach", 2, options=cfg.static.env_options)
     assert env.env.size == 5 and env.spec.max_episode_steps == 20
-    line = next(ln for ln in config.option_help().splitlines() if ln.startswith("env.size"))
+    line = next(ln for ln in overrides_lib.option_help().splitlines() if ln.startswith("env.size"))
     assert "(toy source)" in line and "a positive integer (steps) or null" in line
     with pytest.raises(ConfigError, match=r"^env.size must be a positive integer \(steps\) or null, got 0$"):
         config.from_dict({**base, "env": {**base["env"], "size": 0}})

@@ -14,7 +14,7 @@ import re
 import numpy as np
 import pytest
 
-from overlap_jax.run import checkpoint, config, hostloop, runs, train
+from overlap_jax.run import checkpoint, config, hostloop, overrides as overrides_lib, runs, train
 
 # test_errors.py's layout and CLI runner (one compiled program, should a case reach it)
 from test_errors import TINY, _main  # noqa: E402
@@ -393,7 +393,7 @@ def test_resume_hints_paste_into_a_shell(name, tmp_path):
     cmd = runs.resume_command(d)
     words = shlex.split(cmd)
     assert words[:3] == ["python", "-m", "overlap_jax.train"] and len(words) == 4
-    assert config.override_value(words[3]) == d  # what the shell passes, Hydra's rules read back
+    assert overrides_lib.override_value(words[3]) == d  # what the shell passes, Hydra's rules read back
     if name == "my run (3)":
         assert cmd.endswith(f"\"resume='{d}'\"")
     stop = hostloop.StopRequest()

@@ -149,6 +149,18 @@ def test_a_command_module_only_hands_over_to_its_wing():
         assert len(graph[m]) == 1 and next(iter(graph[m])).endswith("." + short), (m, graph[m])
 
 
+# run/'s configuration modules (docs/layout.md), in an order where each imports only those before it:
+# schema (the Config type, the option tables) imports none of them, config (load) may read all
+CONFIGURATION = ("schema", "checks", "overrides", "grid", "compose", "config")
+
+
+def test_the_configuration_modules_import_one_way():
+    graph = _graph()
+    names = [f"overlap_jax.run.{m}" for m in CONFIGURATION]
+    for i, m in enumerate(names):
+        assert not graph[m] & set(names[i:]), (m, sorted(graph[m] & set(names[i:])))
+
+
 def test_a_wrong_way_import_is_caught():
     """An upward import added to the core (or envs, or run) fails the arrows' test, named."""
     modules = _modules()

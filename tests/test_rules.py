@@ -14,7 +14,7 @@ import optax
 import pytest
 from flax import struct
 
-from overlap_jax.run import config, loggers, rows, train
+from overlap_jax.run import config, loggers, overrides as overrides_lib, rows, train
 from overlap_jax.core import surrogates
 from overlap_jax.core.networks import ActionHead
 from overlap_jax.core.options import AT_LEAST_1, POSITIVE, ConfigError, opt, require
@@ -152,7 +152,7 @@ def test_a_rules_traced_option_is_swept_in_one_program_and_checked(toy_rule):
         config.from_dict({**toy_rule, "toy_scale": 1000.0})
     with pytest.raises(ConfigError, match=r"^sweep.toy_scale: toy_scale is an option of the update rule 'toy_gd'"):
         config.from_saved({**toy_rule, "algo": "ppo", "sweep": {"toy_scale": [1.0, 2.0]}})
-    assert "toy_scale" in config.option_help() and "traced (toy_gd rule), sweepable" in config.option_help()
+    assert "toy_scale" in overrides_lib.option_help() and "traced (toy_gd rule), sweepable" in overrides_lib.option_help()
 
 
 def test_rule_declarations_are_checked(toy_rule, monkeypatch):

@@ -19,7 +19,7 @@ they ride in ``Static.rule`` and ``Hyper.rule`` (an instance of the rule's optio
 program carries only its own rule's. An env source declares its own in its module
 (``overlap_jax.envs.source.option``; Procgen's ``env.num_levels``, ...): ``options`` reads those
 declarations too (``source_options``), and they ride in ``Static.env_options``. The run's host
-options, composition and validation are ``overlap_jax.run.config``'s.
+options, composition and validation are ``overlap_jax.run``'s (``schema``, ``compose``, ``checks``).
 """
 
 from __future__ import annotations
@@ -47,6 +47,12 @@ def require(cond: bool, msg: str) -> None:
     """``ConfigError(msg)`` unless ``cond``."""
     if not cond:
         raise ConfigError(msg)
+
+
+def first_line(e: BaseException) -> str:
+    """An exception's message as one line (its first), or its type's name where it has none."""
+    msg = str(e).strip() or type(e).__name__
+    return msg.splitlines()[0]
 
 
 @dataclass(frozen=True)

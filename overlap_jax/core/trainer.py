@@ -515,7 +515,7 @@ class Trainer:
 
 
 class Configured(Protocol):
-    """What ``make_train`` reads of a run's configuration (``overlap_jax.run.config.Config``): its
+    """What ``make_train`` reads of a run's configuration (``overlap_jax.run.schema.Config``): its
     program and its traced hyperparameters. The core takes the configuration by this shape rather
     than importing ``Config``: the core never imports the run layer (docs/layout.md)."""
 
@@ -537,7 +537,7 @@ def make_train(config: Configured | Static, hyper: Hyper | None = None
     """
     if isinstance(config, Static):
         static, default = config, Hyper()
-    else:  # a run's Config (overlap_jax.run.config), read by shape: see Configured
+    else:  # a run's Config (overlap_jax.run.schema), read by shape: see Configured
         static, default = config.static, config.hyper
     default = (hyper or default).as_arrays()
     trainer = Trainer(static)

@@ -33,7 +33,9 @@ import numpy as np
 
 from overlap_jax import __version__
 from overlap_jax.run import runs
-from overlap_jax.run.config import Config, ConfigError, static_values, to_dict
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.config import to_dict
+from overlap_jax.run.schema import Config, static_values
 from overlap_jax.run.runs import StorageError
 
 FORMAT = 1

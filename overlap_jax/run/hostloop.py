@@ -30,8 +30,9 @@ import numpy as np
 from tqdm import tqdm
 
 from overlap_jax.run import checkpoint, devices, loggers, memory, program, rows as rows_lib, runs, tblog
+from overlap_jax.core.options import ConfigError
 from overlap_jax.run import config as config_lib
-from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.run.schema import Config
 from overlap_jax.envs import host as envs_host
 from overlap_jax.run.stats import iqm
 from overlap_jax.core.trainer import EVAL_NAMES, NONFINITE_BITS

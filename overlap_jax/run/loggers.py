@@ -36,7 +36,7 @@ from typing import Any, Iterable, Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from overlap_jax.run import runs, tblog
-from overlap_jax.run.config import ConfigError
+from overlap_jax.core.options import ConfigError
 from overlap_jax.run.rows import Row, as_rows
 
 LOGGERS = ("csv", "tensorboard", "wandb")

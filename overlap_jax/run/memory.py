@@ -20,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.schema import Config
 from overlap_jax.core import cores
 from overlap_jax.core.networks import torso_floats
 from overlap_jax.core.options import Hyper

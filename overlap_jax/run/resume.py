@@ -15,8 +15,11 @@ from typing import Sequence
 
 import yaml
 
-from overlap_jax.run import checkpoint, config as config_lib, rows as rows_lib, runs, sweep
-from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core.options import ConfigError, first_line
+from overlap_jax.run import checkpoint, rows as rows_lib, runs, sweep
+from overlap_jax.run.config import from_saved
+from overlap_jax.run.overrides import close_keys, known_keys, override_text, unknown_saved_keys
+from overlap_jax.run.schema import Config
 
 
 RESUME_KEYS = ("progress", "checkpoint_every", "keep_checkpoints")
@@ -38,10 +41,10 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
     except FileNotFoundError:
         raise ConfigError(f"{path} is missing; {run_dir!r} is not an overlap_jax run directory") from None
     except (OSError, ValueError, yaml.YAMLError) as e:
-        raise ConfigError(f"{path} is not a readable config: {config_lib.first_line(e)}") from None
-    unknown = config_lib.unknown_saved_keys(d)
+        raise ConfigError(f"{path} is not a readable config: {first_line(e)}") from None
+    unknown = unknown_saved_keys(d)
     if unknown:  # as a hand-edited value is refused (checkpoint.check_same_inputs): the run as it was
-        near = config_lib.close_keys(unknown[0], config_lib.known_keys())
+        near = close_keys(unknown[0], known_keys())
         hint = f" (did you mean {' or '.join(near)}?)" if near else ""
         raise ConfigError(f"{path} has the unknown key {unknown[0]!r}{hint}, which no run writes (added by "
                           "hand?); a resume continues the run as it was: remove it, or train a new run_dir "
@@ -60,7 +63,7 @@ def read_run_config(run_dir: str, overrides: Sequence[str] = (), allowed: Sequen
         d[key] = yaml.safe_load(value)
     d["run_dir"] = run_dir
     try:
-        return config_lib.from_saved(d, program)
+        return from_saved(d, program)
     except (KeyError, TypeError) as e:
         raise ConfigError(f"{path} is not a complete overlap_jax config (missing {e})") from None
 
@@ -89,7 +92,7 @@ def _check_checkpoint(run_dir: str, cfg: Config) -> None:
     """The latest checkpoint of ``run_dir`` was written by ``cfg``'s program, for its rows, with
     its traced values (``ConfigError``, one line, otherwise; without one: what can be done)."""
     if checkpoint.latest(run_dir) is None:
-        again = config_lib.override_text("run_dir", run_dir)
+        again = override_text("run_dir", run_dir)
         raise ConfigError(f"no checkpoint in {checkpoint.directory(run_dir)}: the run stopped before its "
                           f"first checkpoint was complete, so there is nothing to resume; train it again "
                           f"with: python -m overlap_jax.train {again} overwrite=true (and its other options)")

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from overlap_jax.run.config import Config
+from overlap_jax.run.schema import Config
 from overlap_jax.core.options import Hyper
 # prng_keys lives in the core, beside trainer.seed_keys (which needs it and must not import
 # the run layer); rows keeps the name, the rows' keys are made with it

@@ -52,8 +52,10 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 import yaml
 
-from overlap_jax.run import config as config_lib
-from overlap_jax.run.config import Config, ConfigError, to_dict
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.config import to_dict
+from overlap_jax.run.overrides import override_text
+from overlap_jax.run.schema import Config
 from overlap_jax.run.rows import as_rows, hp_text
 
 # What a run directory owns: ``overwrite=true`` removes these and nothing else.
@@ -100,7 +102,7 @@ def default_run_dir(cfg: Config) -> str:
 def resume_command(run_dir: str) -> str:
     """The command that resumes ``run_dir``, as one pasteable shell line (``resume=`` is read by
     Hydra's rules, so a directory with spaces or parentheses is quoted twice)."""
-    return f"python -m overlap_jax.train {config_lib.override_text('resume', run_dir)}"
+    return f"python -m overlap_jax.train {override_text('resume', run_dir)}"
 
 
 def check_writable(path: str) -> None:

@@ -1,6 +1,6 @@
 """Static sweeps: an outer loop of compiled programs, composed and trained here.
 
-Shape-changing keys (``config.SWEEP_STATIC``: env, num_envs, network sizes, ...) cannot share a
+Shape-changing keys (``schema.SWEEP_STATIC``: env, num_envs, network sizes, ...) cannot share a
 program: each combination is composed as if given on the command line (``programs``) and trained
 as its own program by the host loop (``hostloop.train_program``), in its own sub-directory
 ``RUN_DIR/p<i>-<key=value...>/`` (a complete run directory), listed in ``RUN_DIR/sweep.json``
@@ -20,7 +20,8 @@ import jax
 
 from overlap_jax.run import checkpoint, runs
 from overlap_jax.run import config as config_lib
-from overlap_jax.run.config import Config
+from overlap_jax.run.overrides import hydra_value
+from overlap_jax.run.schema import Config
 from overlap_jax.run.hostloop import StopRequest, train_program
 from overlap_jax.run.rows import hp_text, jsonable
 
@@ -33,12 +34,12 @@ def programs(cfg: Config) -> list[Config]:
     if not cfg.static_sweep:
         return [cfg]
     keys = [k for k, _ in cfg.static_sweep]
-    traced = [f"sweep.{k}=" + config_lib.hydra_value(list(v)) for k, v in cfg.sweep]
+    traced = [f"sweep.{k}=" + hydra_value(list(v)) for k, v in cfg.sweep]
     # a swept key also given plainly (num_steps=16 sweep.num_steps=[16,8]): the sweep decides
     base = [o for o in cfg.overrides if o.partition("=")[0].lstrip("+~") not in keys]
     out = []
     for combo in itertools.product(*(v for _, v in cfg.static_sweep)):
-        extra = [f"{k}={config_lib.hydra_value(v)}" for k, v in zip(keys, combo)]
+        extra = [f"{k}={hydra_value(v)}" for k, v in zip(keys, combo)]
         c = config_lib.load(base + extra + traced)
         out.append(dataclasses.replace(c, program=tuple(zip(keys, combo)), overrides=cfg.overrides))
     return out

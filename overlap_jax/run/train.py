@@ -24,7 +24,9 @@ from typing import Any, Sequence
 
 from overlap_jax.run import config as config_lib, runs, sweep
 from overlap_jax import envs
-from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.overrides import check_unique, option_help, override_value
+from overlap_jax.run.schema import Config, available
 from overlap_jax.run.hostloop import StopRequest, train_program
 from overlap_jax.run.resume import finished_note, read_run_config, resume_config
 
@@ -78,11 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
-        print("env:  " + ", ".join(config_lib.available("env")))
+        print("env:  " + ", ".join(available("env")))
         print("      or env=<source>:<id> (the ids: an unknown id's error lists them):")
         print(envs.sources_text())
-        print("algo: " + ", ".join(config_lib.available("algo")))
-        print(config_lib.option_help())
+        print("algo: " + ", ".join(available("algo")))
+        print(option_help())
         return 0
 
     def body(edge: runs.Boundary) -> None:
@@ -100,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _command(argv: list[str], edge: runs.Boundary, stop: StopRequest) -> dict[str, Any] | None:
     """The command line's run: a new one (``runs.prepare`` locks its directory) or a resume
     (its directory locked before anything in it is read); None when there is nothing to do."""
-    config_lib.check_unique(argv)  # Hydra would silently take the last of a repeated key
+    check_unique(argv)  # Hydra would silently take the last of a repeated key
     given = next((a for a in argv if a.startswith("resume=")), None)
     resume = _resume_dir(given) if given else None
     if resume is not None:
@@ -137,7 +139,7 @@ def _resume_dir(override: str) -> str | None:
     is (a value with spaces or parentheses quoted for Hydra too: ``"resume='my run (2)'"``);
     None for ``resume=null``. ``ConfigError`` (one line) for an empty value, or a directory
     inside another run's checkpoints/, tb/ or wandb/ (that run's resume or overwrite deletes it)."""
-    value = config_lib.override_value(override)
+    value = override_value(override)
     if value is None:
         return None
     path = str(value)

@@ -44,9 +44,9 @@ import numpy as np
 
 from overlap_jax.run import config as config_lib
 from overlap_jax.core import cores
-from overlap_jax.run import devices, program, rows as rows_lib, runs
-from overlap_jax.run.config import Config, ConfigError
-from overlap_jax.core.options import Static
+from overlap_jax.run import checks, devices, program, rows as rows_lib, runs
+from overlap_jax.run.schema import Config
+from overlap_jax.core.options import ConfigError, Static
 from overlap_jax.envs import env_info, make_env
 from overlap_jax.core.trainer import Trainer
 
@@ -156,7 +156,7 @@ def with_algo(cfg: Config, algo: str | None) -> Config:
     """``cfg`` with its algo replaced by ``algo`` (None: as it is), validated again."""
     if algo is None or algo == cfg.static.algo:
         return cfg
-    return config_lib.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, algo=algo)))
+    return checks.validate(dataclasses.replace(cfg, static=dataclasses.replace(cfg.static, algo=algo)))
 
 
 # ---- (a) the ceiling ----------------------------------------------------------------------

@@ -36,7 +36,9 @@ import yaml
 from PIL import Image, ImageDraw
 
 from overlap_jax.run import checkpoint, devices, program, resume, rows as rows_lib, runs, sweep
-from overlap_jax.run.config import Config, ConfigError, check_unique, close_keys
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.overrides import check_unique, close_keys
+from overlap_jax.run.schema import Config
 from overlap_jax.envs import env_info, is_host
 from overlap_jax.envs import host as envs_host
 from overlap_jax.run.stats import iqm

@@ -51,7 +51,7 @@ from overlap_jax.run import checkpoint, resume, runs, train
 from overlap_jax.tools import report
 from overlap_jax.core import surrogates
 from overlap_jax.run import config as config_lib
-from overlap_jax.run.config import ConfigError
+from overlap_jax.core.options import ConfigError
 from overlap_jax.envs import env_info
 from overlap_jax.run.stats import iqm
 

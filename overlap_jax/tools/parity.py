@@ -36,7 +36,8 @@ import numpy as np
 
 from overlap_jax.tools import bench
 from overlap_jax.run import loggers, train
-from overlap_jax.run.config import Config, ConfigError
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.schema import Config
 from overlap_jax.envs import env_info
 
 

@@ -62,7 +62,8 @@ from rliable import library as rly
 from rliable import metrics as rly_metrics
 
 from overlap_jax.run import runs
-from overlap_jax.run.config import CONF_DIR, ConfigError
+from overlap_jax.core.options import ConfigError
+from overlap_jax.run.schema import CONF_DIR
 from overlap_jax.envs import ENVS
 from overlap_jax.run.stats import iqm
 

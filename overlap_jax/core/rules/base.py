@@ -16,7 +16,7 @@ last line (``registry.register(MyRule)``). It declares, as class attributes:
     traced_options: type | None       a ``flax.struct.dataclass`` of ``opt`` fields typed ``Any``:
                                       its traced options (``Hyper.rule``; vmapped, sweepable)
     checks: tuple                     cross-checks ``check(static, hyper)`` raising a one-line
-                                      ``options.ConfigError``, run by ``config.validate``
+                                      ``options.ConfigError``, run by ``checks.validate``
     accepts_segments: bool            whether ``step`` takes ``Segments`` (``recompute_adv=true``)
     metric_names: tuple[str, ...]     the extra per-update metrics it reports (may be ())
 
