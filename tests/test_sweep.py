@@ -405,3 +405,12 @@ def test_a_static_sweep_over_a_source_id_env_composes_its_programs():
     progs = sweep.programs(cfg)
     assert [p.program for p in progs] == [(("num_envs", 4),), (("num_envs", 8),)]
     assert {p.static.env for p in progs} == {"gymnax:Pendulum-v1"}
+
+
+def test_a_static_sweeps_programs_keep_the_per_algo_values():
+    """algo_hyper.btrpo.beta=2.0 beside sweep.algo and a static sweep: every program's btrpo rows
+    start from beta 2.0, as the top-level config's do (the programs had lost it: 1.0)."""
+    cfg = config.load(["env=cartpole", "sweep.algo=[ppo,btrpo]", "algo_hyper.btrpo.beta=2.0", "sweep.num_envs=[4,8]"])
+    progs = sweep.programs(cfg)
+    assert [p.static.num_envs for p in progs] == [4, 8]
+    assert [dict(p.algo_hyper)["btrpo"].beta for p in [cfg, *progs]] == [2.0, 2.0, 2.0]

@@ -54,7 +54,9 @@ def load(overrides: Sequence[str] = ()) -> Config:
     compose.apply_algo_hyper(d, per_algo, algos or ())
     if traced or static:  # recorded in config.yaml as they were given
         d["sweep"] = {k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in traced + static}
-    cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain)
+    # algo_hyper.* overrides are kept with the plain ones: a static sweep composes its programs
+    # from them again (sweep.programs)
+    cfg = dataclasses.replace(from_dict(d), sweep=traced, static_sweep=static, overrides=plain + tuple(per_algo))
     check_traced_sweep(cfg)
     return cfg
 

@@ -68,7 +68,7 @@ class Config:
     # multi-algo programs (sweep.algo): ((algo id, Hyper), ...), each algo's traced values as
     # `algo=<id>` with the same overrides composes them; a row takes its algo's, then its swept values
     algo_hyper: tuple = ()
-    overrides: tuple = ()  # the plain (non-sweep) overrides this config was composed from
+    overrides: tuple = ()  # the non-sweep overrides (algo_hyper.* too) this config was composed from
     raw: dict = field(default_factory=dict, compare=False, hash=False)  # the resolved YAML
 
 
