@@ -14,21 +14,16 @@
 # (--algos ppo,bppo / --algos trpo_kl,btrpo), two of them per call through experiments/gpu_chain.sh
 # (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
 # inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d
-# (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile) (2026-12-24). Left:
-#   halfcheetah: an 18-row half runs at 300k env steps/s (H200, 2026-12-24), ~600 s of training
-#     plus a 75 s compile, which no call holds (it stopped at update 24 of 30; its checkpoint was
-#     lost with the machine). One algo per call (9 rows, slower per step: unmeasured), e.g.
-#   JOBS="mujoco:halfcheetah:ppo" bash experiments/gpu_chain.sh   (then bppo, trpo_kl, btrpo)
-#   dmc, WHEELS=.whl_dmc (experiments/wheels_dmc.sh; carry [".whl_dmc"]; it installs and trains
-#   on the device: experiments/gpu_dmc_probe.sh, H100, 2026-12-24). That probe (18 rows, 1-2
-#   updates) planned cartpole_swingup as 3 spans of 6 rows and humanoid_walk as 5 spans of 4, the
-#   estimate 3.4-3.7x the compiled program's figure; memory.replan now regrows such plans (1 span
-#   and 2 spans of 9). Measured before that: cartpole_swingup 2.06M env steps/s within a 6-row
-#   span (686k overall with evaluation, 1 update), humanoid_walk 168k within a 4-row span, compile
-#   27 s and 88 s. Next: one half per call, cartpole_swingup first (its summary.json gives the
-#   throughput for the rest), humanoid_walk one algo per call:
-#   JOBS="dmc:cartpole_swingup:ppo,bppo dmc:cartpole_swingup:trpo_kl,btrpo" ... and so on for
-#   walker_walk, cheetah_run, hopper_hop, humanoid_walk
+# (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile) (2026-12-24).
+# What is left is experiments/gpu_plan.py: the calls as data, their status from results/paper and
+# their estimates from the measured throughputs; `python experiments/gpu_plan.py --next` prints
+# the next call's command and carry. Measured 2026-12-24 for it: halfcheetah's 18-row half at
+# 300k env steps/s (H200), ~600 s of training plus a 75 s compile, which no call holds (it stopped
+# at update 24 of 30; its checkpoint was lost with the machine), so one algo per call; DM Control
+# (experiments/gpu_dmc_probe.sh, H100, 18 rows, 1-2 updates; .whl_dmc installs and trains there):
+# cartpole_swingup 2.06M env steps/s within a 6-row span (686k overall with evaluation, 1 update),
+# humanoid_walk 168k within a 4-row span, compile 27 s and 88 s, both planned in several spans by
+# an estimate 3.4-3.7x the compiled program's figure, which memory.replan now regrows.
 # Throughputs not yet measured for dmc: `paper --call-limit`
 # (passed TIMEOUT below) refuses only what a measured throughput says cannot fit; an unmeasured
 # program that runs past TIMEOUT gives nothing back but its log. Run the chain from a snapshot of a
