@@ -101,11 +101,17 @@ def test_hyper_is_traced_not_static():
 
 @pytest.mark.slow
 def test_vpg_and_penalised_algos_run():
-    for algo in ("vpg", "trpo_kl", "bppo_kl"):
-        cfg = load("env=cartpole", "total_steps=512", "num_envs=4", "num_steps=128", *TINY_NET,
-                   "eval_every=0", f"algo={algo}")
-        _, m = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
-        assert all(np.all(np.isfinite(v)) for v in m.values()), algo
+    """vpg, trpo_kl and bppo_kl train with finite metrics, as rows of one program (one compile:
+    test_algo_rows checks that a row equals its algo run alone)."""
+    from overlap_jax.run import rows as rows_lib
+
+    cfg = load("env=cartpole", "total_steps=512", "num_envs=4", "num_steps=128", *TINY_NET,
+               "eval_every=0", "seeds=1", "sweep.algo=[vpg,trpo_kl,bppo_kl]")
+    rs = rows_lib.rows(cfg)
+    _, m = jax.jit(jax.vmap(make_train(cfg)))(*rows_lib.row_inputs(cfg, rs))
+    assert [r.hyper["algo"] for r in rs] == ["vpg", "trpo_kl", "bppo_kl"]
+    for i, r in enumerate(rs):
+        assert all(np.all(np.isfinite(np.asarray(v)[i])) for v in m.values()), r.hyper["algo"]
 
 
 @pytest.mark.slow
