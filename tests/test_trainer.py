@@ -134,6 +134,23 @@ def test_evaluation_schedule_and_training_untouched():
         assert np.all((n[:, evaluated] >= 1) & (n[:, evaluated] <= 500))
 
 
+def test_a_chunk_evaluates_its_recorded_snapshots_from_a_traced_start_too():
+    """``update_chunk`` records the evaluated updates' snapshots and evaluates them in the same
+    program (the CLI's path, inside): from a Python-int start it has exactly the schedule's
+    slots (3 of 8 updates at eval_every=3), from a traced one the most a chunk can have (4, one
+    skipped); both give the same episodes (CartPole: integer returns and lengths)."""
+    cfg = load("env=cartpole", "total_steps=1024", "num_envs=4", "num_steps=32", "algo=ppo", *TINY_NET,
+               "eval_every=3", "eval_episodes=2")
+    tr, h = Trainer(cfg.static), cfg.hyper.as_arrays()
+    assert tr.eval_slots(8, 0) == 3 and tr.eval_slots(8, jnp.int32(0)) == 4 and tr.eval_slots(2, 3) == 0
+    st = tr.init(jax.random.PRNGKey(0), h)
+    fixed = jax.jit(lambda s: tr.update_chunk(s, h, 8, 0)[1])(st)
+    traced = jax.jit(lambda s, u: tr.update_chunk(s, h, 8, u)[1])(st, jnp.int32(0))
+    np.testing.assert_array_equal(np.flatnonzero(np.isfinite(np.asarray(fixed["eval_return_det"]))) + 1, [3, 6, 8])
+    for name in EVAL_NAMES:
+        np.testing.assert_array_equal(np.asarray(fixed[name]), np.asarray(traced[name]), err_msg=name)
+
+
 def test_evaluate_matches_python_loop():
     """Trainer.evaluate's deterministic episodes equal a plain Python loop over the single-env
     adapter from the same reset keys, with argmax actions, stopping at the first termination.

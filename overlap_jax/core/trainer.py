@@ -437,15 +437,6 @@ class Trainer:
         length = length.astype(jnp.float32)
         return EvalResult(ret[:n], ret[n:], length[:n], length[n:])
 
-    def _eval_metrics(self, state: TrainState, due: Array) -> dict[str, Array]:
-        """EVAL_NAMES for ``state`` if ``due`` (an unbatched bool: under vmap the ``cond`` stays a
-        real branch, so updates without an evaluation cost nothing), else NaN."""
-        def run(st):
-            return self.evaluate_snapshot(self.eval_snapshot(st))
-
-        skip = lambda st: {name: jnp.full((), jnp.nan) for name in EVAL_NAMES}  # noqa: E731
-        return jax.lax.cond(due, run, skip, state)
-
     def eval_due(self, done: Array | int) -> Array | bool:
         """Whether the evaluation schedule evaluates after ``done`` updates: every
         ``eval_interval``-th update and the last one (never with ``eval_every=0``)."""
@@ -482,11 +473,12 @@ class Trainer:
 
     def update_chunk_snapshots(self, state: TrainState, hyper: Hyper, num_updates: int,
                                first_update: Array | int, slots: int):
-        """``update_chunk`` without the evaluation episodes in the program: the ``eval_snapshot``
-        of every evaluated update (in order, at most ``slots`` per chunk) is returned instead,
-        ``(state, metrics, snapshots)``, for a separate evaluation program (``evaluate_snapshot``
-        vmapped over the slots). The chunk program then holds one copy of the env step, so it
-        compiles 2.4-2.6x faster for MJX envs (CPU, BENCHMARKS.md); unused slots hold zeros."""
+        """The chunk's updates, recording the ``eval_snapshot`` of every evaluated update (in
+        order, at most ``slots`` per chunk; unused slots hold zeros): ``(state, metrics,
+        snapshots)``. ``update_chunk`` evaluates them inside its program; the CLI's chunk program
+        (``program.py``) returns them to a separate evaluation program (``evaluate_snapshot``
+        vmapped over the slots), so it holds one copy of the env step and compiles 2.4-2.6x
+        faster for MJX envs (CPU, BENCHMARKS.md)."""
         template = self.eval_snapshot(state)
         snaps = jax.tree.map(lambda x: jnp.zeros((slots,) + x.shape, x.dtype), template)
 
@@ -500,18 +492,38 @@ class Trainer:
             state, hyper, num_updates, first_update, record, (snaps, jnp.zeros((), jnp.int32)))
         return state, metrics, snaps
 
+    def eval_slots(self, num_updates: int, first_update: Array | int = 0) -> int:
+        """How many updates of a chunk of ``num_updates`` starting after ``first_update`` the
+        schedule evaluates: exactly, for a Python int; else the most any such chunk can have."""
+        if self.static.eval_interval <= 0:
+            return 0
+        if isinstance(first_update, int):
+            return sum(bool(self.eval_due(d)) for d in range(first_update + 1, first_update + num_updates + 1))
+        return min(num_updates, -(-num_updates // self.static.eval_interval) + 1)
+
     def update_chunk(self, state: TrainState, hyper: Hyper, num_updates: int,
                      first_update: Array | int = 0):
         """``num_updates`` (static) updates under ``lax.scan``; metrics have a leading axis.
 
         ``first_update`` is the number of updates done before this chunk, passed unbatched
-        (``in_axes=None`` under vmap) so the evaluation schedule -- after every
-        ``eval_interval``-th update and after the last one -- is a real branch."""
-        def evaluate(st, due, carry):
-            return carry, (self._eval_metrics(st, due) if self.static.eval_interval > 0 else {})
-
-        state, metrics, _ = self._scan_updates(state, hyper, num_updates, first_update, evaluate, ())
-        return state, metrics
+        (``in_axes=None`` under vmap). Evaluation takes the one path the CLI takes
+        (``program.py``), inside this program: the chunk records the ``eval_snapshot`` of every
+        evaluated update (``update_chunk_snapshots``), then evaluates the recorded ones one after
+        another (``lax.map`` of ``evaluate_snapshot``, one evaluation's memory; an unused slot
+        is a real branch skipped) and writes EVAL_NAMES at those updates, NaN elsewhere."""
+        slots = self.eval_slots(num_updates, first_update)
+        if not slots:
+            state, metrics, _ = self._scan_updates(state, hyper, num_updates, first_update,
+                                                   lambda st, due, carry: (carry, {}), ())
+            return state, metrics
+        state, metrics, snaps = self.update_chunk_snapshots(state, hyper, num_updates, first_update, slots)
+        due = self.eval_due(first_update + 1 + jnp.arange(num_updates))  # unbatched, as in the scan
+        count = jnp.sum(due)
+        skip = lambda snap: {name: jnp.full((), jnp.nan) for name in EVAL_NAMES}  # noqa: E731
+        ev = jax.lax.map(lambda js: jax.lax.cond(js[0] < count, self.evaluate_snapshot, skip, js[1]),
+                         (jnp.arange(slots), snaps))
+        slot = jnp.maximum(jnp.cumsum(due) - 1, 0)
+        return state, {**metrics, **{name: jnp.where(due, ev[name][slot], jnp.nan) for name in EVAL_NAMES}}
 
 
 class Configured(Protocol):

@@ -78,9 +78,10 @@ class Program:
 
     With evaluation on, the chunk program does not hold the evaluation episodes: it returns the
     ``eval_snapshot`` of each evaluated update (``Trainer.update_chunk_snapshots``) and a separate
-    program, compiled concurrently, evaluates them (``chunk``); the numbers are those of the
-    in-program evaluation of ``make_train``, and the chunk program compiles 2.4-2.6x faster on
-    MJX envs (CPU, BENCHMARKS.md)."""
+    program, compiled concurrently, evaluates them (``chunk``). ``make_train`` takes the same
+    path inside one program (``Trainer.update_chunk``: the same snapshots, evaluated by the same
+    ``evaluate_snapshot``); apart, the chunk program compiles 2.4-2.6x faster on MJX envs (CPU,
+    BENCHMARKS.md)."""
 
     def __init__(self, static: Static, k: int, mesh: Mesh):
         self.trainer = trainer = Trainer(static)
