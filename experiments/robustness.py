@@ -60,54 +60,11 @@ from overlap_jax.tools import paper, report  # noqa: E402
 from overlap_jax.run import runs
 from overlap_jax.run.config import ConfigError  # noqa: E402
 from overlap_jax.run.stats import iqm  # noqa: E402
+from robustness_plan import (AXES, COLLAPSE_FRACTION, CPU_ENVS, ENVS, EPOCHS, FIXED_LR, LRS,  # noqa: E402
+                             SGD_ALGOS, EnvPlan, Program, _num, collapse_thresholds, threshold_text,
+                             yaml_epochs)
+import robustness_notes as notes  # noqa: E402
 
-SGD_ALGOS = ("ppo", "bppo", "btrpo", "trpo_kl")
-LRS = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)
-EPOCHS = (4, 10, 30)
-FIXED_LR = 1e-3  # the epochs axis: in the lr grid, CartPole's YAML lr, where the committed ablations stop
-AXES = ("lr", "epochs")
-
-# ---- the envs (data) --------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class EnvPlan:
-    """One env of the study: how ``train`` names it, its budget and its random policy's return
-    (the low end of the env's scale: ``collapse_thresholds``)."""
-
-    key: str  # folder name under --out
-    env: str  # env=... for overlap_jax.train
-    title: str
-    steps: int  # env steps per row
-    seeds: int  # the lr axis (and trpo)
-    random_score: float  # a uniformly random policy's mean return
-    random_source: str
-    platform: str = "cpu"
-    throughput: tuple[float, str] = (0.0, "")  # measured env steps/s of the lr program (all rows)
-    trpo_overrides: tuple[str, ...] = ()  # where the natural step cannot take the YAML layout
-    epoch_seeds: int = 8  # the epochs axis: 30 epochs cost 3-7x an lr row, so 8 seeds fit the 2 h
-
-
-_RANDOM = "a uniformly random policy's mean return"
-_MEASURED = "1 core of the 2-core CPU, 384 rows, no evaluation, 2026-12-21"
-ENVS: dict[str, EnvPlan] = {p.key: p for p in (
-    EnvPlan("cartpole", "cartpole", "CartPole-v1", 100_000, 16, 21.64,
-            f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)", throughput=(43_766.0, _MEASURED)),
-    EnvPlan("acrobot", "gymnax:Acrobot-v1", "Acrobot-v1", 300_000, 16, -498.6,
-            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)", throughput=(122_887.0, _MEASURED)),
-    EnvPlan("mountain_car_continuous", "mountain_car_continuous", "MountainCarContinuous-v0", 500_000, 16,
-            -33.13, f"{_RANDOM} (1000 episodes, conf/reference_scores.yaml)", throughput=(177_333.0, _MEASURED)),
-    EnvPlan("pendulum", "gymnax:Pendulum-v1", "Pendulum-v1", 500_000, 16, -1221.0,
-            f"{_RANDOM} (1000 episodes, experiments/random_scores.py, 2026-12-21)", throughput=(152_553.0, _MEASURED)),
-    # 10 updates of the brax layout's 2048 x 160 batch: what one GPU call holds for 75 rows
-    EnvPlan("humanoid", "humanoid", "Humanoid (Brax, MJX)", 3_276_800, 3, 114.8,
-            f"{_RANDOM} (16 episodes, conf/reference_scores.yaml)", platform="gpu",
-            throughput=(951_882.0, "H100, 9 rows, 2026-12-13 (BENCHMARKS.md)"),
-            # the natural step takes the whole batch, not GAE segments recomputed per minibatch:
-            # the YAML's own alternative, one GAE per rollout (conf/env/humanoid.yaml)
-            trpo_overrides=("unroll_length=0", "recompute_adv=false")),
-)}
-CPU_ENVS = tuple(k for k, p in ENVS.items() if p.platform == "cpu")
 
 # ---- the programs -----------------------------------------------------------------------------
 
@@ -126,24 +83,8 @@ class Settings:
     extra: tuple[str, ...] = ()  # key=value overrides for every program
 
 
-@dataclasses.dataclass(frozen=True)
-class Program:
-    """One compiled program of the study, as a ``paper.EnvJob`` (which trains and resumes it)."""
-
-    plan: EnvPlan
-    name: str  # lr | trpo | epochs<E>
-    axis: str  # lr | reference | epochs
-    epochs: int | None  # the epochs axis' value
-    job: paper.EnvJob
-    also_epochs: int = 0  # lr program: its first N seeds at FIXED_LR are the epochs axis' point at the YAML epochs
-
-
 def _fmt(xs: Sequence[float]) -> str:
     return "[" + ",".join(f"{x:g}" for x in xs) + "]"
-
-
-def yaml_epochs(p: EnvPlan) -> int:
-    return config_lib.load([f"env={p.env}"]).static.epochs
 
 
 def programs(p: EnvPlan, st: Settings, out: str) -> list[Program]:
@@ -272,22 +213,6 @@ def records_of(q: Program, root: str) -> list[dict[str, Any]]:
         out.append(rec)
         if rec["seed"] in first and math.isclose(rec["lr"], FIXED_LR):  # the epochs axis' point at the YAML epochs
             out.append({**rec, "axis": "epochs"})
-    return out
-
-
-COLLAPSE_FRACTION = 0.5
-
-
-def collapse_thresholds(df: pd.DataFrame) -> dict[str, float]:
-    """Per env, from its own scale: its random policy's mean return plus ``COLLAPSE_FRACTION``
-    of the way from there to the best final return of any healthy row on the env. The random
-    policy's return alone is no threshold where doing nothing beats acting at random
-    (MountainCarContinuous: 0 against -33)."""
-    out = {}
-    for env, g in df.groupby("env", sort=False):
-        lo = ENVS[env].random_score
-        best = g.loc[(g["status"] == "ok") & np.isfinite(g["score"]), "score"].max()
-        out[env] = lo + COLLAPSE_FRACTION * (best - lo) if np.isfinite(best) else lo
     return out
 
 
@@ -493,13 +418,6 @@ def plot_scores(cells: pd.DataFrame, axis: str, envs: Sequence[str], path: str) 
     return _save(fig, plt, path)
 
 
-def threshold_text(env: str, threshold: float) -> str:
-    """How ``collapse_thresholds`` set ``env``'s threshold, with its numbers."""
-    lo = ENVS[env].random_score
-    best = lo + (threshold - lo) / COLLAPSE_FRACTION
-    return f"threshold {_num(threshold)}: random {_num(lo)}, best {_num(best)}"
-
-
 COLLAPSE_ROWS = (("collapsed", "ended below the threshold"), ("lost", "reached it, then ended below"))
 
 
@@ -607,12 +525,6 @@ def _save(fig, plt, path: str) -> str:
 
 
 # ---- summary.md -------------------------------------------------------------------------------
-
-
-def _num(x: float) -> str:
-    if not np.isfinite(x):
-        return "—"
-    return f"{x:.3g}" if abs(x) < 1000 else f"{x:,.0f}"
 
 
 def _ci(r) -> str:
@@ -759,7 +671,6 @@ def summarize(progs: Sequence[Program], envs: Sequence[str], out: str, command: 
                 log(f"figure: {fn(cells, axis, envs, os.path.join(out, f'{axis}_{kind}.png'))}")
     write_summary(os.path.join(out, "summary.md"), cells, progs, envs, out, command, reps)
     log(f"wrote {path} ({len(df)} lines) and {os.path.join(out, 'summary.md')}")
-    import robustness_notes as notes  # it imports this module: here, not at the top
 
     if notes.covers(df):
         notes.write(os.path.join(out, "notes.md"), cells, df, progs)

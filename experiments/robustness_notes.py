@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-import robustness as rob
+import robustness_plan as rob
 from overlap_jax.run import config as config_lib
 from overlap_jax.run import runs
 from overlap_jax.tools import report
