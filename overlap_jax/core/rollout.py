@@ -35,6 +35,20 @@ class Transition(NamedTuple):
     # the step (read only on truncation; None where truncations are not bootstrapped)
 
 
+def _normalizer(obs_stats: RunningStats, normalize_obs: bool) -> Callable[[Array], Array]:
+    return obs_stats.normalize if normalize_obs else (lambda o: o)
+
+
+def _act(head: ActionHead, env: VecEnv, vs: VecState, dist_params: Any, key: Array):
+    """One step of both rollouts: an action sampled from ``dist_params`` (pi_old at ``vs.obs``),
+    its log-probability, and the envs stepped with it: ``(raw, logp, new_vs, out)``."""
+    dist = head.dist(dist_params)
+    raw = dist.sample(seed=key)
+    logp = dist.log_prob(raw)
+    new_vs, out = env.step(vs, head.env_action(raw))
+    return raw, logp, new_vs, out
+
+
 def rollout(
     apply_fn: Callable[[Any, Array], tuple[Any, Array]],
     head: ActionHead,
@@ -47,18 +61,13 @@ def rollout(
     num_steps: int,
 ) -> tuple[VecState, Transition]:
     """Collect ``num_steps`` steps. ``apply_fn(params, norm_obs) -> (dist_params, value)``."""
-
-    def norm(o):
-        return obs_stats.normalize(o) if normalize_obs else o
+    norm = _normalizer(obs_stats, normalize_obs)
 
     def step(carry, _):
         vs, key = carry
         key, k = jax.random.split(key)
         dist_params, value = apply_fn(params, norm(vs.obs))
-        dist = head.dist(dist_params)
-        raw = dist.sample(seed=k)
-        logp = dist.log_prob(raw)
-        new_vs, out = env.step(vs, head.env_action(raw))
+        raw, logp, new_vs, out = _act(head, env, vs, dist_params, k)
         final = out.final_obs if env.spec.truncates else None
         tr = Transition(vs.obs, raw, logp, value, out.reward, out.terminated, out.truncated,
                         final, dist_params, out.ep_return, out.ep_length)
@@ -89,18 +98,13 @@ def recurrent_rollout(
     norm_final_obs, critic core after)`` in the step (the core's state is gone after it).
     Returns ``(env_state, core, traj [T, N, ...], starts)``: ``starts`` [T / sequence_steps, N, ...]
     the cores' state at each sequence's first step, what the update re-runs them from."""
-
-    def norm(o):
-        return obs_stats.normalize(o) if normalize_obs else o
+    norm = _normalizer(obs_stats, normalize_obs)
 
     def step(carry, _):
         vs, core, key = carry
         key, k = jax.random.split(key)
         dist_params, value, after = step_fn(params, norm(vs.obs), core)
-        dist = head.dist(dist_params)
-        raw = dist.sample(seed=k)
-        logp = dist.log_prob(raw)
-        new_vs, out = env.step(vs, head.env_action(raw))
+        raw, logp, new_vs, out = _act(head, env, vs, dist_params, k)
         final_value = value_fn(params["critic"], norm(out.final_obs), after["critic"]) if bootstrap_final else None
         tr = Transition(vs.obs, raw, logp, value, out.reward, out.terminated, out.truncated, None,
                         dist_params, out.ep_return, out.ep_length, final_value)

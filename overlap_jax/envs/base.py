@@ -64,6 +64,24 @@ class Env:
         raise NotImplementedError
 
 
+class StateEnv(Env):
+    """An ``Env`` over a JAX env whose ``reset(key)`` and ``step(state, action)`` return one state
+    holding ``obs``, ``reward`` and ``done`` (Brax's and MuJoCo Playground's ``State``): it resets
+    to a cached first state (its reset costs an MJX forward pass) and ends an episode where
+    ``done`` is set. ``self._env`` is the wrapped env."""
+
+    default_reset_mode = "cached"
+    _env: Any
+
+    def reset(self, key: Array) -> tuple[Any, Array]:
+        s = self._env.reset(key)
+        return s, s.obs
+
+    def step(self, key: Array, state: Any, action: Array) -> tuple[Any, Array, Array, Array]:
+        s = self._env.step(state, action)
+        return s, s.obs, s.reward, jnp.asarray(s.done) > 0.5
+
+
 @struct.dataclass
 class VecState:
     env_state: Any

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import jax
 
-from overlap_jax.envs.base import Env, EnvSpec
+from overlap_jax.envs.base import Env, EnvSpec, StateEnv
 from overlap_jax.envs.source import Source, register
 
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 
 
-class BraxEnv(Env):
-    # Brax's own training wrappers restore the first reset state; doing the same keeps the
-    # (MJX) reset out of every step.
-    default_reset_mode = "cached"
+class BraxEnv(StateEnv):
+    # "cached" resets (StateEnv): Brax's own training wrappers restore the first reset state;
+    # doing the same keeps the (MJX) reset out of every step.
 
     def __init__(self, env_id: str, backend: str = "mjx", episode_length: int = 1000,
                  name: str | None = None):
@@ -29,14 +28,6 @@ class BraxEnv(Env):
         obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
         self.spec = EnvSpec(name or env_id, int(obs.shape[-1]), False,
                             int(self._env.action_size), int(episode_length))
-
-    def reset(self, key):
-        s = self._env.reset(key)
-        return s, s.obs
-
-    def step(self, key, state, action):
-        s = self._env.step(state, action)
-        return s, s.obs, s.reward, s.done > 0.5
 
 
 class Brax(Source):

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
-from overlap_jax.envs.base import Env, EnvSpec
+from overlap_jax.envs.base import Env, EnvSpec, StateEnv
 from overlap_jax.envs.source import Source, register
 
 IMPLS = ("jax", "warp")
 
 
-class PlaygroundEnv(Env):
-    default_reset_mode = "cached"
+class PlaygroundEnv(StateEnv):
 
     def __init__(self, env_id: str, impl: str = "jax", episode_length: int | None = None,
                  name: str | None = None):
@@ -29,14 +26,6 @@ class PlaygroundEnv(Env):
             raise ValueError(f"{env_id}: only flat (non-dict) observations are supported")
         self.spec = EnvSpec(name or env_id, int(obs_size), False, int(self._env.action_size),
                             int(episode_length or cfg.episode_length))
-
-    def reset(self, key):
-        s = self._env.reset(key)
-        return s, s.obs
-
-    def step(self, key, state, action):
-        s = self._env.step(state, action)
-        return s, s.obs, s.reward, jnp.asarray(s.done) > 0.5
 
 
 class Playground(Source):
