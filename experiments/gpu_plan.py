@@ -80,17 +80,16 @@ def status(call: Call, out_root: str) -> tuple[bool, float | None]:
     return not todo, (None if any(e is None for e in est) else sum(est))
 
 
-def _mib(paths: list[str]) -> float:
-    total = 0
-    for p in paths:
-        for root, _, files in os.walk(p) if os.path.isdir(p) else [(os.path.dirname(p), [], [os.path.basename(p)])]:
-            total += sum(os.path.getsize(os.path.join(root, f)) for f in files if os.path.isfile(os.path.join(root, f)))
-    return total / 2**20
+def _bytes(path: str) -> int:
+    """A file's size, or the sizes of every file under a folder (0 where it is missing)."""
+    if os.path.isfile(path):
+        return os.path.getsize(path)
+    return sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(path) for f in fs)
 
 
 def tracked_mib(root: str = ROOT) -> float:
     files = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True, text=True, check=True).stdout
-    return _mib([os.path.join(root, f) for f in files.split("\0") if f])
+    return sum(_bytes(os.path.join(root, f)) for f in files.split("\0") if f) / 2**20
 
 
 def command(call: Call, commit: str) -> str:
@@ -123,7 +122,7 @@ def main(argv: list[str] | None = None, root: str = ROOT) -> int:
         print("gpu_plan: error: tracked files are uncommitted; commit first (the device runs a copy "
               "of the working tree)", file=sys.stderr)
         return 2
-    size = tracked_mib(root) + _mib([os.path.join(root, call.wheels)])
+    size = tracked_mib(root) + _bytes(os.path.join(root, call.wheels)) / 2**20
     if size > CARRY_MIB:
         print(f"gpu_plan: error: the carry would be {size:.0f} MiB (the tracked tree and {call.wheels}), "
               f"over the device tool's {CARRY_MIB} MiB", file=sys.stderr)
