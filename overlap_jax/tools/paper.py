@@ -191,9 +191,26 @@ DMC = Suite(
         "cartpole_swingup", "cheetah_run", "hopper_hop", "walker_walk", "humanoid_walk")},
     budget_note="10M env steps per seed, the MuJoCo suite's budget: the paper states no DM Control "
                 "budget, and Playground's own PPO runs 60M; 10M x 36 rows per task is what one GPU "
-                "session can hold for five tasks.",
+                "session can hold for five tasks. At Playground's layout (2048 envs x 480 steps, "
+                "983,040 env steps a batch) that is 10 updates: these scores measure early learning, "
+                "and where they sit far below the paper's (cartpole_swingup: ~200 against ~800 for "
+                "every method) the paper trained longer or with another layout, which it does not "
+                "state. The paper's levels are not reproduced here; only the order of the methods at this "
+                "budget is compared.",
     source_note="MuJoCo Playground's MJX ports of the dm_control tasks, not dm_control itself: "
                 "rewards are on the same 0-1000 scale but the physics and resets differ.",
+    env_notes={"cartpole_swingup": (
+        "**BPPO's policy widens until its deterministic action is stuck.** At the shared clip_eps "
+        "0.3, BPPO's q in [0.7, 1.3] lets r reach [0.49, 1.69], a wider region than PPO's [0.7, 1.3]. "
+        "With 16 epochs of 32 minibatches at lr 1e-3 its first update moves the policy far (medians "
+        "over the 9 seeds in `run-ppo+bppo/metrics.csv`: KL 1.13 against PPO's 0.031), and its "
+        "entropy climbs from 2.3 after the first update to 8.6 after the tenth while PPO's stays "
+        "at 1.0-1.2. The deterministic policy (the squashed mean) scores 75-77 on most seeds at "
+        "every evaluation from the second on (7 of 9 at the last), while BPPO's stochastic "
+        "evaluation and training returns stay near 100. The paper's BPPO here is 778.7 at a "
+        "budget and clip range it does not state; at this one BPPO ranks last."),
+    },
+    throughput={"cartpole_swingup": (2_375_657.0, "H200, 18 rows, 2026-12-24 (the slower half's summary.json)")},
     paper={"cartpole_swingup": {"ppo": 806.21, "btrpo": 799.39, "trpo_kl": 804.93, "bppo": 778.72},
            "cheetah_run": {"ppo": 513.10, "btrpo": 441.62, "trpo_kl": 429.83, "bppo": 513.22},
            "hopper_hop": {"ppo": 0.91, "btrpo": 0.69, "trpo_kl": 0.57, "bppo": 13.23},
@@ -832,6 +849,15 @@ def _digits(suite: Suite, env: str) -> int:
     return 2 if vals and max(vals) < 20 else 1
 
 
+def _updates_text(summary: dict) -> str:
+    """", N updates of B env steps" from a run's summary (a budget reads differently at 10 updates
+    than at 1,000), or "" where the summary lacks the counts."""
+    n, per_row = summary.get("updates_total"), summary.get("env_steps_per_seed")
+    if not n or not per_row:
+        return ""
+    return f"; {int(n):,} update{'s' * (int(n) != 1)} of {int(per_row) // int(n):,} env steps"
+
+
 def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, Estimate],
                 not_run: str, spread: dict[str, tuple[float, float]] | None = None,
                 alts: dict[str, dict[str, Estimate]] | None = None, scores=None) -> list[str]:
@@ -852,7 +878,7 @@ def env_section(suite: Suite, env: str, jobs: Sequence[EnvJob], est: dict[str, E
         s = runs.read_summary(j.run_dir)
         lines.append(f"- `{os.path.relpath(j.run_dir, os.path.dirname(os.path.dirname(j.run_dir)))}`: "
                      f"{', '.join(j.algos)}; {int(s.get('env_steps_per_seed') or j.steps):,} env steps per row "
-                     f"(asked: {j.steps:,}), "
+                     f"(asked: {j.steps:,}{_updates_text(s)}), "
                      f"{len(set(s.get('seeds', [])))} seeds, on {s.get('device_kind') or s.get('device', '?')}, "
                      f"{s.get('env_steps_per_sec', 0):,.0f} env steps/s over its {j.rows} rows")
     d = _digits(suite, env)
