@@ -340,7 +340,7 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
 
     monkeypatch.setattr(paper, "write_results", boom)
     with pytest.raises(OSError):
-        paper.summarize(paper.MUJOCO, paper.discover(paper.MUJOCO, out), out, "test", "not run")
+        paper.summarize(paper.MUJOCO, paper.discover(paper.MUJOCO, out), out, "test", "not run", reps=10)
     assert {p: open(os.path.join(out, p), "rb").read() for p in before} == before
     assert not [x for x in os.listdir(out) if x.startswith(".summarize-")]
 

@@ -13,6 +13,7 @@ returns and resets finished episodes, keeping the true pre-reset observation in
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -73,12 +74,25 @@ class StateEnv(Env):
     default_reset_mode = "cached"
     _env: Any
 
+    # The wrapped reset and step go through jax.jit once per adapter, and the Brax and Playground
+    # sources keep one adapter per env and settings in a process (their make_env is cached): every
+    # program that steps the env (training, evaluation, rendering, the spec's eval_shape) then
+    # reuses one traced jaxpr instead of tracing MJX's Python again (about 1.3 s a reset and 1.2 s
+    # a step on the 2-core machine; `evaluate` traced them 4 and 2 times). XLA inlines the call.
+    @functools.cached_property
+    def _reset(self):
+        return jax.jit(self._env.reset)
+
+    @functools.cached_property
+    def _step(self):
+        return jax.jit(self._env.step)
+
     def reset(self, key: Array) -> tuple[Any, Array]:
-        s = self._env.reset(key)
+        s = self._reset(key)
         return s, s.obs
 
     def step(self, key: Array, state: Any, action: Array) -> tuple[Any, Array, Array, Array]:
-        s = self._env.step(state, action)
+        s = self._step(state, action)
         return s, s.obs, s.reward, jnp.asarray(s.done) > 0.5
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 
 from overlap_jax.envs.base import Env, EnvSpec, StateEnv
@@ -25,7 +27,7 @@ class BraxEnv(StateEnv):
         self._env = brax_envs.get_environment(env_id, backend=backend)
         # Brax's ``observation_size`` runs a reset op by op, one small compile per op (MJX
         # humanoid: 68 s on CPU); the reset's abstract output gives the same size for free.
-        obs = jax.eval_shape(self._env.reset, jax.random.PRNGKey(0)).obs
+        obs = jax.eval_shape(self._reset, jax.random.PRNGKey(0)).obs  # the trace later resets reuse
         self.spec = EnvSpec(name or env_id, int(obs.shape[-1]), False,
                             int(self._env.action_size), int(episode_length))
 
@@ -41,6 +43,7 @@ class Brax(Source):
 
         return sorted(brax_envs._envs)  # brax keeps its registry in this dict; no public listing
 
+    @functools.lru_cache(maxsize=None)  # noqa: B019 (one registered instance: see StateEnv)
     def make_env(self, env_id: str, *, name: str, backend: str | None, episode_length: int | None) -> Env:
         return BraxEnv(env_id, backend=backend or "mjx", episode_length=episode_length or 1000, name=name)
 

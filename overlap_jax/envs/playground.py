@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 from overlap_jax.envs.base import Env, EnvSpec, StateEnv
 from overlap_jax.envs.source import Source, register
 
@@ -52,6 +54,7 @@ class Playground(Source):
                 f"clone), and most have dict observations; supported: the DM Control suite: "
                 f"{', '.join(dm_control_suite.ALL_ENVS)}")
 
+    @functools.lru_cache(maxsize=None)  # noqa: B019 (one registered instance: see StateEnv)
     def make_env(self, env_id: str, *, name: str, backend: str | None, episode_length: int | None) -> Env:
         return PlaygroundEnv(env_id, impl=backend or "jax", episode_length=episode_length, name=name)
 
