@@ -124,10 +124,10 @@ def upper_rate(failures: int, trials: int, confidence: float = 0.95) -> float:
     return float(stats.beta.ppf(confidence, failures + 1, trials - failures))
 
 
-CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=150000"),
+CARTPOLE_SGD = Check("cartpole-sgd", ("env=cartpole", "sweep.algo=[ppo,bppo]", "total_steps=150000", "eval_every=0"),
                      seeds=3, threshold=475, need=1)
 CARTPOLE_PPO_BRAX = Check("cartpole-ppo-brax", ("env=cartpole", "algo=ppo", "total_steps=150000",
-                                                "conventions=brax", "unroll_length=8"),
+                                                "conventions=brax", "unroll_length=8", "eval_every=0"),
                           seeds=3, threshold=475, need=1)
 CARTPOLE_NATURAL = Check("cartpole-natural", ("env=cartpole", "sweep.algo=[trpo,btrpo_natural]",
                                               "total_steps=75000", "eval_every=0", "num_envs=4",

@@ -182,7 +182,11 @@ def test_evaluate_matches_python_loop():
 @pytest.mark.slow
 def test_ppo_and_bppo_learn_cartpole():
     """ppo and bppo as rows of one program (the default conventions, cartpole.yaml's layout,
-    150k env steps): at least 1 of the 3 seeds of each scores >= 475 (``learning.CARTPOLE_SGD``).
+    150k env steps, no evaluation): at least 1 of the 3 seeds of each scores >= 475
+    (``learning.CARTPOLE_SGD``). Without the evaluation episodes the program compiles in ~10 s
+    instead of ~16 and trains the same: at eval_every=0 seeds 0-63 of both algos score exactly
+    what they scored with evaluation (128 of 128 equal; evaluation has its own envs and RNG), so
+    the 192-seed rates below, measured with evaluation, are this layout's.
 
     Measured on the 2-core AMD EPYC at this layout (``experiments/learning_rates.py``, pooled in
     results/learning_tests/rates.csv): below 475, ppo 1 of 192 seeds (p = 0.005, 95% upper bound
@@ -198,7 +202,8 @@ def test_ppo_and_bppo_learn_cartpole():
 def test_ppo_with_brax_conventions_learns_cartpole():
     """ppo with brax.training's conventions (``conventions=brax``: segment GAE recomputed per
     minibatch, observation statistics updated first, lecun init, Adam eps 1e-8; 8-step segments
-    for CartPole's 32-step rollouts), 150k env steps: at least 1 of 3 seeds scores >= 475
+    for CartPole's 32-step rollouts), 150k env steps, no evaluation (as the test above: 64 of 64
+    seeds score what they did with evaluation): at least 1 of 3 seeds scores >= 475
     (``learning.CARTPOLE_PPO_BRAX``).
 
     Measured (2-core AMD EPYC, results/learning_tests/rates.csv): 0 of 64 seeds below 475 (95%
