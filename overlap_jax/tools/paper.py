@@ -193,8 +193,8 @@ DMC = Suite(
                 "budget, and Playground's own PPO runs 60M; 10M x 36 rows per task is what one GPU "
                 "session can hold for five tasks. At Playground's layout (2048 envs x 480 steps, "
                 "983,040 env steps a batch) that is 10 updates: these scores measure early learning, "
-                "and where they sit far below the paper's (cartpole_swingup: ~200 against ~800 for "
-                "every method) the paper trained longer or with another layout, which it does not "
+                "and where they sit far below the paper's (cartpole_swingup: 75-220 against ~800 for "
+                "the four methods) the paper trained longer or with another layout, which it does not "
                 "state. The paper's levels are not reproduced here; only the order of the methods at this "
                 "budget is compared.",
     source_note="MuJoCo Playground's MJX ports of the dm_control tasks, not dm_control itself: "
