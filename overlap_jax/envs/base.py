@@ -75,10 +75,12 @@ class StateEnv(Env):
     _env: Any
 
     # The wrapped reset and step go through jax.jit once per adapter, and the Brax and Playground
-    # sources keep one adapter per env and settings in a process (their make_env is cached): every
-    # program that steps the env (training, evaluation, rendering, the spec's eval_shape) then
-    # reuses one traced jaxpr instead of tracing MJX's Python again (about 1.3 s a reset and 1.2 s
-    # a step on the 2-core machine; `evaluate` traced them 4 and 2 times). XLA inlines the call.
+    # sources keep one adapter per env and settings in a process (their make_env is cached): the
+    # programs that step the env (training, evaluation, rendering) then reuse a traced jaxpr
+    # instead of tracing MJX's Python again (about 1.3 s a reset and 1.2 s a step on the 2-core
+    # machine; `evaluate` traced reset 4 times, now 2). jit's cache is per tracing context, so a
+    # trace inside a shard_map (its mesh) and one outside it (the spec's eval_shape) stay two.
+    # XLA inlines the call.
     @functools.cached_property
     def _reset(self):
         return jax.jit(self._env.reset)

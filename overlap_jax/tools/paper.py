@@ -850,7 +850,7 @@ def _digits(suite: Suite, env: str) -> int:
 
 
 def _updates_text(summary: dict) -> str:
-    """", N updates of B env steps" from a run's summary (a budget reads differently at 10 updates
+    """"; N updates of B env steps" from a run's summary (a budget reads differently at 10 updates
     than at 1,000), or "" where the summary lacks the counts."""
     n, per_row = summary.get("updates_total"), summary.get("env_steps_per_seed")
     if not n or not per_row:
