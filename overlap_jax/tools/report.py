@@ -737,15 +737,18 @@ def _curve_grid(df, metrics: Sequence[str], colors=None, x: str = "env_steps",
     else:
         ncol = min(ncols, len(envs))
         nrows = -(-len(envs) // ncol)
-    fig, axes = plt.subplots(nrows, ncol, squeeze=False, figsize=(3.8 * ncol + 0.4, 2.9 * nrows + 0.5))
+    titles = [f"{env_title(env)}, {seeds_text(_seed_counts(df[df['env'] == env]))}"
+              + (f": {metric}" if len(metrics) > 1 else "") for env, metric in panels]
+    # a panel at least as wide as its title at fontsize 10 (~0.085 in a character), so that
+    # neighbouring titles do not run into each other
+    width = max(3.8, 0.085 * max(map(len, titles)))
+    fig, axes = plt.subplots(nrows, ncol, squeeze=False, figsize=(width * ncol + 0.4, 2.9 * nrows + 0.5))
     flat = list(axes.ravel())
     for ax in flat[len(panels):]:
         ax.set_visible(False)
-    for ax, (env, metric) in zip(flat, panels):
+    for ax, (env, metric), title in zip(flat, panels, titles):
         sub = df[df["env"] == env]
-        seeds = seeds_text(_seed_counts(sub))
-        ax.set_title(f"{env_title(env)}, {seeds}: {metric}" if len(metrics) > 1
-                     else f"{env_title(env)}, {seeds}", fontsize=10)
+        ax.set_title(title, fontsize=10)
         if metric not in sub.columns or sub[metric].isna().all():
             ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
             continue
