@@ -53,8 +53,7 @@ def _dmc(env: str, halves: bool = True) -> tuple[Call, ...]:
                  for g in groups)
 
 
-HALFCHEETAH = ("9 rows, estimated from the 18-row 300k env steps/s (H200): fewer rows run slower per "
-               "step, so the estimate errs short")
+HALFCHEETAH = "9 rows: ppo, trpo_kl and btrpo each took 463-494 s of a call on an H100 (221k env steps/s)"
 
 CALLS: tuple[Call, ...] = (
     # halfcheetah: an 18-row half needs ~600 s of training (more than a call): one algo a call

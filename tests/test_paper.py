@@ -154,6 +154,28 @@ def test_mean_iqm_is_the_mean_of_per_env_iqms_with_a_bootstrap_ci():
     assert "(1 failed row left out)" in means["bppo"].text()
 
 
+def test_the_mean_over_envs_leaves_out_an_env_some_methods_have_not_run():
+    """halfcheetah with ppo, trpo_kl and btrpo finished but not bppo: the mean (and the mean
+    claim) cover only the envs every method has run; a second column adds the partial env for
+    the methods that have it, and the line above the table names what is missing."""
+    suite = dataclasses.replace(paper.MUJOCO, envs=("hopper", "halfcheetah"))
+    means = {m: _e(v, 10) for m, v in (("ppo", 300), ("trpo_kl", 200), ("btrpo", 250), ("bppo", 400))}
+    wider = {m: _e(v, 10) for m, v in (("ppo", 900), ("trpo_kl", 800), ("btrpo", 850))}
+    lines = paper.mean_section(suite, ["hopper"], means, {"halfcheetah": ["bppo"]}, wider)
+    text = "\n".join(lines)
+    assert "Over hopper (halfcheetah left out: bppo not run there yet; the paper's mean is over all 2)." in text
+    assert "| ours with halfcheetah added (2 envs) |" in text
+    assert "| bppo | 400.0 [390.0, 410.0] | not run on halfcheetah |" in text
+    assert "| ppo | 300.0 [290.0, 310.0] | 900.0 [890.0, 910.0] |" in text
+    # no partial env: one column, as before
+    assert "added" not in "\n".join(paper.mean_section(suite, ["hopper", "halfcheetah"], means))
+    # the mean claim is not decided while an env is left out of the mean, and says why
+    est = {"hopper": {m: e for m, e in means.items()}, "halfcheetah": wider}
+    v, why = paper.verdict(Claim("", "best", "bppo"), est, means, suite.envs, mean_envs=["hopper"])
+    assert v == "not decided (1 of 2 envs run)", v
+    assert why.startswith("over hopper only (halfcheetah: not every method run yet): "), why
+
+
 def test_an_env_split_over_programs_is_planned_as_its_parts(tmp_path):
     """`--algos` splits an env over calls (run-ppo+bppo, run-trpo_kl+btrpo); the whole suite's
     command then reads those back instead of planning the env's whole program again, and where
@@ -348,7 +370,7 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
 def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     """--call-limit: ant's 36 rows x 10M at the measured 734,646 steps/s need ~550 s with compile,
     over 0.9 of a 560 s call; one 18-row half (~305 s) fits. halfcheetah's 18-row half at the
-    measured 300,376 steps/s (~659 s) cannot, one algo (~360 s) can; an env without a measured
+    measured 221,008 steps/s (~874 s) cannot, one algo (~467 s) can; an env without a measured
     throughput (DM Control's cartpole_swingup) passes."""
     out = str(tmp_path)
     whole = paper.plan(paper.MUJOCO, out, ["ant"])
@@ -357,7 +379,7 @@ def test_a_call_that_cannot_fit_is_refused_before_training(tmp_path):
     with pytest.raises(paper.ConfigError, match=r"need ~550 s .* call limit of 560 s"):
         paper.check_call_limit(paper.MUJOCO, whole, 560)
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["ant"], ["ppo", "bppo"]), 560)
-    with pytest.raises(paper.ConfigError, match=r"need ~659 s"):
+    with pytest.raises(paper.ConfigError, match=r"need ~874 s"):
         paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"], ["ppo", "bppo"]), 560)
     paper.check_call_limit(paper.MUJOCO, paper.plan(paper.MUJOCO, out, ["halfcheetah"], ["ppo"]), 560)
     paper.check_call_limit(paper.DMC, paper.plan(paper.DMC, out, ["cartpole_swingup"]), 560)

@@ -169,7 +169,7 @@ MUJOCO = Suite(
                 "inverted_pendulum": (2_677_321.0, "H100, 36 rows, 2026-12-24 (its summary.json)"),
                 "hopper": (896_099.0, "H200, 18 rows, 2026-12-24 (the slower half's summary.json)"),
                 "walker2d": (436_295.0, "H200, 18 rows, 2026-12-24 (its summary.json)"),
-                "halfcheetah": (300_376.0, "H200, 18 rows, 2026-12-24 (a run stopped at 24 of 30 updates)")},
+                "halfcheetah": (221_008.0, "H100, 9 rows, 2026-12-24 (the slowest of three one-algo calls)")},
     env_notes={"ant": (
         "**Ant measures the early phase at 10M steps, not trained walkers.** Brax's ant pays about 1 "
         "per step for staying healthy, so a deterministic policy that stands scores close to its "
@@ -787,11 +787,13 @@ def _combine(parts: Sequence[str]) -> str:
 
 def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, Estimate],
             suite_envs: Sequence[str], margin: dict[str, float] | None = None,
-            expected: dict[str, Sequence[str]] | None = None) -> tuple[str, str]:
+            expected: dict[str, Sequence[str]] | None = None,
+            mean_envs: Sequence[str] | None = None) -> tuple[str, str]:
     """(verdict, the numbers it rests on) for ``claim``; ``margin``: env -> the practical margin
     (``margins``) under which a difference against the claim reads EQUAL (none: 0); ``expected``:
     env -> the methods its program has, so a "best" claim with some of them not yet run is not
-    decided, unless a rival that ran already beats the claimed method."""
+    decided, unless a rival that ran already beats the claimed method; ``mean_envs``: the envs
+    ``means`` averages over (default: every env of ``est``)."""
     margin, expected = margin or {}, expected or {}
     if claim.kind == "best":
         env = claim.envs[0]
@@ -803,9 +805,11 @@ def verdict(claim: Claim, est: dict[str, dict[str, Estimate]], means: dict[str, 
         parts = [_above(a, e, margin.get(env, 0.0)) for e in rivals.values()]
         best = max(table, key=lambda m: table[m].iqm)
         why = f"ours: {claim.a} {a.text()}; best is {best} ({table[best].text()})"
-        ran = [e for e in suite_envs if e in est]
+        ran = [e for e in suite_envs if e in (est if mean_envs is None else mean_envs)]
         if env == "mean" and len(ran) < len(suite_envs):  # a mean over some envs is not the claim's
-            return f"{PARTIAL} ({len(ran)} of {len(suite_envs)} envs run)", f"over {', '.join(ran)} only: {why}"
+            part = [e for e in suite_envs if e in est and e not in ran]
+            return (f"{PARTIAL} ({len(ran)} of {len(suite_envs)} envs run)", f"over {', '.join(ran)} only"
+                    + (f" ({', '.join(part)}: not every method run yet)" if part else "") + f": {why}")
         if EQUAL in parts:
             why += f"; within the practical margin ({margin[env]:.3g}) of {claim.a}: " + ", ".join(
                 m for m, p in zip(rivals, parts) if p == EQUAL)
@@ -938,19 +942,32 @@ def spreads(scores) -> dict[str, dict[str, tuple[float, float]]]:
     return out
 
 
-def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate]) -> list[str]:
-    """The Mean IQM table over the finished envs ``done`` (each once)."""
+def mean_section(suite: Suite, done: Sequence[str], means: dict[str, Estimate],
+                 partial: dict[str, Sequence[str]] | None = None,
+                 wider: dict[str, Estimate] | None = None) -> list[str]:
+    """The Mean IQM table over ``done``, the envs every method has finished (each once).
+    ``partial``: env -> its methods not run yet, for envs some methods have finished; ``wider``:
+    method -> its mean over ``done`` and those envs, where it has all of them (a second column)."""
     lines = ["## Mean IQM over envs", ""]
-    if not done:
+    partial, wider = partial or {}, wider or {}
+    if not done and not partial:
         return lines + ["not run: no env of this suite has finished.", ""]
-    missing = [e for e in suite.envs if e not in done]
-    lines += [f"Over {', '.join(done)}" + (f" (not run: {', '.join(missing)}; the paper's mean is over all "
-                                            f"{len(suite.envs)})" if missing else "") + ".", "",
-              "| method | ours: mean of IQMs [95% CI] | paper Mean IQM |", "|---|---|---|"]
+    missing = [e for e in suite.envs if e not in done and e not in partial]
+    notes = [f"not run: {', '.join(missing)}"] if missing else []
+    notes += [f"{e} left out: {', '.join(ms)} not run there yet" for e, ms in partial.items()]
+    if notes:
+        notes[-1] += f"; the paper's mean is over all {len(suite.envs)}"
+    lines += [f"Over {', '.join(done) or 'no env'}" + (f" ({'; '.join(notes)})" if notes else "") + ".", ""]
+    both = bool(partial) and bool(wider)
+    lines += ["| method | ours: mean of IQMs [95% CI] |"
+              + (f" ours with {', '.join(partial)} added ({len(done) + len(partial)} envs) |" if both else "")
+              + " paper Mean IQM |", "|---|---|" + ("---|" if both else "") + "---|"]
     for m in suite.algos:
         paper = [suite.paper.get(e, {}).get(m) for e in suite.envs]
         pm = f"{np.mean(paper):.1f}" if all(p is not None for p in paper) else "—"
-        lines.append(f"| {m} | {means[m].text() if m in means else 'not run'} | {pm} |")
+        lacks = ", ".join(e for e, ms in partial.items() if m in ms)
+        wide = f" {wider[m].text() if m in wider else 'not run on ' + lacks} |" if both else ""
+        lines.append(f"| {m} | {means[m].text() if m in means else 'not run'} |{wide} {pm} |")
     return lines + [""]
 
 
@@ -1073,7 +1090,9 @@ def alt_scores(suite: Suite, scores) -> dict[str, Any]:
 
 
 def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
-                   alts: dict[str, tuple[dict, dict]] | None = None) -> list[str]:
+                   alts: dict[str, tuple[dict, dict]] | None = None,
+                   mean_envs: Sequence[str] | None = None) -> list[str]:
+    """The claims table; ``mean_envs``: the envs ``means`` averages over (default: those of ``est``)."""
     lines = ["## The paper's claims", "",
              "A claim holds when our 95% CIs separate in its favour, does not hold when they separate "
              "against it, and is inconclusive when they overlap. For a claim that one method beats "
@@ -1090,14 +1109,14 @@ def claims_section(suite: Suite, est, means, scores=None, reps: int = 2000,
     marg = margins(scores) if scores is not None else {}
     expected = {env: methods(suite, env) for env in suite.envs}
     for c in suite.claims:
-        v, why = verdict(c, est, means, suite.envs, marg, expected)
+        v, why = verdict(c, est, means, suite.envs, marg, expected, mean_envs)
         pv = claim_poi_values(c, scores, suite.envs, reps) if scores is not None else []
         poi = _poi_text(pv)
         reading = poi_reading(c, pv)
         poi += f" (**{reading}**)" if reading else ""
         n = claim_seeds(c, est, means, suite.envs)
         seeds = f" ({n} seeds)" if v != NOT_RUN and not v.startswith(PARTIAL) and n else ""
-        other = {name: verdict(c, a_est, a_means, suite.envs, marg, expected)[0]
+        other = {name: verdict(c, a_est, a_means, suite.envs, marg, expected, mean_envs)[0]
                  for name, (a_est, a_means) in (alts or {}).items()}
         changed = {k: x for k, x in other.items() if x != v}
         flip = ("; **changes with the statistic**: " + "; ".join(f"{k}: {x}" for k, x in changed.items())
@@ -1122,7 +1141,10 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
     """``out/RESULTS.md``; returns its path. ``figures``: env -> figure files beside it."""
     est = estimates(scores, reps) if len(scores) else {}
     sp = spreads(scores) if len(scores) else {}
-    done = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # a split env once
+    ran = list(dict.fromkeys(j.env for j in jobs if j.status == "finished"))  # a split env once
+    # the mean over envs compares like with like: only the envs where every method has a result
+    partial = {e: miss for e in ran if (miss := [m for m in methods(suite, e) if m not in est.get(e, {})])}
+    done = [e for e in ran if e not in partial]
     means = mean_iqm(scores, done, reps) if done else {}
     alts = {name: (estimates(x, reps), mean_iqm(x, done, reps) if done else {})
             for name, x in alt_scores(suite, scores).items()}
@@ -1144,9 +1166,9 @@ def write_results(suite: Suite, jobs: Sequence[EnvJob], out: str, scores, comman
                                   or [suite.seeds])),
              "- Per-seed numbers: `scores.csv`; RLiable aggregates, probability of improvement and learning "
              "curves: `report/report.md`.", ""]
-    lines += claims_section(suite, est, means, scores, reps, alts)
+    lines += claims_section(suite, est, means, scores, reps, alts, mean_envs=done)
     if not suite.ent_coefs and suite.mean_row:  # the appendix and Procgen tables have no mean over envs
-        lines += mean_section(suite, done, means)
+        lines += mean_section(suite, done, means, partial, mean_iqm(scores, ran, reps) if partial else {})
     lines += ordering_section(suite, est, reps)
     lines += ["## Per env", ""]
     for env in suite.envs:

@@ -1,0 +1,103 @@
+algo: ppo
+seeds: 9
+seed: 0
+env:
+  name: halfcheetah
+  backend: mjx
+  episode_length: null
+  reset_mode: null
+  workers: 0
+  distribution_mode: null
+  num_levels: null
+  start_level: null
+total_steps: 10000000
+num_envs: 2048
+num_steps: 160
+epochs: 8
+minibatches: 32
+network:
+  policy_hidden:
+  - 32
+  - 32
+  - 32
+  - 32
+  value_hidden:
+  - 256
+  - 256
+  - 256
+  - 256
+  - 256
+  activation: silu
+  std_type: state
+  init_std: 0.7
+  squash: tanh
+  init: orthogonal
+  frame_pool: 1
+  torso: null
+  core: none
+  core_size: 128
+normalize_obs: true
+obs_norm_update: after
+unroll_length: 0
+recompute_adv: false
+sequence_length: 0
+update_rows: auto
+truncation: bootstrap
+entropy: gaussian
+anneal_lr: false
+adaptive_beta: false
+cg_iters: 10
+line_search_steps: 10
+eval_every: null
+eval_episodes: 10
+lr: 0.0003
+clip_eps: 0.3
+beta: 0.0
+beta_target: 0.01
+beta_min: 1.0e-06
+beta_max: 1000000.0
+max_kl: 0.01
+max_h2: 0.0025
+cg_damping: 0.1
+ent_coef: 0.001
+vf_coef: 0.5
+vf_clip: 0.0
+gamma: 0.95
+gae_lambda: 0.95
+max_grad_norm: 1.0
+reward_scale: 1.0
+adam_eps: 1.0e-05
+run_dir: results/paper/mujoco/halfcheetah/run-ppo
+runs_root: runs
+updates_per_chunk: null
+progress: true
+checkpoint_every: null
+keep_checkpoints: 3
+resume: null
+overwrite: false
+logger: csv
+wandb_project: null
+wandb_group: null
+memory_limit_mb: null
+algo_hyper:
+  ppo:
+    lr: 0.0003
+    clip_eps: 0.3
+    beta: 0.0
+    beta_target: 0.01
+    beta_min: 1.0e-06
+    beta_max: 1000000.0
+    ent_coef: 0.001
+    vf_coef: 0.5
+    vf_clip: 0.0
+    gamma: 0.95
+    gae_lambda: 0.95
+    max_grad_norm: 1.0
+    reward_scale: 1.0
+    adam_eps: 1.0e-05
+    max_kl: 0.01
+    max_h2: 0.0025
+    cg_damping: 0.1
+sweep:
+  algo:
+  - ppo
