@@ -180,6 +180,19 @@ MUJOCO = Suite(
         "also trails brax.training's PPO on ant: 639.2 ± 82.2 against 788.5 ± 77.9 (3 seeds each, "
         "deterministic evaluation at 6M steps, H100, 2026-12-14, BENCHMARKS.md); brax's PPO has not "
         "been run at this 10M layout."),
+        "halfcheetah": (
+        "**BTRPO's trust region gives way where all envs reset together.** HalfCheetah never "
+        "terminates, so Brax's 2048 envs truncate in lockstep at steps 1000, 2000, ...: inside updates "
+        "7 and 13 of the 160-step rollouts. There BTRPO's policy moves far: the median KL(old || new) "
+        "across its 9 seeds is 2.49 and 4.99 (Bhattacharyya coefficient 0.92 and 0.71, mean ratio 0.74 "
+        "at update 13), against 0.045 at its other updates; every seed's largest KL is over 0.5, seven "
+        "of them at update 7 or 13. PPO's and trpo_kl's KL stay at 0.013-0.036 at those updates as at "
+        "the others. A reading, not a test: BTRPO's per-sample objective 2qA - beta (1 - q)^2 is "
+        "largest at q = 1 + A/beta, so with beta 1 and normalised advantages every sample with "
+        "A <= -1 is pulled to r = 0 (the penalty stays bounded there), where PPO's clip stops at "
+        "1 - eps and the KL penalty's optimum stays above r = 0; the reset updates' batch holds a cluster of "
+        "start states the policy can move on its own. BTRPO's final IQM is about half PPO's and "
+        "trpo_kl's here (the ratio figure below shows the spikes)."),
         "hopper": _EARLY_FALLS.format(env="hopper", sac=6_553_600),
         "walker2d": _EARLY_FALLS.format(env="walker2d", sac=7_864_320)},
 )
