@@ -4,9 +4,14 @@
     python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32
     python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --env MemoryChain-bsuite
     python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --total-steps 51200 --speed 2
+    # the two sides at once, one process each (each program uses about one core of XLA:CPU),
+    # then the comparison from their CSVs:
+    python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --side purejaxrl --out P.csv &
+    python experiments/purejaxrl_rnn.py --purejaxrl /tmp/purejaxrl --seeds 32 --side ours --out O.csv
+    python experiments/purejaxrl_rnn.py --combine P.csv O.csv --out BOTH.csv
 
-Both run in this process, each as one program vmapped over ``--seeds`` seeds, one after the
-other: PureJaxRL's ``make_train`` unmodified (``ppo_rnn.py``'s ``__main__`` config: CartPole-v1,
+Both run in this process (or, with ``--side``, one each), each as one program vmapped over
+``--seeds`` seeds, one after the other: PureJaxRL's ``make_train`` unmodified (``ppo_rnn.py``'s ``__main__`` config: CartPole-v1,
 4 envs x 128 steps, 4 epochs x 4 minibatches of whole 128-step env sequences, lr 2.5e-4
 annealed, ent 0.01, clip 0.2, 5e5 steps; a 128-unit dense layer, a 128-unit GRU, 128-unit ReLU
 heads; ``--env`` swaps the gymnax id) and ``overlap_jax``'s CLI program (``train.run``) at the
@@ -118,35 +123,69 @@ def speed(a: argparse.Namespace, rounds: int) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--purejaxrl", required=True, help="a checkout of github.com/luchris429/purejaxrl")
+    p.add_argument("--purejaxrl", help="a checkout of github.com/luchris429/purejaxrl")
     p.add_argument("--seeds", type=int, default=32)
     p.add_argument("--total-steps", type=int, default=500_000)
     p.add_argument("--env", default="CartPole-v1", choices=list(ENVS))
     p.add_argument("--out", default=None, help="CSV of the per-seed scores")
     p.add_argument("--speed", type=int, default=0, metavar="ROUNDS", help="time the programs instead")
+    p.add_argument("--side", choices=("both", "purejaxrl", "ours"), default="both",
+                   help="train one side only (its CSV: --out), to run the two at once")
+    p.add_argument("--combine", nargs="+", metavar="CSV", help="compare the sides' CSVs, training nothing")
     a = p.parse_args(argv)
+    if a.combine:
+        return combine(a.combine, a.out)
+    if not a.purejaxrl and a.side != "ours":
+        p.error("--purejaxrl DIR is needed (a checkout of github.com/luchris429/purejaxrl)")
     if a.speed:
         speed(a, a.speed)
         return 0
     steps = a.seeds * a.total_steps
-    t = time.perf_counter()
-    adapt(pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn"))
-    ref = pjc.purejaxrl_scores(a.purejaxrl, a.seeds, a.total_steps, "ppo_rnn", dict(RNN_CONFIG, ENV_NAME=a.env))
-    secs = time.perf_counter() - t
-    print(describe("PureJaxRL ppo_rnn.py", ref, None, secs, steps), flush=True)
-    ours_overrides = [f"env={ENVS[a.env]}" if o.startswith("env=") else o for o in OURS_RNN]
-    t = time.perf_counter()
-    ours = pjc.our_scores(ours_overrides, a.seeds, a.total_steps)
-    secs = time.perf_counter() - t
-    print(describe("ours, network.core=gru", ours, ref, secs, steps), flush=True)
+    scores: dict[str, np.ndarray] = {}
+    ref = None
+    if a.side in ("both", "purejaxrl"):
+        t = time.perf_counter()
+        adapt(pjc.purejaxrl_module(a.purejaxrl, "ppo_rnn"))
+        ref = scores[PJRL] = pjc.purejaxrl_scores(a.purejaxrl, a.seeds, a.total_steps, "ppo_rnn",
+                                                  dict(RNN_CONFIG, ENV_NAME=a.env))
+        print(describe("PureJaxRL ppo_rnn.py", ref, None, time.perf_counter() - t, steps), flush=True)
+    if a.side in ("both", "ours"):
+        ours_overrides = [f"env={ENVS[a.env]}" if o.startswith("env=") else o for o in OURS_RNN]
+        t = time.perf_counter()
+        scores[OURS] = pjc.our_scores(ours_overrides, a.seeds, a.total_steps)
+        print(describe("ours, network.core=gru", scores[OURS], ref, time.perf_counter() - t, steps), flush=True)
     if a.out:
-        os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-        with open(a.out, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["program", "env", "seed", "score"])
-            for name, s in (("purejaxrl ppo_rnn.py", ref), ("ours gru", ours)):
-                for i, v in enumerate(s):
-                    w.writerow([name, a.env, i, round(float(v), 3)])
+        write_scores(a.out, a.env, scores)
+    return 0
+
+
+PJRL, OURS = "purejaxrl ppo_rnn.py", "ours gru"  # the CSV's program names
+
+
+def write_scores(path: str, env: str, scores: dict[str, np.ndarray]) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["program", "env", "seed", "score"])
+        for name, s in scores.items():
+            for i, v in enumerate(s):
+                w.writerow([name, env, i, round(float(v), 3)])
+
+
+def combine(paths: list[str], out: str | None) -> int:
+    """The comparison from per-side CSVs (``--side``): each side's mean, median and seeds at
+    500, and the Mann-Whitney test of ours against PureJaxRL; ``out``: both sides in one CSV."""
+    rows = [r for p in paths for r in csv.DictReader(open(p))]
+    envs = {r["env"] for r in rows}
+    if len(envs) != 1 or {r["program"] for r in rows} != {PJRL, OURS}:
+        raise SystemExit(f"--combine needs both programs' scores on one env; got {sorted(envs)} and "
+                         f"{sorted({r['program'] for r in rows})}")
+    scores = {name: np.array([float(r["score"]) for r in rows if r["program"] == name]) for name in (PJRL, OURS)}
+    for name, s in scores.items():
+        print(f"{name:<24} mean {s.mean():7.2f}  median {np.median(s):7.2f}  at 500: {int((s >= 500).sum())}/"
+              f"{len(s)}  lowest {s.min():.1f}" + (pjc.against(s, scores[PJRL]) if name == OURS else ""))
+    if out:
+        write_scores(out, envs.pop(), scores)
     return 0
 
 

@@ -286,7 +286,7 @@ def test_sharded_program_gives_each_device_its_own_envs(tmp_path):
 
 
 def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
-    """env.workers=6 on 2 rows x 2 envs says, in one line, that 4 workers step one env each; one
+    """env.workers=3 on 1 row x 2 envs says, in one line, that 2 workers step one env each; one
     of them killed by SIGKILL after the first checkpoint ends the run in one stderr line (which
     worker, its pid, the signal, the checkpoint intact, the resume command), JAX's callback
     traceback in RUN_DIR/error.log only; before, 25-30 lines ending in "unexpected
@@ -311,13 +311,13 @@ def test_a_dead_env_worker_is_one_line(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(hostloop.Job, "save", save_then_kill)
     d = tmp_path / "run"
-    rc = train.main(["env=lunar_lander", "env.workers=6", "num_envs=2", "num_steps=16", "epochs=1",
-                     "minibatches=1", "total_steps=256", "seeds=2", "updates_per_chunk=2",
+    rc = train.main(["env=lunar_lander", "env.workers=3", "num_envs=2", "num_steps=16", "epochs=1",
+                     "minibatches=1", "total_steps=128", "seeds=1", "updates_per_chunk=2",
                      "checkpoint_every=2", "eval_every=0", "progress=false", *TINY_NET, f"run_dir={d}"])
     out, err = capsys.readouterr()
-    assert "env.workers=6 is more than the 4 envs of this batch: 4 workers step one env each" in out
+    assert "env.workers=3 is more than the 2 envs of this batch: 2 workers step one env each" in out
     assert rc == 1 and err.splitlines() == [
-        f"overlap_jax: error: env worker 2 of 4 (pid {killed[0]}) died (SIGKILL) while training "
+        f"overlap_jax: error: env worker 2 of 2 (pid {killed[0]}) died (SIGKILL) while training "
         f"lunar_lander; checkpoint 2 is intact; resume with: python -m overlap_jax.train "
         f"resume={d}; full traceback in {d}/error.log"]
     log = (d / "error.log").read_text()

@@ -232,16 +232,15 @@ def test_classic_tiny_run_writes_results_and_resumes(tmp_path, capsys):
     assert "| last 5 evals: IQM [95% CI] | stochastic eval: IQM [95% CI] |" in text
     assert cells[4].startswith(f"{np.mean(s['final_eval_return_stoch'][2:4]):.1f}")
     capsys.readouterr()
-    # again: the finished env is read back, nothing trains
-    assert _tiny("classic", "cartpole", 0.005, out) == 0
-    assert "cartpole: finished, read back from" in capsys.readouterr().out
     # other settings are refused, not mixed in
     assert _tiny("classic", "cartpole", 0.005, out, "lr=1e-2") == 2
     err = capsys.readouterr().err
     assert "was trained with other settings (" in err and "algo_hyper" in err
-    # the alias key: CartPole again at another budget, its fixed 4 seeds whatever --seeds says,
-    # scored under its own key (not as more cartpole seeds), with its own report and section
-    assert _tiny("classic", "cartpole_200k", 0.005, out) == 0
+    # again, with the alias key: the finished env is read back, nothing trains; the alias,
+    # CartPole again at another budget, trains its fixed 4 seeds whatever --seeds says, scored
+    # under its own key (not as more cartpole seeds), with its own report and section
+    assert _tiny("classic", "cartpole,cartpole_200k", 0.005, out) == 0
+    assert "cartpole: finished, read back from" in capsys.readouterr().out
     scores = pd.read_csv(os.path.join(out, "scores.csv"))
     assert scores.groupby("env").size().to_dict() == {"cartpole": 8, "cartpole_200k": 16}
     assert os.path.isfile(os.path.join(out, "report", "cartpole_200k", "report.md"))
