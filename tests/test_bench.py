@@ -47,7 +47,7 @@ def measured():
 @pytest.fixture(scope="module")
 def peer_result():
     cfg = bench.load_config("inverted_pendulum", PENDULUM)
-    return cfg, bench.peer(cfg, steps=1500)
+    return cfg, bench.peer(cfg, steps=384)  # 6 updates an epoch: the parity test's compiled epoch
 
 
 def test_bench_times_training_without_evaluation():

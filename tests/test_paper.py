@@ -359,7 +359,9 @@ def test_mujoco_summarize_works_on_the_committed_results_alone(tmp_path, monkeyp
     def boom(*a, **k):
         raise OSError("disk full (test)")
 
-    monkeypatch.setattr(paper, "write_results", boom)
+    # the failure comes after scores.csv is written aside and before anything else is: the
+    # report (most of the time) is not built a second time
+    monkeypatch.setattr(paper.report, "write_report", boom)
     with pytest.raises(OSError):
         paper.summarize(paper.MUJOCO, paper.discover(paper.MUJOCO, out), out, "test", "not run", reps=10)
     assert {p: open(os.path.join(out, p), "rb").read() for p in before} == before
