@@ -14,7 +14,8 @@
 # (--algos ppo,bppo / --algos trpo_kl,btrpo), two of them per call through experiments/gpu_chain.sh
 # (one deadline, results re-packed after each program). Done: humanoid (CALL 1, 2), ant and
 # inverted_pendulum, hopper (both halves, one H200 call: 907k and 896k env steps/s), walker2d
-# (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile) (2026-12-24).
+# (one half per call, H200: 436k and 467k env steps/s, ~475-489 s with compile), halfcheetah's
+# ppo, trpo_kl and btrpo (one algo per call, H100: 221k env steps/s, 463-494 s a call) (2026-12-24).
 # What is left is experiments/gpu_plan.py: the calls as data, their status from results/paper and
 # their estimates from the measured throughputs; `python experiments/gpu_plan.py --next` prints
 # the next call's command and carry. Measured 2026-12-24 for it: halfcheetah's 18-row half at
