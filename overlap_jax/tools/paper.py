@@ -190,8 +190,8 @@ MUJOCO = Suite(
         "the others. A reading, not a test: BTRPO's per-sample objective 2qA - beta (1 - q)^2 is "
         "largest at q = 1 + A/beta, so with beta 1 and normalised advantages every sample with "
         "A <= -1 is pulled to r = 0 (the penalty stays bounded there), where PPO's clip stops at "
-        "1 - eps and the KL penalty's optimum stays above r = 0; the reset updates' batch holds a cluster of "
-        "start states the policy can move on its own. BTRPO's final IQM is about half PPO's and "
+        "1 - eps and the KL penalty's optimum stays above r = 0; the reset updates' batch holds a "
+        "cluster of start states the policy can move on its own. BTRPO's final IQM is about half PPO's and "
         "trpo_kl's here (the ratio figure below shows the spikes)."),
         "hopper": _EARLY_FALLS.format(env="hopper", sac=6_553_600),
         "walker2d": _EARLY_FALLS.format(env="walker2d", sac=7_864_320)},
