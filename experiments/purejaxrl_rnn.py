@@ -175,7 +175,10 @@ def write_scores(path: str, env: str, scores: dict[str, np.ndarray]) -> None:
 def combine(paths: list[str], out: str | None) -> int:
     """The comparison from per-side CSVs (``--side``): each side's mean, median and seeds at
     500, and the Mann-Whitney test of ours against PureJaxRL; ``out``: both sides in one CSV."""
-    rows = [r for p in paths for r in csv.DictReader(open(p))]
+    rows = []
+    for path in paths:
+        with open(path, newline="") as f:
+            rows += list(csv.DictReader(f))
     envs = {r["env"] for r in rows}
     if len(envs) != 1 or {r["program"] for r in rows} != {PJRL, OURS}:
         raise SystemExit(f"--combine needs both programs' scores on one env; got {sorted(envs)} and "
