@@ -1176,11 +1176,16 @@ def _aggregates_md(scores, ref, envs, methods, marks: Marks, baseline: str, reps
               for n in AGGREGATE_NAMES] for m in at.index]
     dead = [m for m in methods if m not in mats and any(marks.all_failed(e, m) for e in ref_envs)]
     table += [[marks.label(m), "—"] + ["failed"] * len(AGGREGATE_NAMES) for m in dead]
+    # methods without runs on one of these envs are not in the matrices (score_matrices' notes)
+    absent = [marks.label(m) for m in methods if m not in mats and m not in dead]
+    if absent:
+        table += [[m, "—"] + ["not run on every env"] * len(AGGREGATE_NAMES) for m in absent]
     md.append(_md_table(["Method", "runs x envs"] + list(AGGREGATE_NAMES), table) + "\n")
     md += [f"{n}\n" for n in marks.footnotes()]
     labelled = {marks.label(m): v for m, v in point.items()}
-    # what the aggregate figures show: seeds per method on each env, over these envs
-    shown = f"{seeds_text([x.shape[0] for x in mats.values()])} x {len(ref_envs)} env(s) ({', '.join(ref_envs)})"
+    # what the aggregate figures show: seeds per method on each env, over these envs, and who is missing
+    shown = (f"{seeds_text([x.shape[0] for x in mats.values()])} x {len(ref_envs)} env(s) ({', '.join(ref_envs)})"
+             + (f"; not shown: {', '.join(absent)} (not run on every env)" if absent else ""))
     figures.append(("aggregates", f"Aggregate metrics with 95% CIs, {shown}." + marks.caption(False),
                     save_figure(plot_aggregates(labelled, {marks.label(m): v for m, v in interval.items()},
                                                 colors, seeds=shown), fig_dir, "aggregates")[0]))
